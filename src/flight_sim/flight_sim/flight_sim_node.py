@@ -138,6 +138,7 @@ class FlightSim(Node):
                         dropout_duration=value('uwb_dropout_duration'),
                         outlier_rate=value('uwb_outlier_rate'),
                         outlier_magnitude=value('uwb_outlier_magnitude'))
+        self.state_stamp = self.get_clock().now().to_msg()
         self.sim = TeamSimulator(names, urls, sysids, homes.reshape(n, 3), time.monotonic(),
                                  autopilot=autopilot, dynamics=dynamics,
                                  telemetry_rate=value('telemetry_rate'),
@@ -207,11 +208,15 @@ class FlightSim(Node):
 
     # --- timers -----------------------------------------------------------------------------
     def _step(self):
+        # the publishers below stamp the state with the ROS time of this step, not their own:
+        # under load they run late and out of step with physics, and differentiated
+        # velocities would spike
+        self.state_stamp = self.get_clock().now().to_msg()
         self.sim.step(time.monotonic())
 
     def _publish_uwb(self):
-        stamp = self.get_clock().now().to_msg()
-        measured, valid, _ = self.uwb.measure(self.sim.position, time.monotonic())
+        stamp = self.state_stamp
+        measured, valid, _ = self.uwb.measure(self.sim.position, self.sim.time)
         for i, publisher in enumerate(self.uwb_publishers):
             if not valid[i]:
                 continue
@@ -224,7 +229,7 @@ class FlightSim(Node):
             publisher.publish(msg)
 
     def _publish_truth(self):
-        stamp = self.get_clock().now().to_msg()
+        stamp = self.state_stamp
         sim = self.sim
         for i, publisher in enumerate(self.truth_publishers):
             msg = Odometry()

@@ -189,6 +189,11 @@ class TeamSimulator:
         """Body rates (FLU), (n, 3), rad/s."""
         return self.physics.rates
 
+    @property
+    def time(self):
+        """Time of the state above (the last :meth:`step`), s, on the clock given to it."""
+        return self.physics.time
+
     def close(self):
         """Close every vehicle's connection."""
         for vehicle in self.vehicles:

@@ -45,6 +45,16 @@ def test_uwb_poses_and_ground_truth(ros):
     assert last.pose.pose.orientation.w == pytest.approx(1.0)
 
 
+def test_ground_truth_is_stamped_with_the_time_of_its_state(ros):
+    # physics at 4 Hz, truth at 40 Hz: about ten messages show each state, all with its stamp
+    _sim(ros, physics_rate=4.0, ground_truth_rate=40.0)
+    truth = ros.collect(Odometry, topics.ground_truth('alpha'), qos_profile_sensor_data)
+    ros.wait_for(lambda: len(truth) >= 60, 20.0, 'ground truth')
+    stamps = sorted({m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in truth})
+    assert len(stamps) < 0.3 * len(truth)
+    np.testing.assert_allclose(np.median(np.diff(stamps)), 0.25, atol=0.03)
+
+
 def test_dropouts_thin_the_uwb_stream(ros):
     _sim(ros, uwb_rate=50.0, uwb_dropout_rate=0.2, uwb_dropout_duration=0.5)
     poses = ros.collect(PoseStamped, topics.uwb_pose('alpha'), qos_profile_sensor_data)

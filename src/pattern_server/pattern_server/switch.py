@@ -419,10 +419,10 @@ def _dynamic(request, names, starts, formation, settings):
         raise Refused(f'the current formation is not safe to move: {conflict[1]} and '
                       f'{conflict[2]} break the separation rule; switch to a static pattern '
                       'first')
-    outside = _outside(formation, names, room, vehicle.radius)
+    outside = _outside(formation[None], names, room, vehicle.radius)
     if outside is not None:
-        raise Refused(f'the current formation is not inside the room ({outside[1]}); switch '
-                      'to a static pattern first')
+        raise Refused(f'the current formation is not inside the room: {outside[1]} is closer '
+                      f'than {vehicle.radius:g} m to a wall; switch to a static pattern first')
     builder = {'rotation': _rotation, 'figure_eight': _figure_eight, 'spiral': _spiral}
     reference, what = builder[request.pattern](request, formation, settings)
     outside = _outside(reference.positions, names, room, vehicle.radius)

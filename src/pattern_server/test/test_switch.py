@@ -104,6 +104,14 @@ def test_an_unsafe_formation_is_not_moved():
         plan('rotation')  # from the floor line: 1 m apart
 
 
+@pytest.mark.parametrize('pattern', ['rotation', 'figure_eight', 'spiral'])
+def test_a_formation_against_a_wall_is_not_moved(pattern):
+    formation = shapes.static_goals('circle', 6)
+    formation[2, 0] = 0.5  # 0.5 m from the x = 0 wall, radius 0.75 m
+    with pytest.raises(switch.Refused, match='not inside the room: drone_2 is closer than 0.75'):
+        plan(pattern, formation)
+
+
 def test_figure_eight_fits_the_room_by_default():
     formation = shapes.static_goals('circle', 6)
     result = plan('figure_eight', formation)
