@@ -55,6 +55,9 @@ def test_failed_pip_install_names_the_step(tmp_path):
     requirements = tmp_path / 'requirements.txt'
     requirements.write_text('formation-no-such-package-anywhere==0.0.1\n')
     venv = tmp_path / 'venv'
+    # a workspace that was ready before: a failed install must take the marker away
+    (tmp_path / 'install').mkdir()
+    (tmp_path / 'install' / '.formation_ready').write_text('a build of the old packages\n')
     result = _run({'VENV_DIR': str(venv), 'REQUIREMENTS': str(requirements),
                    'LOG_DIR': str(tmp_path / 'log'), 'INSTALL_DIR': str(tmp_path / 'install')})
     assert result.returncode != 0

@@ -44,6 +44,10 @@ if [ "$version" != '3.11' ]; then
     'point PYTHON at a CPython 3.11 interpreter: make setup PYTHON=/path/to/python3.11'
 fi
 say "python: $PYTHON ($version)"
+for tool in cmake c++ make; do
+  command -v "$tool" >/dev/null 2>&1 || fail "$step" "$tool is not on PATH (colcon builds formation_msgs with ament_cmake)" \
+    'install the build tools (Debian: apt-get update && apt-get install -y cmake g++ make), then run make setup again'
+done
 
 # ---- 2/4 venv -----------------------------------------------------------------------------
 step='2/4 (venv)'
@@ -69,7 +73,8 @@ if [ -f "$req_stamp" ] && [ "$(cat "$req_stamp")" = "$req_sum" ]; then
   say 'packages: up to date (requirements.txt unchanged)'
 else
   say "packages: installing $(grep -cv '^#' "$REQUIREMENTS") pinned packages (first time: a minute or two)"
-  rm -f "$req_stamp"
+  # the venv is about to change: until the build passes again the workspace is not ready
+  rm -f "$req_stamp" "$READY"
   mkdir -p "$LOG_DIR"
   pip_log=$LOG_DIR/pip-install.log
   if ! "$venv_python" -m pip install --disable-pip-version-check --no-input \
@@ -79,11 +84,12 @@ else
       'check the network access to PyPI and the pins in requirements.txt, then run make setup again'
   fi
   echo "$req_sum" >"$req_stamp"
-  rm -f "$READY"
 fi
-"$venv_python" "$top/tools/fix_cmake_paths.py" >/dev/null ||
+"$venv_python" "$top/tools/fix_cmake_paths.py" >/dev/null || {
+  rm -f "$READY"
   fail "$step" 'could not rewrite the ROS wheels'"'"' CMake include paths (tools/fix_cmake_paths.py)' \
     "remove $VENV_DIR and run make setup again"
+}
 
 # ---- 4/4 build ----------------------------------------------------------------------------
 step='4/4 (build)'

@@ -135,7 +135,7 @@ def test_status_shows_link_tracking_and_pattern(ros):
     current = TrajectorySet(switch_id=99, pattern='octagon', duration=5.0)
     current.check.min_horizontal_separation = 1.9
     ros.publisher(TrajectorySet, topics.TRAJECTORIES, latched_qos()).publish(current)
-    code, out, err = _formation(ros, 'status', '--wait', '2.5')
+    code, out, err = _formation(ros, 'status', '--wait', '15')
     assert code == 0, err
     rows = {line.split()[0]: line.split() for line in out.splitlines()
             if line.startswith('drone_')}

@@ -207,6 +207,9 @@ def rotation_profile(angle, w_max=0.4, a_max=1.0, j_max=1.0, dt=0.05):
         Angle (rad), angular velocity (rad/s), angular acceleration (rad/s^2). They start and
         end at rest, ``theta[-1] == angle``, and never exceed the limits.
     """
+    _finite(angle, 'angle')
+    for value, name in ((w_max, 'w_max'), (a_max, 'a_max'), (j_max, 'j_max'), (dt, 'dt')):
+        _positive(value, name)
     profile = rest_to_rest(angle, w_max, a_max, j_max)
     t = sample_times(profile.duration, dt)
     theta, omega, alpha, _ = profile.evaluate(t)

@@ -50,7 +50,8 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Header
 
-from formation_msgs.msg import FormationGoals, PlanStatus, SampledReference, TrajectorySet
+from formation_msgs.msg import (FormationGoals, PlanStatus, SampledReference, TrajectorySet,
+                                VehicleState)
 from formation_msgs.srv import ListPatterns, SwitchFormation
 
 from formation_core import topics
@@ -62,7 +63,8 @@ from pattern_server import switch
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _POSITIVE = ('radius', 'half_height', 'v_h', 'a_h', 'v_v', 'a_v', 'pose_timeout', 'pose_window',
              'response_timeout', 'default_scale', 'angular_velocity_max',
-             'angular_acceleration_max', 'angular_jerk_max', 'reference_dt')
+             'angular_acceleration_max', 'angular_jerk_max', 'reference_dt',
+             'vehicle_state_timeout')
 _STAGES = {PlanStatus.STAGE_PATTERN: 'pattern_server', PlanStatus.STAGE_PLANNER: 'orca_planner',
            PlanStatus.STAGE_SMOOTHER: 'spline_smoother'}
 
@@ -103,6 +105,12 @@ def _check_parameter(parameter):
     return None
 
 
+_LANDED = {VehicleState.LANDED_STATE_ON_GROUND: 'on the ground',
+           VehicleState.LANDED_STATE_IN_AIR: 'in the air',
+           VehicleState.LANDED_STATE_TAKEOFF: 'taking off',
+           VehicleState.LANDED_STATE_LANDING: 'landing'}
+
+
 class PatternServer(Node):
     """Formation patterns and the SwitchFormation service (see the module docstring)."""
 
@@ -135,16 +143,20 @@ class PatternServer(Node):
         self.declare_parameter('reference_dt', SMOOTH_DT)
         self.declare_parameter('pose_window', 0.5)
         self.declare_parameter('hold_tolerance', 0.5)
+        self.declare_parameter('vehicle_state_timeout', 3.0)
 
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         status_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.VOLATILE)
+        vehicle_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.VOLATILE)
 
         self.names = list(self.get_parameter('drones').value)
         self.poses = {}       # name -> (receipt time s, (x, y, z)) of the latest pose
         self.recent = {name: deque() for name in self.names}  # (receipt s, (x, y, z))
         self.formation = {}   # name -> where the last goals / TrajectorySet leave it
+        self.vehicles = {}    # name -> (receipt s, connected, accepting, detail)
         self.waiting = {}     # switch_id -> (Future, asked at s, pattern)
         self.flight = None    # (switch_id, pattern, start s, end s) of the latest TrajectorySet
         self.last_id = 0
@@ -158,6 +170,8 @@ class PatternServer(Node):
         for name in self.names:
             self.create_subscription(PoseStamped, topics.uwb_pose(name),
                                      partial(self.on_pose, name), qos_profile_sensor_data)
+            self.create_subscription(VehicleState, topics.mavlink_state(name),
+                                     partial(self.on_vehicle_state, name), vehicle_qos)
         self.create_service(SwitchFormation, topics.SWITCH, self.on_switch,
                             callback_group=ReentrantCallbackGroup())
         self.create_service(ListPatterns, topics.LIST_PATTERNS, self.on_list_patterns)
@@ -194,6 +208,11 @@ class PatternServer(Node):
     # subscriptions ---------------------------------------------------------------------
     def now(self):
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_vehicle_state(self, name, msg):
+        landed = _LANDED.get(msg.landed_state, 'landed state unknown')
+        detail = (f'mode {msg.mode or "?"}, {"armed" if msg.armed else "disarmed"}, {landed}')
+        self.vehicles[name] = (self.now(), msg.connected, msg.accepting_setpoints, detail)
 
     def on_pose(self, name, msg):
         p = msg.pose.position
@@ -295,6 +314,8 @@ class PatternServer(Node):
         poses = {name: (stamp, switch.robust_position([p for _, p in self.recent[name]]
                                                       or [position]))
                  for name, (stamp, position) in self.poses.items()}
+        switch.check_vehicles(self.names, self.vehicles, now,
+                              self.get_parameter('vehicle_state_timeout').value)
         starts = switch.resolve_positions(self.names, poses, self.formation, now,
                                           self.get_parameter('pose_timeout').value,
                                           self.get_parameter('hold_tolerance').value)

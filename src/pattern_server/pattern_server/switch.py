@@ -255,6 +255,47 @@ def resolve_positions(names, poses, fallback, now, pose_timeout, hold_tolerance=
     return np.asarray(rows, dtype=float).reshape(-1, 3)
 
 
+def check_vehicles(names, states, now, state_timeout):
+    """Refuse a switch that a drone's autopilot cannot fly.
+
+    Only drones with a reported vehicle state are judged (a team flown without the MAVLink
+    bridge reports none): the last report must be fresh, say the link is up and say the
+    vehicle accepts setpoints (armed, in GUIDED/OFFBOARD, in the air).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The team, in order.
+    states : dict
+        name -> (receipt time s, connected, accepting_setpoints, detail) of the latest vehicle
+        state; ``detail`` is a short text for the operator (mode, armed, landed state).
+    now : float
+        Current time, s (same clock as the receipt times).
+    state_timeout : float
+        Largest age of a vehicle state, s.
+
+    Raises
+    ------
+    Refused
+        Naming every drone that cannot fly the switch and why.
+    """
+    problems = []
+    for name in names:
+        if name not in states:
+            continue
+        received, connected, accepting, detail = states[name]
+        age = now - received
+        if age > state_timeout:
+            problems.append(f'{name} (no vehicle state for {age:.1f} s: is mavlink_bridge '
+                            'running?)')
+        elif not connected:
+            problems.append(f'{name} (MAVLink link lost)')
+        elif not accepting:
+            problems.append(f'{name} (not accepting setpoints: {detail})')
+    if problems:
+        raise Refused(f'{", ".join(problems)} cannot fly a switch; recover or land it first')
+
+
 def _center(request, settings):
     if any(request.center):
         return np.asarray(request.center, dtype=float)

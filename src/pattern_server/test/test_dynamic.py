@@ -92,10 +92,11 @@ def test_zero_rotation_is_one_sample_at_rest():
     np.testing.assert_array_equal(theta, [0.0])
 
 
-@pytest.mark.parametrize('arguments', [(math.nan,), (1.0, 0.0), (1.0, 0.4, -1.0),
-                                       (1.0, 0.4, 1.0, math.inf), (1.0, 0.4, 1.0, 1.0, 0.0)])
-def test_rotation_profile_bad_input(arguments):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize(('arguments', 'name'), [
+    ((math.nan,), 'angle'), ((1.0, 0.0), 'w_max'), ((1.0, 0.4, -1.0), 'a_max'),
+    ((1.0, 0.4, 1.0, math.inf), 'j_max'), ((1.0, 0.4, 1.0, 1.0, 0.0), 'dt')])
+def test_rotation_profile_bad_input_names_the_argument(arguments, name):
+    with pytest.raises(ValueError, match=f'^{name} must be'):
         dynamic.rotation_profile(*arguments)
 
 

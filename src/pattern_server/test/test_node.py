@@ -13,7 +13,7 @@ from geometry_msgs.msg import Point, PoseStamped
 from std_msgs.msg import Header
 
 from formation_msgs.msg import (BSplineTrajectory, FormationGoals, PlanCheck, PlanStatus,
-                                TrajectorySet)
+                                TrajectorySet, VehicleState)
 from formation_msgs.srv import ListPatterns, SwitchFormation
 
 from formation_core import separation, topics
@@ -258,6 +258,52 @@ def test_a_stale_pose_is_a_drone_that_dropped_out(ros):
     response = switch(ros, pattern='circle')
     assert not response.accepted
     assert 'dropped out' in response.message and 'drone_3' in response.message
+
+
+def _vehicle_states(ros, server, states):
+    publishers = {name: ros.publisher(VehicleState, topics.mavlink_state(name), 1)
+                  for name in states}
+
+    def sent_and_seen():
+        for name, fields in states.items():
+            publishers[name].publish(VehicleState(drone=name, **fields))
+        return all(name in server.vehicles for name in states)
+
+    ros.wait_for(sent_and_seen, WAIT, 'the vehicle states at the server')
+
+
+FLYING = dict(connected=True, armed=True, mode='GUIDED', setpoint_mode=True,
+              landed_state=VehicleState.LANDED_STATE_IN_AIR, accepting_setpoints=True)
+
+
+@pytest.mark.parametrize(('state', 'words'), [
+    (dict(FLYING, connected=False, accepting_setpoints=False), 'drone_4 (MAVLink link lost)'),
+    (dict(FLYING, armed=False, accepting_setpoints=False, landed_state=1),
+     'drone_4 (not accepting setpoints: mode GUIDED, disarmed, on the ground)'),
+])
+def test_a_drone_whose_autopilot_cannot_fly_is_named(ros, state, words):
+    server = make_server(ros, wait_for_trajectories=False)
+    goals = ros.collect(FormationGoals, topics.GOALS, latched_qos())
+    feed_poses(ros, server, positions=FLOOR)
+    _vehicle_states(ros, server, {**{n: FLYING for n in NAMES}, 'drone_4': state})
+    response = switch(ros, pattern='circle')
+    assert not response.accepted
+    assert words in response.message and 'drone_0' not in response.message
+    ros.spin_for(0.3)
+    assert not goals
+    server.vehicles.pop('drone_4')
+    _vehicle_states(ros, server, {'drone_4': FLYING})   # recovered: the next switch goes
+    assert switch(ros, pattern='circle').accepted
+
+
+def test_a_silent_bridge_is_refused(ros):
+    server = make_server(ros, wait_for_trajectories=False, vehicle_state_timeout=0.5)
+    feed_poses(ros, server, positions=FLOOR)
+    _vehicle_states(ros, server, {n: FLYING for n in NAMES})
+    ros.spin_for(1.0)
+    feed_poses(ros, server, positions=FLOOR)
+    response = switch(ros, pattern='circle')
+    assert not response.accepted and 'is mavlink_bridge running?' in response.message
 
 
 def test_without_poses_the_last_trajectory_end_is_the_position(ros):

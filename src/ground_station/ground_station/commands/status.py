@@ -2,6 +2,7 @@
 
 import math
 import re
+import time
 
 from formation_core import topics
 from formation_core.conversions import stamp_seconds
@@ -22,8 +23,9 @@ _LANDED = {VehicleState.LANDED_STATE_ON_GROUND: 'ground', VehicleState.LANDED_ST
 
 def add_arguments(parser):
     parser.add_argument('--config', help='team config: list every drone, even silent ones')
-    parser.add_argument('--wait', type=float, default=2.0,
-                        help='how long to listen before printing (s)')
+    parser.add_argument('--wait', type=float, default=5.0,
+                        help='listen at most this long before printing (s); it prints as soon '
+                        'as every drone found has reported')
 
 
 def _drones(ros, configured):
@@ -43,17 +45,27 @@ def run(args):
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     with RosHarness() as ros:
         trajectories = ros.collect(TrajectorySet, topics.TRAJECTORIES, latched)
-        ros.spin_for(min(1.0, args.wait))
-        drones = _drones(ros, configured)
-        states, tracking = {}, {}
-        for drone in drones:
-            ros.helper.create_subscription(
-                VehicleState, topics.mavlink_state(drone),
-                lambda m, d=drone: states.__setitem__(d, m), 10)
-            ros.helper.create_subscription(
-                TrackingStatus, topics.tracking(drone),
-                lambda m, d=drone: tracking.__setitem__(d, m), qos_profile_sensor_data)
-        ros.spin_for(max(0.0, args.wait - 1.0) + 1.0)
+        states, tracking, drones = {}, {}, []
+        start = time.monotonic()
+        # discovery goes on for the whole wait (a loaded machine discovers late); listening
+        # ends early once every drone found so far has reported on both topics and a second
+        # has passed
+        while time.monotonic() - start < args.wait:
+            for drone in _drones(ros, configured):
+                if drone in drones:
+                    continue
+                drones.append(drone)
+                ros.helper.create_subscription(
+                    VehicleState, topics.mavlink_state(drone),
+                    lambda m, d=drone: states.__setitem__(d, m), 10)
+                ros.helper.create_subscription(
+                    TrackingStatus, topics.tracking(drone),
+                    lambda m, d=drone: tracking.__setitem__(d, m), qos_profile_sensor_data)
+            ros.spin_for(0.1)
+            heard = drones and all(d in states and d in tracking for d in drones)
+            if heard and time.monotonic() - start >= min(1.0, args.wait):
+                break
+        drones = _drones(ros, drones)
         now = ros.helper.get_clock().now().nanoseconds * 1e-9
     if not drones:
         print('no drones heard (no /<drone>/mavlink/state or /<drone>/tracking topics)')
