@@ -45,17 +45,44 @@ MAX_DEPTH = 48
 MAX_ITEMS = 200_000
 
 
+def _as_curve(item):
+    """One trajectory as a BSplineCurve (see :func:`as_curves` for the accepted forms)."""
+    if isinstance(item, BSplineCurve):
+        return item
+    if isinstance(item, dict):
+        missing = [key for key in ('knots', 'control_points') if key not in item]
+        if missing:
+            raise ValueError(f'missing field {missing[0]!r} (expected knots, control_points '
+                             'and degree)')
+        return BSplineCurve(item['knots'], item['control_points'], item.get('degree', 3))
+    if all(hasattr(item, name) for name in ('t', 'c', 'k')):
+        # scipy.interpolate.BSpline: c may hold more rows than len(t) - k - 1 (ignored)
+        knots, degree = np.asarray(item.t, dtype=float), item.k
+        control = np.asarray(item.c, dtype=float)
+        count = len(knots) - int(degree) - 1
+        if control.ndim >= 1 and count >= 0:
+            control = control[:count]
+        return BSplineCurve(knots, control, degree)
+    return BSplineCurve(*item)
+
+
 def as_curves(trajectories):
-    """BSplineCurve list from curves or ``(knots, control_points[, degree])`` tuples."""
+    """BSplineCurve list from the trajectory forms :func:`check_plan` accepts.
+
+    Each item is a :class:`formation_core.bspline.BSplineCurve`; an object with ``t``, ``c``
+    and ``k`` (``scipy.interpolate.BSpline`` with vector-valued ``c`` of shape (m, 3)); a dict
+    with ``knots``, ``control_points`` and ``degree`` (default 3; the plan-file trajectory
+    form, other keys such as ``drone`` ignored); or a ``(knots, control_points[, degree])``
+    tuple.
+    """
+    if isinstance(trajectories, dict) or all(hasattr(trajectories, n) for n in ('t', 'c', 'k')):
+        raise ValueError('trajectories must be a sequence with one trajectory per drone')
     curves = []
     for index, item in enumerate(trajectories):
-        if isinstance(item, BSplineCurve):
-            curve = item
-        else:
-            try:
-                curve = BSplineCurve(*item)
-            except (TypeError, ValueError) as error:
-                raise ValueError(f'trajectory {index}: {error}') from None
+        try:
+            curve = _as_curve(item)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f'trajectory {index}: {error}') from None
         if curve.dimension != 3:
             raise ValueError(f'trajectory {index}: control points must be [x, y, z]')
         if curve.degree > 3:
@@ -435,13 +462,17 @@ def _endpoints(curves, names, targets, when, label, failures):
 
 
 def check_plan(trajectories, radius, half_height, limits, room=None, names=None, starts=None,
-               goals=None, actuator=None, dt=CHECK_DT, tolerance=TOLERANCE):
+               goals=None, actuator=None, dt=CHECK_DT, tolerance=TOLERANCE,
+               require_hover=False):
     """Check a team's trajectories over continuous time.
 
     Parameters
     ----------
-    trajectories : sequence of BSplineCurve or (knots, control_points[, degree])
-        One trajectory per drone, times in s from the plan start, positions m (world ENU).
+    trajectories : sequence
+        One trajectory per drone, times in s from the plan start, positions m (world ENU):
+        each a BSplineCurve, a ``scipy.interpolate.BSpline`` (``c`` of shape (m, 3)), a
+        plan-file dict (``knots``, ``control_points``, ``degree``) or a ``(knots,
+        control_points[, degree])`` tuple (:func:`as_curves`).
     radius, half_height : float
         The vehicle cylinder, m: a pair conflicts when closer than ``2 radius`` horizontally
         while closer than ``2 half_height`` vertically (:mod:`formation_core.separation`).
@@ -450,7 +481,8 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
     room : formation_core.model.Room, optional
         Flight volume (checked with ``Room.fits``); not checked when None.
     names : sequence of str, optional
-        Drone names for the report (default ``drone_<i>``).
+        Drone names for the report (default: the ``drone`` of plan-file dicts when every
+        trajectory has one, else ``drone_<i>``).
     starts, goals : array_like, shape (n, 3), optional
         Where each trajectory must start and end (m); checked when given.
     actuator : formation_core.flatness.ActuatorLimits, optional
@@ -460,6 +492,10 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
         beyond ``tolerance``; only the run time does).
     tolerance : float
         Accuracy of the reported minimum separation, m.
+    require_hover : bool
+        Also require every trajectory to start and end hovering (zero velocity and
+        acceleration), as the trajectories flown between formations must. Off by default:
+        ``hover_ends`` is always reported, but counts toward ``safe`` only when required.
 
     Returns
     -------
@@ -472,9 +508,10 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
         indices and the time window), ``max_speed_h``, ``max_speed_v``, ``max_accel_h``,
         ``max_accel_v`` (exact peaks), ``limits_ok``, ``room_ok`` (None without a room),
         ``outside_room`` (indices), ``start_reached``, ``goal_reached`` (None when not
-        given), ``hover_ends``, ``synchronized``, ``duration`` (s), ``radius``,
-        ``half_height``, ``separation_ok``, and with ``actuator``: ``max_tilt`` (rad),
-        ``min_thrust``, ``max_thrust`` (m/s^2), ``actuator_ok``.
+        given), ``hover_ends`` (every trajectory starts and ends at rest), ``hover_required``,
+        ``synchronized``, ``duration`` (s), ``radius``, ``half_height``, ``separation_ok``,
+        and with ``actuator``: ``max_tilt`` (rad), ``min_thrust``, ``max_thrust`` (m/s^2),
+        ``actuator_ok``.
     """
     curves = as_curves(trajectories)
     n = len(curves)
@@ -485,6 +522,10 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
     if not np.isfinite(dt) or dt <= 0 or not np.isfinite(tolerance) or tolerance <= 0:
         raise ValueError('dt and tolerance must be positive')
     limits = _limits(limits)
+    if names is None and isinstance(trajectories, (list, tuple)) and all(
+            isinstance(item, dict) and isinstance(item.get('drone'), str)
+            for item in trajectories):
+        names = [item['drone'] for item in trajectories]
     names = [f'drone_{index}' for index in range(n)] if names is None else list(names)
     if len(names) != n:
         raise ValueError(f'{len(names)} names for {n} trajectories')
@@ -503,7 +544,8 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
                                 for order in (1, 2)])
         if np.max(np.abs(rates)) > 1e-6:
             hover = False
-            failures.append(f'{name} does not start and end hovering')
+            if require_hover:
+                failures.append(f'{name} does not start and end hovering')
     start_reached = _endpoints(curves, names, starts, 'start', 'starts', failures)
     goal_reached = _endpoints(curves, names, goals, 'end', 'goals', failures)
 
@@ -554,6 +596,7 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
         'start_reached': start_reached,
         'goal_reached': goal_reached,
         'hover_ends': hover,
+        'hover_required': bool(require_hover),
         'synchronized': synchronized,
         'duration': float(end - begin),
         'radius': float(radius),
@@ -583,8 +626,9 @@ def separation(trajectories, radius, half_height, names=None, dt=CHECK_DT, toler
 
     Parameters
     ----------
-    trajectories : sequence of BSplineCurve or (knots, control_points[, degree])
-        Degree 1 (a nominal path, linear between samples) to 3.
+    trajectories : sequence
+        Any form :func:`as_curves` accepts, of degree 1 (a nominal path, linear between
+        samples) to 3.
     radius, half_height : float
         Vehicle cylinder, m.
     names : sequence of str, optional

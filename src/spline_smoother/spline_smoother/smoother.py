@@ -527,7 +527,7 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
     def check():
         return checker.check_plan(team.curves, radius, half_height, limits, room, names,
                                   positions[0], positions[-1], actuator, options.check_dt,
-                                  options.tolerance)
+                                  options.tolerance, require_hover=True)
 
     def fit_feasible():
         """Fit everyone, slowing the whole plan while the QP is infeasible."""

@@ -6,6 +6,7 @@ from formation_core.model import Limits, Room
 from formation_core.separation import conflicts
 import numpy as np
 import pytest
+from scipy.interpolate import BSpline
 from spline_smoother import check, cnubs
 
 
@@ -61,7 +62,21 @@ def test_clear_pass_is_safe_and_minimum_is_exact():
     assert report['min_horizontal_separation'] == pytest.approx(d / math.sqrt(2), abs=1e-3)
     assert report['separation_bound'] >= d / math.sqrt(2) - 1e-3 - 1e-9
     assert report['worst_time'] == pytest.approx(5.125 + d / 2, abs=0.01)
-    assert not report['safe'] and not report['hover_ends']     # constant speed: no hover
+    # constant speed: no hover at the ends, reported but not a safety failure by default
+    assert report['safe'] and not report['hover_ends'] and not report['hover_required']
+    assert report['failures'] == [] and report['message'] == ''
+
+
+def test_hover_ends_count_only_when_required():
+    moving = _linear([0.0, 0.0, 2.0], [1.0, 0.0, 0.0])
+    hovering = _hover_line([3.0, 8.0, 2.0], [5.0, 8.0, 3.0])
+    for curve, hover in ((moving, False), (hovering, True)):
+        free = check.check_plan([curve], 1.0, 1.0, Limits(2, 2, 1, 1))
+        strict = check.check_plan([curve], 1.0, 1.0, Limits(2, 2, 1, 1), require_hover=True)
+        assert free['hover_ends'] is hover and strict['hover_ends'] is hover
+        assert free['safe'] and not free['hover_required'] and strict['hover_required']
+        assert strict['safe'] is hover
+        assert strict['message'] == ('' if hover else 'drone_0 does not start and end hovering')
 
 
 @pytest.mark.parametrize(('height', 'safe'), [(4.1, True), (3.9, False)])
@@ -166,6 +181,46 @@ def test_nominal_check_tolerates_a_hair_not_more():
     assert not report['safe'] and 'leaves the room' in report['message']
 
 
+def _scipy(curve):
+    return BSpline(curve.knots, curve.control_points, curve.degree)
+
+
+def _as_dict(curve, name):
+    return {'drone': name, 'degree': curve.degree, 'knots': curve.knots.tolist(),
+            'control_points': curve.control_points.tolist()}
+
+
+def test_scipy_splines_and_plan_file_dicts_are_checked_like_curves():
+    curves = [_random_curve(seed) for seed in range(3)]
+    reference = check.check_plan(curves, 0.3, 1.0, Limits(9, 9, 9, 9), Room())
+    keys = ('safe', 'min_horizontal_separation', 'worst_time', 'max_speed_h', 'max_speed_v',
+            'max_accel_h', 'max_accel_v', 'room_ok', 'hover_ends')
+    for form in ([_scipy(c) for c in curves], [_as_dict(c, f'drone_{i}') for i, c in
+                                               enumerate(curves)]):
+        report = check.check_plan(form, 0.3, 1.0, Limits(9, 9, 9, 9), Room())
+        for key in keys:
+            assert report[key] == reference[key], key
+    # scipy allows more coefficients than len(t) - k - 1; the extra ones are not part of it
+    padded = BSpline(curves[0].knots, np.vstack([curves[0].control_points, [[50, 50, 50]]]),
+                     3)
+    np.testing.assert_array_equal(check.as_curves([padded])[0].control_points,
+                                  curves[0].control_points)
+    # plan-file dicts name their drones; the degree defaults to 3 like the tuple form
+    named = [_as_dict(c, name) for c, name in zip(curves, 'abc')]
+    del named[1]['degree']
+    report = check.check_plan(named, 0.3, 1.0, Limits(9, 9, 9, 9))
+    assert set(report['worst_pair']) <= set('abc')
+
+
+def test_scipy_and_dict_trajectories_find_the_same_conflict():
+    a = _linear([0.0, 0.0, 2.0], [1.0, 0.0, 0.0])
+    b = _linear([5.165, -5.125, 2.0], [0.0, 1.0, 0.0])
+    for form in ([_scipy(a), _scipy(b)], [_as_dict(a, 'a'), _as_dict(b, 'b')]):
+        report = check.check_plan(form, 0.05, 1.0, Limits(2, 2, 1, 1))
+        assert not report['safe']
+        assert report['worst_time'] == pytest.approx(5.145, abs=2e-3)
+
+
 def test_bad_input():
     curve = _random_curve(0)
     with pytest.raises(ValueError, match='radius'):
@@ -176,3 +231,13 @@ def test_bad_input():
         check.check_plan([([0, 1], [[0, 0, 0]], 3)], 1.0, 1.0, Limits())
     with pytest.raises(ValueError, match='names'):
         check.check_plan([curve], 1.0, 1.0, Limits(), names=['a', 'b'])
+    with pytest.raises(ValueError, match="trajectory 0: missing field 'knots'"):
+        check.check_plan([{'control_points': [[0, 0, 0]] * 4}], 1.0, 1.0, Limits())
+    with pytest.raises(ValueError, match='trajectory 0: .*knots'):
+        check.check_plan([{'knots': [0, 1], 'control_points': [[0, 0, 0]] * 4}], 1.0, 1.0,
+                         Limits())
+    with pytest.raises(ValueError, match='one trajectory per drone'):
+        check.check_plan(_scipy(curve), 1.0, 1.0, Limits())
+    with pytest.raises(ValueError, match=r'trajectory 0: control points must be \[x, y, z\]'):
+        check.check_plan([BSpline(curve.knots, curve.control_points[:, 0], 3)], 1.0, 1.0,
+                         Limits())

@@ -42,6 +42,8 @@ def test_team_of_straight_lines():
     times, positions = _lanes()
     result = smooth_plan(times, positions, Limits(), 1.0, 1.0, room=Room())
     assert result.check['safe'] and result.check['synchronized']
+    # the smoother's own outputs must hover at both ends: required, not only reported
+    assert result.check['hover_required'] and result.check['hover_ends']
     assert result.check['min_horizontal_separation'] == pytest.approx(2.5, abs=1e-3)
     assert result.duration >= 10.0
     for drone, curve in enumerate(result.curves):
