@@ -25,7 +25,8 @@ HELP = 'plan a formation switch offline (goals, assignment, ORCA, smoothing) int
 PATTERN_KEYS = ('scale', 'tilt', 'yaw', 'x', 'y', 'z')
 
 
-def _room(text):
+def parse_room(text):
+    """``x0,x1,y0,y1,z0,z1`` (m) as a Room, for argparse."""
     try:
         values = [float(v) for v in text.split(',')]
         return Room.from_bounds(values)
@@ -80,7 +81,7 @@ def add_arguments(parser):
                         help=f'vertical speed limit, m/s (default {limits.v_v:g})')
     parser.add_argument('--a-v', type=_positive, default=limits.a_v,
                         help=f'vertical acceleration limit, m/s^2 (default {limits.a_v:g})')
-    parser.add_argument('--room', type=_room, default=room, metavar='x0,x1,y0,y1,z0,z1',
+    parser.add_argument('--room', type=parse_room, default=room, metavar='x0,x1,y0,y1,z0,z1',
                         help='flight volume, m (default '
                         + ','.join(f'{v:g}' for v in room.bounds) + ')')
     parser.add_argument('--dt', type=_positive, default=NOMINAL_DT,
@@ -194,7 +195,8 @@ def nominal_paths(starts, goals, names, args):
     try:
         times, positions = orca_plan(starts, goals, radius=args.radius,
                                      half_height=args.half_height, v_h=args.v_h, v_v=args.v_v,
-                                     dt=args.dt, seed=args.seed, names=names)
+                                     dt=args.dt, seed=args.seed, names=names,
+                                     room=args.room)
     except (ValueError, RuntimeError, ArithmeticError) as error:
         raise CommandError(f'planner: {error}') from None
     return np.asarray(times, dtype=float), np.asarray(positions, dtype=float)
