@@ -186,3 +186,94 @@ def test_plan_refusals_from_the_planner(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 1 and len(err.strip().splitlines()) == 1 and 'planner:' in err, err
     assert not out.exists()
+
+
+def test_plan_keeps_a_swap_along_the_wall_inside_the_room(tmp_path, capsys):
+    """Head-on swap 5 cm from the wall (radius 0.75): the planner must get the room, or it
+    sidesteps through the wall and the smoother refuses the nominal paths."""
+    starts = _csv(tmp_path, 's.csv', '0.8,4,2\n0.8,12,2\n')
+    goals = _csv(tmp_path, 'g.csv', '0.8,12,2\n0.8,4,2\n')
+    out = tmp_path / 'plan.json'
+    code = cli.main(['plan', '--starts', starts, '--goals', goals, '--assign', 'labelled',
+                     '--out', str(out)])
+    assert code == 0, capsys.readouterr().err
+    plan = read_plan(out)
+    assert plan.check['safe'] and plan.check['room_ok'] is True
+    assert plan.check['min_horizontal_separation'] >= 1.5
+    for curve in plan.trajectories:                    # every instant, not only the samples
+        t = np.linspace(curve.start, curve.end, 2001)
+        assert np.all(Room().fits(curve(t), 0.75))
+    np.testing.assert_allclose(plan.trajectories[0](plan.duration), [0.8, 12, 2], atol=1e-9)
+    assert cli.main(['check', str(out)]) == 0
+
+
+def _document(path):
+    return json.loads(path.read_text())
+
+
+def _write(tmp_path, name, document):
+    path = tmp_path / name
+    path.write_text(json.dumps(document))
+    return str(path)
+
+
+def test_check_uses_the_default_room_when_the_file_has_none(good_plan, tmp_path, capsys):
+    """The DESIGN.md example has no "room": the default room is checked, and said so."""
+    document = _document(good_plan)
+    del document['room']
+    for entry in document['trajectories']:          # 1 m toward the x = 0 wall: a is out
+        entry['control_points'] = [[x - 1.0, y, z] for x, y, z in entry['control_points']]
+    for entry in document['nominal']:
+        entry['points'] = [[x - 1.0, y, z] for x, y, z in entry['points']]
+    path = _write(tmp_path, 'noroom.json', document)
+    assert cli.main(['check', path]) == 1
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[1] == 'room: x 0..7, y 0..16, z 0..6 m (default, the plan file has none)'
+    assert lines[-1].startswith('UNSAFE: a leaves the room')
+    assert cli.main(['check', '--room=-1,7,0,16,0,6', path]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[1] == 'room: x -1..7, y 0..16, z 0..6 m (--room)' and lines[-1] == 'SAFE'
+    assert cli.main(['check', '--json', path]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert report['room'] == [0, 7, 0, 16, 0, 6] and report['room_ok'] is False
+    assert cli.main(['check', str(good_plan)]) == 0
+    assert '(the plan file)' in capsys.readouterr().out.splitlines()[1]
+
+
+@pytest.mark.parametrize(('edit', 'message'), [
+    (lambda nominal: nominal[:2], r'nominal lists 2 drones, trajectories 3 \(no nominal path '
+                                  r'for c\)'),
+    (lambda nominal: [dict(nominal[0], drone='z'), *nominal[1:]],
+     r'\(no trajectory for z; no nominal path for a\)'),
+    (lambda nominal: [*nominal, nominal[0]], r'nominal lists 4 drones, trajectories 3 \(a '
+                                             r'name appears twice\)'),
+])
+def test_check_refuses_nominal_paths_that_do_not_match(good_plan, tmp_path, capsys, edit,
+                                                       message):
+    document = _document(good_plan)
+    document['nominal'] = edit(document['nominal'])
+    code = cli.main(['check', _write(tmp_path, 'mismatch.json', document)])
+    captured = capsys.readouterr()
+    assert code == 1 and captured.out == ''
+    assert len(captured.err.strip().splitlines()) == 1
+    assert re.search(message, captured.err) and 'starts and goals' in captured.err, captured.err
+
+
+def test_check_requires_hover_ends_unless_told_not_to(good_plan, tmp_path, capsys):
+    """Constant-velocity lanes (no hover at the ends) are unsafe to fly from a hover."""
+    document = _document(good_plan)
+    duration = document['duration']
+    knots = [0.0] * 4 + list(np.linspace(0, duration, 11)[1:-1]) + [duration] * 4
+    greville = np.convolve(knots[1:-1], np.ones(3) / 3, mode='valid')
+    for entry, path in zip(document['trajectories'], document['nominal']):
+        start, goal = np.array(path['points'][0]), np.array(path['points'][-1])
+        entry.update(degree=3, knots=knots, control_points=(
+            start + (greville / duration)[:, None] * (goal - start)).tolist())
+    path = _write(tmp_path, 'cruise.json', document)
+    assert cli.main(['check', path]) == 1
+    assert capsys.readouterr().out.strip().splitlines()[-1] == \
+        'UNSAFE: a does not start and end hovering'
+    assert cli.main(['check', '--no-require-hover', path]) == 0
+    out = capsys.readouterr().out
+    assert 'hover at both ends' in out and '(not required)' in out
+    assert out.strip().splitlines()[-1] == 'SAFE'

@@ -1,14 +1,22 @@
 """``formation check PLAN``: run the plan checker on a plan file and print a short table.
 
-Exit status 0 when the plan is safe, 1 when it is not (or the file is unusable).
+Exit status 0 when the plan is safe, 1 when it is not (or the file is unusable). The room is
+``--room`` when given, else the plan file's ``room``, else ``formation_core.model.Room()``
+(the DESIGN.md default); the output says which. Starts and goals are the first and last
+points of the ``nominal`` paths, which must then name exactly the drones of
+``trajectories``.
 """
 
+import argparse
 import json
 import math
 import sys
 
+from formation_core.model import Room
 from formation_core.planfile import json_value, read_plan
 
+from ground_station.cli import CommandError
+from ground_station.commands.plan import parse_room
 from spline_smoother.check import check_plan
 
 HELP = 'check a plan file over continuous time (exit status 1 when unsafe)'
@@ -19,19 +27,60 @@ def add_arguments(parser):
     parser.add_argument('--dt', type=float, default=0.05,
                         help='initial sampling step of the separation search, s (default '
                         '0.05; the verdict is over continuous time either way)')
+    parser.add_argument('--room', type=parse_room, default=None, metavar='x0,x1,y0,y1,z0,z1',
+                        help='flight volume, m (default: the room in the plan file, else '
+                        + ','.join(f'{v:g}' for v in Room().bounds) + ')')
+    parser.add_argument('--require-hover', action=argparse.BooleanOptionalAction,
+                        default=True,
+                        help='count trajectories that do not start and end hovering as unsafe '
+                        '(default: yes, a plan is flown from a hover to a hover)')
     parser.add_argument('--json', action='store_true',
                         help='print the full report as JSON instead of the table')
 
 
-def check_plan_file(plan, dt=0.05):
-    """The checker's report for a loaded :class:`formation_core.planfile.Plan`."""
-    starts = goals = None
+def plan_room(plan, room=None):
+    """``(room, source)``: ``room`` when given, else the plan file's, else ``Room()``."""
+    if room is not None:
+        return room, '--room'
+    if plan.room is not None:
+        return plan.room, 'the plan file'
+    return Room(), 'default, the plan file has none'
+
+
+def endpoints(plan):
+    """``(starts, goals)`` from the nominal paths in ``plan.drones`` order, or ``(None, None)``
+    when the file has none; :class:`CommandError` when they do not match the trajectories."""
+    if not plan.nominal:
+        return None, None
+    names = [path.drone for path in plan.nominal]
+    if len(names) != len(plan.drones) or set(names) != set(plan.drones):
+        extra = sorted(set(names) - set(plan.drones))
+        missing = sorted(set(plan.drones) - set(names))
+        detail = '; '.join(part for part in (
+            f'no trajectory for {", ".join(extra)}' if extra else '',
+            f'no nominal path for {", ".join(missing)}' if missing else '') if part)
+        raise CommandError(f'nominal lists {len(names)} drones, trajectories '
+                           f'{len(plan.drones)} '
+                           + (f'({detail})' if detail else '(a name appears twice)')
+                           + ': starts and goals cannot be checked')
     by_name = {path.drone: path for path in plan.nominal}
-    if plan.nominal and all(name in by_name for name in plan.drones):
-        starts = [by_name[name].points[0] for name in plan.drones]
-        goals = [by_name[name].points[-1] for name in plan.drones]
+    return ([by_name[name].points[0] for name in plan.drones],
+            [by_name[name].points[-1] for name in plan.drones])
+
+
+def check_plan_file(plan, dt=0.05, room=None, require_hover=True):
+    """The checker's report for a loaded :class:`formation_core.planfile.Plan`.
+
+    ``room`` overrides the plan file's (see :func:`plan_room`); the report also holds
+    ``room`` (the bounds checked, m) and ``room_source``.
+    """
+    starts, goals = endpoints(plan)
+    room, source = plan_room(plan, room)
     report = check_plan(plan.trajectories, plan.vehicle.radius, plan.vehicle.half_height,
-                        plan.limits, plan.room, plan.drones, starts, goals, plan.actuator, dt)
+                        plan.limits, room, plan.drones, starts, goals, plan.actuator, dt,
+                        require_hover=require_hover)
+    report['room'] = list(room.bounds)
+    report['room_source'] = source
     end = max(curve.end for curve in plan.trajectories)
     if abs(end - plan.duration) > 1e-6:
         message = f'the file says duration {plan.duration:g} s, the trajectories end at {end:g} s'
@@ -49,8 +98,11 @@ def table(plan, report, source):
     """The report as lines of text."""
     radius, half = plan.vehicle.radius, plan.vehicle.half_height
     limits = plan.limits
+    x0, x1, y0, y1, z0, z1 = report['room']
     lines = [f'{source}: {len(plan.drones)} drones, {report["duration"]:.2f} s, radius '
-             f'{radius:g} m, half-height {half:g} m']
+             f'{radius:g} m, half-height {half:g} m',
+             f'room: x {x0:g}..{x1:g}, y {y0:g}..{y1:g}, z {z0:g}..{z1:g} m '
+             f'({report["room_source"]})']
     rows = [('check', 'value', 'limit', 'ok', '')]
     separation = report['min_horizontal_separation']
     where = ''
@@ -78,7 +130,8 @@ def table(plan, report, source):
     rows.append(('starts and goals reached', '', '',
                  _yes(None if report['start_reached'] is None
                       else report['start_reached'] and report['goal_reached']), ''))
-    rows.append(('hover at both ends', '', '', _yes(report['hover_ends']), ''))
+    rows.append(('hover at both ends', '', '', _yes(report['hover_ends']),
+                 '' if report['hover_required'] else '(not required)'))
     rows.append(('synchronized arrival', '', '', _yes(report['synchronized']), ''))
     widths = [max(len(row[k]) for row in rows) for k in range(4)]
     for row in rows:
@@ -92,7 +145,7 @@ def run(args):
     plan = read_plan(args.plan)
     if not math.isfinite(args.dt) or args.dt <= 0:
         raise ValueError(f'--dt must be positive, got {args.dt}')
-    report = check_plan_file(plan, args.dt)
+    report = check_plan_file(plan, args.dt, args.room, args.require_hover)
     if args.json:
         json.dump(json_value(report), sys.stdout, indent=1)
         sys.stdout.write('\n')
