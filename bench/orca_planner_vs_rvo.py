@@ -8,12 +8,15 @@ spheres) and RVO2 (``pyrvo``, 2-D discs, the horizontal projection) for as many 
 this one run. Costs are wall time per agent and step, best of ``--repeats``; the ratio is ours
 over theirs (below 1: ours is cheaper). Then the many-seed safety study of Fig. 9 (no
 conflict, synchronized arrival, and how often CAPT's straight lines conflict) and the peak
-memory of a plan against n.
+memory of a plan against n (tracemalloc, and the peak RSS growth in a fresh process as a
+cross-check: tracemalloc does not see arrays allocated inside numba-compiled code).
 
 Run: ``tools/with_env python bench/orca_planner_vs_rvo.py`` (well under a minute).
 """
 
 import argparse
+import subprocess
+import sys
 import time
 import tracemalloc
 
@@ -108,20 +111,22 @@ def cost_table(sizes, repeats, max_neighbors):
     for n in sizes:
         starts, goals = scenarios.random_cube(n, 1)
         side = 30.0 * (n / 50.0) ** (1.0 / 3.0)
-        best = None
+        best = r3 = r2 = None
+        # the three interleaved in every repeat, so a change of the machine's load between
+        # them biases the ratios less; best of the repeats for each
         for _ in range(repeats):
             result, total, core = timed_plan(starts, goals)
             if best is None or total < best[1]:
                 best = (result, total, core)
+            steps = len(result.times) - 1
+            r3 = min(filter(None, (r3, run_rvo2_3d(starts, goals, steps, max_neighbors))),
+                     key=lambda c: c[1])
+            r2 = min(filter(None, (r2, run_rvo2_2d(starts, goals, steps, max_neighbors))),
+                     key=lambda c: c[1])
         result, total, core = best
         assert checks.conflicts(result.times, result.positions, RADIUS, HALF_HEIGHT) == []
         ours = total / result.agent_steps
         ours_core = core / result.agent_steps
-        steps = len(result.times) - 1
-        r3 = min((run_rvo2_3d(starts, goals, steps, max_neighbors) for _ in range(repeats)),
-                 key=lambda c: c[1])
-        r2 = min((run_rvo2_2d(starts, goals, steps, max_neighbors) for _ in range(repeats)),
-                 key=lambda c: c[1])
         us = 1e6
         print(f'{n:5d} {side:7.1f} {result.steps:6d} {total:7.3f} {ours * us:7.2f} '
               f'{ours_core * us:7.2f} {r3[1] * us:8.2f} {r3[0] * us:8.2f} {r2[1] * us:8.2f} '
@@ -149,8 +154,51 @@ def safety_study(seeds):
           f'CAPT straight lines conflict in {capt_conflicts} of {seeds}')
 
 
+#: Run in a fresh interpreter per size: peak RSS growth of one plan (Linux /proc).
+RSS_CHILD = """
+import sys
+from orca_planner import orca, scenarios
+n = int(sys.argv[1])
+orca.plan(*scenarios.swap(4))                      # imports and compiled code loaded
+starts, goals = scenarios.random_cube(n, 1)
+
+
+def status(key):
+    with open('/proc/self/status') as stream:
+        for line in stream:
+            if line.startswith(key + ':'):
+                return int(line.split()[1]) * 1024
+
+
+with open('/proc/self/clear_refs', 'w') as stream:
+    stream.write('5')                              # reset the peak RSS (VmHWM) to now
+before = status('VmRSS')
+orca.plan_detailed(starts, goals, {radius}, {half_height}, {v_h}, {v_v}, {dt}, {tau})
+print(status('VmHWM') - before)
+"""
+
+
+def rss_growth(n):
+    """Peak resident-set growth (bytes) of one plan in a fresh process; None if unavailable.
+
+    Unlike tracemalloc this sees every allocation, including the arrays numba-compiled code
+    allocates (numba's runtime allocates them with its own malloc, which tracemalloc does not
+    trace), but it counts whole pages and whatever the C allocator keeps.
+    """
+    code = RSS_CHILD.format(radius=RADIUS, half_height=HALF_HEIGHT, v_h=V_H, v_v=V_V, dt=DT,
+                            tau=TAU)
+    try:
+        done = subprocess.run([sys.executable, '-c', code, str(n)], capture_output=True,
+                              text=True, timeout=300, check=True)
+        return int(done.stdout.split()[-1])
+    except (OSError, ValueError, IndexError, subprocess.SubprocessError):
+        return None
+
+
 def memory_study(sizes):
-    print('\nPeak memory of one plan (tracemalloc, numpy arrays included)')
+    print('\nPeak memory of one plan: tracemalloc (Python and numpy allocations; not the arrays '
+          'allocated inside numba-compiled code) and, as a cross-check, the peak RSS growth '
+          'of the same plan in a fresh process (all allocations, page granular)')
     for n in sizes:
         starts, goals = scenarios.random_cube(n, 1)
         tracemalloc.start()
@@ -158,8 +206,11 @@ def memory_study(sizes):
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         samples = len(result.times)
+        rss = rss_growth(n)
+        rss_text = 'n/a' if rss is None else f'{rss / 1e6:.2f} MB'
         print(f'{n:5d} drones: {peak / 1e6:7.2f} MB peak, {peak / n / 1e3:6.1f} kB per drone, '
-              f'{peak / (n * samples):6.1f} B per drone-sample ({samples} samples)')
+              f'{peak / (n * samples):6.1f} B per drone-sample ({samples} samples); '
+              f'peak RSS growth {rss_text}')
 
 
 def main():
