@@ -2,7 +2,11 @@
 
 import sys
 
-HELP = 'replay a recorded bag (original timing, rate factor, topic filter, loop)'
+#: ``--clock`` without a rate, Hz: above the controllers' 50 Hz loop, whose timers fire only
+#: when the simulated time advances (``ros2 bag play --clock`` defaults to 40).
+CLOCK_RATE = 100.0
+
+HELP = 'replay a recorded bag (original timing, rate factor, topic filter, loop, /clock)'
 
 
 def add_arguments(parser):
@@ -19,6 +23,11 @@ def add_arguments(parser):
     parser.add_argument('--delay', type=float, default=1.0,
                         help='seconds to wait before the first message, for subscribers to '
                              'match the new publishers (default 1.0)')
+    parser.add_argument('--clock', type=float, nargs='?', const=CLOCK_RATE, default=None,
+                        metavar='HZ',
+                        help='also publish /clock from the bag time at HZ (default %(const)g '
+                             'when given without a rate), for nodes run with use_sim_time:=true, '
+                             'like ros2 bag play --clock')
 
 
 def run(args):
@@ -38,11 +47,12 @@ def run(args):
         try:
             node = rclpy.create_node('formation_replay', context=context)
             replayer = Replayer(node, bag, rate=args.rate, topics=args.topics, loop=args.loop,
-                                start=args.start, duration=args.duration)
+                                start=args.start, duration=args.duration, clock=args.clock)
             replayer.prepare()
             count = sum(bag.topics[name].count for name in replayer.topics)
             print(f'replaying {bag.path}: {len(replayer.topics)} topics, {count} messages, '
                   f'{bag.duration:.2f} s at rate {args.rate:g}'
+                  + (f', /clock at {args.clock:g} Hz' if args.clock else '')
                   + (', looping (Ctrl-C to stop)' if args.loop else ''), flush=True)
             try:
                 result = replayer.run(delay=max(0.0, args.delay))
