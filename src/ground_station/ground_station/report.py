@@ -203,7 +203,25 @@ def _norm_h(values):
     return np.hypot(values[:, 0], values[:, 1])
 
 
-def _grid_positions(flight, names):
+def grid_positions(flight, names):
+    """Actual positions of ``names`` resampled on one time grid, aligned by their stamps.
+
+    Parameters
+    ----------
+    flight : ground_station.flight.Flight
+        Only ``flight.drones[name].position`` (a :class:`~ground_station.flight.Series`, s)
+        is read.
+    names : sequence of str
+        Drones with at least two position samples.
+
+    Returns
+    -------
+    grid : ndarray, shape (k,)
+        Times every :data:`GRID_STEP` s over the span all drones cover, s.
+    positions : ndarray, shape (k, len(names), 3)
+        Each drone's position linearly interpolated at ``grid``, m (a dropped sample is
+        bridged, never shifts one drone against the others).
+    """
     starts = [flight.drones[n].position.t[0] for n in names]
     ends = [flight.drones[n].position.t[-1] for n in names]
     if max(starts) >= min(ends):
@@ -223,7 +241,7 @@ def _separation(flight, analysis):
              and len(flight.drones[n].position) > 1]
     if len(names) < 2:
         return
-    grid, positions = _grid_positions(flight, names)
+    grid, positions = grid_positions(flight, names)
     analysis.grid = grid
     curve = np.full(len(grid), np.inf)
     airborne = positions[:, :, 2] > analysis.airborne_height
