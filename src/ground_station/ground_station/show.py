@@ -21,6 +21,8 @@ import datetime
 import math
 import os
 from pathlib import Path
+import signal
+import threading
 import time
 
 from formation_core import topics
@@ -70,6 +72,10 @@ def _timestamp():
     return datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
 
 
+def _say(line):
+    print(line, flush=True)   # progress shows as it happens, also through a pipe
+
+
 class Show:
     """Run the simulated show for the team in ``config``.
 
@@ -84,10 +90,10 @@ class Show:
     sequence : sequence of str
         Pattern names to switch through.
     say : callable
-        Where progress lines go.
+        Where progress lines go (default: printed and flushed).
     """
 
-    def __init__(self, config, runs_dir='runs', altitude=2.0, sequence=SEQUENCE, say=print,
+    def __init__(self, config, runs_dir='runs', altitude=2.0, sequence=SEQUENCE, say=_say,
                  settle=1.0):
         self.config = str(config)
         self.team = load_team(config)
@@ -106,13 +112,21 @@ class Show:
         self.ros = None
 
     # processes -------------------------------------------------------------------------
+    @staticmethod
+    def script(node):
+        """``$FORMATION_ROOT/scripts/<node>``, the node's run script (it may be missing)."""
+        return Path(os.environ.get('FORMATION_ROOT', '.')) / 'scripts' / node
+
     def command(self, node, drone, parameters):
-        """How to start ``node``: its run script (``scripts/<node>``), as an operator would."""
+        """How to start ``node``: its run script (``scripts/<node>``), as an operator would.
+
+        Without an executable run script (installed without the repository), the command
+        the script would end in, from the same launch layer (:func:`ground_station.launch.
+        prepare`); :meth:`start_processes` says which one each process got.
+        """
         from ground_station.launch import prepare
-        scripts = Path(os.environ.get('FORMATION_ROOT', '.')) / 'scripts'
-        script = scripts / node
+        script = self.script(node)
         if not os.access(script, os.X_OK):
-            # installed without the repository's scripts: the same launch layer directly
             return prepare(node, self.config, drone=drone,
                            output=str(self.bag) if node == 'recorder' else None,
                            parameters_dir=parameters)
@@ -121,6 +135,12 @@ class Show:
 
     def start_processes(self):
         from formation_testing.processes import ProcessGroup
+        if signal.getsignal(signal.SIGINT) == signal.SIG_IGN \
+                and threading.current_thread() is threading.main_thread():
+            # the nodes are stopped with SIGINT, and a child inherits an ignored SIGINT (a show
+            # started in the background of a non-interactive shell): take it as Ctrl-C here,
+            # so that the children start with the default action
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         self.run_dir.mkdir(parents=True, exist_ok=False)
         logs = self.run_dir / 'logs'
         logs.mkdir()
@@ -131,11 +151,21 @@ class Show:
         nodes += [('rpt_controller', name) for name in self.team.names]
         nodes += [('spline_smoother', None), ('orca_planner', None), ('pattern_server', None)]
         self.named = {}
+        scripted = 0
         for node, drone in nodes:
             label = f'{node}_{drone}' if drone else node
-            self.named[label] = self.processes.start(self.command(node, drone, parameters),
-                                                     log=logs / f'{label}.log')
-        self.say(f'show: started {len(nodes)} node processes with scripts/ (logs in {logs})')
+            command = self.command(node, drone, parameters)
+            process = self.processes.start(command, log=logs / f'{label}.log')
+            self.named[label] = process
+            if command[0] == str(self.script(node)):
+                scripted += 1
+                how = command[0]
+            else:
+                how = (f'no executable {self.script(node)}: the launch layer directly, '
+                       f'{command[0]}')
+            self.say(f'show: started {label} (pid {process.pid}) with {how}')
+        self.say(f'show: started {len(nodes)} node processes, {scripted} of them with their '
+                 f'scripts/ run script (logs in {logs})')
 
     def check_processes(self):
         dead = [label for label, p in self.named.items() if p.poll() is not None]
@@ -144,16 +174,43 @@ class Show:
                             f'{self.run_dir / "logs"}')
 
     def stop_processes(self):
+        """Stop every node process, the recorder last (its bag closes cleanly).
+
+        A Ctrl-C while stopping does not cut it short: the process being stopped gets SIGINT
+        again and the rest are still stopped; the interrupt is raised once all are gone.
+        """
         if self.processes is None:
             return
         recorder = self.named.get('recorder')
-        for label, process in self.named.items():
-            if process is not recorder:
-                self.processes.stop(process, timeout=10.0)
+        order = [(p, 10.0) for p in self.named.values() if p is not recorder]
         if recorder is not None:
-            self.processes.stop(recorder, timeout=20.0)
-        self.processes.stop_all()
+            order.append((recorder, 20.0))
+        interrupted = False
+        for process, timeout in order + [(None, 5.0)]:
+            while True:
+                try:
+                    if process is None:
+                        self.processes.stop_all(timeout)
+                    else:
+                        self.processes.stop(process, timeout=timeout)
+                    break
+                except KeyboardInterrupt:
+                    interrupted = True
+                    self.say('show: still stopping the node processes')
         self.say('show: every node process stopped')
+        if interrupted:
+            raise KeyboardInterrupt
+
+    def close_ros(self):
+        """Close the show's ROS session; a failure is said, never raised (after Ctrl-C the
+        context may be shut down already), so the processes are still stopped."""
+        ros, self.ros = self.ros, None
+        if ros is None:
+            return
+        try:
+            ros.close()
+        except Exception as error:   # whatever rclpy raises: the nodes are stopped next
+            self.say(f'show: closing the ROS session failed: {error}')
 
     # ROS side --------------------------------------------------------------------------
     def connect(self):
@@ -290,9 +347,10 @@ class Show:
             result.error = str(error)
             self.say(f'show: STOPPED: {error}')
         finally:
-            if self.ros is not None:
-                self.ros.close()
-            self.stop_processes()
+            try:
+                self.close_ros()
+            finally:   # whatever happened above (Ctrl-C included), no node outlives the show
+                self.stop_processes()
         link = self.run_dir / 'flight.mcap'
         if (self.run_dir / 'flight' / 'flight.mcap').exists() and not link.exists():
             os.symlink(Path('flight') / 'flight.mcap', link)
