@@ -3,22 +3,36 @@
 Both fly a small simulated team (three drones, to keep the two shared cores of CI for the
 rest of the suite) through takeoff and one ``SwitchFormation`` to a circle, and judge the
 flight from the simulator's ground truth: every drone reaches its goal, no pair ever breaks
-the cylinder rule with the vehicle's own radius, the setpoints stay within the controllers'
-command limits.
+the cylinder rule with the vehicle's own radius, the references stay within the team's
+``Limits`` and the setpoints within the controllers' command limits.
+
+Which limits bind what: the team's ``formation_core.model.Limits`` (1 m/s and 1 m/s^2
+horizontal, 0.5 m/s and 0.5 m/s^2 vertical) bound the planned trajectories, the references.
+The acceleration setpoints are bound by ``rpt_controller.rpt.CommandLimits`` (2 m/s^2
+horizontal, 1 m/s^2 vertical): the reference's acceleration plus feedback, which may exceed
+the planning limits to reject 0.1 m UWB noise and disturbances, never the command limits.
+A Ctrl-C on ``formation show`` stops every node process it started.
 """
 
 import math
+import os
+from pathlib import Path
+import signal
+import sys
+import time
 
 from flight_sim.flight_sim_node import FlightSim
 from formation_core import topics
-from formation_core.conversions import points_array
-from formation_core.model import Room
+from formation_core.conversions import curve_from_msg, points_array, stamp_seconds
+from formation_core.model import Limits, Room
 from formation_core.separation import conflicts
 from formation_msgs.msg import FormationGoals, TrajectorySet, VehicleState
 from formation_msgs.srv import SwitchFormation, Takeoff
 from formation_testing.harness import latched_qos
 from formation_testing.isolation import free_udp_ports
 from geometry_msgs.msg import AccelStamped
+from ground_station.flight import DroneFlight, Flight, Series
+from ground_station.report import grid_positions
 from mavlink_bridge.bridge_node import MavlinkBridge
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -29,6 +43,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rpt_controller.rpt import CommandLimits
 from rpt_controller.rpt_controller_node import RptController
+from spline_smoother.check import curve_extremes
 from spline_smoother.smoother_node import SplineSmoother
 from std_srvs.srv import SetBool, Trigger
 import yaml
@@ -117,16 +132,23 @@ def test_one_switch_with_every_node_in_one_process(ros):
     final = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
                        m.pose.pose.position.z] for m in (truth[n][-1] for n in NAMES)])
     np.testing.assert_array_less(np.linalg.norm(final - goal, axis=1), GOAL_TOLERANCE)
-    # the cylinder rule on ground truth (the vehicle's own radius) at every airborne sample
-    count = min(len(truth[n]) for n in NAMES)
-    positions = np.array([[[m.pose.pose.position.x, m.pose.pose.position.y,
-                            m.pose.pose.position.z] for m in truth[n][-count:]]
-                          for n in NAMES]).transpose(1, 0, 2)
+    # the cylinder rule on ground truth (the vehicle's own radius), the drones aligned by their
+    # stamps on one 50 Hz grid (a dropped best-effort sample must not shift one drone's series)
+    grid, positions = grid_positions(_truth_flight(truth), NAMES)
+    assert len(grid) > 50 * (flown.duration + 2.0)
     airborne = np.all(positions[:, :, 2] > 0.5, axis=1)
+    assert np.sum(airborne) > 50 * flown.duration
     conflict, _, _ = conflicts(positions[airborne], RADIUS, HALF_HEIGHT)
     assert not conflict.any(), 'a pair broke the cylinder rule in flight'
     assert np.all(Room().fits(positions[airborne], RADIUS))
-    # setpoints within the controllers' command limits
+    # the references (the flown trajectories) within the team's limits, over continuous time
+    team = Limits()
+    for trajectory in flown.trajectories:
+        peak = curve_extremes(curve_from_msg(trajectory))
+        for key, limit in (('speed_h', team.v_h), ('speed_v', team.v_v),
+                           ('accel_h', team.a_h), ('accel_v', team.a_v)):
+            assert peak[key] <= limit * (1 + 1e-3), (trajectory.drone, key, peak[key])
+    # setpoints within the controllers' command limits (above the team's, see the docstring)
     limits = CommandLimits()
     for name in NAMES:
         a = np.array([[m.accel.linear.x, m.accel.linear.y, m.accel.linear.z]
@@ -136,11 +158,23 @@ def test_one_switch_with_every_node_in_one_process(ros):
         assert np.max(np.abs(a[:, 2])) <= limits.accel_v + 1e-9
 
 
-def _team_config(path):
-    ports = free_udp_ports(len(NAMES))
+def _truth_flight(truth):
+    """The ground truth messages as the report's Flight: times are the header stamps."""
+    drones = {}
+    for name, messages in truth.items():
+        position = Series.build(
+            [stamp_seconds(m.header.stamp) for m in messages],
+            [(m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)
+             for m in messages], 3)
+        drones[name] = DroneFlight(name, 'ground truth', position)
+    return Flight('', 0, 0.0, True, [], {}, drones=drones)
+
+
+def _team_config(path, names=NAMES):
+    ports = free_udp_ports(len(names))
     path.write_text(yaml.safe_dump({
         'drones': [{'name': n, 'mavlink_url': f'udpout:127.0.0.1:{p}', 'home': h}
-                   for n, p, h in zip(NAMES, ports, HOMES)],
+                   for n, p, h in zip(names, ports, HOMES)],
         'vehicle': {'radius': RADIUS, 'half_height': HALF_HEIGHT, 'safety_margin': MARGIN},
         'parameters': {'rpt_controller': {'pose_timeout': 0.5}},
     }))
@@ -159,8 +193,16 @@ def test_the_same_switch_with_node_processes_started_by_the_run_scripts(tmp_path
     log = '\n'.join(lines)
     assert not result.error, f'{result.error}\n{log}'
     assert [(s.pattern, s.accepted, s.flown) for s in result.steps] == [('circle', True, True)]
-    # every process was started through its run script and is gone now
-    assert 'with scripts/' in log
+    # every process was started through its run script, $FORMATION_ROOT/scripts/<node>, and
+    # is gone now
+    scripts = Path(os.environ['FORMATION_ROOT']).resolve() / 'scripts'
+    assert len(show.named) == 6 + len(NAMES)
+    for label, process in show.named.items():
+        command = Path(process.args[0])
+        assert command.parent.resolve() == scripts and label.startswith(command.name), \
+            (label, process.args)
+        assert f'show: started {label} (pid {process.pid}) with {command}' in log
+    assert f'{len(show.named)} of them with their scripts/ run script' in log
     assert all(p.poll() is not None for p in show.named.values())
     assert (result.run_dir / 'flight.mcap').exists()
     report = result.report
@@ -182,3 +224,124 @@ def test_the_same_switch_with_node_processes_started_by_the_run_scripts(tmp_path
         at_end = np.array([np.interp(end + 1.0, series.t, series.values[:, k])
                            for k in range(3)])
         assert math.dist(at_end, target) < GOAL_TOLERANCE, name
+
+
+# Ctrl-C ---------------------------------------------------------------------------------
+def _processes():
+    """pid -> (parent pid, start time, state) of every process, from /proc (what ps reads)."""
+    table = {}
+    for entry in os.listdir('/proc'):
+        if entry.isdigit():
+            try:
+                with open(f'/proc/{entry}/stat') as stream:
+                    fields = stream.read().rsplit(')', 1)[1].split()
+            except OSError:
+                continue    # gone meanwhile
+            table[int(entry)] = (int(fields[1]), fields[19], fields[0])
+    return table
+
+
+def _descendants(pid):
+    """The processes below ``pid``, as pid -> start time (a pid may be reused later)."""
+    table = _processes()
+    found, todo = {}, [pid]
+    while todo:
+        parent = todo.pop()
+        for child, (ppid, start, _) in table.items():
+            if ppid == parent and child not in found:
+                found[child] = start
+                todo.append(child)
+    return found
+
+
+def _cmdline(pid):
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as stream:
+            return stream.read().replace(b'\0', b' ').decode(errors='replace')
+    except OSError:
+        return ''
+
+
+@pytest.mark.timeout(150)
+def test_ctrl_c_stops_every_process_of_the_show(tmp_path):
+    from formation_testing.processes import ProcessGroup
+    from ground_station.bag import open_bag
+    names = NAMES[:2]
+    config = _team_config(tmp_path / 'team.yaml', names)
+    log = tmp_path / 'show.log'
+    group = ProcessGroup()
+    show = group.start([sys.executable, '-m', 'ground_station.cli', 'show', '--config',
+                        str(config), '--runs-dir', str(tmp_path / 'runs'), '--sequence',
+                        'circle'], log=log)
+    try:
+        deadline = time.monotonic() + 90.0
+        while time.monotonic() < deadline and show.poll() is None \
+                and 'vehicles connected' not in log.read_text():
+            time.sleep(0.2)
+        text = log.read_text()
+        assert 'vehicles connected' in text, text
+        children = _descendants(show.pid)
+        started = [line for line in text.splitlines() if line.startswith('show: started ')
+                   and '(pid ' in line]
+        assert len(started) == 6 + len(names), text
+        pids = {int(line.split('(pid ')[1].split(')')[0]) for line in started}
+        assert pids <= set(children), (pids, children)
+        time.sleep(2.0)     # into the takeoff, and the recorder has heard every drone
+        # what a terminal's Ctrl-C does: SIGINT to the foreground process group (the nodes
+        # run in their own sessions and do not get it)
+        os.killpg(show.pid, signal.SIGINT)
+        show.wait(timeout=60.0)
+    finally:
+        group.stop_all()
+    text = log.read_text()
+    assert show.returncode == 130 and 'formation show: interrupted' in text, text
+    assert 'show: every node process stopped' in text
+    table = _processes()
+    alive = [pid for pid, start in children.items()
+             if pid in table and table[pid][1] == start and table[pid][2] != 'Z']
+    assert not alive, [_cmdline(pid) for pid in alive]
+    leftovers = [pid for pid in table if str(tmp_path) in _cmdline(pid)]
+    assert not leftovers, [_cmdline(pid) for pid in leftovers]
+    # the recorder was stopped cleanly: a complete bag with the flight so far
+    bags = list((tmp_path / 'runs').glob('*/flight'))
+    assert len(bags) == 1
+    with open_bag(bags[0]) as bag:
+        assert bag.complete and not bag.warnings, bag.warnings
+        assert all(bag.topics[topics.ground_truth(n)].count > 0 for n in names), \
+            {n: i.count for n, i in bag.topics.items()}
+
+
+class _BrokenSession:
+    """A ROS session whose close fails, as after a Ctrl-C that shut its context down."""
+
+    def __init__(self, error):
+        self.error = error
+
+    def close(self):
+        raise self.error
+
+
+@pytest.mark.parametrize('error', [RuntimeError('context is not valid'), KeyboardInterrupt()])
+def test_the_show_stops_its_processes_when_closing_ros_fails(tmp_path, monkeypatch, error):
+    from formation_testing.processes import ProcessGroup
+    from ground_station.show import Show
+    lines = []
+    show = Show(_team_config(tmp_path / 'team.yaml'), tmp_path / 'runs', ALTITUDE, ['circle'],
+                say=lines.append)
+
+    def start_processes():     # one real child stands for the team's nodes
+        show.processes = ProcessGroup()
+        show.named = {'sleeper': show.processes.start(
+            [sys.executable, '-c', 'import time; time.sleep(120)'])}
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(show, 'start_processes', start_processes)
+    monkeypatch.setattr(show, 'connect',
+                        lambda: setattr(show, 'ros', _BrokenSession(error)))
+    monkeypatch.setattr(show, 'take_off', interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        show.run()
+    assert show.named['sleeper'].poll() is not None
+    assert 'show: every node process stopped' in lines
