@@ -345,3 +345,37 @@ def test_the_show_stops_its_processes_when_closing_ros_fails(tmp_path, monkeypat
         show.run()
     assert show.named['sleeper'].poll() is not None
     assert 'show: every node process stopped' in lines
+
+
+def test_the_show_says_which_processes_did_not_start_through_their_run_script(
+        tmp_path, monkeypatch):
+    from types import SimpleNamespace
+    from formation_testing.processes import ProcessGroup
+    from ground_station.show import Show
+    root = tmp_path / 'root'
+    (root / 'scripts').mkdir(parents=True)
+    real = Path(os.environ['FORMATION_ROOT']) / 'scripts'
+    (root / 'scripts' / 'orca_planner').symlink_to(real / 'orca_planner')
+    monkeypatch.setenv('FORMATION_ROOT', str(root))
+    started = []
+
+    def start(group, args, log=None, **kwargs):   # record, start nothing
+        started.append(list(args))
+        return SimpleNamespace(pid=1000 + len(started), args=args)
+
+    monkeypatch.setattr(ProcessGroup, 'start', start)
+    lines = []
+    show = Show(_team_config(tmp_path / 'team.yaml'), tmp_path / 'runs', ALTITUDE, ['circle'],
+                say=lines.append)
+    show.start_processes()
+    by_label = dict(zip(show.named, started))
+    assert by_label['orca_planner'][0] == str(root / 'scripts' / 'orca_planner')
+    assert f'show: started orca_planner (pid {show.named["orca_planner"].pid}) with ' \
+        f'{root / "scripts" / "orca_planner"}' in lines
+    fallback = by_label['pattern_server'][0]
+    assert fallback.endswith('pattern_server/lib/pattern_server/pattern_server')
+    assert any(line.startswith('show: started pattern_server (pid ')
+               and f'no executable {root / "scripts" / "pattern_server"}: the launch layer '
+               f'directly, {fallback}' in line for line in lines), lines
+    assert f'{6 + len(NAMES)} node processes, 1 of them with their scripts/ run script' \
+        in lines[-1]
