@@ -49,7 +49,9 @@ from std_srvs.srv import SetBool, Trigger
 import yaml
 
 NAMES = ['drone_0', 'drone_1', 'drone_2']
-HOMES = [[1.0, 6.0, 0.0], [3.5, 6.0, 0.0], [6.0, 6.0, 0.0]]
+# 1.25 m from the side walls: a hovering drone wanders ~0.15 m on noisy UWB, and a switch
+# must start at least the planning radius (0.9 m) from a wall
+HOMES = [[1.25, 6.0, 0.0], [3.5, 6.0, 0.0], [5.75, 6.0, 0.0]]
 RADIUS, MARGIN, HALF_HEIGHT = 0.75, 0.15, 1.0
 ALTITUDE = 2.0
 #: How close to its goal a drone must end up, m (UWB noise 0.1 m, tracking error).
