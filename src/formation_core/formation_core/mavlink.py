@@ -37,6 +37,11 @@ ACCELERATION_ONLY = MASK_POSITION | MASK_VELOCITY | MASK_YAW | MASK_YAW_RATE
 VELOCITY_ONLY = MASK_POSITION | MASK_ACCELERATION | MASK_YAW | MASK_YAW_RATE
 #: Position only, yaw and yaw rate ignored (3576).
 POSITION_ONLY = MASK_VELOCITY | MASK_ACCELERATION | MASK_YAW | MASK_YAW_RATE
+#: Acceleration and yaw, yaw rate ignored (2111): the setpoint that also fixes the heading
+#: (ArduCopter GUIDED hands an ignored yaw to WP_YAW_BEHAVIOR, which turns the nose).
+ACCELERATION_YAW = MASK_POSITION | MASK_VELOCITY | MASK_YAW_RATE
+#: Velocity and yaw, yaw rate ignored (2503): with zero velocity, the brake on a fixed heading.
+VELOCITY_YAW = MASK_POSITION | MASK_ACCELERATION | MASK_YAW_RATE
 
 # --- autopilots ----------------------------------------------------------------------------
 AUTOPILOT_ARDUPILOT = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
