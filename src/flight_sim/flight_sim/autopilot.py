@@ -21,6 +21,12 @@ It behaves like ArduPilot Copter (default) or PX4 where the ground station depen
   climbs at ``takeoff_speed`` to the height and holds; LAND descends at ``land_speed`` and
   disarms after touchdown; disarming in the air is refused; an armed vehicle left on the ground
   disarms after ``disarm_delay``.
+- Heading: a target with yaw (type_mask bit 10 clear) turns the vehicle to that yaw, a target
+  with only a yaw rate turns it at that rate, both at most ``max_yaw_rate``. A target that
+  ignores yaw and yaw rate: ArduPilot hands the heading to ``WP_YAW_BEHAVIOR`` (default 2: the
+  nose turns to the direction of travel, i.e. of the velocity target once it is faster than
+  ``yaw_travel_speed``); PX4 keeps the heading it has. The autopilot's own takeoff, hold, brake
+  and landing keep the heading.
 
 Frames: the logic works in world ENU (MAVLink values are converted at the message boundary);
 time is passed in, s.
@@ -31,7 +37,7 @@ import math
 
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
-from formation_core.ned import ned_to_enu
+from formation_core.ned import enu_euler_to_ned, ned_to_enu, wrap_angle
 import numpy as np
 
 ON_GROUND = mavlink.MAV_LANDED_STATE_ON_GROUND
@@ -89,6 +95,11 @@ class AutopilotConfig:
         PX4 default takeoff height (``MIS_TAKEOFF_ALT``) when param 7 is NaN, m.
     home_amsl : float
         Altitude of the home position above mean sea level, m (PX4 takeoff altitudes are AMSL).
+    max_yaw_rate : float
+        Fastest turn towards a heading, rad/s (ArduCopter ``ATC_SLEW_YAW``: 60 deg/s).
+    yaw_travel_speed : float
+        ArduPilot, yaw ignored: the nose turns to the velocity target above this speed, m/s
+        (ArduCopter: 5 % of ``WPNAV_SPEED``).
     """
 
     autopilot: str = 'ardupilot'
@@ -107,12 +118,14 @@ class AutopilotConfig:
     land_disarm_delay: float = 1.0
     takeoff_altitude: float = 2.5
     home_amsl: float = 100.0
+    max_yaw_rate: float = math.radians(60.0)
+    yaw_travel_speed: float = 0.5
 
     def __post_init__(self):
         mav.autopilot_id(self.autopilot)
         for name in ('guid_timeout', 'offboard_loss_timeout', 'takeoff_speed', 'land_speed',
                      'max_speed', 'max_climb', 'brake_accel', 'max_position_error',
-                     'takeoff_altitude'):
+                     'takeoff_altitude', 'max_yaw_rate', 'yaw_travel_speed'):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f'{name} must be finite and > 0, got {value}')
@@ -125,6 +138,11 @@ class AutopilotConfig:
             raise ValueError(f'home_amsl must be finite, got {self.home_amsl}')
 
 
+#: How a heading is steered (``ControlTargets.yaw_mode``): kept, turned to ``yaw_goal``, turned
+#: at ``yaw_rate``, turned to the direction of the velocity target (ArduPilot's default).
+YAW_HOLD, YAW_FIXED, YAW_RATE, YAW_TRAVEL = 0, 1, 2, 3
+
+
 class ControlTargets:
     """Controller targets of the whole team, one row per vehicle (world ENU).
 
@@ -134,7 +152,9 @@ class ControlTargets:
     ``shaping`` moves the velocity target to ``velocity_goal`` at the brake deceleration
     instead (a velocity setpoint, or a brake to rest); ``ceiling`` stops a climbing
     position target (takeoff height, inf when none); ``motors`` and ``grounded`` go to
-    :meth:`flight_sim.dynamics.TeamDynamics.step`.
+    :meth:`flight_sim.dynamics.TeamDynamics.step`. ``heading`` is the vehicles' yaw (ENU, rad,
+    from east counter-clockwise), advanced by :func:`steer`; ``yaw_mode`` says how (``YAW_*``)
+    with ``yaw_goal`` (rad) and ``yaw_rate`` (rad/s, counter-clockwise).
     """
 
     def __init__(self, n):
@@ -148,6 +168,10 @@ class ControlTargets:
         self.ceiling = np.full(n, np.inf)
         self.motors = np.zeros(n, dtype=bool)
         self.grounded = np.ones(n, dtype=bool)
+        self.heading = np.zeros(n)
+        self.yaw_mode = np.full(n, YAW_HOLD)
+        self.yaw_goal = np.zeros(n)
+        self.yaw_rate = np.zeros(n)
 
     def __len__(self):
         return len(self.position_gain)
@@ -221,6 +245,36 @@ def control(targets, position, velocity, dt, config):
             + targets.position_gain[:, None] * error)
 
 
+def steer(targets, dt, config):
+    """Turn every heading by ``dt`` per its ``yaw_mode``, at most ``config.max_yaw_rate``.
+
+    Parameters
+    ----------
+    targets : ControlTargets
+        ``heading`` is updated in place (wrapped to ``[-pi, pi)``); a grounded vehicle or one
+        without motors does not turn.
+    dt : float
+        s.
+    config : AutopilotConfig
+        ``max_yaw_rate`` (rad/s) and ``yaw_travel_speed`` (m/s).
+    """
+    mode = targets.yaw_mode
+    heading = targets.heading
+    limit = config.max_yaw_rate * dt
+    turn = np.zeros(len(heading))
+    fixed = mode == YAW_FIXED
+    turn[fixed] = wrap_angle(targets.yaw_goal[fixed] - heading[fixed])
+    travel = mode == YAW_TRAVEL
+    if travel.any():
+        vx, vy = targets.velocity[travel, 0], targets.velocity[travel, 1]
+        moving = np.hypot(vx, vy) > config.yaw_travel_speed
+        turn[travel] = np.where(moving, wrap_angle(np.arctan2(vy, vx) - heading[travel]), 0.0)
+    rate = mode == YAW_RATE
+    turn[rate] = targets.yaw_rate[rate] * dt
+    turn[targets.grounded | ~targets.motors] = 0.0
+    targets.heading[:] = wrap_angle(heading + np.clip(turn, -limit, limit))
+
+
 @dataclass
 class Echo:
     """The last target a vehicle accepted, as ``POSITION_TARGET_LOCAL_NED`` reports it."""
@@ -246,7 +300,7 @@ class Autopilot:
     home : array_like, shape (3,)
         Where the vehicle stands, m, world ENU (its z is the floor).
     yaw : float
-        Heading, rad, ENU (from east, counter-clockwise); kept constant.
+        Initial heading, rad, ENU (from east, counter-clockwise).
     now : float
         Start time, s.
     """
@@ -257,7 +311,8 @@ class Autopilot:
         self.targets = targets
         self.index = index
         self.home = np.asarray(home, dtype=float).copy()
-        self.yaw = float(yaw)
+        self.home_yaw = float(wrap_angle(yaw))
+        self.yaw = self.home_yaw
         self.start = float(now)
         self.armed = False
         self.mode = 'STABILIZE' if self.kind == mav.AUTOPILOT_ARDUPILOT else 'LOITER'
@@ -269,6 +324,18 @@ class Autopilot:
         self.echo = None
         self.messages = []           # (severity, text) STATUSTEXT waiting to be sent
         self._grounded()
+
+    @property
+    def yaw(self):
+        """Current heading, rad, ENU (the row of ``targets.heading``)."""
+        return float(self.targets.heading[self.index])
+
+    @yaw.setter
+    def yaw(self, value):
+        self.targets.heading[self.index] = float(wrap_angle(value))
+
+    def _keep_heading(self):
+        self.targets.yaw_mode[self.index] = YAW_HOLD
 
     # --- facts the vehicle reports ----------------------------------------------------------
     @property
@@ -319,6 +386,7 @@ class Autopilot:
         t.acceleration[i] = 0.0
         t.velocity[i] = 0.0
         self._gains(False, False)
+        self._keep_heading()
         self.control = 'idle'
 
     def _hold(self, position, velocity):
@@ -333,6 +401,7 @@ class Autopilot:
         t.grounded[i] = False
         t.motors[i] = True
         self._gains()
+        self._keep_heading()
         self.control = 'hold'
 
     def _say(self, text, severity=mavlink.MAV_SEVERITY_INFO):
@@ -449,6 +518,7 @@ class Autopilot:
         t.grounded[i] = False
         t.motors[i] = True
         self._gains()
+        self._keep_heading()
         self.control = 'takeoff'
         self.landed_state = TAKEOFF
         if self.kind == mav.AUTOPILOT_PX4:
@@ -473,6 +543,7 @@ class Autopilot:
         t.ceiling[i] = np.inf
         t.grounded[i] = False
         self._gains()
+        self._keep_heading()
         self.control = 'land'
         self.landed_state = LANDING
         self.touchdown_since = None
@@ -533,10 +604,24 @@ class Autopilot:
             self._gains(position=False, velocity=groups.velocity)
         else:
             self._gains()
+        self._steer_heading(groups, msg)
         self.control = 'setpoint'
         self.echo = Echo(frame, int(msg.type_mask), values['position'], values['velocity'],
                          values['acceleration'], float(msg.yaw), float(msg.yaw_rate))
         return True
+
+    def _steer_heading(self, groups, msg):
+        t, i = self.targets, self.index
+        if groups.yaw and math.isfinite(msg.yaw):
+            t.yaw_mode[i] = YAW_FIXED
+            t.yaw_goal[i] = enu_euler_to_ned(0.0, 0.0, msg.yaw)[2]     # NED -> ENU, same map
+        elif groups.yaw_rate and math.isfinite(msg.yaw_rate):
+            t.yaw_mode[i] = YAW_RATE
+            t.yaw_rate[i] = -msg.yaw_rate              # NED: clockwise; ENU: counter-clockwise
+        elif self.kind == mav.AUTOPILOT_ARDUPILOT:
+            t.yaw_mode[i] = YAW_TRAVEL                  # WP_YAW_BEHAVIOR 2 (the default)
+        else:
+            t.yaw_mode[i] = YAW_HOLD                    # PX4 keeps its heading
 
     def _enu(self, ned, rotate):
         vector = np.asarray(ned, dtype=float)

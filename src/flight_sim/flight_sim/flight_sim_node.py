@@ -66,6 +66,8 @@ _FLOATS = {
     'ready_delay': (1.0, 'non-negative'),
     'disarm_delay': (10.0, 'non-negative'),
     'home_amsl': (100.0, 'finite'),
+    'max_yaw_rate_deg': (60.0, 'positive'),
+    'yaw_travel_speed': (0.5, 'positive'),
 }
 _CHECKS = {
     'positive': (lambda v: v > 0.0, 'a float > 0'),
@@ -133,7 +135,8 @@ class FlightSim(Node):
             takeoff_speed=value('takeoff_speed'), land_speed=value('land_speed'),
             position_gain=value('position_gain'), velocity_gain=value('velocity_gain'),
             ready_delay=value('ready_delay'), disarm_delay=value('disarm_delay'),
-            home_amsl=value('home_amsl'))
+            home_amsl=value('home_amsl'), max_yaw_rate=math.radians(value('max_yaw_rate_deg')),
+            yaw_travel_speed=value('yaw_travel_speed'))
         uwb = UwbConfig(noise=value('uwb_noise'), dropout_rate=value('uwb_dropout_rate'),
                         dropout_duration=value('uwb_dropout_duration'),
                         outlier_rate=value('uwb_outlier_rate'),

@@ -12,9 +12,10 @@ import math
 import select
 
 from formation_core.flatness import thrust_attitude
+from formation_core.ned import wrap_angle
 import numpy as np
 
-from flight_sim.autopilot import Autopilot, AutopilotConfig, control, ControlTargets
+from flight_sim.autopilot import Autopilot, AutopilotConfig, control, ControlTargets, steer
 from flight_sim.dynamics import DynamicsConfig, TeamDynamics
 from flight_sim.vehicle import SimVehicle
 
@@ -50,7 +51,8 @@ class TeamPhysics:
     autopilot : AutopilotConfig
     dynamics : DynamicsConfig
     yaws : sequence of float or None
-        Headings, rad, ENU (default 0: facing east).
+        Initial headings, rad, ENU (default 0: facing east); the autopilots turn them as their
+        targets say (:func:`flight_sim.autopilot.steer`).
     max_step : float
         Longest integration sub-step, s.
     """
@@ -73,7 +75,6 @@ class TeamPhysics:
         self.targets = ControlTargets(n)
         self.autopilots = [Autopilot(autopilot, self.targets, i, homes[i], yaws[i], now)
                            for i in range(n)]
-        self.yaw = np.array(yaws)
         self.attitude = np.zeros((n, 3))
         self.attitude[:, 2] = self.yaw
         self.rates = np.zeros((n, 3))
@@ -90,6 +91,11 @@ class TeamPhysics:
     def velocity(self):
         """True velocities, (n, 3), m/s, world ENU."""
         return self.dynamics.velocity
+
+    @property
+    def yaw(self):
+        """Current headings, (n,), rad, ENU."""
+        return self.targets.heading
 
     def advance(self, now):
         """Integrate up to ``now`` and let every autopilot's logic react."""
@@ -109,12 +115,15 @@ class TeamPhysics:
         for _ in range(steps):
             command = control(targets, self.position, self.velocity, dt, self.config)
             self.dynamics.step(command, targets.motors, targets.grounded, dt)
+            steer(targets, dt, self.config)
         _, roll, pitch = thrust_attitude(self.dynamics.acceleration, self.yaw)
         level = ~targets.motors | targets.grounded
         roll[level] = 0.0
         pitch[level] = 0.0
         attitude = np.stack([roll, pitch, self.yaw], axis=1)
-        self.rates = (attitude - self.attitude) / duration
+        change = attitude - self.attitude
+        change[:, 2] = wrap_angle(change[:, 2])          # a turn through +-pi is small
+        self.rates = change / duration
         self.attitude = attitude
 
 

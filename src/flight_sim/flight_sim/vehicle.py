@@ -295,7 +295,7 @@ class SimVehicle:
                 return
             lat, lon, alt = self._geodetic(autopilot.home)
             n, e, d = enu_to_ned(autopilot.home)
-            qx, qy, qz, qw = quaternion_from_euler(0.0, 0.0, math.pi / 2 - autopilot.yaw)
+            qx, qy, qz, qw = quaternion_from_euler(0.0, 0.0, math.pi / 2 - autopilot.home_yaw)
             link.home_position_send(lat, lon, alt, n, e, d, [qw, qx, qy, qz], 0.0, 0.0, 0.0,
                                     int(now * 1e6))
 

@@ -12,7 +12,7 @@ from flight_sim.dynamics import DynamicsConfig
 from flight_sim.simulator import TeamPhysics
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
-from formation_core.ned import enu_to_ned
+from formation_core.ned import enu_euler_to_ned, enu_to_ned, wrap_angle
 import numpy as np
 import pytest
 
@@ -23,10 +23,10 @@ CALM = DynamicsConfig(downwash_accel=0.0)
 class Flight:
     """One simulated vehicle and a clock."""
 
-    def __init__(self, kind='ardupilot', home=(1.0, 2.0, 0.0), **config):
+    def __init__(self, kind='ardupilot', home=(1.0, 2.0, 0.0), yaw=0.0, **config):
         config.setdefault('ready_delay', 0.0)
         self.physics = TeamPhysics([home], 0.0, AutopilotConfig(autopilot=kind, **config), CALM,
-                                   max_step=0.02)
+                                   yaws=[yaw], max_step=0.02)
         self.pilot = self.physics.autopilots[0]
         self.now = 0.0
 
@@ -61,9 +61,9 @@ class Flight:
 
     def setpoint(self, type_mask=mav.ACCELERATION_ONLY, acceleration=(0.0, 0.0, 0.0),
                  velocity=(0.0, 0.0, 0.0), position=(0.0, 0.0, 0.0),
-                 frame=mavlink.MAV_FRAME_LOCAL_NED):
+                 frame=mavlink.MAV_FRAME_LOCAL_NED, yaw=0.0, yaw_rate=0.0):
         msg = mavlink.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, frame, type_mask, *position, *velocity, *acceleration, 0.0, 0.0)
+            0, 1, 1, frame, type_mask, *position, *velocity, *acceleration, yaw, yaw_rate)
         return self.pilot.setpoint(msg, self.now, self.position, self.velocity)
 
     def fly(self, altitude=1.0):
@@ -212,6 +212,67 @@ def test_body_frame_acceleration_follows_the_heading():
     flight.run(1.0, each=lambda: flight.setpoint(acceleration=(0.5, 0.0, 0.0),
                                                  frame=mavlink.MAV_FRAME_BODY_NED))
     assert flight.velocity[1] > 0.35 and abs(flight.velocity[0]) < 0.05
+
+
+def _ned_yaw(enu_yaw):
+    return enu_euler_to_ned(0.0, 0.0, enu_yaw)[2]
+
+
+@pytest.mark.parametrize('kind', ['ardupilot', 'px4'])
+@pytest.mark.parametrize('start, goal', [(0.3, 1.5), (3.0, -3.0)])     # -3.0: through +-pi
+def test_a_given_yaw_is_turned_to_at_a_limited_rate_and_held(kind, start, goal):
+    flight = Flight(kind, yaw=start, max_yaw_rate=math.radians(60.0))
+    flight.fly()
+    if kind == 'px4':
+        flight.setpoint(mav.VELOCITY_YAW, yaw=_ned_yaw(start))
+        assert flight.mode('OFFBOARD') == ACCEPTED
+    assert flight.pilot.yaw == pytest.approx(start)               # takeoff kept the heading
+    headings = []
+    east = enu_to_ned([0.3, 0.0, 0.0])
+
+    def push():
+        assert flight.setpoint(mav.ACCELERATION_YAW, acceleration=east, yaw=_ned_yaw(goal))
+        headings.append(flight.pilot.yaw)
+    flight.run(3.0, each=push)
+    steps = np.abs(wrap_angle(np.diff(headings)))
+    assert steps.max() <= math.radians(60.0) * 0.02 + 1e-9           # rate-limited...
+    assert abs(wrap_angle(goal - headings[5])) > 0.1                  # ...so it takes time
+    if abs(start) > 2.5:                                              # the short way round
+        assert np.all(np.abs(headings) > 2.5)
+    assert flight.pilot.yaw == pytest.approx(goal, abs=1e-6)
+    assert flight.physics.attitude[0, 2] == pytest.approx(goal, abs=1e-6)   # ATTITUDE says so
+    flight.run(2.0, each=lambda: flight.setpoint(mav.VELOCITY_YAW, yaw=_ned_yaw(goal)))
+    assert flight.pilot.yaw == pytest.approx(goal, abs=1e-6)        # the brake keeps it
+
+
+def test_ardupilot_turns_the_nose_to_the_travel_direction_when_yaw_is_ignored():
+    # ArduCopter GUIDED with yaw and yaw rate ignored: WP_YAW_BEHAVIOR (default: face travel)
+    flight = Flight(yaw=0.0)                          # facing east
+    flight.fly()
+    north = enu_to_ned([0.0, 0.8, 0.0])
+    flight.run(0.3, each=lambda: flight.setpoint(acceleration=north))
+    assert flight.pilot.yaw == pytest.approx(0.0)     # slower than yaw_travel_speed: kept
+    flight.run(3.0, each=lambda: flight.setpoint(acceleration=north))
+    assert flight.velocity[1] > 1.0
+    assert flight.pilot.yaw == pytest.approx(math.pi / 2, abs=0.02)     # nose north
+
+
+def test_px4_keeps_its_heading_when_yaw_is_ignored():
+    flight = Flight('px4', yaw=0.4)
+    flight.fly()
+    flight.setpoint(mav.VELOCITY_ONLY)
+    assert flight.mode('OFFBOARD') == ACCEPTED
+    north = enu_to_ned([0.0, 0.8, 0.0])
+    flight.run(3.0, each=lambda: flight.setpoint(acceleration=north))
+    assert flight.velocity[1] > 1.0 and flight.pilot.yaw == pytest.approx(0.4)
+
+
+def test_a_yaw_rate_turns_at_that_rate():
+    flight = Flight(yaw=0.0)
+    flight.fly()
+    mask = mav.MASK_POSITION | mav.MASK_VELOCITY | mav.MASK_YAW     # acceleration + yaw rate
+    flight.run(1.0, each=lambda: flight.setpoint(mask, yaw_rate=-0.5))   # NED -0.5: to the left
+    assert flight.pilot.yaw == pytest.approx(0.5, abs=0.03)
 
 
 def test_land_descends_touches_down_and_disarms():
