@@ -8,8 +8,9 @@ is readable and :meth:`VehicleLink.tick` often (the bridge node does both from o
 - State from the link: the vehicle's HEARTBEAT (autopilot, mode, armed), EXTENDED_SYS_STATE
   (landed state), EKF_STATUS_REPORT and GPS_RAW_INT (ready to take off), HOME_POSITION;
   ``connected`` while a heartbeat arrived within ``link_timeout``; link loss and restoration
-  are reported as events. Stream links (TCP, serial) are re-opened after a loss; UDP needs
-  nothing (the bridge's heartbeats reach the vehicle again when it is back).
+  are reported as events. Stream links (TCP, serial) are re-opened after a loss or a failed
+  read (``connected`` is false from then on); UDP needs nothing (the bridge's heartbeats
+  reach the vehicle again when it is back).
 - Telemetry: LOCAL_POSITION_NED and ATTITUDE, converted to ENU/FLU; on every (re)connection
   the link asks for them at ``telemetry_rate`` (MAV_CMD_SET_MESSAGE_INTERVAL).
 - Commands: COMMAND_LONG resent with ``confirmation`` + 1 until a COMMAND_ACK from the vehicle
@@ -270,8 +271,13 @@ class VehicleLink:
             except OSError:
                 pass
         self.connection = None
+        if self.connected:                  # nothing goes out until the link is back up
+            self._lose_link()
         self._event('warn', f'{self.url}: {why}')
         self._next_open = now + self.config.reconnect_delay
+
+    def _lose_link(self):
+        self.connected = False
 
     def close(self):
         """Close the connection (a thread still opening one is left to finish alone)."""
@@ -559,8 +565,7 @@ class VehicleLink:
         if not self.stream.offer(acceleration, now, self.accepting):
             self.counts['setpoints_dropped'] += 1
             return False
-        self._send_acceleration(acceleration, now)
-        return True
+        return self._send_acceleration(acceleration, now)
 
     def reject_setpoint(self, why, now):
         """Count and report a setpoint that must not be sent."""
@@ -572,27 +577,33 @@ class VehicleLink:
         return int((now - (self._start or now)) * 1000.0) & 0xFFFFFFFF
 
     def _send_acceleration(self, acceleration, now):
+        if self.connection is None:         # the link went away: nothing to send it on
+            return False
         afx, afy, afz = (float(a) for a in acceleration)
         self.connection.mav.set_position_target_local_ned_send(
             self._time_boot_ms(now), self.sysid, self.compid, mavlink.MAV_FRAME_LOCAL_NED,
             mav.ACCELERATION_ONLY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, afx, afy, afz, 0.0, 0.0)
         self.stream.sent(now)
         self.counts['setpoints_sent'] += 1
+        return True
 
     def _send_brake(self, now):
+        if self.connection is None:
+            return False
         self.connection.mav.set_position_target_local_ned_send(
             self._time_boot_ms(now), self.sysid, self.compid, mavlink.MAV_FRAME_LOCAL_NED,
             mav.VELOCITY_ONLY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self.stream.sent(now)
         self.counts['setpoints_sent'] += 1
         self.counts['brakes_sent'] += 1
+        return True
 
     # --- time -----------------------------------------------------------------------------
     def tick(self, now):
         """Heartbeat, link loss, command retries and timeouts, the setpoint stream."""
         self._check_opening(now)
         if self.connected and self.heartbeat_age(now) > self.config.link_timeout:
-            self.connected = False
+            self._lose_link()
             self._event('error', f'link lost: no heartbeat for {self.heartbeat_age(now):.1f} s')
             if not self.url.datagram and self.connection is not None:
                 self._drop_connection(now, 're-opening after the link loss')

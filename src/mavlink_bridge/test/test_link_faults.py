@@ -8,10 +8,13 @@ from flight_sim.autopilot import AutopilotConfig
 from flight_sim.simulator import TeamSimulator
 from formation_core import topics
 from formation_msgs.msg import VehicleState
+from formation_msgs.srv import Takeoff
 from formation_testing.isolation import free_udp_ports
 from formation_testing.processes import executable
+from geometry_msgs.msg import AccelStamped
 from mavlink_bridge.bridge_node import MavlinkBridge, STATE_QOS
 from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
 from std_srvs.srv import SetBool, Trigger
 
 
@@ -74,17 +77,41 @@ def test_a_tcp_link_waits_for_its_peer_and_reopens_after_a_loss(ros):
         if box['sim'] is not None:
             box['sim'].step(time.monotonic())
 
+    publisher = ros.publisher(AccelStamped, topics.setpoint_accel('d0'),
+                              qos_profile_sensor_data)
+
+    def publish():                                    # a controller at 50 Hz, all along
+        msg = AccelStamped()
+        msg.header.frame_id = topics.WORLD_FRAME
+        publisher.publish(msg)
+
     timer = ros.helper.create_timer(0.01, step)
+    controller = ros.helper.create_timer(0.02, publish)
+    link = bridge.links[0]
     try:
         ros.wait_for(lambda: _last(states).connected, 15.0, 'the TCP connection')
-        box['sim'].close()                            # the peer goes away
+        for srv_type, service, request in (
+                (Trigger, topics.mode_service('d0'), Trigger.Request()),
+                (SetBool, topics.arm_service('d0'), SetBool.Request(data=True)),
+                (Takeoff, topics.takeoff_service('d0'), Takeoff.Request(altitude=0.3))):
+            response = ros.call(srv_type, service, request, 15.0)
+            assert response.success, response.message
+        ros.wait_for(lambda: _last(states).accepting_setpoints, 15.0, 'accepting setpoints')
+        ros.wait_for(lambda: link.counts['setpoints_sent'] > 25, 5.0, 'setpoints going out')
+        dropped = link.counts['setpoints_dropped']
+        box['sim'].close()                            # the peer goes away mid-flight
         box['sim'] = None
         ros.wait_for(lambda: not _last(states).connected, 10.0, 'the link loss')
+        # setpoints keep coming while the link is down: dropped, and the bridge lives on
+        ros.wait_for(lambda: link.counts['setpoints_dropped'] > dropped + 25, 5.0,
+                     'setpoints offered during the loss')
+        assert not _last(states).accepting_setpoints
         box['sim'] = simulator()                      # ... and comes back
         ros.wait_for(lambda: _last(states).connected, 15.0, 'the TCP reconnection')
         response = ros.call(Trigger, topics.mode_service('d0'), Trigger.Request(), 10.0)
         assert response.success, response.message
     finally:
+        ros.helper.destroy_timer(controller)
         ros.helper.destroy_timer(timer)
         if box['sim'] is not None:
             box['sim'].close()
