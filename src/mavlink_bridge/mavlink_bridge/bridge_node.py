@@ -180,6 +180,7 @@ class MavlinkBridge(Node):
                           telemetry_rate=value('telemetry_rate').value,
                           state_rate=value('state_rate').value,
                           reconnect_delay=value('reconnect_delay').value,
+                          tick_period=1.0 / value('io_rate').value,
                           signing_key=signing_key)
 
     def _check_parameters(self, parameters):

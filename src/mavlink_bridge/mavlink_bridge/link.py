@@ -71,6 +71,9 @@ class LinkConfig:
         Rate asked for EXTENDED_SYS_STATE, Hz (0: leave it).
     reconnect_delay : float
         s between attempts to open a TCP or serial link.
+    tick_period : float
+        s between the owner's :meth:`VehicleLink.tick` calls (0: unknown); the stream floor
+        sends one tick early so that no gap exceeds ``1 / min_setpoint_rate``.
     signing_key : bytes or None
         32-byte MAVLink 2 signing key: sign everything, accept only correctly signed messages.
     """
@@ -86,6 +89,7 @@ class LinkConfig:
     telemetry_rate: float = 10.0
     state_rate: float = 2.0
     reconnect_delay: float = 2.0
+    tick_period: float = 0.0
     signing_key: bytes = None
 
     def __post_init__(self):
@@ -104,6 +108,8 @@ class LinkConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0 Hz, got {value}')
+        if not math.isfinite(self.tick_period) or self.tick_period < 0.0:
+            raise ValueError(f'tick_period must be >= 0 s, got {self.tick_period}')
         if self.command_retries < 0:
             raise ValueError(f'command_retries must be >= 0, got {self.command_retries}')
         if self.signing_key is not None and len(self.signing_key) != 32:
@@ -177,7 +183,8 @@ class VehicleLink:
         self.connection = None
         self._opening = None
         self._next_open = -math.inf
-        self.stream = SetpointStream(config.setpoint_timeout, config.min_setpoint_rate)
+        self.stream = SetpointStream(config.setpoint_timeout, config.min_setpoint_rate,
+                                     config.tick_period)
         self.telemetry = Telemetry()
         self.new_telemetry = False
         self.events = []              # (level, text): 'info' | 'warn' | 'error'
@@ -215,7 +222,8 @@ class VehicleLink:
         config = replace(config, own_sysid=self.config.own_sysid,
                          own_compid=self.config.own_compid, signing_key=self.config.signing_key)
         self.config = config
-        self.stream.configure(config.setpoint_timeout, config.min_setpoint_rate)
+        self.stream.configure(config.setpoint_timeout, config.min_setpoint_rate,
+                              config.tick_period)
 
     def open(self, now):
         """Open the connection: UDP at once (errors raise), TCP/serial from a thread."""

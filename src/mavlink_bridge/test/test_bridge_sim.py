@@ -74,7 +74,7 @@ def test_an_enu_setpoint_moves_the_vehicle_the_right_way(rig, recorder):
 
 
 def test_stream_rate_follows_the_controller_with_a_2_hz_floor(rig, recorder):
-    r = rig(bridge={'setpoint_timeout': 2.5, 'min_setpoint_rate': 2.0})
+    r = rig(bridge={'setpoint_timeout': 6.0, 'min_setpoint_rate': 2.0})
     r.fly()
     log = recorder(r.vehicle())
     start = time.monotonic()
@@ -82,12 +82,16 @@ def test_stream_rate_follows_the_controller_with_a_2_hz_floor(rig, recorder):
     fast = len(log.since(start))
     assert 30 <= fast <= 60                                # ~25 Hz
     start = time.monotonic()
-    r.stream((0.0, 0.0, 0.0), 4.0, rate=0.5)              # a controller at 0.5 Hz
+    r.stream((0.0, 0.0, 0.0), 5.0, rate=0.2)              # one setpoint in 5 s
     slow = log.since(start)
-    assert len(slow) >= 7                                  # >= 2 Hz, padded by the bridge
     assert {m.type_mask for m in slow} == {mav.ACCELERATION_ONLY}      # fresh: no brake
-    times = [t for t, _ in log.received if t >= start]
-    assert max(np.diff(times)) < 0.75
+    # the bridge's send times (time_boot_ms, ms): padded to above 2 Hz, no gap over ~0.5 s
+    sent = np.array([m.time_boot_ms for m in slow]) * 1e-3
+    gaps = np.diff(sent)
+    assert len(gaps) >= 8
+    assert len(gaps) / (sent[-1] - sent[0]) > 2.0, gaps
+    assert gaps.max() <= 0.52, gaps                        # 0.5 s + timer lateness
+    assert np.median(gaps) < 0.5, gaps
 
 
 def test_setpoint_silence_sends_a_hold_instead_of_the_stale_acceleration(rig, recorder):

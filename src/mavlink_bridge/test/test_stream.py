@@ -43,6 +43,31 @@ def test_a_slow_controller_is_padded_to_the_floor(controller_rate):
     assert not stream.holding
 
 
+@pytest.mark.parametrize('tick', [0.02, 0.03, 0.01])
+@pytest.mark.parametrize('min_rate', [2.0, 4.0])
+@pytest.mark.parametrize('setpoints', [True, False])        # repeats, or brakes
+def test_the_floor_leaves_no_gap_longer_than_its_period(tick, min_rate, setpoints):
+    # ticks on a fixed schedule, each up to 40 % of a tick late (a timer on a busy machine)
+    rng = np.random.default_rng(7)
+    stream = SetpointStream(setpoint_timeout=60.0, min_rate=min_rate, tick=tick)
+    if setpoints:
+        assert stream.offer(A, 0.0, True)
+        stream.sent(0.0)
+    sent = []
+    for k in range(int(10.0 / tick)):
+        now = k * tick + rng.uniform(0.0, 0.4 * tick)
+        action = stream.due(now, True)
+        if action is not None:
+            stream.sent(now)
+            sent.append((now, action[0]))
+    assert {what for _, what in sent} == {ACCELERATION if setpoints else BRAKE}
+    times = [t for t, _ in sent]
+    gaps = np.diff(times)
+    assert gaps.max() <= 1.0 / min_rate                               # PX4: above 2 Hz
+    assert len(gaps) / (times[-1] - times[0]) > min_rate
+    assert gaps.min() >= 1.0 / min_rate - 1.5 * tick                  # and not much above
+
+
 def test_silence_brakes_once_reported_then_at_the_floor():
     stream = SetpointStream(setpoint_timeout=0.5, min_rate=2.0)
     sent = _drive(stream, 50.0, 3.0, controller_until=1.0)
@@ -77,7 +102,8 @@ def test_accepting_without_any_setpoint_is_a_hold():
     assert stream.holding
 
 
-@pytest.mark.parametrize('timeout, rate', [(0.0, 4.0), (0.5, 1.9), (float('nan'), 4.0)])
-def test_bad_settings(timeout, rate):
+@pytest.mark.parametrize('timeout, rate, tick', [
+    (0.0, 4.0, 0.0), (0.5, 1.9, 0.0), (float('nan'), 4.0, 0.0), (0.5, 4.0, -0.02)])
+def test_bad_settings(timeout, rate, tick):
     with pytest.raises(ValueError):
-        SetpointStream(timeout, rate)
+        SetpointStream(timeout, rate, tick)
