@@ -57,7 +57,7 @@ ODOM_QOS = qos_profile_sensor_data
 ACCEPTED_FRAMES = ('', topics.WORLD_FRAME)
 #: Parameters that can change while the bridge runs (the others are read-only).
 _LIVE = ('link_timeout', 'command_timeout', 'command_retries', 'setpoint_timeout',
-         'min_setpoint_rate')
+         'min_setpoint_rate', 'readiness_grace')
 
 
 def _fixed():
@@ -84,6 +84,7 @@ class MavlinkBridge(Node):
         self.declare_parameter('min_setpoint_rate', 4.0)
         self.declare_parameter('telemetry_rate', 10.0, _fixed())
         self.declare_parameter('state_rate', 2.0, _fixed())
+        self.declare_parameter('readiness_grace', 2.0)
         self.declare_parameter('reconnect_delay', 2.0, _fixed())
         self.declare_parameter('px4_prestream', 1.0)
         self.declare_parameter('io_rate', 50.0, _fixed())
@@ -179,6 +180,7 @@ class MavlinkBridge(Node):
                           min_setpoint_rate=value('min_setpoint_rate').value,
                           telemetry_rate=value('telemetry_rate').value,
                           state_rate=value('state_rate').value,
+                          readiness_grace=value('readiness_grace').value,
                           reconnect_delay=value('reconnect_delay').value,
                           tick_period=1.0 / value('io_rate').value,
                           signing_key=signing_key)
@@ -197,6 +199,9 @@ class MavlinkBridge(Node):
             elif name in ('telemetry_rate', 'state_rate'):
                 if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
                     problem = 'must be a float >= 0 (Hz, 0 = do not ask)'
+            elif name == 'readiness_grace':
+                if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
+                    problem = 'must be a float >= 0 (s)'
             elif name in ('io_rate', 'state_publish_rate'):
                 if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
                     problem = 'must be a float > 0 (Hz)'
@@ -357,19 +362,33 @@ class MavlinkBridge(Node):
         return requested if requested and requested > 0.0 else self.config.command_timeout
 
     async def _wait_ready(self, link, timeout):
-        """Wait (without blocking) for the vehicle's EKF/GPS readiness; None or why not."""
-        if link.ready is not False:
-            return None
-        if await self._wait(lambda: link.ready is not False, timeout):
-            return None
-        return f'not ready to fly after waiting {timeout:g} s: {link.readiness_text()}'
+        """Wait (without blocking) for the vehicle's EKF/GPS readiness.
+
+        Returns
+        -------
+        refusal : str or None
+            Why the command must not go out (still not ready after ``timeout``).
+        note : str
+            For the reply when readiness is unknown (a report never arrived), else ''.
+        """
+        if link.ready(time.monotonic()) is False:
+            await self._wait(lambda: link.ready(time.monotonic()) is not False, timeout)
+        now = time.monotonic()
+        ready = link.ready(now)
+        if ready is False:
+            return (f'not ready to fly after waiting {timeout:g} s: '
+                    f'{link.readiness_text(now)}'), ''
+        if ready is None:
+            return None, f' (readiness not checked: {link.readiness_text(now)})'
+        return None, ''
 
     async def _arm(self, link, request, response):
         verb = 'arm' if request.data else 'disarm'
         timeout = self._timeout()
         refusal = link.refuse_command(time.monotonic())
+        note = ''
         if refusal is None and request.data:
-            refusal = await self._wait_ready(link, timeout)
+            refusal, note = await self._wait_ready(link, timeout)
         if refusal is not None:
             response.success, response.message = False, f'{verb} {link.name}: {refusal}'
             return response
@@ -379,6 +398,7 @@ class MavlinkBridge(Node):
         if result.success:
             message += await self._confirm(link, lambda: link.armed == request.data,
                                            'armed' if request.data else 'disarmed')
+        message += note
         response.success = result.success
         response.message = f'{verb} {link.name}: {message}'
         return response
@@ -431,8 +451,9 @@ class MavlinkBridge(Node):
             refusal = f'timeout must be finite, got {request.timeout}'
         if refusal is None and not link.armed:
             refusal = 'not armed'
+        note = ''
         if refusal is None:
-            refusal = await self._wait_ready(link, timeout)
+            refusal, note = await self._wait_ready(link, timeout)
         param7 = altitude
         if refusal is None and link.autopilot == mav.AUTOPILOT_PX4:
             if link.home_amsl is None:
@@ -447,7 +468,7 @@ class MavlinkBridge(Node):
         result = await self._command(link, mavlink.MAV_CMD_NAV_TAKEOFF,
                                      [0.0, 0.0, 0.0, nan, nan, nan, param7], timeout)
         response.success = result.success
-        response.message = f'takeoff {link.name} to {altitude:g} m: {result.message}'
+        response.message = f'takeoff {link.name} to {altitude:g} m: {result.message}{note}'
         return response
 
     async def _land(self, link, request, response):

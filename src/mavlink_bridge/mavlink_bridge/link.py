@@ -6,13 +6,15 @@ autopilot component ``compid``) and speaks as the ground station (``own_sysid`` 
 is readable and :meth:`VehicleLink.tick` often (the bridge node does both from one timer).
 
 - State from the link: the vehicle's HEARTBEAT (autopilot, mode, armed), EXTENDED_SYS_STATE
-  (landed state), EKF_STATUS_REPORT and GPS_RAW_INT (ready to take off), HOME_POSITION;
-  ``connected`` while a heartbeat arrived within ``link_timeout``; link loss and restoration
-  are reported as events. Stream links (TCP, serial) are re-opened after a loss or a failed
-  read (``connected`` is false from then on); UDP needs nothing (the bridge's heartbeats
-  reach the vehicle again when it is back).
+  (landed state), EKF_STATUS_REPORT and GPS_RAW_INT (ready to take off: both must say so; one
+  not reported within ``readiness_grace`` of the connection makes readiness unknown),
+  HOME_POSITION; ``connected`` while a heartbeat arrived within ``link_timeout``; link loss
+  and restoration are reported as events. Stream links (TCP, serial) are re-opened after a loss
+  or a failed read (``connected`` is false from then on); UDP needs nothing (the bridge's
+  heartbeats reach the vehicle again when it is back).
 - Telemetry: LOCAL_POSITION_NED and ATTITUDE, converted to ENU/FLU; on every (re)connection
-  the link asks for them at ``telemetry_rate`` (MAV_CMD_SET_MESSAGE_INTERVAL).
+  the link asks for them at ``telemetry_rate`` and for EXTENDED_SYS_STATE, EKF_STATUS_REPORT
+  and GPS_RAW_INT at ``state_rate`` (MAV_CMD_SET_MESSAGE_INTERVAL).
 - Commands: COMMAND_LONG resent with ``confirmation`` + 1 until a COMMAND_ACK from the vehicle
   arrives or ``timeout`` passes; the result goes to a callback.
 - Setpoints: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED, acceleration only
@@ -68,7 +70,11 @@ class LinkConfig:
     telemetry_rate : float
         Rate asked for LOCAL_POSITION_NED and ATTITUDE, Hz (0: leave the vehicle's rates).
     state_rate : float
-        Rate asked for EXTENDED_SYS_STATE, Hz (0: leave it).
+        Rate asked for EXTENDED_SYS_STATE, EKF_STATUS_REPORT and GPS_RAW_INT, Hz (0: leave
+        EXTENDED_SYS_STATE to the vehicle and ask for the readiness messages at 1 Hz).
+    readiness_grace : float
+        s after a (re)connection during which a readiness message not yet received counts as
+        not ready; afterwards its absence makes readiness unknown (reported, not waited for).
     reconnect_delay : float
         s between attempts to open a TCP or serial link.
     tick_period : float
@@ -88,6 +94,7 @@ class LinkConfig:
     min_setpoint_rate: float = 4.0
     telemetry_rate: float = 10.0
     state_rate: float = 2.0
+    readiness_grace: float = 2.0
     reconnect_delay: float = 2.0
     tick_period: float = 0.0
     signing_key: bytes = None
@@ -108,8 +115,10 @@ class LinkConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0 Hz, got {value}')
-        if not math.isfinite(self.tick_period) or self.tick_period < 0.0:
-            raise ValueError(f'tick_period must be >= 0 s, got {self.tick_period}')
+        for name in ('readiness_grace', 'tick_period'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ValueError(f'{name} must be >= 0 s, got {value}')
         if self.command_retries < 0:
             raise ValueError(f'command_retries must be >= 0, got {self.command_retries}')
         if self.signing_key is not None and len(self.signing_key) != 32:
@@ -200,6 +209,7 @@ class VehicleLink:
         self.mode = ''
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self.connected_since = None
         self.ekf_flags = None
         self.gps_fix = None
         self.home_amsl = None
@@ -286,6 +296,7 @@ class VehicleLink:
 
     def _lose_link(self):
         self.connected = False
+        self.connected_since = None
 
     def close(self):
         """Close the connection (a thread still opening one is left to finish alone)."""
@@ -333,25 +344,49 @@ class VehicleLink:
         return (self.connected and self.autopilot == mav.AUTOPILOT_PX4
                 and (self.mode == 'OFFBOARD' or now < self.prestream_until))
 
-    @property
-    def ready(self):
-        """Ready to take off per EKF_STATUS_REPORT / GPS_RAW_INT; None when not reported."""
-        if self.ekf_flags is None and self.gps_fix is None:
-            return None
-        ekf = self.ekf_flags is None or mav.ekf_ready(self.ekf_flags)
-        gps = (self.gps_fix is None or self.gps_fix == mavlink.GPS_FIX_TYPE_NO_GPS
-               or self.gps_fix >= mav.GPS_FIX_REQUIRED)
-        return ekf and gps
+    def _readiness(self):
+        """(what the reports say is wrong, the readiness messages not received)."""
+        problems, missing = [], []
+        if self.ekf_flags is None:
+            missing.append('EKF_STATUS_REPORT')
+        elif not mav.ekf_ready(self.ekf_flags):
+            problems.append(f'EKF flags 0x{self.ekf_flags:04x} (need 0x08 and 0x10 set, '
+                            '0x80 clear)')
+        if self.gps_fix is None:
+            missing.append('GPS_RAW_INT')
+        elif self.gps_fix < mav.GPS_FIX_REQUIRED:
+            problems.append(f'GPS fix type {self.gps_fix} (need >= 3)')
+        return problems, missing
 
-    def readiness_text(self):
-        """Why the vehicle is not ready, for messages."""
-        parts = []
-        if self.ekf_flags is not None and not mav.ekf_ready(self.ekf_flags):
-            parts.append(f'EKF flags 0x{self.ekf_flags:04x} (need 0x08 and 0x10 set, '
-                         '0x80 clear)')
-        if self.gps_fix is not None and 0 < self.gps_fix < mav.GPS_FIX_REQUIRED:
-            parts.append(f'GPS fix type {self.gps_fix} (need >= 3)')
-        return ', '.join(parts) or 'ready'
+    def _in_grace(self, now):
+        return (self.connected_since is None
+                or now - self.connected_since < self.config.readiness_grace)
+
+    def ready(self, now):
+        """Ready to take off per EKF_STATUS_REPORT and GPS_RAW_INT (MAVLINK_NOTES).
+
+        Returns
+        -------
+        bool or None
+            True: both received and both say ready. False: one says not ready, or one has
+            not arrived yet within ``readiness_grace`` of the connection. None: the grace
+            period is over and one of them never arrived (readiness unknown).
+        """
+        problems, missing = self._readiness()
+        if problems:
+            return False
+        if missing:
+            return False if self._in_grace(now) else None
+        return True
+
+    def readiness_text(self, now):
+        """Why the vehicle is not (known to be) ready, for messages."""
+        problems, missing = self._readiness()
+        if missing:
+            when = ('yet' if self._in_grace(now) else
+                    f'within {self.config.readiness_grace:g} s of connecting')
+            problems.append(f'no {" or ".join(missing)} from the vehicle {when}')
+        return ', '.join(problems) or 'ready'
 
     def heartbeat_age(self, now):
         return math.inf if self.last_heartbeat is None else now - self.last_heartbeat
@@ -443,6 +478,9 @@ class VehicleLink:
         armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         if not self.connected:
             self.connected = True
+            self.connected_since = now
+            self.ekf_flags = None           # what a vehicle reported before a loss is stale
+            self.gps_fix = None
             self._event('info', f'link up: {mav.autopilot_name(msg.autopilot)} {mode} '
                         f'{"armed" if armed else "disarmed"} (sysid {self.sysid})')
             self._request_telemetry()
@@ -528,6 +566,10 @@ class VehicleLink:
                             1e6 / self.config.state_rate))
             # the echo of accepted targets is only counted: 1 Hz is plenty
             streams.append((mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, 1e6))
+        # readiness to take off needs both, whatever the vehicle streams by itself
+        readiness = 1e6 / self.config.state_rate if self.config.state_rate > 0.0 else 1e6
+        streams += [(mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT, readiness),
+                    (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, readiness)]
         send = self.connection.mav.command_long_send
         for message_id, interval in streams:
             send(self.sysid, self.compid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,

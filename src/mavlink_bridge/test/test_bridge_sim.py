@@ -5,6 +5,7 @@ import time
 
 from formation_core import mavlink as mav
 from formation_core import topics
+from formation_core.mavlink import mavlink
 from formation_core.ned import euler_from_quaternion
 from formation_msgs.msg import VehicleState
 from nav_msgs.msg import Odometry
@@ -246,7 +247,8 @@ def test_arming_waits_for_the_ekf_within_the_timeout(rig):
     from rclpy.parameter import Parameter
     r = rig(sim={'ready_delay': 4.0}, bridge={'command_timeout': 1.0})
     r.wait_state(lambda s: s.connected, what='connection')
-    r.ros.wait_for(lambda: r.link().ready is False, 5.0, 'the EKF report')
+    r.ros.wait_for(lambda: r.link().ready(time.monotonic()) is False and r.link().ekf_flags,
+                   5.0, 'the EKF report')
     response = r.call('arm', data=True)
     assert not response.success and 'not ready to fly after waiting 1 s' in response.message
     assert 'EKF flags' in response.message and not r.vehicle().autopilot.armed
@@ -254,4 +256,41 @@ def test_arming_waits_for_the_ekf_within_the_timeout(rig):
     ready_at = r.vehicle().autopilot.start + 4.0              # the simulator's clock
     response = r.call('arm', data=True)
     assert response.success, response.message
-    assert r.link().ready and time.monotonic() >= ready_at      # it waited for the EKF
+    assert r.link().ready(time.monotonic()) and time.monotonic() >= ready_at   # it waited
+    assert 'not checked' not in response.message
+
+
+@pytest.mark.parametrize('lacking', [['EKF_STATUS_REPORT'],
+                                     ['EKF_STATUS_REPORT', 'GPS_RAW_INT']])
+def test_readiness_never_reported_is_waited_for_then_named_in_the_reply(rig, lacking):
+    r = rig(start_bridge=False)
+    vehicle = r.vehicle()
+    for name in lacking:                  # a vehicle that has no such message at all
+        msgid = getattr(mavlink, f'MAVLINK_MSG_ID_{name}')
+        del vehicle.defaults[msgid], vehicle.intervals[msgid]
+    r.start_bridge(readiness_grace=1.5)
+    r.wait_state(lambda s: s.connected, what='connection')
+    response = r.call('arm', data=True)
+    assert response.success, response.message
+    assert time.monotonic() - r.link().connected_since >= 1.5     # it waited for the grace
+    missing = ' or '.join(lacking)
+    assert (f'readiness not checked: no {missing} from the vehicle within 1.5 s of connecting'
+            in response.message)
+    if len(lacking) == 1:
+        assert r.link().gps_fix == mav.GPS_FIX_REQUIRED
+
+
+def test_readiness_messages_are_requested_and_gps_without_a_fix_is_not_ready(rig):
+    r = rig(start_bridge=False, sim={'ready_delay': 0.0})
+    vehicle = r.vehicle()
+    vehicle.intervals[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = None    # not streamed
+    vehicle.intervals[mavlink.MAVLINK_MSG_ID_GPS_RAW_INT] = None          # unless asked
+    vehicle.autopilot.gps_fix = lambda now: mavlink.GPS_FIX_TYPE_NO_GPS
+    r.start_bridge(command_timeout=1.0)
+    r.wait_state(lambda s: s.connected, what='connection')
+    r.ros.wait_for(lambda: r.link().gps_fix is not None and r.link().ekf_flags is not None,
+                   5.0, 'the requested EKF_STATUS_REPORT and GPS_RAW_INT')
+    assert mav.ekf_ready(r.link().ekf_flags)
+    response = r.call('arm', data=True)
+    assert not response.success, response.message
+    assert 'GPS fix type 0 (need >= 3)' in response.message and not vehicle.autopilot.armed
