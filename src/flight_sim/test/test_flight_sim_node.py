@@ -78,6 +78,7 @@ def test_inconsistent_arrays_are_refused(ros, overrides, match):
     ({'uwb_outlier_rate': 2.0}, 'uwb_outlier_rate'),
     ({'drones': ['0bad']}, 'drones'),
     ({'urls': ['udpsomething:1']}, 'urls'),
+    ({'max_yaw_rate_deg': 0.0}, 'max_yaw_rate_deg'),
 ])
 def test_bad_values_are_refused(ros, overrides, match):
     with pytest.raises(InvalidParameterValueException, match=match):

@@ -3,8 +3,9 @@
 Per drone ``d`` (names from ``formation_core.topics``):
 
 - subscribes ``/<d>/setpoint/accel`` (geometry_msgs/AccelStamped, ENU kinematic acceleration,
-  frame ``world``, sensor-data QoS) and forwards it as SET_POSITION_TARGET_LOCAL_NED while the
-  vehicle accepts setpoints; non-finite values or another frame are rejected and never sent;
+  frame ``world``, sensor-data QoS) and forwards it as SET_POSITION_TARGET_LOCAL_NED (with a
+  fixed heading: ``yaws`` or the vehicle's own) while the vehicle accepts setpoints;
+  non-finite values or another frame are rejected and never sent;
 - publishes ``/<d>/mavlink/state`` (formation_msgs/VehicleState, reliable, depth 1) at
   ``state_publish_rate`` and on every change, and ``/<d>/mavlink/odom`` (nav_msgs/Odometry,
   LOCAL_POSITION_NED and ATTITUDE in ENU, sensor-data QoS) on every LOCAL_POSITION_NED;
@@ -74,6 +75,7 @@ class MavlinkBridge(Node):
         self.declare_parameter('urls', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('sysids', Parameter.Type.INTEGER_ARRAY, _fixed())
         self.declare_parameter('compids', Parameter.Type.INTEGER_ARRAY, _fixed())
+        self.declare_parameter('yaws', Parameter.Type.DOUBLE_ARRAY, _fixed())
         self.declare_parameter('system_id', 255, _fixed())
         self.declare_parameter('component_id', mavlink.MAV_COMP_ID_MISSIONPLANNER, _fixed())
         self.declare_parameter('signing_key_file', '', _fixed())
@@ -95,7 +97,9 @@ class MavlinkBridge(Node):
         urls = list(self._array('urls') or [d.mavlink_url for d in team.drones])
         sysids = list(self._array('sysids') or [d.sysid for d in team.drones])
         compids = list(self._array('compids') or [1] * len(names))
-        for what, values in (('urls', urls), ('sysids', sysids), ('compids', compids)):
+        yaws = list(self._array('yaws') or [None] * len(names))
+        for what, values in (('urls', urls), ('sysids', sysids), ('compids', compids),
+                             ('yaws', yaws)):
             if len(values) != len(names):
                 raise ValueError(f'parameter {what} has {len(values)} entries for '
                                  f'{len(names)} drones')
@@ -112,8 +116,8 @@ class MavlinkBridge(Node):
         now = time.monotonic()
         self.links = []
         try:
-            for name, url, sysid, compid in zip(names, urls, sysids, compids):
-                link = VehicleLink(name, url, sysid, self.config, compid)
+            for name, url, sysid, compid, yaw in zip(names, urls, sysids, compids, yaws):
+                link = VehicleLink(name, url, sysid, self.config, compid, yaw)
                 link.open(now)
                 self.links.append(link)
         except Exception:
@@ -202,6 +206,9 @@ class MavlinkBridge(Node):
             elif name == 'readiness_grace':
                 if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
                     problem = 'must be a float >= 0 (s)'
+            elif name == 'yaws' and value is not None:
+                if not all(math.isfinite(v) for v in value):
+                    problem = 'entries must be finite headings (rad, ENU)'
             elif name in ('io_rate', 'state_publish_rate'):
                 if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
                     problem = 'must be a float > 0 (Hz)'

@@ -17,9 +17,13 @@ is readable and :meth:`VehicleLink.tick` often (the bridge node does both from o
   and GPS_RAW_INT at ``state_rate`` (MAV_CMD_SET_MESSAGE_INTERVAL).
 - Commands: COMMAND_LONG resent with ``confirmation`` + 1 until a COMMAND_ACK from the vehicle
   arrives or ``timeout`` passes; the result goes to a callback.
-- Setpoints: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED, acceleration only
-  (type_mask 0x0C3F), converted ENU -> NED; the stream rule of :mod:`mavlink_bridge.stream`
-  (forward while accepting, floor rate, brake = zero velocity, type_mask 0x0DC7, on silence).
+- Setpoints: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED, acceleration and yaw
+  (type_mask 0x083F), converted ENU -> NED; the stream rule of :mod:`mavlink_bridge.stream`
+  (forward while accepting, floor rate, brake = zero velocity and yaw, type_mask 0x09C7, on
+  silence). The yaw is a fixed heading: the configured one, else the vehicle's own from
+  ATTITUDE, followed while it does not accept setpoints and frozen from the moment it does
+  (on ArduPilot an ignored yaw hands the heading to WP_YAW_BEHAVIOR, which turns the nose to
+  the direction of travel).
 - Faults: malformed bytes and bad signatures are counted and reported, messages of other
   systems ignored (an unexpected vehicle is reported once), and two senders using the vehicle's
   system id on one link are detected from their interleaved sequence numbers.
@@ -34,7 +38,8 @@ import threading
 
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
-from formation_core.ned import enu_to_ned, frd_rates_to_flu, ned_euler_to_enu, ned_to_enu
+from formation_core.ned import (enu_euler_to_ned, enu_to_ned, frd_rates_to_flu,
+                                ned_euler_to_enu, ned_to_enu, wrap_angle)
 import numpy as np
 
 from mavlink_bridge.stream import ACCELERATION, SetpointStream
@@ -179,11 +184,16 @@ class VehicleLink:
     config : LinkConfig
     compid : int
         The vehicle's autopilot component id (1).
+    yaw : float or None
+        Heading to hold in every setpoint, rad, world ENU (from east, counter-clockwise); None:
+        the vehicle's own heading when it starts accepting setpoints (from ATTITUDE).
     """
 
-    def __init__(self, name, url, sysid, config=LinkConfig(), compid=1):
+    def __init__(self, name, url, sysid, config=LinkConfig(), compid=1, yaw=None):
         if not 1 <= int(sysid) <= 255:
             raise ValueError(f'{name}: sysid must be in 1..255, got {sysid}')
+        if yaw is not None and not math.isfinite(yaw):
+            raise ValueError(f'{name}: yaw must be finite, got {yaw}')
         self.name = name
         self.url = mav.parse_url(url)
         self.sysid = int(sysid)
@@ -213,6 +223,10 @@ class VehicleLink:
         self.ekf_flags = None
         self.gps_fix = None
         self.home_amsl = None
+        # the heading held in setpoints (ENU, rad): configured, or the vehicle's own
+        self.fixed_yaw = None if yaw is None else float(wrap_angle(yaw))
+        self.heading = self.fixed_yaw
+        self._was_accepting = False
         self.prestream_until = -math.inf
         # counters
         self.counts = {'received': 0, 'bad_data': 0, 'bad_signature': 0, 'setpoints_sent': 0,
@@ -297,6 +311,8 @@ class VehicleLink:
     def _lose_link(self):
         self.connected = False
         self.connected_since = None
+        self.telemetry.attitude = None
+        self.heading = self.fixed_yaw
 
     def close(self):
         """Close the connection (a thread still opening one is left to finish alone)."""
@@ -513,8 +529,12 @@ class VehicleLink:
         self.new_telemetry = True
 
     def _on_attitude(self, msg, now):
-        self.telemetry.attitude = ned_euler_to_enu(msg.roll, msg.pitch, msg.yaw)
+        attitude = ned_euler_to_enu(msg.roll, msg.pitch, msg.yaw)
+        self.telemetry.attitude = attitude
         self.telemetry.rates = frd_rates_to_flu((msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+        if self.fixed_yaw is None and (self.heading is None or not self.accepting):
+            # the vehicle's own heading, until it accepts setpoints: then it is held
+            self.heading = attitude[2]
 
     def _on_extended_state(self, msg, now):
         if msg.landed_state != self.landed_state:
@@ -626,27 +646,36 @@ class VehicleLink:
     def _time_boot_ms(self, now):
         return int((now - (self._start or now)) * 1000.0) & 0xFFFFFFFF
 
-    def _send_acceleration(self, acceleration, now):
+    def target_yaw(self, now):
+        """The yaw of the next target, rad, NED (from north, clockwise), or None."""
+        if self.heading is None:
+            self._report('heading', 'warn', 'no ATTITUDE from the vehicle yet: setpoints '
+                         'leave the heading to the autopilot', now)
+            return None
+        return float(enu_euler_to_ned(0.0, 0.0, self.heading)[2])
+
+    def _send_target(self, now, mask, velocity, acceleration):
+        """One SET_POSITION_TARGET_LOCAL_NED on the held heading; False when not sent."""
         if self.connection is None:         # the link went away: nothing to send it on
             return False
-        afx, afy, afz = (float(a) for a in acceleration)
+        yaw = self.target_yaw(now)
+        if yaw is None:
+            mask, yaw = mask | mav.MASK_YAW, 0.0
         self.connection.mav.set_position_target_local_ned_send(
             self._time_boot_ms(now), self.sysid, self.compid, mavlink.MAV_FRAME_LOCAL_NED,
-            mav.ACCELERATION_ONLY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, afx, afy, afz, 0.0, 0.0)
+            mask, 0.0, 0.0, 0.0, *velocity, *acceleration, yaw, 0.0)
         self.stream.sent(now)
         self.counts['setpoints_sent'] += 1
         return True
 
+    def _send_acceleration(self, acceleration, now):
+        return self._send_target(now, mav.ACCELERATION_YAW, (0.0, 0.0, 0.0),
+                                 [float(a) for a in acceleration])
+
     def _send_brake(self, now):
-        if self.connection is None:
-            return False
-        self.connection.mav.set_position_target_local_ned_send(
-            self._time_boot_ms(now), self.sysid, self.compid, mavlink.MAV_FRAME_LOCAL_NED,
-            mav.VELOCITY_ONLY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self.stream.sent(now)
-        self.counts['setpoints_sent'] += 1
-        self.counts['brakes_sent'] += 1
-        return True
+        sent = self._send_target(now, mav.VELOCITY_YAW, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        self.counts['brakes_sent'] += int(sent)
+        return sent
 
     # --- time -----------------------------------------------------------------------------
     def tick(self, now):
@@ -681,6 +710,12 @@ class VehicleLink:
                         'zero-velocity hold')
         elif was_holding and not self.stream.holding and self.accepting:
             self._event('info', 'setpoints resumed')
+        accepting = self.accepting
+        if accepting and not self._was_accepting and self.heading is not None:
+            source = 'configured' if self.fixed_yaw is not None else 'from ATTITUDE'
+            self._event('info', f'accepting setpoints: heading held at '
+                        f'{math.degrees(self.heading):.1f} deg ENU ({source})')
+        self._was_accepting = accepting
 
     def _expire_commands(self, now):
         for command, pending in list(self.pending.items()):

@@ -27,6 +27,7 @@ def test_defaults_follow_the_team_convention(ros):
     ({'drones': ['a', 'b'], 'urls': ['udpout:127.0.0.1:1'] * 2, 'sysids': [3, 3]},
      'both use sysid 3'),
     ({'signing_key_file': '/nonexistent/key'}, 'cannot read signing key'),
+    ({'drones': ['a', 'b'], 'yaws': [0.5]}, 'yaws has 1 entries for 2'),
 ])
 def test_inconsistent_setups_are_refused(ros, parameters, match):
     with pytest.raises(ValueError, match=match):
@@ -46,6 +47,8 @@ def test_a_taken_udpin_port_is_refused(ros):
     ({'system_id': 0}, 'system_id'),
     ({'setpoint_timeout': -1.0}, 'setpoint_timeout'),
     ({'drones': ['has space']}, 'drones'),
+    ({'yaws': [float('inf')]}, 'yaws'),
+    ({'readiness_grace': -1.0}, 'readiness_grace'),
 ])
 def test_bad_values_are_refused(ros, parameters, match):
     with pytest.raises(InvalidParameterValueException, match=match):
@@ -55,10 +58,13 @@ def test_bad_values_are_refused(ros, parameters, match):
 def test_live_changes_are_checked_and_applied(ros):
     node = _bridge(ros, drones=['a'])
     ok = node.set_parameters([Parameter('setpoint_timeout', value=1.25),
-                              Parameter('min_setpoint_rate', value=5.0)])
+                              Parameter('min_setpoint_rate', value=5.0),
+                              Parameter('readiness_grace', value=4.0)])
     assert all(r.successful for r in ok)
     assert node.links[0].stream.setpoint_timeout == 1.25
     assert node.links[0].stream.period == pytest.approx(0.2)
+    assert node.links[0].stream.tick == pytest.approx(0.02)          # the 50 Hz I/O timer
+    assert node.links[0].config.readiness_grace == 4.0
     refused = node.set_parameters([Parameter('min_setpoint_rate', value=1.5)])[0]
     assert not refused.successful and '2 Hz' in refused.reason
     assert not node.set_parameters([Parameter('drones', value=['x'])])[0].successful

@@ -6,7 +6,7 @@ import time
 from formation_core import mavlink as mav
 from formation_core import topics
 from formation_core.mavlink import mavlink
-from formation_core.ned import euler_from_quaternion
+from formation_core.ned import enu_euler_to_ned, euler_from_quaternion
 from formation_msgs.msg import VehicleState
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -62,7 +62,7 @@ def test_an_enu_setpoint_moves_the_vehicle_the_right_way(rig, recorder):
     r.stream((0.6, 0.0, 0.0), 1.0)                   # east
     moved = r.position() - start
     assert moved[0] > 0.12 and abs(moved[1]) < 0.03 and abs(moved[2]) < 0.1
-    sent = log.since(start_time, mav.ACCELERATION_ONLY)
+    sent = log.since(start_time, mav.ACCELERATION_YAW)
     assert sent and sent[-1].coordinate_frame == 1       # MAV_FRAME_LOCAL_NED
     assert (sent[-1].afx, sent[-1].afy, sent[-1].afz) == pytest.approx((0.0, 0.6, 0.0))
     start = r.position()
@@ -85,7 +85,7 @@ def test_stream_rate_follows_the_controller_with_a_2_hz_floor(rig, recorder):
     start = time.monotonic()
     r.stream((0.0, 0.0, 0.0), 5.0, rate=0.2)              # one setpoint in 5 s
     slow = log.since(start)
-    assert {m.type_mask for m in slow} == {mav.ACCELERATION_ONLY}      # fresh: no brake
+    assert {m.type_mask for m in slow} == {mav.ACCELERATION_YAW}       # fresh: no brake
     # the bridge's send times (time_boot_ms, ms): padded to above 2 Hz, no gap over ~0.5 s
     sent = np.array([m.time_boot_ms for m in slow]) * 1e-3
     gaps = np.diff(sent)
@@ -103,15 +103,15 @@ def test_setpoint_silence_sends_a_hold_instead_of_the_stale_acceleration(rig, re
     silence = time.monotonic()
     r.wait_state(lambda s: s.holding, what='the hold')
     assert 'hold' in r.state().message
-    r.ros.wait_for(lambda: log.since(silence, mav.VELOCITY_ONLY), 3.0, 'the brake')
-    brake = log.since(silence, mav.VELOCITY_ONLY)[0]
+    r.ros.wait_for(lambda: log.since(silence, mav.VELOCITY_YAW), 3.0, 'the brake')
+    brake = log.since(silence, mav.VELOCITY_YAW)[0]
     assert (brake.vx, brake.vy, brake.vz) == (0.0, 0.0, 0.0)
-    assert not log.since(silence + 0.45, mav.ACCELERATION_ONLY)
+    assert not log.since(silence + 0.45, mav.ACCELERATION_YAW)
     assert time.monotonic() - silence < 2.0
     r.ros.spin_for(2.0)
     # braked and held; ArduPilot alone would have kept accelerating for GUID_TIMEOUT (3 s)
     assert np.linalg.norm(r.velocity()) < 0.1
-    assert len(log.since(silence + 1.0, mav.VELOCITY_ONLY)) >= 3      # the floor keeps going
+    assert len(log.since(silence + 1.0, mav.VELOCITY_YAW)) >= 3       # the floor keeps going
     r.stream((0.0, 0.0, 0.0), 0.3)
     r.wait_state(lambda s: not s.holding, what='setpoints resumed')
 
@@ -124,7 +124,7 @@ def test_non_finite_and_wrong_frame_setpoints_are_rejected_and_never_sent(rig, r
     r.stream((math.nan, 0.0, 0.0), 0.4)
     r.stream((0.0, math.inf, 0.0), 0.2)
     r.stream((1.0, 0.0, 0.0), 0.2, frame='map')
-    assert not log.since(start, mav.ACCELERATION_ONLY)
+    assert not log.since(start, mav.ACCELERATION_YAW)
     assert all(math.isfinite(v) for m in log.since(start)
                for v in (m.afx, m.afy, m.afz, m.vx, m.vy, m.vz))
     link = r.link()
@@ -173,7 +173,7 @@ def test_px4_gets_offboard_with_a_prestream_and_amsl_takeoff(rig, recorder):
     r.fly(altitude=0.8)
     assert r.state().mode == 'OFFBOARD'
     assert r.position()[2] == pytest.approx(0.8, abs=0.07)      # 250.8 m AMSL asked
-    assert log.since(0.0, mav.VELOCITY_ONLY)                    # streamed before the switch
+    assert log.since(0.0, mav.VELOCITY_YAW)                     # streamed before the switch
     r.ros.spin_for(2.5)                                         # > COM_OF_LOSS_T: stays
     assert r.state().mode == 'OFFBOARD' and r.vehicle().autopilot.mode == 'OFFBOARD'
     start = r.position()
@@ -199,7 +199,7 @@ def test_a_vehicle_that_never_answers_blocks_nothing(ros, rig, recorder):
     start = time.monotonic()
     r.stream((0.3, 0.0, 0.0), 1.5, drone='d0')
     assert not pending.done()                                 # still waiting for its ACK...
-    assert len(log.since(start, mav.ACCELERATION_ONLY)) >= 30  # ...while d0 is served
+    assert len(log.since(start, mav.ACCELERATION_YAW)) >= 30   # ...while d0 is served
     ros.wait_for(pending.done, 10.0, 'the timeout of the mute arm')
     result = pending.result()
     assert not result.success and 'no COMMAND_ACK within 3 s' in result.message
@@ -258,6 +258,45 @@ def test_arming_waits_for_the_ekf_within_the_timeout(rig):
     assert response.success, response.message
     assert r.link().ready(time.monotonic()) and time.monotonic() >= ready_at   # it waited
     assert 'not checked' not in response.message
+
+
+def _ned_yaw(enu_yaw):
+    return enu_euler_to_ned(0.0, 0.0, enu_yaw)[2]
+
+
+def test_setpoints_and_the_brake_hold_the_heading_the_vehicle_had(rig, recorder):
+    r = rig(sim={'yaws': [0.7]}, bridge={'setpoint_timeout': 0.4})
+    r.fly()
+    log = recorder(r.vehicle())
+    start = time.monotonic()
+    r.stream((0.0, 0.9, 0.0), 2.0)                   # north, fast: ArduPilot would face north
+    assert r.velocity()[1] > 0.8
+    sent = log.since(start)
+    assert {m.type_mask for m in sent} <= {mav.ACCELERATION_YAW, mav.VELOCITY_YAW}
+    assert len(log.since(start, mav.ACCELERATION_YAW)) > 50
+    assert all(m.yaw == pytest.approx(_ned_yaw(0.7), abs=1e-6) for m in sent)
+    assert r.vehicle().autopilot.yaw == pytest.approx(0.7, abs=1e-6)     # the nose stayed
+    silence = time.monotonic()
+    r.wait_state(lambda s: s.holding, what='the hold')
+    r.ros.wait_for(lambda: log.since(silence, mav.VELOCITY_YAW), 3.0, 'the brake')
+    r.ros.spin_for(1.0)
+    brakes = log.since(silence, mav.VELOCITY_YAW)
+    assert all(m.yaw == pytest.approx(_ned_yaw(0.7), abs=1e-6) for m in brakes)
+    assert r.vehicle().autopilot.yaw == pytest.approx(0.7, abs=1e-6)
+
+
+def test_a_configured_yaw_is_what_the_vehicle_turns_to(rig, recorder):
+    r = rig(sim={'yaws': [0.2]}, bridge={'yaws': [1.2]})
+    odom = r.ros.collect(Odometry, topics.mavlink_odom('d0'), qos_profile_sensor_data)
+    r.fly()
+    assert 'heading held at 68.8 deg ENU (configured)' in ''.join(
+        s.message for s in r.states['d0'])
+    log = recorder(r.vehicle())
+    r.stream((0.0, 0.0, 0.0), 2.0)                    # 1 rad at 60 deg/s: about 1 s
+    assert all(m.yaw == pytest.approx(_ned_yaw(1.2)) for m in log.since(0.0))
+    assert r.vehicle().autopilot.yaw == pytest.approx(1.2, abs=1e-6)
+    q = odom[-1].pose.pose.orientation                   # and ATTITUDE says so
+    assert euler_from_quaternion((q.x, q.y, q.z, q.w))[2] == pytest.approx(1.2, abs=0.02)
 
 
 @pytest.mark.parametrize('lacking', [['EKF_STATUS_REPORT'],

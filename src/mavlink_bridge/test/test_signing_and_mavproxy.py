@@ -83,7 +83,7 @@ def test_through_mavproxy_as_a_router(rig, processes, tmp_path, recorder):
     start_time, start = time.monotonic(), r.position()
     r.stream((0.0, 0.6, 0.0), 1.0)                     # north
     assert r.position()[1] - start[1] > 0.1
-    assert len(log.since(start_time, mav.ACCELERATION_ONLY)) >= 25
+    assert len(log.since(start_time, mav.ACCELERATION_YAW)) >= 25
     response = r.call('land')
     assert response.success, response.message
     out, err = processes.stop(router)
