@@ -4,8 +4,9 @@ Each drone is a simulated autopilot on its own MAVLink link (by default it liste
 ``udpin:127.0.0.1:<14600 + i>``, the peer of the bridge's default ``udpout:127.0.0.1:<14600 +
 i>``). Per drone ``d`` it publishes ``/<d>/uwb/pose`` (geometry_msgs/PoseStamped, world frame,
 UWB-like noise, dropouts and outliers, sensor-data QoS) at ``uwb_rate`` and
-``/<d>/ground_truth/odom`` (nav_msgs/Odometry: true position, attitude, world-frame velocity)
-at ``ground_truth_rate``. Physics, MAVLink input and telemetry run in one timer at
+``/<d>/ground_truth/odom`` (nav_msgs/Odometry: true position and attitude in ``world``, true
+velocity and body rates in the FLU body frame ``child_frame_id``, as nav_msgs requires) at
+``ground_truth_rate``. Physics, MAVLink input and telemetry run in one timer at
 ``physics_rate``; nothing blocks.
 """
 
