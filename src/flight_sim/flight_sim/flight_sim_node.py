@@ -4,8 +4,9 @@ Each drone is a simulated autopilot on its own MAVLink link (by default it liste
 ``udpin:127.0.0.1:<14600 + i>``, the peer of the bridge's default ``udpout:127.0.0.1:<14600 +
 i>``). Per drone ``d`` it publishes ``/<d>/uwb/pose`` (geometry_msgs/PoseStamped, world frame,
 UWB-like noise, dropouts and outliers, sensor-data QoS) at ``uwb_rate`` and
-``/<d>/ground_truth/odom`` (nav_msgs/Odometry: true position, attitude, world-frame velocity)
-at ``ground_truth_rate``. Physics, MAVLink input and telemetry run in one timer at
+``/<d>/ground_truth/odom`` (nav_msgs/Odometry: true position and attitude in ``world``, true
+velocity and body rates in the FLU body frame ``child_frame_id``, as nav_msgs requires) at
+``ground_truth_rate``. Physics, MAVLink input and telemetry run in one timer at
 ``physics_rate``; nothing blocks.
 """
 
@@ -66,6 +67,8 @@ _FLOATS = {
     'ready_delay': (1.0, 'non-negative'),
     'disarm_delay': (10.0, 'non-negative'),
     'home_amsl': (100.0, 'finite'),
+    'max_yaw_rate_deg': (60.0, 'positive'),
+    'yaw_travel_speed': (0.5, 'positive'),
 }
 _CHECKS = {
     'positive': (lambda v: v > 0.0, 'a float > 0'),
@@ -133,7 +136,8 @@ class FlightSim(Node):
             takeoff_speed=value('takeoff_speed'), land_speed=value('land_speed'),
             position_gain=value('position_gain'), velocity_gain=value('velocity_gain'),
             ready_delay=value('ready_delay'), disarm_delay=value('disarm_delay'),
-            home_amsl=value('home_amsl'))
+            home_amsl=value('home_amsl'), max_yaw_rate=math.radians(value('max_yaw_rate_deg')),
+            yaw_travel_speed=value('yaw_travel_speed'))
         uwb = UwbConfig(noise=value('uwb_noise'), dropout_rate=value('uwb_dropout_rate'),
                         dropout_duration=value('uwb_dropout_duration'),
                         outlier_rate=value('uwb_outlier_rate'),

@@ -3,8 +3,9 @@
 Per drone ``d`` (names from ``formation_core.topics``):
 
 - subscribes ``/<d>/setpoint/accel`` (geometry_msgs/AccelStamped, ENU kinematic acceleration,
-  frame ``world``, sensor-data QoS) and forwards it as SET_POSITION_TARGET_LOCAL_NED while the
-  vehicle accepts setpoints; non-finite values or another frame are rejected and never sent;
+  frame ``world``, sensor-data QoS) and forwards it as SET_POSITION_TARGET_LOCAL_NED (with a
+  fixed heading: ``yaws`` or the vehicle's own) while the vehicle accepts setpoints;
+  non-finite values or another frame are rejected and never sent;
 - publishes ``/<d>/mavlink/state`` (formation_msgs/VehicleState, reliable, depth 1) at
   ``state_publish_rate`` and on every change, and ``/<d>/mavlink/odom`` (nav_msgs/Odometry,
   LOCAL_POSITION_NED and ATTITUDE in ENU, sensor-data QoS) on every LOCAL_POSITION_NED;
@@ -57,7 +58,7 @@ ODOM_QOS = qos_profile_sensor_data
 ACCEPTED_FRAMES = ('', topics.WORLD_FRAME)
 #: Parameters that can change while the bridge runs (the others are read-only).
 _LIVE = ('link_timeout', 'command_timeout', 'command_retries', 'setpoint_timeout',
-         'min_setpoint_rate')
+         'min_setpoint_rate', 'readiness_grace')
 
 
 def _fixed():
@@ -74,6 +75,7 @@ class MavlinkBridge(Node):
         self.declare_parameter('urls', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('sysids', Parameter.Type.INTEGER_ARRAY, _fixed())
         self.declare_parameter('compids', Parameter.Type.INTEGER_ARRAY, _fixed())
+        self.declare_parameter('yaws', Parameter.Type.DOUBLE_ARRAY, _fixed())
         self.declare_parameter('system_id', 255, _fixed())
         self.declare_parameter('component_id', mavlink.MAV_COMP_ID_MISSIONPLANNER, _fixed())
         self.declare_parameter('signing_key_file', '', _fixed())
@@ -84,6 +86,7 @@ class MavlinkBridge(Node):
         self.declare_parameter('min_setpoint_rate', 4.0)
         self.declare_parameter('telemetry_rate', 10.0, _fixed())
         self.declare_parameter('state_rate', 2.0, _fixed())
+        self.declare_parameter('readiness_grace', 2.0)
         self.declare_parameter('reconnect_delay', 2.0, _fixed())
         self.declare_parameter('px4_prestream', 1.0)
         self.declare_parameter('io_rate', 50.0, _fixed())
@@ -94,7 +97,9 @@ class MavlinkBridge(Node):
         urls = list(self._array('urls') or [d.mavlink_url for d in team.drones])
         sysids = list(self._array('sysids') or [d.sysid for d in team.drones])
         compids = list(self._array('compids') or [1] * len(names))
-        for what, values in (('urls', urls), ('sysids', sysids), ('compids', compids)):
+        yaws = list(self._array('yaws') or [None] * len(names))
+        for what, values in (('urls', urls), ('sysids', sysids), ('compids', compids),
+                             ('yaws', yaws)):
             if len(values) != len(names):
                 raise ValueError(f'parameter {what} has {len(values)} entries for '
                                  f'{len(names)} drones')
@@ -111,8 +116,8 @@ class MavlinkBridge(Node):
         now = time.monotonic()
         self.links = []
         try:
-            for name, url, sysid, compid in zip(names, urls, sysids, compids):
-                link = VehicleLink(name, url, sysid, self.config, compid)
+            for name, url, sysid, compid, yaw in zip(names, urls, sysids, compids, yaws):
+                link = VehicleLink(name, url, sysid, self.config, compid, yaw)
                 link.open(now)
                 self.links.append(link)
         except Exception:
@@ -179,7 +184,9 @@ class MavlinkBridge(Node):
                           min_setpoint_rate=value('min_setpoint_rate').value,
                           telemetry_rate=value('telemetry_rate').value,
                           state_rate=value('state_rate').value,
+                          readiness_grace=value('readiness_grace').value,
                           reconnect_delay=value('reconnect_delay').value,
+                          tick_period=1.0 / value('io_rate').value,
                           signing_key=signing_key)
 
     def _check_parameters(self, parameters):
@@ -196,6 +203,12 @@ class MavlinkBridge(Node):
             elif name in ('telemetry_rate', 'state_rate'):
                 if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
                     problem = 'must be a float >= 0 (Hz, 0 = do not ask)'
+            elif name == 'readiness_grace':
+                if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
+                    problem = 'must be a float >= 0 (s)'
+            elif name == 'yaws' and value is not None:
+                if not all(math.isfinite(v) for v in value):
+                    problem = 'entries must be finite headings (rad, ENU)'
             elif name in ('io_rate', 'state_publish_rate'):
                 if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
                     problem = 'must be a float > 0 (Hz)'
@@ -356,19 +369,33 @@ class MavlinkBridge(Node):
         return requested if requested and requested > 0.0 else self.config.command_timeout
 
     async def _wait_ready(self, link, timeout):
-        """Wait (without blocking) for the vehicle's EKF/GPS readiness; None or why not."""
-        if link.ready is not False:
-            return None
-        if await self._wait(lambda: link.ready is not False, timeout):
-            return None
-        return f'not ready to fly after waiting {timeout:g} s: {link.readiness_text()}'
+        """Wait (without blocking) for the vehicle's EKF/GPS readiness.
+
+        Returns
+        -------
+        refusal : str or None
+            Why the command must not go out (still not ready after ``timeout``).
+        note : str
+            For the reply when readiness is unknown (a report never arrived), else ''.
+        """
+        if link.ready(time.monotonic()) is False:
+            await self._wait(lambda: link.ready(time.monotonic()) is not False, timeout)
+        now = time.monotonic()
+        ready = link.ready(now)
+        if ready is False:
+            return (f'not ready to fly after waiting {timeout:g} s: '
+                    f'{link.readiness_text(now)}'), ''
+        if ready is None:
+            return None, f' (readiness not checked: {link.readiness_text(now)})'
+        return None, ''
 
     async def _arm(self, link, request, response):
         verb = 'arm' if request.data else 'disarm'
         timeout = self._timeout()
         refusal = link.refuse_command(time.monotonic())
+        note = ''
         if refusal is None and request.data:
-            refusal = await self._wait_ready(link, timeout)
+            refusal, note = await self._wait_ready(link, timeout)
         if refusal is not None:
             response.success, response.message = False, f'{verb} {link.name}: {refusal}'
             return response
@@ -378,6 +405,7 @@ class MavlinkBridge(Node):
         if result.success:
             message += await self._confirm(link, lambda: link.armed == request.data,
                                            'armed' if request.data else 'disarmed')
+        message += note
         response.success = result.success
         response.message = f'{verb} {link.name}: {message}'
         return response
@@ -430,8 +458,9 @@ class MavlinkBridge(Node):
             refusal = f'timeout must be finite, got {request.timeout}'
         if refusal is None and not link.armed:
             refusal = 'not armed'
+        note = ''
         if refusal is None:
-            refusal = await self._wait_ready(link, timeout)
+            refusal, note = await self._wait_ready(link, timeout)
         param7 = altitude
         if refusal is None and link.autopilot == mav.AUTOPILOT_PX4:
             if link.home_amsl is None:
@@ -446,7 +475,7 @@ class MavlinkBridge(Node):
         result = await self._command(link, mavlink.MAV_CMD_NAV_TAKEOFF,
                                      [0.0, 0.0, 0.0, nan, nan, nan, param7], timeout)
         response.success = result.success
-        response.message = f'takeoff {link.name} to {altitude:g} m: {result.message}'
+        response.message = f'takeoff {link.name} to {altitude:g} m: {result.message}{note}'
         return response
 
     async def _land(self, link, request, response):

@@ -6,17 +6,24 @@ autopilot component ``compid``) and speaks as the ground station (``own_sysid`` 
 is readable and :meth:`VehicleLink.tick` often (the bridge node does both from one timer).
 
 - State from the link: the vehicle's HEARTBEAT (autopilot, mode, armed), EXTENDED_SYS_STATE
-  (landed state), EKF_STATUS_REPORT and GPS_RAW_INT (ready to take off), HOME_POSITION;
-  ``connected`` while a heartbeat arrived within ``link_timeout``; link loss and restoration
-  are reported as events. Stream links (TCP, serial) are re-opened after a loss; UDP needs
-  nothing (the bridge's heartbeats reach the vehicle again when it is back).
+  (landed state), EKF_STATUS_REPORT and GPS_RAW_INT (ready to take off: both must say so; one
+  not reported within ``readiness_grace`` of the connection makes readiness unknown),
+  HOME_POSITION; ``connected`` while a heartbeat arrived within ``link_timeout``; link loss
+  and restoration are reported as events. Stream links (TCP, serial) are re-opened after a loss
+  or a failed read (``connected`` is false from then on); UDP needs nothing (the bridge's
+  heartbeats reach the vehicle again when it is back).
 - Telemetry: LOCAL_POSITION_NED and ATTITUDE, converted to ENU/FLU; on every (re)connection
-  the link asks for them at ``telemetry_rate`` (MAV_CMD_SET_MESSAGE_INTERVAL).
+  the link asks for them at ``telemetry_rate`` and for EXTENDED_SYS_STATE, EKF_STATUS_REPORT
+  and GPS_RAW_INT at ``state_rate`` (MAV_CMD_SET_MESSAGE_INTERVAL).
 - Commands: COMMAND_LONG resent with ``confirmation`` + 1 until a COMMAND_ACK from the vehicle
   arrives or ``timeout`` passes; the result goes to a callback.
-- Setpoints: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED, acceleration only
-  (type_mask 0x0C3F), converted ENU -> NED; the stream rule of :mod:`mavlink_bridge.stream`
-  (forward while accepting, floor rate, brake = zero velocity, type_mask 0x0DC7, on silence).
+- Setpoints: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED, acceleration and yaw
+  (type_mask 0x083F), converted ENU -> NED; the stream rule of :mod:`mavlink_bridge.stream`
+  (forward while accepting, floor rate, brake = zero velocity and yaw, type_mask 0x09C7, on
+  silence). The yaw is a fixed heading: the configured one, else the vehicle's own from
+  ATTITUDE, followed while it does not accept setpoints and frozen from the moment it does
+  (on ArduPilot an ignored yaw hands the heading to WP_YAW_BEHAVIOR, which turns the nose to
+  the direction of travel).
 - Faults: malformed bytes and bad signatures are counted and reported, messages of other
   systems ignored (an unexpected vehicle is reported once), and two senders using the vehicle's
   system id on one link are detected from their interleaved sequence numbers.
@@ -31,7 +38,8 @@ import threading
 
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
-from formation_core.ned import enu_to_ned, frd_rates_to_flu, ned_euler_to_enu, ned_to_enu
+from formation_core.ned import (enu_euler_to_ned, enu_to_ned, frd_rates_to_flu,
+                                ned_euler_to_enu, ned_to_enu, wrap_angle)
 import numpy as np
 
 from mavlink_bridge.stream import ACCELERATION, SetpointStream
@@ -67,9 +75,16 @@ class LinkConfig:
     telemetry_rate : float
         Rate asked for LOCAL_POSITION_NED and ATTITUDE, Hz (0: leave the vehicle's rates).
     state_rate : float
-        Rate asked for EXTENDED_SYS_STATE, Hz (0: leave it).
+        Rate asked for EXTENDED_SYS_STATE, EKF_STATUS_REPORT and GPS_RAW_INT, Hz (0: leave
+        EXTENDED_SYS_STATE to the vehicle and ask for the readiness messages at 1 Hz).
+    readiness_grace : float
+        s after a (re)connection during which a readiness message not yet received counts as
+        not ready; afterwards its absence makes readiness unknown (reported, not waited for).
     reconnect_delay : float
         s between attempts to open a TCP or serial link.
+    tick_period : float
+        s between the owner's :meth:`VehicleLink.tick` calls (0: unknown); the stream floor
+        sends one tick early so that no gap exceeds ``1 / min_setpoint_rate``.
     signing_key : bytes or None
         32-byte MAVLink 2 signing key: sign everything, accept only correctly signed messages.
     """
@@ -84,7 +99,9 @@ class LinkConfig:
     min_setpoint_rate: float = 4.0
     telemetry_rate: float = 10.0
     state_rate: float = 2.0
+    readiness_grace: float = 2.0
     reconnect_delay: float = 2.0
+    tick_period: float = 0.0
     signing_key: bytes = None
 
     def __post_init__(self):
@@ -103,6 +120,10 @@ class LinkConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0 Hz, got {value}')
+        for name in ('readiness_grace', 'tick_period'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ValueError(f'{name} must be >= 0 s, got {value}')
         if self.command_retries < 0:
             raise ValueError(f'command_retries must be >= 0, got {self.command_retries}')
         if self.signing_key is not None and len(self.signing_key) != 32:
@@ -163,11 +184,16 @@ class VehicleLink:
     config : LinkConfig
     compid : int
         The vehicle's autopilot component id (1).
+    yaw : float or None
+        Heading to hold in every setpoint, rad, world ENU (from east, counter-clockwise); None:
+        the vehicle's own heading when it starts accepting setpoints (from ATTITUDE).
     """
 
-    def __init__(self, name, url, sysid, config=LinkConfig(), compid=1):
+    def __init__(self, name, url, sysid, config=LinkConfig(), compid=1, yaw=None):
         if not 1 <= int(sysid) <= 255:
             raise ValueError(f'{name}: sysid must be in 1..255, got {sysid}')
+        if yaw is not None and not math.isfinite(yaw):
+            raise ValueError(f'{name}: yaw must be finite, got {yaw}')
         self.name = name
         self.url = mav.parse_url(url)
         self.sysid = int(sysid)
@@ -176,7 +202,8 @@ class VehicleLink:
         self.connection = None
         self._opening = None
         self._next_open = -math.inf
-        self.stream = SetpointStream(config.setpoint_timeout, config.min_setpoint_rate)
+        self.stream = SetpointStream(config.setpoint_timeout, config.min_setpoint_rate,
+                                     config.tick_period)
         self.telemetry = Telemetry()
         self.new_telemetry = False
         self.events = []              # (level, text): 'info' | 'warn' | 'error'
@@ -192,9 +219,14 @@ class VehicleLink:
         self.mode = ''
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self.connected_since = None
         self.ekf_flags = None
         self.gps_fix = None
         self.home_amsl = None
+        # the heading held in setpoints (ENU, rad): configured, or the vehicle's own
+        self.fixed_yaw = None if yaw is None else float(wrap_angle(yaw))
+        self.heading = self.fixed_yaw
+        self._was_accepting = False
         self.prestream_until = -math.inf
         # counters
         self.counts = {'received': 0, 'bad_data': 0, 'bad_signature': 0, 'setpoints_sent': 0,
@@ -214,7 +246,8 @@ class VehicleLink:
         config = replace(config, own_sysid=self.config.own_sysid,
                          own_compid=self.config.own_compid, signing_key=self.config.signing_key)
         self.config = config
-        self.stream.configure(config.setpoint_timeout, config.min_setpoint_rate)
+        self.stream.configure(config.setpoint_timeout, config.min_setpoint_rate,
+                              config.tick_period)
 
     def open(self, now):
         """Open the connection: UDP at once (errors raise), TCP/serial from a thread."""
@@ -270,8 +303,16 @@ class VehicleLink:
             except OSError:
                 pass
         self.connection = None
+        if self.connected:                  # nothing goes out until the link is back up
+            self._lose_link()
         self._event('warn', f'{self.url}: {why}')
         self._next_open = now + self.config.reconnect_delay
+
+    def _lose_link(self):
+        self.connected = False
+        self.connected_since = None
+        self.telemetry.attitude = None
+        self.heading = self.fixed_yaw
 
     def close(self):
         """Close the connection (a thread still opening one is left to finish alone)."""
@@ -319,25 +360,49 @@ class VehicleLink:
         return (self.connected and self.autopilot == mav.AUTOPILOT_PX4
                 and (self.mode == 'OFFBOARD' or now < self.prestream_until))
 
-    @property
-    def ready(self):
-        """Ready to take off per EKF_STATUS_REPORT / GPS_RAW_INT; None when not reported."""
-        if self.ekf_flags is None and self.gps_fix is None:
-            return None
-        ekf = self.ekf_flags is None or mav.ekf_ready(self.ekf_flags)
-        gps = (self.gps_fix is None or self.gps_fix == mavlink.GPS_FIX_TYPE_NO_GPS
-               or self.gps_fix >= mav.GPS_FIX_REQUIRED)
-        return ekf and gps
+    def _readiness(self):
+        """(what the reports say is wrong, the readiness messages not received)."""
+        problems, missing = [], []
+        if self.ekf_flags is None:
+            missing.append('EKF_STATUS_REPORT')
+        elif not mav.ekf_ready(self.ekf_flags):
+            problems.append(f'EKF flags 0x{self.ekf_flags:04x} (need 0x08 and 0x10 set, '
+                            '0x80 clear)')
+        if self.gps_fix is None:
+            missing.append('GPS_RAW_INT')
+        elif self.gps_fix < mav.GPS_FIX_REQUIRED:
+            problems.append(f'GPS fix type {self.gps_fix} (need >= 3)')
+        return problems, missing
 
-    def readiness_text(self):
-        """Why the vehicle is not ready, for messages."""
-        parts = []
-        if self.ekf_flags is not None and not mav.ekf_ready(self.ekf_flags):
-            parts.append(f'EKF flags 0x{self.ekf_flags:04x} (need 0x08 and 0x10 set, '
-                         '0x80 clear)')
-        if self.gps_fix is not None and 0 < self.gps_fix < mav.GPS_FIX_REQUIRED:
-            parts.append(f'GPS fix type {self.gps_fix} (need >= 3)')
-        return ', '.join(parts) or 'ready'
+    def _in_grace(self, now):
+        return (self.connected_since is None
+                or now - self.connected_since < self.config.readiness_grace)
+
+    def ready(self, now):
+        """Ready to take off per EKF_STATUS_REPORT and GPS_RAW_INT (MAVLINK_NOTES).
+
+        Returns
+        -------
+        bool or None
+            True: both received and both say ready. False: one says not ready, or one has
+            not arrived yet within ``readiness_grace`` of the connection. None: the grace
+            period is over and one of them never arrived (readiness unknown).
+        """
+        problems, missing = self._readiness()
+        if problems:
+            return False
+        if missing:
+            return False if self._in_grace(now) else None
+        return True
+
+    def readiness_text(self, now):
+        """Why the vehicle is not (known to be) ready, for messages."""
+        problems, missing = self._readiness()
+        if missing:
+            when = ('yet' if self._in_grace(now) else
+                    f'within {self.config.readiness_grace:g} s of connecting')
+            problems.append(f'no {" or ".join(missing)} from the vehicle {when}')
+        return ', '.join(problems) or 'ready'
 
     def heartbeat_age(self, now):
         return math.inf if self.last_heartbeat is None else now - self.last_heartbeat
@@ -429,6 +494,9 @@ class VehicleLink:
         armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         if not self.connected:
             self.connected = True
+            self.connected_since = now
+            self.ekf_flags = None           # what a vehicle reported before a loss is stale
+            self.gps_fix = None
             self._event('info', f'link up: {mav.autopilot_name(msg.autopilot)} {mode} '
                         f'{"armed" if armed else "disarmed"} (sysid {self.sysid})')
             self._request_telemetry()
@@ -461,8 +529,12 @@ class VehicleLink:
         self.new_telemetry = True
 
     def _on_attitude(self, msg, now):
-        self.telemetry.attitude = ned_euler_to_enu(msg.roll, msg.pitch, msg.yaw)
+        attitude = ned_euler_to_enu(msg.roll, msg.pitch, msg.yaw)
+        self.telemetry.attitude = attitude
         self.telemetry.rates = frd_rates_to_flu((msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+        if self.fixed_yaw is None and (self.heading is None or not self.accepting):
+            # the vehicle's own heading, until it accepts setpoints: then it is held
+            self.heading = attitude[2]
 
     def _on_extended_state(self, msg, now):
         if msg.landed_state != self.landed_state:
@@ -514,6 +586,10 @@ class VehicleLink:
                             1e6 / self.config.state_rate))
             # the echo of accepted targets is only counted: 1 Hz is plenty
             streams.append((mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, 1e6))
+        # readiness to take off needs both, whatever the vehicle streams by itself
+        readiness = 1e6 / self.config.state_rate if self.config.state_rate > 0.0 else 1e6
+        streams += [(mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT, readiness),
+                    (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, readiness)]
         send = self.connection.mav.command_long_send
         for message_id, interval in streams:
             send(self.sysid, self.compid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
@@ -559,8 +635,7 @@ class VehicleLink:
         if not self.stream.offer(acceleration, now, self.accepting):
             self.counts['setpoints_dropped'] += 1
             return False
-        self._send_acceleration(acceleration, now)
-        return True
+        return self._send_acceleration(acceleration, now)
 
     def reject_setpoint(self, why, now):
         """Count and report a setpoint that must not be sent."""
@@ -571,28 +646,43 @@ class VehicleLink:
     def _time_boot_ms(self, now):
         return int((now - (self._start or now)) * 1000.0) & 0xFFFFFFFF
 
-    def _send_acceleration(self, acceleration, now):
-        afx, afy, afz = (float(a) for a in acceleration)
+    def target_yaw(self, now):
+        """The yaw of the next target, rad, NED (from north, clockwise), or None."""
+        if self.heading is None:
+            self._report('heading', 'warn', 'no ATTITUDE from the vehicle yet: setpoints '
+                         'leave the heading to the autopilot', now)
+            return None
+        return float(enu_euler_to_ned(0.0, 0.0, self.heading)[2])
+
+    def _send_target(self, now, mask, velocity, acceleration):
+        """One SET_POSITION_TARGET_LOCAL_NED on the held heading; False when not sent."""
+        if self.connection is None:         # the link went away: nothing to send it on
+            return False
+        yaw = self.target_yaw(now)
+        if yaw is None:
+            mask, yaw = mask | mav.MASK_YAW, 0.0
         self.connection.mav.set_position_target_local_ned_send(
             self._time_boot_ms(now), self.sysid, self.compid, mavlink.MAV_FRAME_LOCAL_NED,
-            mav.ACCELERATION_ONLY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, afx, afy, afz, 0.0, 0.0)
+            mask, 0.0, 0.0, 0.0, *velocity, *acceleration, yaw, 0.0)
         self.stream.sent(now)
         self.counts['setpoints_sent'] += 1
+        return True
+
+    def _send_acceleration(self, acceleration, now):
+        return self._send_target(now, mav.ACCELERATION_YAW, (0.0, 0.0, 0.0),
+                                 [float(a) for a in acceleration])
 
     def _send_brake(self, now):
-        self.connection.mav.set_position_target_local_ned_send(
-            self._time_boot_ms(now), self.sysid, self.compid, mavlink.MAV_FRAME_LOCAL_NED,
-            mav.VELOCITY_ONLY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self.stream.sent(now)
-        self.counts['setpoints_sent'] += 1
-        self.counts['brakes_sent'] += 1
+        sent = self._send_target(now, mav.VELOCITY_YAW, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        self.counts['brakes_sent'] += int(sent)
+        return sent
 
     # --- time -----------------------------------------------------------------------------
     def tick(self, now):
         """Heartbeat, link loss, command retries and timeouts, the setpoint stream."""
         self._check_opening(now)
         if self.connected and self.heartbeat_age(now) > self.config.link_timeout:
-            self.connected = False
+            self._lose_link()
             self._event('error', f'link lost: no heartbeat for {self.heartbeat_age(now):.1f} s')
             if not self.url.datagram and self.connection is not None:
                 self._drop_connection(now, 're-opening after the link loss')
@@ -620,6 +710,12 @@ class VehicleLink:
                         'zero-velocity hold')
         elif was_holding and not self.stream.holding and self.accepting:
             self._event('info', 'setpoints resumed')
+        accepting = self.accepting
+        if accepting and not self._was_accepting and self.heading is not None:
+            source = 'configured' if self.fixed_yaw is not None else 'from ATTITUDE'
+            self._event('info', f'accepting setpoints: heading held at '
+                        f'{math.degrees(self.heading):.1f} deg ENU ({source})')
+        self._was_accepting = accepting
 
     def _expire_commands(self, now):
         for command, pending in list(self.pending.items()):

@@ -5,7 +5,8 @@ import time
 
 from formation_core import mavlink as mav
 from formation_core import topics
-from formation_core.ned import euler_from_quaternion
+from formation_core.mavlink import mavlink
+from formation_core.ned import enu_euler_to_ned, euler_from_quaternion
 from formation_msgs.msg import VehicleState
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -61,7 +62,7 @@ def test_an_enu_setpoint_moves_the_vehicle_the_right_way(rig, recorder):
     r.stream((0.6, 0.0, 0.0), 1.0)                   # east
     moved = r.position() - start
     assert moved[0] > 0.12 and abs(moved[1]) < 0.03 and abs(moved[2]) < 0.1
-    sent = log.since(start_time, mav.ACCELERATION_ONLY)
+    sent = log.since(start_time, mav.ACCELERATION_YAW)
     assert sent and sent[-1].coordinate_frame == 1       # MAV_FRAME_LOCAL_NED
     assert (sent[-1].afx, sent[-1].afy, sent[-1].afz) == pytest.approx((0.0, 0.6, 0.0))
     start = r.position()
@@ -74,7 +75,7 @@ def test_an_enu_setpoint_moves_the_vehicle_the_right_way(rig, recorder):
 
 
 def test_stream_rate_follows_the_controller_with_a_2_hz_floor(rig, recorder):
-    r = rig(bridge={'setpoint_timeout': 2.5, 'min_setpoint_rate': 2.0})
+    r = rig(bridge={'setpoint_timeout': 6.0, 'min_setpoint_rate': 2.0})
     r.fly()
     log = recorder(r.vehicle())
     start = time.monotonic()
@@ -82,12 +83,16 @@ def test_stream_rate_follows_the_controller_with_a_2_hz_floor(rig, recorder):
     fast = len(log.since(start))
     assert 30 <= fast <= 60                                # ~25 Hz
     start = time.monotonic()
-    r.stream((0.0, 0.0, 0.0), 4.0, rate=0.5)              # a controller at 0.5 Hz
+    r.stream((0.0, 0.0, 0.0), 5.0, rate=0.2)              # one setpoint in 5 s
     slow = log.since(start)
-    assert len(slow) >= 7                                  # >= 2 Hz, padded by the bridge
-    assert {m.type_mask for m in slow} == {mav.ACCELERATION_ONLY}      # fresh: no brake
-    times = [t for t, _ in log.received if t >= start]
-    assert max(np.diff(times)) < 0.75
+    assert {m.type_mask for m in slow} == {mav.ACCELERATION_YAW}       # fresh: no brake
+    # the bridge's send times (time_boot_ms, ms): padded to above 2 Hz, no gap over ~0.5 s
+    sent = np.array([m.time_boot_ms for m in slow]) * 1e-3
+    gaps = np.diff(sent)
+    assert len(gaps) >= 8
+    assert len(gaps) / (sent[-1] - sent[0]) > 2.0, gaps
+    assert gaps.max() <= 0.52, gaps                        # 0.5 s + timer lateness
+    assert np.median(gaps) < 0.5, gaps
 
 
 def test_setpoint_silence_sends_a_hold_instead_of_the_stale_acceleration(rig, recorder):
@@ -98,15 +103,15 @@ def test_setpoint_silence_sends_a_hold_instead_of_the_stale_acceleration(rig, re
     silence = time.monotonic()
     r.wait_state(lambda s: s.holding, what='the hold')
     assert 'hold' in r.state().message
-    r.ros.wait_for(lambda: log.since(silence, mav.VELOCITY_ONLY), 3.0, 'the brake')
-    brake = log.since(silence, mav.VELOCITY_ONLY)[0]
+    r.ros.wait_for(lambda: log.since(silence, mav.VELOCITY_YAW), 3.0, 'the brake')
+    brake = log.since(silence, mav.VELOCITY_YAW)[0]
     assert (brake.vx, brake.vy, brake.vz) == (0.0, 0.0, 0.0)
-    assert not log.since(silence + 0.45, mav.ACCELERATION_ONLY)
+    assert not log.since(silence + 0.45, mav.ACCELERATION_YAW)
     assert time.monotonic() - silence < 2.0
     r.ros.spin_for(2.0)
     # braked and held; ArduPilot alone would have kept accelerating for GUID_TIMEOUT (3 s)
     assert np.linalg.norm(r.velocity()) < 0.1
-    assert len(log.since(silence + 1.0, mav.VELOCITY_ONLY)) >= 3      # the floor keeps going
+    assert len(log.since(silence + 1.0, mav.VELOCITY_YAW)) >= 3       # the floor keeps going
     r.stream((0.0, 0.0, 0.0), 0.3)
     r.wait_state(lambda s: not s.holding, what='setpoints resumed')
 
@@ -119,7 +124,7 @@ def test_non_finite_and_wrong_frame_setpoints_are_rejected_and_never_sent(rig, r
     r.stream((math.nan, 0.0, 0.0), 0.4)
     r.stream((0.0, math.inf, 0.0), 0.2)
     r.stream((1.0, 0.0, 0.0), 0.2, frame='map')
-    assert not log.since(start, mav.ACCELERATION_ONLY)
+    assert not log.since(start, mav.ACCELERATION_YAW)
     assert all(math.isfinite(v) for m in log.since(start)
                for v in (m.afx, m.afy, m.afz, m.vx, m.vy, m.vz))
     link = r.link()
@@ -168,7 +173,7 @@ def test_px4_gets_offboard_with_a_prestream_and_amsl_takeoff(rig, recorder):
     r.fly(altitude=0.8)
     assert r.state().mode == 'OFFBOARD'
     assert r.position()[2] == pytest.approx(0.8, abs=0.07)      # 250.8 m AMSL asked
-    assert log.since(0.0, mav.VELOCITY_ONLY)                    # streamed before the switch
+    assert log.since(0.0, mav.VELOCITY_YAW)                     # streamed before the switch
     r.ros.spin_for(2.5)                                         # > COM_OF_LOSS_T: stays
     assert r.state().mode == 'OFFBOARD' and r.vehicle().autopilot.mode == 'OFFBOARD'
     start = r.position()
@@ -194,7 +199,7 @@ def test_a_vehicle_that_never_answers_blocks_nothing(ros, rig, recorder):
     start = time.monotonic()
     r.stream((0.3, 0.0, 0.0), 1.5, drone='d0')
     assert not pending.done()                                 # still waiting for its ACK...
-    assert len(log.since(start, mav.ACCELERATION_ONLY)) >= 30  # ...while d0 is served
+    assert len(log.since(start, mav.ACCELERATION_YAW)) >= 30   # ...while d0 is served
     ros.wait_for(pending.done, 10.0, 'the timeout of the mute arm')
     result = pending.result()
     assert not result.success and 'no COMMAND_ACK within 3 s' in result.message
@@ -242,7 +247,8 @@ def test_arming_waits_for_the_ekf_within_the_timeout(rig):
     from rclpy.parameter import Parameter
     r = rig(sim={'ready_delay': 4.0}, bridge={'command_timeout': 1.0})
     r.wait_state(lambda s: s.connected, what='connection')
-    r.ros.wait_for(lambda: r.link().ready is False, 5.0, 'the EKF report')
+    r.ros.wait_for(lambda: r.link().ready(time.monotonic()) is False and r.link().ekf_flags,
+                   5.0, 'the EKF report')
     response = r.call('arm', data=True)
     assert not response.success and 'not ready to fly after waiting 1 s' in response.message
     assert 'EKF flags' in response.message and not r.vehicle().autopilot.armed
@@ -250,4 +256,80 @@ def test_arming_waits_for_the_ekf_within_the_timeout(rig):
     ready_at = r.vehicle().autopilot.start + 4.0              # the simulator's clock
     response = r.call('arm', data=True)
     assert response.success, response.message
-    assert r.link().ready and time.monotonic() >= ready_at      # it waited for the EKF
+    assert r.link().ready(time.monotonic()) and time.monotonic() >= ready_at   # it waited
+    assert 'not checked' not in response.message
+
+
+def _ned_yaw(enu_yaw):
+    return enu_euler_to_ned(0.0, 0.0, enu_yaw)[2]
+
+
+def test_setpoints_and_the_brake_hold_the_heading_the_vehicle_had(rig, recorder):
+    r = rig(sim={'yaws': [0.7]}, bridge={'setpoint_timeout': 0.4})
+    r.fly()
+    log = recorder(r.vehicle())
+    start = time.monotonic()
+    r.stream((0.0, 0.9, 0.0), 2.0)                   # north, fast: ArduPilot would face north
+    assert r.velocity()[1] > 0.8
+    sent = log.since(start)
+    assert {m.type_mask for m in sent} <= {mav.ACCELERATION_YAW, mav.VELOCITY_YAW}
+    assert len(log.since(start, mav.ACCELERATION_YAW)) > 50
+    assert all(m.yaw == pytest.approx(_ned_yaw(0.7), abs=1e-6) for m in sent)
+    assert r.vehicle().autopilot.yaw == pytest.approx(0.7, abs=1e-6)     # the nose stayed
+    silence = time.monotonic()
+    r.wait_state(lambda s: s.holding, what='the hold')
+    r.ros.wait_for(lambda: log.since(silence, mav.VELOCITY_YAW), 3.0, 'the brake')
+    r.ros.spin_for(1.0)
+    brakes = log.since(silence, mav.VELOCITY_YAW)
+    assert all(m.yaw == pytest.approx(_ned_yaw(0.7), abs=1e-6) for m in brakes)
+    assert r.vehicle().autopilot.yaw == pytest.approx(0.7, abs=1e-6)
+
+
+def test_a_configured_yaw_is_what_the_vehicle_turns_to(rig, recorder):
+    r = rig(sim={'yaws': [0.2]}, bridge={'yaws': [1.2]})
+    odom = r.ros.collect(Odometry, topics.mavlink_odom('d0'), qos_profile_sensor_data)
+    r.fly()
+    assert 'heading held at 68.8 deg ENU (configured)' in ''.join(
+        s.message for s in r.states['d0'])
+    log = recorder(r.vehicle())
+    r.stream((0.0, 0.0, 0.0), 2.0)                    # 1 rad at 60 deg/s: about 1 s
+    assert all(m.yaw == pytest.approx(_ned_yaw(1.2)) for m in log.since(0.0))
+    assert r.vehicle().autopilot.yaw == pytest.approx(1.2, abs=1e-6)
+    q = odom[-1].pose.pose.orientation                   # and ATTITUDE says so
+    assert euler_from_quaternion((q.x, q.y, q.z, q.w))[2] == pytest.approx(1.2, abs=0.02)
+
+
+@pytest.mark.parametrize('lacking', [['EKF_STATUS_REPORT'],
+                                     ['EKF_STATUS_REPORT', 'GPS_RAW_INT']])
+def test_readiness_never_reported_is_waited_for_then_named_in_the_reply(rig, lacking):
+    r = rig(start_bridge=False)
+    vehicle = r.vehicle()
+    for name in lacking:                  # a vehicle that has no such message at all
+        msgid = getattr(mavlink, f'MAVLINK_MSG_ID_{name}')
+        del vehicle.defaults[msgid], vehicle.intervals[msgid]
+    r.start_bridge(readiness_grace=1.5)
+    r.wait_state(lambda s: s.connected, what='connection')
+    response = r.call('arm', data=True)
+    assert response.success, response.message
+    assert time.monotonic() - r.link().connected_since >= 1.5     # it waited for the grace
+    missing = ' or '.join(lacking)
+    assert (f'readiness not checked: no {missing} from the vehicle within 1.5 s of connecting'
+            in response.message)
+    if len(lacking) == 1:
+        assert r.link().gps_fix == mav.GPS_FIX_REQUIRED
+
+
+def test_readiness_messages_are_requested_and_gps_without_a_fix_is_not_ready(rig):
+    r = rig(start_bridge=False, sim={'ready_delay': 0.0})
+    vehicle = r.vehicle()
+    vehicle.intervals[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = None    # not streamed
+    vehicle.intervals[mavlink.MAVLINK_MSG_ID_GPS_RAW_INT] = None          # unless asked
+    vehicle.autopilot.gps_fix = lambda now: mavlink.GPS_FIX_TYPE_NO_GPS
+    r.start_bridge(command_timeout=1.0)
+    r.wait_state(lambda s: s.connected, what='connection')
+    r.ros.wait_for(lambda: r.link().gps_fix is not None and r.link().ekf_flags is not None,
+                   5.0, 'the requested EKF_STATUS_REPORT and GPS_RAW_INT')
+    assert mav.ekf_ready(r.link().ekf_flags)
+    response = r.call('arm', data=True)
+    assert not response.success, response.message
+    assert 'GPS fix type 0 (need >= 3)' in response.message and not vehicle.autopilot.armed
