@@ -235,7 +235,9 @@ def test_runs_as_a_process(ros, processes):
     ros.wait_for(lambda: len(setpoints) >= 5 or process.poll() is not None, 60.0,
                  'setpoints from the process')
     assert process.poll() is None
-    assert 'rpt_controller_d8' in ros.helper.get_node_names()
+    # the graph (node names) is discovered separately from the data: wait for it too
+    ros.wait_for(lambda: 'rpt_controller_d8' in ros.helper.get_node_names(), 30.0,
+                 'the node rpt_controller_d8 in the ROS graph')
     out, err = processes.stop(process)
     assert 'tracking for d8' in out + err
 
