@@ -37,7 +37,7 @@ import math
 
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
-from formation_core.ned import enu_euler_to_ned, ned_to_enu, wrap_angle
+from formation_core.ned import ned_euler_to_enu, ned_to_enu, wrap_angle
 import numpy as np
 
 ON_GROUND = mavlink.MAV_LANDED_STATE_ON_GROUND
@@ -614,7 +614,7 @@ class Autopilot:
         t, i = self.targets, self.index
         if groups.yaw and math.isfinite(msg.yaw):
             t.yaw_mode[i] = YAW_FIXED
-            t.yaw_goal[i] = enu_euler_to_ned(0.0, 0.0, msg.yaw)[2]     # NED -> ENU, same map
+            t.yaw_goal[i] = ned_euler_to_enu(0.0, 0.0, msg.yaw)[2]
         elif groups.yaw_rate and math.isfinite(msg.yaw_rate):
             t.yaw_mode[i] = YAW_RATE
             t.yaw_rate[i] = -msg.yaw_rate              # NED: clockwise; ENU: counter-clockwise

@@ -131,7 +131,8 @@ def write_plan(path, plan):
 
 def _need(mapping, key, where):
     if not isinstance(mapping, dict) or key not in mapping:
-        raise PlanFileError(f'{where}: missing field {key!r}')
+        raise PlanFileError(f'{where}: missing field {key!r}' if where
+                            else f'missing field {key!r}')
     return mapping[key]
 
 
@@ -149,6 +150,35 @@ def _check_value(value):
     if isinstance(value, list):
         return [_check_value(v) for v in value]
     return value
+
+
+def curve_from_dict(entry, where='', degree=None, name=None):
+    """One plan-file trajectory (``knots``, ``control_points``, ``degree``) as a BSplineCurve.
+
+    Parameters
+    ----------
+    entry : dict
+        The trajectory object; other keys (``drone``) are not read.
+    where : str
+        What to call it in errors (prefix ``where: ``; none when empty).
+    degree : int, optional
+        Degree when the entry has none (default: ``degree`` is required).
+    name : str, optional
+        The drone, added to errors about the values: ``where (name): ...``.
+
+    Raises
+    ------
+    PlanFileError
+        A missing field (named) or values the curve refuses.
+    """
+    knots = _need(entry, 'knots', where)
+    control_points = _need(entry, 'control_points', where)
+    degree = _need(entry, 'degree', where) if degree is None else entry.get('degree', degree)
+    try:
+        return BSplineCurve(knots, control_points, degree)
+    except (ValueError, TypeError) as error:
+        label = f'{where} ({name})' if name else where
+        raise PlanFileError(f'{label}: {error}' if label else str(error)) from None
 
 
 def plan_from_dict(document, source='plan'):
@@ -190,12 +220,7 @@ def plan_from_dict(document, source='plan'):
         name = _need(entry, 'drone', where)
         if not isinstance(name, str) or not name:
             raise PlanFileError(f'{where}.drone: expected a drone name')
-        try:
-            curve = BSplineCurve(_need(entry, 'knots', where),
-                                 _need(entry, 'control_points', where),
-                                 _need(entry, 'degree', where))
-        except (ValueError, TypeError) as error:
-            raise PlanFileError(f'{where} ({name}): {error}') from None
+        curve = curve_from_dict(entry, where, name=name)
         if curve.dimension != 3:
             raise PlanFileError(f'{where} ({name}): control points must be [x, y, z]')
         drones.append(name)

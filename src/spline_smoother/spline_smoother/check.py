@@ -29,6 +29,7 @@ from scipy.spatial import cKDTree
 from formation_core import flatness
 from formation_core.bspline import BSplineCurve
 from formation_core.model import Limits, Room
+from formation_core.planfile import curve_from_dict
 from formation_core.separation import in_conflict, pair_distances
 
 #: Sampling step of the separation check before bisection, s (the smoothed-trajectory rate).
@@ -50,11 +51,7 @@ def _as_curve(item):
     if isinstance(item, BSplineCurve):
         return item
     if isinstance(item, dict):
-        missing = [key for key in ('knots', 'control_points') if key not in item]
-        if missing:
-            raise ValueError(f'missing field {missing[0]!r} (expected knots, control_points '
-                             'and degree)')
-        return BSplineCurve(item['knots'], item['control_points'], item.get('degree', 3))
+        return curve_from_dict(item, degree=3)
     if all(hasattr(item, name) for name in ('t', 'c', 'k')):
         # scipy.interpolate.BSpline: c may hold more rows than len(t) - k - 1 (ignored)
         knots, degree = np.asarray(item.t, dtype=float), item.k

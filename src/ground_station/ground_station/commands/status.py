@@ -29,13 +29,18 @@ def add_arguments(parser):
 
 
 def _drones(ros, configured):
+    """The configured drones and every drone with a state or tracking topic in the graph."""
     found = set(configured)
     for name, _ in ros.helper.get_topic_names_and_types():
         match = _STATE.match(name)
         if match:
             found.add(match.group(1))
-    return sorted(found, key=lambda n: [int(t) if t.isdigit() else t
-                                        for t in re.split(r'(\d+)', n)])
+    return found
+
+
+def _natural(name):
+    """Sort key: drone_2 before drone_10."""
+    return [int(t) if t.isdigit() else t for t in re.split(r'(\d+)', name)]
 
 
 def run(args):
@@ -51,9 +56,7 @@ def run(args):
         # ends early once every drone found so far has reported on both topics and a second
         # has passed
         while time.monotonic() - start < args.wait:
-            for drone in _drones(ros, configured):
-                if drone in drones:
-                    continue
+            for drone in _drones(ros, configured) - set(drones):
                 drones.append(drone)
                 ros.helper.create_subscription(
                     VehicleState, topics.mavlink_state(drone),
@@ -65,7 +68,7 @@ def run(args):
             heard = drones and all(d in states and d in tracking for d in drones)
             if heard and time.monotonic() - start >= min(1.0, args.wait):
                 break
-        drones = _drones(ros, drones)
+        drones.sort(key=_natural)
         now = ros.helper.get_clock().now().nanoseconds * 1e-9
     if not drones:
         print('no drones heard (no /<drone>/mavlink/state or /<drone>/tracking topics)')
