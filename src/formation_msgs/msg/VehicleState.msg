@@ -27,3 +27,11 @@ bool accepting_setpoints                # connected, armed, setpoint mode and in
 bool holding                            # setpoints went silent: the bridge sent a safe hold
 uint32 setpoints_sent                   # SET_POSITION_TARGET_LOCAL_NED messages sent so far
 string message                          # last notable event (link lost, duplicate sysid, ...)
+
+# readiness and power (indoor flight: the autopilot's own prearm state; see mavlink_bridge README)
+bool ready                              # the autopilot would arm now: SYS_STATUS prearm bit where
+                                        # it is reported, else the bridge's EKF/GPS rule
+string not_ready_reason                 # why not: the last "PreArm: ..." text or the rule that
+                                        # failed; empty when ready
+float32 battery_voltage                 # V, from SYS_STATUS / BATTERY_STATUS; NaN when unknown
+int8 battery_remaining                  # percent 0..100; -1 when unknown
