@@ -123,8 +123,9 @@ class Room:
         ----------
         points : array_like, shape (..., 3)
             Positions, m, world frame.
-        margin : float or array_like of shape (3,)
-            Clearance to keep from every wall, floor and ceiling, m.
+        margin : float or array_like of shape (3,) or (..., 3)
+            Clearance to keep from every wall, floor and ceiling, m (per point when it
+            has the shape of ``points``, or broadcasts to it).
 
         Returns
         -------
@@ -133,7 +134,8 @@ class Room:
         points = np.asarray(points, dtype=float)
         if points.shape[-1:] != (3,):
             raise ValueError(f'points must have shape (..., 3), got {points.shape}')
-        margin = np.broadcast_to(np.asarray(margin, dtype=float), (3,))
+        margin = np.asarray(margin, dtype=float)
+        margin = np.broadcast_to(margin, (3,) if margin.ndim <= 1 else points.shape)
         inside = (points >= self.lower + margin) & (points <= self.upper - margin)
         return np.all(inside, axis=-1)
 
@@ -147,7 +149,25 @@ class Room:
         ----------
         points : array_like, shape (..., 3)
             Positions, m, world frame.
-        radius : float
-            Vehicle radius, m.
+        radius : float or array_like of shape (...)
+            Vehicle radius, m; an array gives each point (for example each drone) its own.
         """
-        return self.contains(points, margin=(radius, radius, 0.0))
+        radius = np.asarray(radius, dtype=float)
+        return self.contains(points, margin=np.stack([radius, radius, np.zeros_like(radius)],
+                                                     axis=-1))
+
+    def clearance(self, points):
+        """Horizontal distance of each point to the nearest side wall, m (negative outside).
+
+        Parameters
+        ----------
+        points : array_like, shape (..., 2) or (..., 3)
+            Positions, m, world frame.
+
+        Returns
+        -------
+        numpy.ndarray, shape (...)
+        """
+        points = np.asarray(points, dtype=float)
+        return np.minimum.reduce([points[..., 0] - self.x_min, self.x_max - points[..., 0],
+                                  points[..., 1] - self.y_min, self.y_max - points[..., 1]])

@@ -45,30 +45,37 @@ def _det(ax, ay, bx, by):
 
 
 @numba.njit(cache=True)
-def track_progress(position, goal, tolerance, best, progress_at, arrived_at, k):
+def track_progress(position, goal, z, z_goal, tolerance, best, progress_at, arrived_at, k,
+                   climbing):
     """Update the arrival and progress records of every drone at step ``k`` (in place).
 
     Parameters
     ----------
     position, goal : float arrays, shape (n, 2)
         Horizontal positions and goals, m.
+    z, z_goal : float arrays, shape (n,)
+        Heights and goal heights, m.
     tolerance : float
-        Goal tolerance epsilon_{g,p}, m.
+        Goal tolerance epsilon_{g,p} (horizontal), m; a drone is at its goal when it is
+        horizontally within it and at its goal height.
     best : float array, shape (n,)
-        Closest distance to the goal so far (counted in steps of 1 cm), m.
+        Closest horizontal distance to the goal so far (counted in steps of 1 cm), m.
     progress_at : int64 array, shape (n,)
-        Last step at which the drone got 1 cm closer or was at its goal.
+        Last step at which the drone got 1 cm closer horizontally, moved vertically towards
+        its goal height (``climbing``) or was at its goal.
     arrived_at : int64 array, shape (n,)
         Step since which the drone has been at its goal (-1: not there).
     k : int
         The step.
+    climbing : bool array, shape (n,)
+        Drones whose last vertical step went towards their goal height.
 
     Returns
     -------
     travelling : int
         How many drones are not at their goals.
     farthest : float
-        Largest remaining distance, m.
+        Largest remaining distance (horizontal, or vertical where larger), m.
     last_progress : int
         Latest step at which a travelling drone made progress (-1 if none travels).
     """
@@ -79,7 +86,8 @@ def track_progress(position, goal, tolerance, best, progress_at, arrived_at, k):
         dx = goal[i, 0] - position[i, 0]
         dy = goal[i, 1] - position[i, 1]
         dist = math.sqrt(dx * dx + dy * dy)
-        if dist <= tolerance:
+        dz = abs(z_goal[i] - z[i])
+        if dist <= tolerance and dz == 0.0:
             if arrived_at[i] < 0:
                 arrived_at[i] = k
             progress_at[i] = k
@@ -88,15 +96,17 @@ def track_progress(position, goal, tolerance, best, progress_at, arrived_at, k):
         if dist < best[i] - 0.01:
             best[i] = dist
             progress_at[i] = k
+        elif climbing[i]:
+            progress_at[i] = k
         travelling += 1
-        farthest = max(farthest, dist)
+        farthest = max(farthest, max(dist, dz))
         last_progress = max(last_progress, progress_at[i])
     return travelling, farthest, last_progress
 
 
 @numba.njit(cache=True)
 def preferred_velocities(position, goal, velocity, speeds, dt, perturbation, noise, bias,
-                         stalled_speed, ki, kj, first):
+                         stalled_speed, ki, kj, first, sidestep, leave):
     """Algorithm 1, lines 4-9: preferred horizontal velocities, m/s.
 
     Towards the goal at the drone's preferred speed, or exactly onto it when it is less than
@@ -129,6 +139,14 @@ def preferred_velocities(position, goal, velocity, speeds, dt, perturbation, noi
         The neighbour pairs of this step.
     first : bool
         First step (nobody is stalled at rest before it starts).
+    sidestep : float array, shape (n, 2)
+        Sidestep velocity of drones held at their height (:func:`vertical_bounds`), m/s,
+        added before the result is scaled back to the preferred speed (zero: none). A drone
+        within a step of its horizontal goal that must step aside gets ``(goal - p) / dt``
+        plus its sidestep, at most its preferred speed.
+    leave : bool array, shape (n,)
+        Drones that fly along their sidestep at their preferred speed instead (they must
+        get out from above or below a neighbour before they can reach their goal).
     """
     n = position.shape[0]
     crowded = np.zeros(n, dtype=np.bool_)
@@ -141,16 +159,31 @@ def preferred_velocities(position, goal, velocity, speeds, dt, perturbation, noi
         dy = goal[i, 1] - position[i, 1]
         dist = math.sqrt(dx * dx + dy * dy)
         speed = speeds[i]
+        sx = sidestep[i, 0]
+        sy = sidestep[i, 1]
+        if leave[i]:
+            norm = math.sqrt(sx * sx + sy * sy)
+            if norm > 1e-12:
+                pref[i, 0] = sx * speed / norm
+                pref[i, 1] = sy * speed / norm
+                continue
         if dist < speed * dt:
-            pref[i, 0] = dx / dt
-            pref[i, 1] = dy / dt
+            px = dx / dt + sx
+            py = dy / dt + sy
+            if sx != 0.0 or sy != 0.0:
+                norm = math.sqrt(px * px + py * py)
+                if norm > speed:
+                    px *= speed / norm
+                    py *= speed / norm
+            pref[i, 0] = px
+            pref[i, 1] = py
             continue
         ux = dx / dist
         uy = dy / dist
         angle = 2.0 * math.pi * noise[i, 0]
         size = perturbation * noise[i, 1]
-        px = speed * ux + size * math.cos(angle)
-        py = speed * uy + size * math.sin(angle)
+        px = speed * ux + size * math.cos(angle) + sx
+        py = speed * uy + size * math.sin(angle) + sy
         if crowded[i]:
             side = bias * speed
             vx = velocity[i, 0]
@@ -166,7 +199,28 @@ def preferred_velocities(position, goal, velocity, speeds, dt, perturbation, noi
 
 
 @numba.njit(cache=True)
-def pair_windows(pi, pj, ph, z, vz, t_linear, tau, h_sum, r_sum, speed_sum):
+def _band(a, c, s_lo, s_hi, h_sum):
+    """Open interval of s in ``[s_lo, s_hi]`` where ``|a + c (s - s_lo)| < h_sum``.
+
+    Returns ``(start, stop)``; ``start >= stop`` when there is none.
+    """
+    if not s_lo < s_hi:
+        return math.inf, -math.inf
+    if abs(c) > 1e-12:
+        r1 = s_lo + (-h_sum - a) / c
+        r2 = s_lo + (h_sum - a) / c
+        start = max(min(r1, r2), s_lo)
+        stop = min(max(r1, r2), s_hi)
+        if start < stop:
+            return start, stop
+        return math.inf, -math.inf
+    if abs(a) < h_sum:
+        return s_lo, s_hi
+    return math.inf, -math.inf
+
+
+@numba.njit(cache=True)
+def pair_windows(pi, pj, ph, z, vz, t_end, tau, h_sum, r_sum, speed_sum):
     """Vertical-overlap windows of neighbour pairs over the horizon.
 
     Parameters
@@ -176,11 +230,13 @@ def pair_windows(pi, pj, ph, z, vz, t_linear, tau, h_sum, r_sum, speed_sum):
     ph : float array, shape (n, 2)
         Horizontal positions now, m.
     z, vz : float arrays, shape (n,)
-        Heights now (m) and the vertical velocities (m/s) held for another ``t_linear``
-        seconds, after which every drone holds its height (uniform vertical motion that ends
-        at the team arrival time, Algorithm 2).
-    t_linear : float
-        Remaining time of the vertical motion, s (0 once it has ended).
+        Heights now (m) and the vertical velocities (m/s) each drone holds for another
+        ``t_end[i]`` seconds, after which it holds its height: the vertical motion planned
+        this step, predicted the way ORCA predicts every motion, at constant velocity (while
+        a drone follows the uniform profile of Algorithm 2 exactly, ``t_end`` is the time
+        left until the team's vertical arrival).
+    t_end : float array, shape (n,)
+        Remaining time of each drone's vertical motion, s (0 once it holds its height).
     tau : float
         Time horizon, s.
     h_sum, r_sum : float
@@ -194,7 +250,8 @@ def pair_windows(pi, pj, ph, z, vz, t_linear, tau, h_sum, r_sum, speed_sum):
     ki, kj : int64 arrays, shape (K,)
         The pairs kept (vertical overlap within the horizon, horizontally within reach).
     lo, hi : float arrays, shape (K,)
-        Start and end (s from now) of their vertical overlap inside ``[0, tau]``.
+        Start and end (s from now) of their vertical overlap inside ``[0, tau]`` (the hull
+        of the overlap times when the relative motion bends inside the horizon).
     """
     count = pi.shape[0]
     ki = np.empty(count, dtype=np.int64)
@@ -202,31 +259,36 @@ def pair_windows(pi, pj, ph, z, vz, t_linear, tau, h_sum, r_sum, speed_sum):
     lo = np.empty(count)
     hi = np.empty(count)
     kept = 0
-    s_end = min(tau, t_linear)
     for k in range(count):
         i = pi[k]
         j = pj[k]
         a = z[j] - z[i]
-        c = vz[j] - vz[i] if s_end > 0.0 else 0.0
-        start = math.inf
-        stop = -math.inf
-        # linear part s in [0, s_end]: |a + c s| < h_sum
-        if s_end > 0.0:
-            if abs(c) > 1e-12:
-                r1 = (-h_sum - a) / c
-                r2 = (h_sum - a) / c
-                s1 = max(min(r1, r2), 0.0)
-                s2 = min(max(r1, r2), s_end)
-                if s1 < s2:
-                    start = s1
-                    stop = s2
-            elif abs(a) < h_sum:
-                start = 0.0
-                stop = s_end
-        # held part s in [s_end, tau]
-        if s_end < tau and abs(a + c * s_end) < h_sum:
-            start = min(start, s_end)
-            stop = tau
+        end_i = min(tau, t_end[i])
+        end_j = min(tau, t_end[j])
+        if end_i == end_j:
+            # both move until the same time (the uniform profile): one bend at s_end
+            s_end = end_i
+            c = vz[j] - vz[i] if s_end > 0.0 else 0.0
+            start, stop = _band(a, c, 0.0, s_end, h_sum)
+            # held part s in [s_end, tau]
+            if s_end < tau and abs(a + c * s_end) < h_sum:
+                start = min(start, s_end)
+                stop = tau
+        else:
+            # both move until the first end, one until the second, then both hold
+            first = min(end_i, end_j)
+            second = max(end_i, end_j)
+            c1 = vz[j] - vz[i]
+            c2 = vz[j] if end_j > end_i else -vz[i]
+            start, stop = _band(a, c1, 0.0, first, h_sum)
+            a1 = a + c1 * first
+            s2, e2 = _band(a1, c2, first, second, h_sum)
+            if s2 < e2:
+                start = min(start, s2)
+                stop = max(stop, e2)
+            if second < tau and abs(a1 + c2 * (second - first)) < h_sum:
+                start = min(start, second)
+                stop = tau
         if not start < stop:
             continue
         dx = ph[j, 0] - ph[i, 0]
@@ -239,6 +301,248 @@ def pair_windows(pi, pj, ph, z, vz, t_linear, tau, h_sum, r_sum, speed_sum):
         hi[kept] = stop
         kept += 1
     return ki[:kept], kj[:kept], lo[:kept], hi[:kept]
+
+
+#: Gauss-Seidel sweeps of :func:`vertical_velocities` before its exact fallback.
+VERTICAL_SWEEPS = 16
+
+
+@numba.njit(cache=True)
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@numba.njit(cache=True)
+def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum, h_sum,
+                        tau, guard, side_weight, tie_x, tie_y, v_h, kappa):
+    """The vertical velocities of one step: the top and bottom faces of the cylinder VOs.
+
+    Two drones horizontally within ``r_sum + guard`` (one above the other, or nearly) must
+    keep their vertical gap ``g = |z_j - z_i| - h_sum`` (Eq. 2) open. The vertical
+    projection of their velocity obstacle over the horizon (Eq. 1, the top and bottom faces
+    of Fig. 5b) is the half-line of closing speeds above ``g / tau``: the lower drone may
+    climb faster than the upper one by at most ``g / tau`` (so within the horizon it cannot
+    reach the other's downwash, and over a step the gap shrinks by at most ``g dt / tau``:
+    it never closes). Both may move away, or move together. Starting from the preferred
+    vertical velocities, every pair that closes too fast gives up the excess half each
+    (reciprocally, as ORCA does; the other takes what one cannot at its speed limit), in
+    Gauss-Seidel sweeps; velocities still in conflict after ``VERTICAL_SWEEPS`` sweeps are
+    scaled towards zero (which satisfies every pair) over their group of stacked drones, so
+    the result always satisfies every pair exactly. A pair already overlapping vertically is
+    horizontally apart (the separation rule) and kept apart by its horizontal ORCA half-plane
+    instead.
+
+    A drone whose vertical velocity is cut this way is *held*. If its goal height lies past
+    the neighbour that holds it (it must cross that neighbour's layer), it steps aside: it
+    *leaves* (flies straight away from the neighbour, at its preferred speed) when its own
+    horizontal goal lies within ``r_sum + guard`` of both that neighbour and the
+    neighbour's goal (its way to the goal would not get it out), and otherwise turns away by
+    ``side_weight / 2`` of its speed on its way to the goal. Two drones exactly one above
+    the other part along the line between their goals (or their ways to them; else the tie
+    direction).
+
+    Parameters
+    ----------
+    pi, pj : int64 arrays, shape (P,)
+        Neighbour pairs.
+    ph : float array, shape (n, 2)
+        Horizontal positions, m.
+    z, vz_pref, z_goal : float arrays, shape (n,)
+        Heights (m), preferred vertical velocities (m/s, within ``v_v``) and goal heights (m).
+    goal : float array, shape (n, 2)
+        Horizontal goals, m.
+    speeds : float array, shape (n,)
+        Preferred horizontal speeds, m/s.
+    v_v : float
+        Vertical speed limit, m/s.
+    r_sum, h_sum : float
+        ``r_i + r_j`` and ``h_i + h_j`` with the planning margin, m.
+    tau : float
+        Time horizon, s.
+    guard : float
+        Horizontal distance beyond ``r_sum`` within which a pair still counts as stacked, m.
+    side_weight : float
+        Sidestep speed, fraction of the preferred speed.
+    tie_x, tie_y : float
+        Unit direction of the sidestep of the lower-numbered drone of a pair exactly above
+        one another (the other goes the opposite way).
+
+    Returns
+    -------
+    vz : float array, shape (n,)
+        Vertical velocities, m/s, within ``[-v_v, v_v]``.
+    side : float array, shape (n, 2)
+        Sidestep velocities, m/s (zero for drones not stepping aside).
+    leave : bool array, shape (n,)
+        Drones that fly straight away (their sidestep replaces the way to the goal).
+    held : bool array, shape (n,)
+        Drones whose vertical velocity differs from the preferred one.
+    """
+    n = ph.shape[0]
+    zone = r_sum + guard
+    reach = 2.0 * v_v * tau
+    count = pi.shape[0]
+    low = np.empty(count, dtype=np.int64)
+    up = np.empty(count, dtype=np.int64)
+    slack = np.empty(count)
+    depth = np.empty(count)
+    away_x = np.empty(count)
+    away_y = np.empty(count)
+    m = 0
+    for k in range(count):
+        i = pi[k]
+        j = pj[k]
+        dx = ph[i, 0] - ph[j, 0]
+        dy = ph[i, 1] - ph[j, 1]
+        dist = math.sqrt(dx * dx + dy * dy)
+        if dist >= (zone if kappa <= 0.0 else r_sum):
+            continue
+        a = z[j] - z[i]
+        gap = abs(a) - h_sum
+        if gap < 0.0 or gap >= reach:
+            continue
+        if dist > 1e-9:
+            ux = dx / dist
+            uy = dy / dist
+        else:
+            # exactly one above the other: part towards where they are going
+            ux, uy = _parting(goal[i, 0] - goal[j, 0], goal[i, 1] - goal[j, 1], tie_x, tie_y)
+            if ux == tie_x and uy == tie_y:
+                ux, uy = _parting(goal[i, 0] - ph[i, 0] - goal[j, 0] + ph[j, 0],
+                                  goal[i, 1] - ph[i, 1] - goal[j, 1] + ph[j, 1], tie_x, tie_y)
+        # (ux, uy) points from j to i; store the direction from up to low
+        if a > 0.0:
+            low[m], up[m], away_x[m], away_y[m] = i, j, ux, uy
+        else:
+            low[m], up[m], away_x[m], away_y[m] = j, i, -ux, -uy
+        slack[m] = gap / tau
+        depth[m] = r_sum - dist
+        m += 1
+    low = low[:m]
+    up = up[:m]
+    slack = slack[:m]
+    depth = depth[:m]
+    vz = vz_pref.copy()
+    side = np.zeros((n, 2))
+    leave = np.zeros(n, dtype=np.bool_)
+    held = np.zeros(n, dtype=np.bool_)
+    if m == 0:
+        return vz, side, leave, held
+    # which pairs the vertical constraint holds: all (kappa <= 0), or those the horizontal
+    # ORCA cannot separate in time at kappa of their relative speed, judged on the vertical
+    # velocities of the step (a pair that moves together by preference is judged again once
+    # a constraint below or above has cut one of them)
+    active = np.zeros(m, dtype=np.bool_)
+    for _ in range(m + 1):
+        changed = False
+        for k in range(m):
+            if active[k]:
+                continue
+            closing = vz[low[k]] - vz[up[k]]
+            if kappa <= 0.0 or (closing * tau > slack[k] * tau and
+                                depth[k] * closing > kappa * 2.0 * v_h * slack[k] * tau):
+                active[k] = True
+                changed = True
+        if not changed:
+            break
+        _project(vz, low, up, slack, active, v_v)
+    for i in range(n):
+        held[i] = vz[i] != vz_pref[i]
+    # sidesteps of held drones that must cross the layer of the neighbour holding them
+    for k in range(m):
+        if not active[k]:
+            continue
+        lo_d = low[k]
+        up_d = up[k]
+        if held[lo_d] and vz_pref[lo_d] > vz[lo_d] and z_goal[lo_d] > z[up_d] - h_sum:
+            _sidestep(lo_d, up_d, away_x[k], away_y[k], ph, goal, speeds, side_weight, zone,
+                      side, leave)
+        if held[up_d] and vz_pref[up_d] < vz[up_d] and z_goal[up_d] < z[lo_d] + h_sum:
+            _sidestep(up_d, lo_d, -away_x[k], -away_y[k], ph, goal, speeds, side_weight,
+                      zone, side, leave)
+    return vz, side, leave, held
+
+
+@numba.njit(cache=True)
+def _project(vz, low, up, slack, active, v_v):
+    """Make ``vz[low] - vz[up] <= slack`` hold for every active pair (in place).
+
+    Gauss-Seidel sweeps that take the excess closing speed of a pair from both drones, half
+    each (the other takes what one cannot at ``v_v``); if that has not converged after
+    ``VERTICAL_SWEEPS`` sweeps, every group of stacked drones still in conflict is scaled
+    towards zero (where every pair holds, the slacks being non-negative) until it holds.
+    """
+    m = low.shape[0]
+    n = vz.shape[0]
+    for _ in range(VERTICAL_SWEEPS):
+        worst = 0.0
+        for k in range(m):
+            if not active[k]:
+                continue
+            lo_d = low[k]
+            up_d = up[k]
+            excess = vz[lo_d] - vz[up_d] - slack[k]
+            if excess <= 0.0:
+                continue
+            worst = max(worst, excess)
+            room_low = vz[lo_d] + v_v
+            room_up = v_v - vz[up_d]
+            cut_low = min(0.5 * excess, room_low)
+            cut_up = min(excess - cut_low, room_up)
+            cut_low = min(excess - cut_up, room_low)
+            vz[lo_d] -= cut_low
+            vz[up_d] += cut_up
+        if worst <= 1e-12:
+            return
+    parent = np.arange(n)
+    for k in range(m):
+        if active[k]:
+            a_root = _find(parent, low[k])
+            b_root = _find(parent, up[k])
+            if a_root != b_root:
+                parent[a_root] = b_root
+    scale = np.ones(n)
+    for k in range(m):
+        closing = vz[low[k]] - vz[up[k]]
+        if active[k] and closing > slack[k]:
+            root = _find(parent, low[k])
+            scale[root] = min(scale[root], slack[k] / closing)
+    for i in range(n):
+        factor = scale[_find(parent, i)]
+        if factor < 1.0:
+            vz[i] *= factor
+
+
+@numba.njit(cache=True)
+def _parting(dx, dy, tie_x, tie_y):
+    """``(dx, dy)`` as a unit vector, or the tie direction when it is (nearly) zero."""
+    norm = math.sqrt(dx * dx + dy * dy)
+    if norm > 1e-9:
+        return dx / norm, dy / norm
+    return tie_x, tie_y
+
+
+@numba.njit(cache=True)
+def _sidestep(drone, other, ux, uy, ph, goal, speeds, side_weight, zone, side, leave):
+    """Add the sidestep of ``drone`` away from ``other`` along ``(ux, uy)`` (in place).
+
+    The drone leaves (flies straight away) when its goal is above or below both where the
+    other is and where the other is going: there its way to the goal never gets it out.
+    """
+    gx = goal[drone, 0] - ph[other, 0]
+    gy = goal[drone, 1] - ph[other, 1]
+    hx = goal[drone, 0] - goal[other, 0]
+    hy = goal[drone, 1] - goal[other, 1]
+    weight = side_weight * speeds[drone]
+    if math.sqrt(gx * gx + gy * gy) < zone and math.sqrt(hx * hx + hy * hy) < zone:
+        leave[drone] = True
+    else:
+        weight *= 0.5
+    side[drone, 0] += weight * ux
+    side[drone, 1] += weight * uy
 
 
 @numba.njit(cache=True)

@@ -52,9 +52,21 @@ STALLED_SPEED = 0.5
 #: Plan time without any travelling drone getting 1 cm closer to its goal that ends an
 #: attempt as deadlocked, s.
 STALL_TIME = 20.0
-#: The attempts: (bias factor, extra margin as a fraction of r). A later attempt runs only
-#: when the one before deadlocked, hit the time limit or failed the conflict check.
-ATTEMPTS = ((1.0, 0.0), (2.0, 0.05), (4.0, 0.2))
+#: The attempts: (bias factor, extra margin as a fraction of r, horizon factor, slowdown).
+#: A later attempt runs only when the one before deadlocked, hit the time limit or failed
+#: the conflict check. The first three turn harder with a wider margin; the last ones look
+#: less far ahead (tau / 2, no shorter than dt) or fly slower (every drone's preferred speed
+#: set so that it arrives at ``slowdown`` times the straight-line time, the vertical profile
+#: stretched the same), which untangles crowds at walls that the first ones cannot.
+ATTEMPTS = ((1.0, 0.0, 1.0, 1.0), (2.0, 0.05, 1.0, 1.0), (4.0, 0.2, 1.0, 1.0),
+            (1.0, 0.0, 0.5, 1.0), (1.0, 0.0, 1.0, 1.5), (2.0, 0.05, 0.5, 1.5),
+            (1.0, 0.0, 1.0, 2.0))
+#: Horizontal distance beyond ``r_i + r_j`` (with the margin) within which two drones still
+#: count as one above the other for the vertical constraints, as a fraction of r.
+STACK_GUARD = 0.05
+#: Sidestep speed of a drone held at its height by a neighbour above or below it, as a
+#: fraction of its preferred speed (half when its way to the goal already leads out).
+SIDESTEP = 1.0
 
 
 class PlanningError(RuntimeError):
@@ -103,6 +115,9 @@ class PlanResult:
         fallback was used.
     margin : float
         Clearance kept on top of ``2 r`` and ``2 h`` by the plan returned, m.
+    held_steps : int
+        Drone-steps of the plan returned in which a drone was held at its height (or moved
+        away) because a neighbour was above or below it (:func:`core.vertical_velocities`).
     """
 
     times: np.ndarray
@@ -115,6 +130,7 @@ class PlanResult:
     agent_steps: int
     fallback_steps: int
     margin: float
+    held_steps: int = 0
 
 
 @dataclass
@@ -132,6 +148,8 @@ class _Settings:
     time_limit: float
     names: list
     walls: np.ndarray = field(default_factory=core.NO_WALLS.copy)
+    v_v: float = math.inf
+    guard: float = 0.0
     steps: int = 0           # counters over every run made with these settings
     fallback_steps: int = 0
 
@@ -147,6 +165,40 @@ def _non_negative(name, value):
     if not math.isfinite(value) or value < 0.0:
         raise ValueError(f'{name} must be non-negative and finite, got {value!r}')
     return value
+
+
+def _trapezoid(distance, v_max, a_max):
+    """Shortest time over ``distance`` from rest to rest at speed and acceleration limits."""
+    distance = np.abs(distance)
+    ramp = v_max * v_max / a_max
+    return np.where(distance >= ramp, distance / v_max + v_max / a_max,
+                    2.0 * np.sqrt(distance / a_max))
+
+
+def straight_line_bound(starts, goals, v_h, a_h, v_v, a_v):
+    """The straight-line lower bound of a switch's duration, s.
+
+    Each drone flies its straight leg, the horizontal and the vertical part each from rest
+    to rest with a trapezoidal speed profile at the limits (triangular when too short to
+    reach the speed limit); the slowest drone sets the bound. No plan that keeps the limits
+    can be shorter (a smoothed plan, which keeps the acceleration limits too, is at least
+    this long).
+
+    Parameters
+    ----------
+    starts, goals : array_like, shape (n, 3)
+        m, world frame.
+    v_h, a_h, v_v, a_v : float
+        Horizontal and vertical speed (m/s) and acceleration (m/s^2) limits.
+
+    Returns
+    -------
+    float
+    """
+    delta = np.asarray(goals, dtype=float) - np.asarray(starts, dtype=float)
+    times = np.maximum(_trapezoid(np.hypot(delta[:, 0], delta[:, 1]), v_h, a_h),
+                       _trapezoid(delta[:, 2], v_v, a_v))
+    return float(times.max()) if len(times) else 0.0
 
 
 def minimum_times(starts, goals, v_h, v_v):
@@ -188,27 +240,49 @@ def vertical_profile(z_start, z_goal, steps, total):
     return heights
 
 
+def _tie_direction(seed):
+    """Sidestep direction of two drones exactly above one another (deterministic in seed)."""
+    angle = 2.0 * math.pi * ((seed * 0.6180339887498949) % 1.0)
+    return math.cos(angle), math.sin(angle)
+
+
 def _simulate(start_h, goal_h, z_start, z_goal, steps_v, cfg):
-    """One ORCA run (Algorithm 1 for all drones) with the vertical motion ending at step
-    ``steps_v``. Returns the horizontal positions (K + 1, n, 2), K and the arrival times
-    t_i^H."""
+    """One ORCA run (Algorithm 1 for all drones, the vertical motion planned with it).
+
+    Every step each drone's preferred vertical velocity follows Algorithm 2's uniform
+    profile ending at step ``steps_v`` (a drone held back catches up at ``v_v``); the
+    vertical constraints of :func:`core.vertical_velocities` cut it; the horizontal ORCA step
+    then sees the vertical motion chosen (:func:`core.pair_windows`). A drone that is never
+    held moves exactly as Algorithm 2 prescribes.
+
+    Returns the horizontal positions (K + 1, n, 2), the heights (K + 1, n), K, the arrival
+    times (s), how many drone-steps were held and the last step at which a height changed.
+    """
     n = len(start_h)
     dt = cfg.dt
     rng = np.random.default_rng(cfg.seed)
-    vz = (z_goal - z_start) / (steps_v * dt)
+    vz_u = (z_goal - z_start) / (steps_v * dt)
     speed_sum = 2.0 * float(cfg.vmax.max())
     reach = cfg.r_sum + speed_sum * cfg.tau
+    tie_x, tie_y = _tie_direction(cfg.seed)
     position = start_h.copy()
     velocity = np.zeros((n, 2))
     history = [position.copy()]
+    z = z_start.copy()
+    heights = [z.copy()]
+    on_profile = np.ones(n, dtype=bool)      # still exactly on Algorithm 2's profile
+    climbing = np.zeros(n, dtype=bool)
     arrived_at = np.full(n, -1, dtype=np.int64)
     best = np.hypot(*(goal_h - position).T)
     progress_at = np.zeros(n, dtype=np.int64)
     stall_steps = math.ceil(STALL_TIME / dt)
+    held_steps = 0
+    last_change = 0
     k = 0
     while True:
         travelling, farthest, last_progress = core.track_progress(
-            position, goal_h, cfg.tolerance, best, progress_at, arrived_at, k)
+            position, goal_h, z, z_goal, cfg.tolerance, best, progress_at, arrived_at, k,
+            climbing)
         if k >= steps_v and travelling == 0:
             break
         if travelling and (k * dt >= cfg.time_limit - 1e-9 or k - last_progress >= stall_steps):
@@ -222,15 +296,35 @@ def _simulate(start_h, goal_h, z_start, z_goal, steps_v, cfg):
                 f'{_drone_list(cfg.names, late)} did not reach '
                 f'{"its goal" if len(late) == 1 else "their goals"} {reason}, still up to '
                 f'{farthest:.2f} m away', late)
-        z = z_start + vz * (min(k, steps_v) * dt)
         pairs = cKDTree(position).query_pairs(reach, output_type='ndarray')
-        ki, kj, lo, hi = core.pair_windows(
-            np.ascontiguousarray(pairs[:, 0], dtype=np.int64),
-            np.ascontiguousarray(pairs[:, 1], dtype=np.int64), position, z, vz,
-            max(steps_v - k, 0) * dt, cfg.tau, cfg.h_sum, cfg.r_sum, speed_sum)
+        pi = np.ascontiguousarray(pairs[:, 0], dtype=np.int64)
+        pj = np.ascontiguousarray(pairs[:, 1], dtype=np.int64)
+        # vertical: Algorithm 2's profile is the preferred motion ...
+        after = min(k + 1, steps_v)
+        target = z_goal if after >= steps_v else z_start + (z_goal - z_start) * (after / steps_v)
+        vz_pref = np.where(on_profile, vz_u if k < steps_v else 0.0,
+                           np.clip((target - z) / dt, -cfg.v_v, cfg.v_v))
+        # ... cut by the top and bottom faces of the cylinder VOs
+        vz, side, leave, cut = core.vertical_velocities(
+            pi, pj, position, z, vz_pref, z_goal, goal_h, cfg.speeds, cfg.v_v, cfg.r_sum,
+            cfg.h_sum, cfg.tau, cfg.guard, SIDESTEP, tie_x, tie_y, float(cfg.vmax.max()), KAPPA)
+        held_steps += int(np.count_nonzero(cut))
+        on_profile &= ~cut
+        # a drone that is not held reaches its target exactly (on the profile, or back on it)
+        reached = ~cut & (np.abs(target - z) <= cfg.v_v * dt + 1e-12)
+        z_next = np.where(on_profile | reached, target, z + vz * dt)
+        # the horizontal step sees the vertical motion chosen: on the profile exactly as
+        # Algorithm 2 prescribes it, otherwise this step's velocity held to the goal height
+        z_window = np.where(on_profile, z_start + vz_u * (min(k, steps_v) * dt), z)
+        vz_window = np.where(on_profile, vz_u, vz)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            t_off = np.where(vz != 0.0, np.abs(z_goal - z) / np.abs(vz), 0.0)
+        t_end = np.where(on_profile, max(steps_v - k, 0) * dt, t_off)
+        ki, kj, lo, hi = core.pair_windows(pi, pj, position, z_window, vz_window, t_end,
+                                           cfg.tau, cfg.h_sum, cfg.r_sum, speed_sum)
         pref = core.preferred_velocities(position, goal_h, velocity, cfg.speeds, dt,
                                          cfg.perturbation, rng.random((n, 2)), cfg.bias,
-                                         STALLED_SPEED, ki, kj, k == 0)
+                                         STALLED_SPEED, ki, kj, k == 0, side, leave)
         velocity, infeasible = core.orca_velocities(position, velocity, pref, cfg.vmax, ki, kj,
                                                     lo, hi, cfg.r_sum, dt,
                                                     cfg.seed * 1_000_003 + k, cfg.walls,
@@ -239,8 +333,13 @@ def _simulate(start_h, goal_h, z_start, z_goal, steps_v, cfg):
         cfg.steps += 1
         position = position + velocity * dt
         history.append(position)
+        climbing = np.abs(z_goal - z_next) < np.abs(z_goal - z)
+        if np.any(z_next != z):
+            last_change = k + 1
+        z = z_next
+        heights.append(z)
         k += 1
-    return np.array(history), k, arrived_at * dt
+    return np.array(history), np.array(heights), k, arrived_at * dt, held_steps, last_change
 
 
 def _unsafe(found, names, margin):
@@ -252,14 +351,30 @@ def _unsafe(found, names, margin):
         'the drones different heights)', [i, j], t)
 
 
-def _synchronized(starts, goals, target, cfg, radius, half_height, margin):
-    """Algorithms 1-3 with t^V = t^H, checked: ORCA runs until the vertical and horizontal
-    arrivals agree.
+SELECT = 'short'
+import os
+KAPPA = float(os.environ.get('KAPPA', '0.5'))
+BREAK_HELD = True
 
+
+def _better(end, vertical_end, best_end, best_vertical_end):
+    if SELECT == 'sync':
+        return end - vertical_end < best_end - best_vertical_end
+    return (end, end - vertical_end) < (best_end, best_end - best_vertical_end)
+
+
+def _synchronized(starts, goals, target, cfg, radius, half_height, margin):
+    """Algorithms 1-3 with t^V = t^H where the vertical motion is Algorithm 2's, checked.
+
+    ORCA runs until the vertical and horizontal arrivals agree: while no drone is held at
+    its height, the vertical motion is Algorithm 2's uniform profile, and a run whose
+    horizontal arrival lags it is made again with the profile stretched to that arrival.
+    A run in which some drone was held plans its vertical motion itself (the held drones
+    catch up at ``v_v``): stretching the profile cannot make it earlier, so it is the last.
     Every run is a consistent plan (it was simulated with exactly its heights), so the run
     kept is the best-synchronized one that passes :func:`checks.conflicts`. Returns its
-    positions, last step, vertical steps, arrival times and the number of runs; raises the
-    last failure when no run was safe.
+    positions, last step, vertical steps, arrival times, number of runs and held
+    drone-steps; raises the last failure when no run was safe.
     """
     start_h, goal_h = starts[:, :2].copy(), goals[:, :2].copy()
     steps_v = max(1, math.ceil(target / cfg.dt - 1e-9))
@@ -267,8 +382,8 @@ def _synchronized(starts, goals, target, cfg, radius, half_height, margin):
     best = failure = None
     for rounds in range(1, MAX_ROUNDS + 1):
         try:
-            horizontal, end, arrivals = _simulate(start_h, goal_h, starts[:, 2], goals[:, 2],
-                                                  steps_v, cfg)
+            horizontal, heights, end, arrivals, held, last_change = _simulate(
+                start_h, goal_h, starts[:, 2], goals[:, 2], steps_v, cfg)
         except PlanningError as error:
             failure = error
             break
@@ -276,16 +391,16 @@ def _synchronized(starts, goals, target, cfg, radius, half_height, margin):
             # no vertical motion: the heights do not depend on t^V, this run is the plan
             steps_v = end
         horizontal[-1] = goal_h
-        heights = vertical_profile(starts[:, 2], goals[:, 2], steps_v, end)
         positions = np.concatenate([horizontal, heights[:, :, None]], axis=2)
+        vertical_end = max(steps_v, last_change)
         # ORCA is collision-free while every drone's half-planes have a common point; the
         # least-penetration fallback can cut into the margin: never keep an unsafe run
         found = checks.conflicts(cfg.dt * np.arange(end + 1), positions, radius, half_height)
         if found:
             failure = _unsafe(found, cfg.names, margin)
-        elif best is None or end - steps_v < best[1] - best[2]:
-            best = (positions, end, steps_v, arrivals, rounds)
-        if end == steps_v:
+        elif best is None or _better(end, vertical_end, best[1], best[2]):
+            best = (positions, end, vertical_end, arrivals, rounds, held)
+        if end == steps_v or (held and BREAK_HELD):
             break
         # horizontal arrival later than the vertical one: stretch the vertical motion to it
         # (if it never catches up, the best run has a vertical motion that ends earlier)
@@ -303,8 +418,15 @@ def _synchronized(starts, goals, target, cfg, radius, half_height, margin):
 WALL_CLEARANCE = 0.005
 
 
-def _walls(room, radius, starts, goals, names):
-    """The wall box of :func:`core.orca_velocities` for ``room`` (None: no walls)."""
+def _walls(room, radius, starts, goals, names, start_radius):
+    """The wall box of :func:`core.orca_velocities` for ``room`` (None: no walls).
+
+    Goals must keep ``radius`` from the walls; starts only ``start_radius`` (a drone that has
+    drifted inside the planning radius of a wall, but not into its physical radius, flies
+    away from it: its wall half-planes demand it, at ``(radius - distance) / tau``). The box
+    keeps the drones' centres ``WALL_CLEARANCE`` inside ``radius``, but always reaches the
+    goals.
+    """
     if room is None:
         return core.NO_WALLS
     if not isinstance(room, Room):
@@ -315,13 +437,19 @@ def _walls(room, radius, starts, goals, names):
     if walls[0] >= walls[1] or walls[2] >= walls[3]:
         raise ValueError(f'the room {list(room.bounds)} is too small for drones of radius '
                          f'{radius} m')
-    for label, points in (('start', starts), ('goal', goals)):
-        outside = ~room.fits(points, radius)
+    for label, points, keep in (('start', starts, start_radius), ('goal', goals, radius)):
+        outside = ~room.fits(points, keep)
         if np.any(outside):
             i = int(np.flatnonzero(outside)[0])
             raise PlanningError(f'the {label} of {names[i]} {points[i].round(3).tolist()} is '
-                                f'not inside the room {list(room.bounds)} less the radius '
-                                f'{radius:g} m from the walls', [i])
+                                f'not inside the room {list(room.bounds)} less '
+                                + (f'the radius {radius:g} m' if keep == radius else
+                                   f'{keep:g} m (the physical radius)')
+                                + ' from the walls', [i])
+    walls[0] = min(walls[0], goals[:, 0].min())
+    walls[1] = max(walls[1], goals[:, 0].max())
+    walls[2] = min(walls[2], goals[:, 1].min())
+    walls[3] = max(walls[3], goals[:, 1].max())
     return walls
 
 
@@ -329,7 +457,7 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
                   tau=DEFAULT_TAU, seed=0, *, time_limit=None, arrival_time=0.0,
                   pref_speed=None, margin=DEFAULT_MARGIN, perturbation=DEFAULT_PERTURBATION,
                   bias=DEFAULT_BIAS, goal_tolerance=DEFAULT_GOAL_TOLERANCE, names=None,
-                  room=None):
+                  room=None, start_radius=None):
     """:func:`plan`, returning a :class:`PlanResult` (the plan and how it was made).
 
     Parameters are those of :func:`plan`; ``names`` (one string per drone) only changes how
@@ -357,7 +485,9 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
     starts, goals = checks.check_endpoints(starts, goals, radius, half_height, names)
     n = len(starts)
     names = [f'drone {i}' for i in range(n)] if names is None else list(names)
-    walls = _walls(room, radius, starts, goals, names)
+    start_radius = radius if start_radius is None else min(
+        checks.positive('start_radius', start_radius), radius)
+    walls = _walls(room, radius, starts, goals, names, start_radius)
     dist_h = np.hypot(*(goals[:, :2] - starts[:, :2]).T)
     fastest = minimum_times(starts, goals, pref_speed, v_v)
     target = max(float(fastest.max()), arrival_time)
@@ -370,25 +500,30 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
             f'{_drone_list(names, late)} cannot reach '
             f'{"its goal" if len(late) == 1 else "their goals"} within the time limit of '
             f'{time_limit:g} s (needs {target:.2f} s at the speed limits)', late)
-    speeds = np.full(n, pref_speed)
-    if arrival_time > 0.0:
-        speeds = np.minimum(pref_speed, np.maximum(dist_h / arrival_time, 1e-3))
-    widest = margin + max(extra for _, extra in ATTEMPTS) * radius
+    widest = margin + max(attempt[1] for attempt in ATTEMPTS) * radius
     slack = max(0.0, min(endpoint_slack(starts, radius, half_height, widest),
                          endpoint_slack(goals, radius, half_height, widest)))
     total_steps = total_fallback = 0
     failure = None
-    for bias_factor, extra in ATTEMPTS:
+    for bias_factor, extra, tau_factor, slowdown in ATTEMPTS:
         # at most half the margin the goals and starts leave: drones must reach them
         used = min(margin + extra * radius, 0.5 * slack)
-        cfg = _Settings(dt, tau, 2.0 * radius + used, 2.0 * half_height + used,
-                        np.full(n, v_h), speeds, bias * bias_factor, perturbation,
-                        goal_tolerance, int(seed), time_limit, names, walls)
+        arrival = (min(max(arrival_time, slowdown * target), time_limit) if slowdown > 1.0
+                   else arrival_time)
+        attempt_target = min(max(target, arrival), time_limit)
+        speeds = np.full(n, pref_speed)
+        if arrival > 0.0:
+            speeds = np.minimum(pref_speed, np.maximum(dist_h / arrival, 1e-3))
+        cfg = _Settings(dt, max(dt, tau * tau_factor), 2.0 * radius + used,
+                        2.0 * half_height + used, np.full(n, v_h), speeds, bias * bias_factor,
+                        perturbation, goal_tolerance, int(seed), time_limit, names, walls, v_v,
+                        STACK_GUARD * radius)
         try:
-            positions, end, steps_v, arrivals, rounds = _synchronized(
-                starts, goals, target, cfg, radius, half_height, used)
+            positions, end, steps_v, arrivals, rounds, held = _synchronized(
+                starts, goals, attempt_target, cfg, radius, half_height, used)
         except PlanningError as error:
-            # deadlocked, out of time or unsafe: try again turning harder, with more margin
+            # deadlocked, out of time or unsafe: try again turning harder, with more margin,
+            # looking less far ahead or flying slower
             failure = error
             continue
         finally:
@@ -396,9 +531,10 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
             total_fallback += cfg.fallback_steps
         times = dt * np.arange(end + 1)
         return PlanResult(times, positions, float(times[-1]), steps_v * dt, arrivals, rounds,
-                          total_steps, total_steps * n, total_fallback, used)
-    raise PlanningError(f'{failure} (after {len(ATTEMPTS)} attempts, each turning harder with '
-                        'a wider margin)', failure.drones, failure.time)
+                          total_steps, total_steps * n, total_fallback, used, held)
+    raise PlanningError(f'{failure} (after {len(ATTEMPTS)} attempts: turning harder with a '
+                        'wider margin, looking less far ahead, flying slower)', failure.drones,
+                        failure.time)
 
 
 def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
@@ -434,7 +570,9 @@ def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
         neighbours, fraction of the speed), ``goal_tolerance`` (m, epsilon_{g,p}), ``names``
         (drone names for messages), ``room`` (a ``formation_core.model.Room`` or its six
         bounds: walls the drones' cylinders stay inside, as hard half-planes in every drone's
-        LP; default none).
+        LP; default none), ``start_radius`` (m, default ``radius``: how close to a wall a
+        start may be; a drone starting between ``start_radius`` and ``radius`` from a wall,
+        for example one that drifted while hovering, flies away from it first).
 
     Returns
     -------

@@ -77,3 +77,105 @@ def random_cube(n, seed, side=None, radius=1.0):
     starts = _spread(rng, n, side, spacing)
     goals = _spread(rng, n, side, spacing)
     return starts, goals[capt.assignment(starts, goals)]
+
+
+#: Vertical spacing of drones stacked in a column in the downwash cases: 2 h + 0.2 m for
+#: the show's half-height of 1 m (a column just clear of the downwash rule).
+STACK_GAP = 0.2
+
+
+def column(n, center=(3.5, 8.0), bottom=0.5, half_height=1.0, gap=STACK_GAP):
+    """``n`` drones one above the other, ``2 half_height + gap`` apart, shape (n, 3)."""
+    heights = bottom + (2.0 * half_height + gap) * np.arange(n)
+    return np.column_stack([np.full(n, float(center[0])), np.full(n, float(center[1])),
+                            heights])
+
+
+def line(n, center=(3.5, 8.0), height=3.0, spacing=2.0):
+    """``n`` drones on a line along x at one height, ``spacing`` apart, shape (n, 3)."""
+    x = center[0] + spacing * (np.arange(n) - (n - 1) / 2.0)
+    return np.column_stack([x, np.full(n, float(center[1])), np.full(n, float(height))])
+
+
+def ring(n, center=(3.5, 8.0), height=3.0, spacing=2.0):
+    """``n`` drones on a horizontal circle at one height, neighbours ``spacing`` apart."""
+    if n < 3:
+        return line(n, center, height, spacing)
+    radius = spacing / (2.0 * math.sin(math.pi / n))
+    return circle(n, radius, height, center=center)
+
+
+def downwash_case(name, n, half_height=1.0):
+    """The downwash cases of the planner's issue 12: starts and goals, shape (n, 3) each.
+
+    ``name`` is one of ``column_to_line``, ``column_to_ring`` (a column of ``n`` stacked
+    drones flying out to a line or a ring at one height, Hungarian assignment),
+    ``line_to_column`` (the way back), ``column_reversed`` (the column turned upside down in
+    place: every drone crosses every other; for n = 2 the two stacked drones swap heights)
+    and ``column_rotated`` (every drone one place up, the top one to the bottom). The column
+    stands at (3.5, 8) in the show's room, its drones ``2 h + 0.2`` m apart from 0.5 m up.
+    """
+    stack = column(n, half_height=half_height)
+    if name in ('column_to_line', 'column_to_ring', 'line_to_column'):
+        flat = (line if name != 'column_to_ring' else ring)(n)
+        assigned = flat[capt.assignment(stack, flat)]
+        return (assigned, stack) if name == 'line_to_column' else (stack, assigned)
+    if name == 'column_reversed':
+        return stack, stack[::-1].copy()
+    if name == 'column_rotated':
+        return stack, np.roll(stack, 1, axis=0)
+    raise ValueError(f'unknown downwash case {name!r}')
+
+
+#: The names :func:`downwash_case` knows.
+DOWNWASH_CASES = ('column_to_line', 'column_to_ring', 'line_to_column', 'column_reversed',
+                  'column_rotated')
+
+
+def _stacked_set(rng, n, low, high, radius, half_height, stacked, gap):
+    """``n`` points in the box ``[low, high]``, safe under the cylinder rule, about
+    ``stacked`` of them in columns (same x, y; ``2 h + gap`` apart vertically)."""
+    from formation_core import separation
+    spacing = 2.0 * half_height + gap
+    points = np.empty((0, 3))
+    for _ in range(200 * n):
+        if len(points) == n:
+            return points
+        if len(points) and rng.random() < stacked:
+            # one above or below a point already placed
+            base = points[rng.integers(len(points))]
+            candidate = base + [0.0, 0.0, spacing * rng.choice([-1.0, 1.0])]
+        else:
+            candidate = rng.uniform(low, high)
+        if np.any(candidate < low) or np.any(candidate > high):
+            continue
+        trial = np.vstack([points, candidate])
+        if separation.is_safe(trial, radius, half_height) and \
+                np.min(np.hypot(*(points[:, :2] - candidate[:2]).T) + 1e3 *
+                       (np.abs(points[:, 2] - candidate[2]) < 1e-9), initial=np.inf) > 1e-6:
+            points = trial
+    raise ValueError(f'could not place {n} points in the box {low.tolist()}-{high.tolist()}')
+
+
+def stacked_draw(seed, n=6, room=None, radius=0.9, half_height=1.0, stacked=0.5,
+                 gap=STACK_GAP):
+    """A random switch with drones stacked at the start and at the goals (property tests).
+
+    Starts and goals are drawn independently in the room (every drone's cylinder inside
+    the walls: ``room`` less ``radius`` horizontally, heights from 0.3 m to 0.3 m below the
+    ceiling), each set safe under the cylinder rule; about ``stacked`` of the points are put
+    directly above or below a point drawn before (same x, y; ``2 h + gap`` apart), the rest
+    uniformly. Goals are assigned by Hungarian assignment (least total squared distance).
+
+    Returns
+    -------
+    starts, goals : numpy.ndarray, shape (n, 3)
+    """
+    from formation_core.model import Room
+    room = Room() if room is None else room
+    rng = np.random.default_rng(seed)
+    low = np.array([room.x_min + radius, room.y_min + radius, room.z_min + 0.3])
+    high = np.array([room.x_max - radius, room.y_max - radius, room.z_max - 0.3])
+    starts = _stacked_set(rng, n, low, high, radius, half_height, stacked, gap)
+    goals = _stacked_set(rng, n, low, high, radius, half_height, stacked, gap)
+    return starts, goals[capt.assignment(starts, goals)]

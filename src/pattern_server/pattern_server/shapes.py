@@ -19,7 +19,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 import shapely
+import shapely.affinity
 
 from formation_core import separation
 from formation_core.model import HALF_HEIGHT, FLIGHT_RADIUS
@@ -37,6 +39,17 @@ RELATIVE_TOLERANCE = 1e-3
 
 #: Number of vertices of the polygon that stands for the circle.
 CIRCLE_VERTICES = 64
+
+#: Largest number of repulsion steps of :func:`spread`.
+SPREAD_STEPS = 600
+
+#: How far :func:`spread` and :func:`lattice_packing` aim beyond the spacing asked for, as a
+#: fraction of it (so that the cylinder rule, strict at the boundary, holds after rounding).
+SPREAD_OVERSHOOT = 2e-3
+
+#: Smallest ``cos(tilt)`` for which goals are spread by horizontal distance (a pattern tilted
+#: nearer to vertical cannot be made safe in plan view along its v axis).
+MIN_STRETCH = 0.05
 
 _OPTIONS = ('tol', 'max_iter', 'search')
 
@@ -353,6 +366,160 @@ def lloyd(vertices, n, tol=None, max_iter=2000):
                        converged=residual < tol, projected=projected)
 
 
+def _inside(polygon, spacing):
+    """The polygon shrunk by a hair (points on it are strictly inside the outline)."""
+    inset = polygon.buffer(-1e-6 * spacing)
+    if inset.geom_type != 'Polygon' or inset.is_empty:
+        inset = polygon
+    shapely.prepare(inset)
+    return inset
+
+
+def _pull_inside(inset, points):
+    """Points outside ``inset`` moved to the nearest point of its boundary (in place)."""
+    outside = np.flatnonzero(~shapely.contains_xy(inset, points[:, 0], points[:, 1]))
+    boundary = inset.exterior
+    for k in outside:
+        nearest = boundary.interpolate(boundary.project(shapely.Point(points[k])))
+        points[k] = nearest.coords[0]
+    return points
+
+
+def _closest_pair(points, stretch):
+    """Smallest distance ``sqrt(du^2 + (stretch dv)^2)`` between two of ``points``."""
+    if len(points) < 2:
+        return math.inf
+    distance, _ = cKDTree(points * [1.0, stretch]).query(points * [1.0, stretch], k=2)
+    return float(distance[:, 1].min())
+
+
+def spread(vertices, points, spacing, stretch=1.0, max_steps=SPREAD_STEPS):
+    """Push points apart inside a polygon until every pair is at least ``spacing`` apart.
+
+    The repulsion (max-min-distance) step after Lloyd: every pair closer than ``spacing``
+    (plus ``SPREAD_OVERSHOOT``) is pushed apart, half the shortfall each, and points pushed
+    out of the polygon are put back on its boundary (just inside); repeated until no pair is
+    too close or ``max_steps`` steps. Distances are ``sqrt(du^2 + (stretch dv)^2)``:
+    with ``stretch = cos(tilt)`` they are the world horizontal distances of the tilted
+    pattern (:func:`place`).
+
+    Parameters
+    ----------
+    vertices : array_like, shape (m, 2)
+        A simple polygon, pattern frame, m.
+    points : array_like, shape (n, 2)
+        Start points inside it (for example Lloyd's), m.
+    spacing : float
+        Distance every pair must keep, m.
+    stretch : float
+        Weight of the v axis in the distance, in ``(0, 1]``.
+    max_steps : int
+        Largest number of repulsion steps.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 2), or None
+        The points, strictly inside the polygon and pairwise at least ``spacing`` apart; None
+        when the repulsion did not get there.
+    """
+    polygon = shapely.Polygon(check_polygon(vertices))
+    spacing = _finite_number(spacing, 'spacing', positive=True)
+    stretch = _finite_number(stretch, 'stretch', positive=True)
+    if stretch < MIN_STRETCH:
+        return None
+    inset = _inside(polygon, spacing)
+    points = _pull_inside(inset, np.array(points, dtype=float).reshape(-1, 2))
+    if len(points) < 2:
+        return points
+    metric = np.array([1.0, min(stretch, 1.0)])
+    target = spacing * (1.0 + SPREAD_OVERSHOOT)
+    rng = np.random.default_rng(0)
+    for _ in range(int(max_steps)):
+        warped = points * metric
+        pairs = cKDTree(warped).query_pairs(target, output_type='ndarray')
+        if len(pairs) == 0:
+            break
+        delta = warped[pairs[:, 1]] - warped[pairs[:, 0]]
+        distance = np.hypot(delta[:, 0], delta[:, 1])
+        coincident = distance < 1e-12 * spacing
+        if np.any(coincident):
+            angle = rng.uniform(0.0, 2.0 * math.pi, int(np.count_nonzero(coincident)))
+            delta[coincident] = np.column_stack([np.cos(angle), np.sin(angle)])
+            distance[coincident] = 1.0
+        push = (0.5 * (target - np.where(coincident, 0.0, distance)) / distance)[:, None] \
+            * delta
+        moved = np.zeros_like(points)
+        np.add.at(moved, pairs[:, 0], -push)
+        np.add.at(moved, pairs[:, 1], push)
+        points = _pull_inside(inset, points + moved / metric)
+    if _closest_pair(points, metric[1]) < spacing:
+        return None
+    return points
+
+
+def lattice_packing(vertices, spacing, stretch=1.0, n=None):
+    """The most points of a lattice ``spacing`` apart that fit in a polygon.
+
+    Hexagonal and square lattices, turned in steps of 7.5 degrees and shifted over a 5 x 5
+    grid of offsets, are laid over the polygon (in the metric of :func:`spread`); the
+    placement holding the most points strictly inside wins. This is a real packing: its
+    points are pairwise at least ``spacing`` apart, so the polygon hosts at least that many.
+
+    Parameters
+    ----------
+    vertices : array_like, shape (m, 2)
+        A simple polygon, pattern frame, m.
+    spacing : float
+        Distance every pair must keep, m.
+    stretch : float
+        Weight of the v axis in the distance, in ``(0, 1]``.
+    n : int, optional
+        Points wanted: the n of the winning placement farthest from the boundary.
+
+    Returns
+    -------
+    numpy.ndarray, shape (k, 2)
+        All the points of the best placement (or the n deepest, when it holds at least n;
+        an empty array when it holds fewer than n).
+    """
+    polygon = shapely.Polygon(check_polygon(vertices))
+    spacing = _finite_number(spacing, 'spacing', positive=True)
+    stretch = _finite_number(stretch, 'stretch', positive=True)
+    if stretch < MIN_STRETCH:
+        return np.zeros((0, 2))
+    stretch = min(stretch, 1.0)
+    warped = shapely.affinity.scale(polygon, 1.0, stretch, origin=(0.0, 0.0)) \
+        if stretch != 1.0 else polygon
+    inset = _inside(warped, spacing)
+    pitch = spacing * (1.0 + SPREAD_OVERSHOOT)
+    minx, miny, maxx, maxy = warped.bounds
+    centre = np.array([0.5 * (minx + maxx), 0.5 * (miny + maxy)])
+    reach = 0.5 * math.hypot(maxx - minx, maxy - miny) + 2.0 * pitch
+    count = int(math.ceil(reach / pitch)) + 1
+    best = np.zeros((0, 2))
+    for rows in (math.sqrt(3.0) / 2.0, 1.0):        # hexagonal, square
+        i, j = np.meshgrid(np.arange(-count, count + 1), np.arange(-count, count + 1))
+        shift = 0.5 * (j % 2) if rows < 1.0 else 0.0
+        base = np.column_stack([((i + shift) * pitch).ravel(), (j * rows * pitch).ravel()])
+        for angle in np.radians(np.arange(0.0, 90.0 if rows == 1.0 else 60.0, 7.5)):
+            c, s = math.cos(angle), math.sin(angle)
+            turned = base @ np.array([[c, s], [-s, c]])
+            for du in np.linspace(0.0, 1.0, 5, endpoint=False):
+                for dv in np.linspace(0.0, 1.0, 5, endpoint=False):
+                    grid = centre + turned + pitch * np.array([du, dv * rows]) @ \
+                        np.array([[c, s], [-s, c]])
+                    inside = grid[shapely.contains_xy(inset, grid[:, 0], grid[:, 1])]
+                    if len(inside) > len(best):
+                        best = inside
+    points = best / [1.0, stretch]
+    if n is None:
+        return points
+    if len(points) < n:
+        return np.zeros((0, 2))
+    depth = shapely.distance(polygon.exterior, shapely.points(points))
+    return points[np.sort(np.argsort(-depth, kind='stable')[:n])]
+
+
 def place(points, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0):
     """Put pattern-frame points into the world.
 
@@ -493,6 +660,17 @@ def _pattern_points(shape_outline, n, tol, max_iter):
     return result.points
 
 
+def _spaced(unit, points, spacing, tilt):
+    """Pattern points pairwise ``spacing`` apart in plan view: Lloyd's spread apart
+    (:func:`spread`), else the deepest points of a lattice packing; None when neither."""
+    stretch = abs(math.cos(tilt))
+    spaced = spread(unit, points, spacing, stretch)
+    if spaced is None:
+        packed = lattice_packing(unit, spacing, stretch, len(points))
+        spaced = packed if len(packed) == len(points) else None
+    return spaced
+
+
 def _describe(shape):
     return f'shape {shape!r}' if isinstance(shape, str) else 'the polygon'
 
@@ -558,14 +736,29 @@ def static_goals(shape, n, scale=1.0, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0,
     if safe and inside:
         return goals
 
-    def works(count, at_scale):
-        if count == n:
-            candidate = points
-        else:
-            candidate = _pattern_points(unit, count, unit_tol, max_iter)
+    def arranged(candidate, at_scale):
+        """Goals of ``candidate`` at ``at_scale`` that are safe and fit, or None."""
         placed = place(at_scale * candidate, center, yaw, tilt)
-        return (separation.is_safe(placed, radius, half_height)
-                and (room is None or bool(np.all(room.fits(placed, radius)))))
+        if not separation.is_safe(placed, radius, half_height):
+            spaced = _spaced(unit, candidate, 2.0 * radius / at_scale, tilt)
+            if spaced is None:
+                return None
+            placed = place(at_scale * spaced, center, yaw, tilt)
+            if not separation.is_safe(placed, radius, half_height):
+                return None
+        if room is not None and not np.all(room.fits(placed, radius)):
+            return None
+        return placed
+
+    if not safe:
+        # plain Lloyd leaves a pair too close: spread the points inside the polygon
+        spread_goals = arranged(points, scale)
+        if spread_goals is not None:
+            return spread_goals
+
+    def works(count, at_scale):
+        candidate = points if count == n else _pattern_points(unit, count, unit_tol, max_iter)
+        return arranged(candidate, at_scale) is not None
 
     min_scale = min_safe_scale(points, yaw, tilt, radius, half_height)
     max_scale = None if room is None else max_room_scale(points, room, center, yaw, tilt,
@@ -576,7 +769,22 @@ def static_goals(shape, n, scale=1.0, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0,
         smallest = math.ceil(min_scale * 1000.0 - 1e-6) / 1000.0
         if not works(n, smallest):
             smallest = None
-    max_n = _largest_count(works, n, scale, min_scale) if search else None
+    if smallest is not None:
+        # spreading may host the team at a smaller scale than Lloyd's points need
+        low = 0.5 * smallest
+        for _ in range(8):
+            middle = math.ceil(math.sqrt(low * smallest) * 1000.0 - 1e-6) / 1000.0
+            if middle >= smallest:
+                break
+            if works(n, middle):
+                smallest = middle
+            else:
+                low = middle
+    if search:
+        packed = len(lattice_packing(unit, 2.0 * radius / scale, abs(math.cos(tilt))))
+        max_n = _largest_count(works, n, scale, min_scale, known=packed)
+    else:
+        max_n = None
     what = _describe(shape)
     cylinder = f'radius {radius:g} m, half-height {half_height:g} m'
     if not safe:
@@ -593,7 +801,7 @@ def static_goals(shape, n, scale=1.0, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0,
     advice = []
     if max_n:
         advice.append(f'it hosts at most {max_n} drone{"s" if max_n > 1 else ""} at scale '
-                      f'{scale:g}')
+                      f'{scale:g} (the largest team a packing search placed)')
     elif search:
         advice.append(f'no number of drones fits at scale {scale:g}')
     if smallest is not None:
@@ -617,18 +825,26 @@ def _floor(scale):
     return math.floor(scale * 1000.0) / 1000.0
 
 
-def _largest_count(works, n, scale, min_scale, runs=12):
+def _largest_count(works, n, scale, min_scale, runs=12, known=0):
     """Largest count below n found to work at ``scale``, with a bounded number of Lloyd runs.
 
-    The goal spacing shrinks as 1/sqrt(n), so the first probe is ``n (scale / min_scale)^2``;
-    then bisection between a count that works and one that does not. The answer is verified
-    (it works), not proven maximal: a CVT is not monotone in n.
+    ``known`` is a count a lattice packing holds (:func:`lattice_packing`); it is verified
+    first (with the room) and the search goes up from it. Otherwise the goal spacing shrinks
+    as 1/sqrt(n), so the first probe is ``n (scale / min_scale)^2``; then bisection between a
+    count that works and one that does not. Every count that "works" has goals that are
+    safe and fit (Lloyd's, or spread apart, or a lattice): the answer is a real packing,
+    not proven maximal.
     """
     if n <= 1:
         return 0
     low, high = 0, n  # works(low) (0: nothing to place), not works(high)
+    known = min(n - 1, int(known))
+    if known >= 1 and works(known, scale):
+        low = known
     estimate = int(n * (scale / min_scale) ** 2) if min_scale > 0 else n - 1
-    estimate = max(1, min(n - 1, estimate))
+    estimate = max(low + 1, min(n - 1, estimate))
+    if estimate >= high:
+        return low
     if works(estimate, scale):
         low = estimate
         if low + 1 < high and not works(low + 1, scale):
