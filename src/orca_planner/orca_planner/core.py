@@ -418,7 +418,7 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
             low[m], up[m], away_x[m], away_y[m] = i, j, ux, uy
         else:
             low[m], up[m], away_x[m], away_y[m] = j, i, -ux, -uy
-        slack[m] = gap / tau
+        slack[m] = 0.0 if kappa <= 0.0 else gap / tau
         depth[m] = r_sum - dist
         m += 1
     low = low[:m]

@@ -67,6 +67,11 @@ STACK_GUARD = 0.05
 #: Sidestep speed of a drone held at its height by a neighbour above or below it, as a
 #: fraction of its preferred speed (half when its way to the goal already leads out).
 SIDESTEP = 1.0
+#: How hard the horizontal ORCA must be pressed before a stacked pair gets the vertical
+#: constraint (:func:`core.vertical_velocities`): a pair closing vertically is held only when
+#: it could not move ``r_i + r_j`` apart sideways at this fraction of the largest relative
+#: horizontal speed before its gap closes (0: every stacked pair closing is held).
+KAPPA = 0.0
 
 
 class PlanningError(RuntimeError):
@@ -351,15 +356,9 @@ def _unsafe(found, names, margin):
         'the drones different heights)', [i, j], t)
 
 
-SELECT = 'short'
-import os
-KAPPA = float(os.environ.get('KAPPA', '0.5'))
-BREAK_HELD = True
-
-
 def _better(end, vertical_end, best_end, best_vertical_end):
-    if SELECT == 'sync':
-        return end - vertical_end < best_end - best_vertical_end
+    """Whether a run ending at step ``end`` beats the best so far: shorter, then better
+    synchronized."""
     return (end, end - vertical_end) < (best_end, best_end - best_vertical_end)
 
 
@@ -400,7 +399,7 @@ def _synchronized(starts, goals, target, cfg, radius, half_height, margin):
             failure = _unsafe(found, cfg.names, margin)
         elif best is None or _better(end, vertical_end, best[1], best[2]):
             best = (positions, end, vertical_end, arrivals, rounds, held)
-        if end == steps_v or (held and BREAK_HELD):
+        if end == steps_v or held:
             break
         # horizontal arrival later than the vertical one: stretch the vertical motion to it
         # (if it never catches up, the best run has a vertical motion that ends earlier)

@@ -135,8 +135,8 @@ def brute_windows(z_i, z_j, vz_i, vz_j, t_linear, tau, h_sum):
 def test_pair_windows_match_sampling(z_j, vz_i, vz_j, t_linear):
     tau, h_sum = 4.0, 2.0
     ki, kj, lo, hi = core.pair_windows(np.array([0]), np.array([1]), np.zeros((2, 2)),
-                                       np.array([0.0, z_j]), np.array([vz_i, vz_j]), t_linear,
-                                       tau, h_sum, 2.0, 2.0)
+                                       np.array([0.0, z_j]), np.array([vz_i, vz_j]),
+                                       np.full(2, t_linear), tau, h_sum, 2.0, 2.0)
     expected = brute_windows(0.0, z_j, vz_i, vz_j, t_linear, tau, h_sum)
     assert len(ki) == (expected is not None)
     if expected is not None:
@@ -149,7 +149,7 @@ def test_pair_windows_drop_pairs_out_of_reach():
     for distance, kept in ((20.0, 0), (9.0, 1)):
         ki, _, _, _ = core.pair_windows(np.array([0]), np.array([1]),
                                         np.array([[0.0, 0.0], [distance, 0.0]]), np.zeros(2),
-                                        np.zeros(2), 0.0, 4.0, 2.0, 2.0, 2.0)
+                                        np.zeros(2), np.zeros(2), 4.0, 2.0, 2.0, 2.0)
         assert len(ki) == kept
 
 
@@ -174,20 +174,21 @@ def test_preferred_velocities_follow_algorithm_1():
     speeds = np.full(4, 1.0)
     noise = np.full((4, 2), 0.5)
     empty = np.zeros(0, dtype=np.int64)
+    none = np.zeros((4, 2)), np.zeros(4, dtype=bool)   # no sidesteps
     # no perturbation, no neighbours: straight at the preferred speed, or exactly onto the goal
     pref = core.preferred_velocities(position, goal, velocity, speeds, 0.25, 0.0, noise, 0.25,
-                                     0.5, empty, empty, False)
+                                     0.5, empty, empty, False, *none)
     np.testing.assert_allclose(pref, [[1, 0], [0.4, 0], [0, 1], [0, 1]])
     # the random vector turns the velocity but keeps its speed (and spares the last step)
     pref = core.preferred_velocities(position, goal, velocity, speeds, 0.25, 0.1, noise, 0.25,
-                                     0.5, empty, empty, False)
+                                     0.5, empty, empty, False, *none)
     np.testing.assert_allclose(np.hypot(*pref[[0, 2, 3]].T), 1.0)
     assert abs(pref[0, 1]) > 0.0
     np.testing.assert_allclose(pref[1], [0.4, 0])
     # neighbours: turn right of the goal direction, twice as hard when stalled
     pairs = np.array([2], dtype=np.int64), np.array([3], dtype=np.int64)
     pref = core.preferred_velocities(position, goal, velocity, speeds, 0.25, 0.0, noise, 0.25,
-                                     0.5, *pairs, False)
+                                     0.5, *pairs, False, *none)
     np.testing.assert_allclose(pref[2], np.array([0.25, 1.0]) / np.hypot(0.25, 1.0))
     np.testing.assert_allclose(pref[3], np.array([0.5, 1.0]) / np.hypot(0.5, 1.0))
 
