@@ -418,7 +418,13 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
             low[m], up[m], away_x[m], away_y[m] = i, j, ux, uy
         else:
             low[m], up[m], away_x[m], away_y[m] = j, i, -ux, -uy
-        slack[m] = 0.0 if kappa <= 0.0 else gap / tau
+        # closing speed allowed: none (hold, or move away) while either still travels; two
+        # drones that both sit at horizontal goals one above the other (stacked goals) and
+        # keep their order may close in on their goal heights, the gap shrinking by at most
+        # gap / tau (so it never shuts)
+        settled = (_at_goal(ph, goal, i, guard) and _at_goal(ph, goal, j, guard)
+                   and (z_goal[j] - z_goal[i]) * a > 0.0)
+        slack[m] = gap / tau if (kappa > 0.0 or settled) else 0.0
         depth[m] = r_sum - dist
         m += 1
     low = low[:m]
@@ -464,6 +470,14 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
             _sidestep(up_d, lo_d, -away_x[k], -away_y[k], ph, goal, speeds, side_weight,
                       zone, side, leave)
     return vz, side, leave, held
+
+
+@numba.njit(cache=True)
+def _at_goal(ph, goal, i, within):
+    """Whether drone ``i`` is horizontally within ``within`` of its goal."""
+    dx = goal[i, 0] - ph[i, 0]
+    dy = goal[i, 1] - ph[i, 1]
+    return dx * dx + dy * dy <= within * within
 
 
 @numba.njit(cache=True)

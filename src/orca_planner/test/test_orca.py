@@ -21,11 +21,15 @@ def assert_well_formed(times, positions, starts, goals, dt=0.25, v_h=1.0, v_v=0.
 
 
 def assert_synchronized(result, starts, goals):
-    """Algorithms 2-3: uniform vertical motion ending at the team arrival; all end together."""
+    """Algorithms 2-3: all end together; while no drone was held at its height by one above
+    or below it, the vertical motion is uniform and ends at the team arrival."""
     positions = result.positions
-    assert result.vertical_duration == pytest.approx(result.transition_duration)
     assert np.all(result.arrival_times <= result.transition_duration + 1e-9)
+    assert result.vertical_duration <= result.transition_duration + 1e-9
     moving = np.abs(goals[:, 2] - starts[:, 2]) > 1e-9
+    if result.held_steps:
+        return
+    assert result.vertical_duration == pytest.approx(result.transition_duration)
     if np.any(moving):
         z_steps = np.diff(positions[:, moving, 2], axis=0)
         np.testing.assert_allclose(z_steps, z_steps[:1].repeat(len(z_steps), axis=0),

@@ -20,7 +20,15 @@ def closing_under_neighbour(positions, radius, half_height):
     neighbour that, when the step starts (when the drone chooses its velocity), is
     horizontally within ``2 r`` and whose cylinder is within ``2 h`` of its own vertically
     (centres within ``4 h``): ``[(k, i, j)]``. Holding the height, moving away, or moving
-    together with the neighbour (the gap unchanged) is allowed."""
+    together with the neighbour (the gap unchanged) is allowed.
+
+    One exception: two drones whose goals are stacked (horizontally within ``2 r``, in the
+    same vertical order as now), both already at their horizontal goals, close in on their
+    goal heights (the cylinder rule allows such goals, 2 h + 0.2 m apart; reaching them needs
+    it)."""
+    goals = positions[-1]
+    stacked_goal = (np.hypot(*(goals[:, None, :2] - goals[None, :, :2]).transpose(2, 0, 1))
+                    < 2.0 * radius)
     found = []
     for k in range(len(positions) - 1):
         now, after = positions[k], positions[k + 1]
@@ -28,8 +36,12 @@ def closing_under_neighbour(positions, radius, half_height):
         horizontal = np.hypot(*(now[:, None, :2] - now[None, :, :2]).transpose(2, 0, 1))
         before = np.abs(now[:, None, 2] - now[None, :, 2])
         later = np.abs(after[:, None, 2] - after[None, :, 2])
+        at_goal = np.hypot(*(now[:, :2] - goals[:, :2]).T) < 1e-6
+        order = np.sign(now[:, None, 2] - now[None, :, 2]) == \
+            np.sign(goals[:, None, 2] - goals[None, :, 2])
+        settled = stacked_goal & order & at_goal[:, None] & at_goal[None, :]
         bad = ((horizontal < 2.0 * radius) & (before < 4.0 * half_height)
-               & (later < before - 1e-9) & moved[:, None])
+               & (later < before - 1e-9) & moved[:, None] & ~settled)
         np.fill_diagonal(bad, False)
         found += [(k, int(i), int(j)) for i, j in zip(*np.nonzero(bad))]
     return found
