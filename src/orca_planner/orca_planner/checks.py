@@ -337,7 +337,9 @@ def min_horizontal_separation(times, positions, half_height, reach):
             a = dd[:, 0] ** 2 + dd[:, 1] ** 2
             b = 2.0 * (d0[:, 0] * dd[:, 0] + d0[:, 1] * dd[:, 1])
             vertex = -b / (2.0 * np.where(a > 0.0, a, 1.0))
+            # pairs that never overlap vertically (lo = inf) are masked out below
             s = np.clip(np.where(a > 0.0, vertex, 0.0), lo, np.maximum(lo, hi))
+            s = np.where(lo < hi, s, 0.0)
             d = d0 + dd * s[:, None]
             dist = np.where(lo < hi, np.hypot(d[:, 0], d[:, 1]), np.inf)
             p = int(np.argmin(dist))

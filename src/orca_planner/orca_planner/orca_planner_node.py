@@ -47,7 +47,7 @@ from formation_msgs.msg import FormationGoals, NominalPath, NominalPlan, PlanSta
 
 from orca_planner import checks, orca, reference
 
-_POSITIVE = ('dt', 'tau', 'radius', 'half_height', 'v_h', 'v_v', 'time_limit')
+_POSITIVE = ('dt', 'tau', 'radius', 'half_height', 'v_h', 'v_v', 'time_limit', 'start_radius')
 _NON_NEGATIVE = ('margin', 'perturbation', 'bias')
 
 
@@ -101,6 +101,9 @@ class OrcaPlannerNode(Node):
         self.declare_parameter('bias', orca.DEFAULT_BIAS)
         self.declare_parameter('check_room', True)
         self.declare_parameter('room', [float(v) for v in Room().bounds])
+        # a start may be this close to a wall (the vehicle's physical radius; the drone then
+        # flies away from the wall first); goals and the rest of the plan keep ``radius``
+        self.declare_parameter('start_radius', vehicle.radius)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         status_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -161,7 +164,8 @@ class OrcaPlannerNode(Node):
             self.value('tau'), self.value('seed'), time_limit=self.value('time_limit'),
             arrival_time=msg.arrival_time, margin=self.value('margin'),
             perturbation=self.value('perturbation'), bias=self.value('bias'), names=names,
-            room=Room.from_bounds(self.value('room')) if self.value('check_room') else None)
+            room=Room.from_bounds(self.value('room')) if self.value('check_room') else None,
+            start_radius=min(self.value('start_radius'), radius))
         times, positions = result.times, result.positions
         if references is not None:
             times, positions = reference.append_references(times, positions, references, dt,
@@ -176,7 +180,8 @@ class OrcaPlannerNode(Node):
                 f'need {2 * radius:.3f} m or {2 * half_height:.3f} m)'
                 + (f'; {len(found) - 1} more conflicts' if len(found) > 1 else ''))
         if self.value('check_room'):
-            check_room(Room.from_bounds(self.value('room')), times, positions, radius, names)
+            check_room(Room.from_bounds(self.value('room')), times, positions, radius, names,
+                       min(self.value('start_radius'), radius))
         plan_msg = NominalPlan(switch_id=msg.switch_id, pattern=msg.pattern,
                                transition_duration=result.transition_duration,
                                radius=float(radius), half_height=float(half_height))
@@ -231,16 +236,25 @@ def parse_goals(msg):
     return names, starts, goals, references
 
 
-def check_room(room, times, positions, radius, names):
-    """Raise :class:`RejectedGoals` when a waypoint after the start leaves ``room``."""
-    inside = room.fits(positions[1:], radius)
+def check_room(room, times, positions, radius, names, start_radius=None):
+    """Raise :class:`RejectedGoals` when a waypoint after the start leaves ``room``.
+
+    Every waypoint keeps ``radius`` from the side walls, except that a drone starting closer
+    (but at least ``start_radius`` away) may stay as close as it started while it flies away.
+    """
+    keep = np.full(positions.shape[1], float(radius))
+    if start_radius is not None:
+        start = room.clearance(positions[0])
+        keep = np.where(start < radius, np.maximum(np.minimum(start, radius), start_radius),
+                        radius) - 1e-9
+    inside = room.fits(positions[1:], keep)
     if not np.all(inside):
         k, i = np.argwhere(~inside)[0]
         x, y, z = positions[k + 1, i]
         raise RejectedGoals(
             f'plan leaves the room: {names[i]} at t = {times[k + 1]:.2f} s would be at '
-            f'({x:.2f}, {y:.2f}, {z:.2f}), outside {list(room.bounds)} less the radius '
-            f'{radius:.2f} m from the walls')
+            f'({x:.2f}, {y:.2f}, {z:.2f}), outside {list(room.bounds)} less '
+            f'{keep[i]:.2f} m from the walls')
 
 
 def main(args=None):

@@ -211,6 +211,22 @@ def test_time_limit_and_room_refusals_name_the_drone(ros):
     assert not link.plans
 
 
+def test_starts_near_a_wall_and_columns_are_planned(ros):
+    # planning radius 0.9 m (0.75 m and the show's 0.15 m margin); a home drifted to 0.8 m
+    # from the wall plans away from it; inside the physical 0.75 m it is refused
+    link = Link(ros, radius=0.9)
+    starts = np.array([[0.8, 6.0, 0.5], [3.5, 6.0, 0.5], [3.5, 6.0, 2.7]])
+    goals = np.array([[2.0, 10.0, 3.0], [3.5, 12.0, 3.0], [5.0, 10.0, 3.0]])
+    status = link.send(goals_msg(30, starts, goals))
+    assert status.ok, status.message
+    _, positions = plan_arrays(link.plan(30))
+    assert checks.conflicts(np.arange(len(positions)) * 0.25, positions, 0.9, 1.0) == []
+    starts[0, 0] = 0.7
+    status = link.send(goals_msg(31, starts, goals))
+    assert not status.ok
+    assert 'drone_0' in status.message and 'physical radius' in status.message
+
+
 def test_parameters_are_validated(ros):
     link = Link(ros)
     node = link.node
