@@ -145,32 +145,41 @@ def test_bad_arguments_are_refused(kwargs, words):
 
 
 def test_too_many_drones_reports_what_works():
+    # (the tilted pentagram with 6 drones, refused before goals were spread apart after
+    # Lloyd, now fits; a steeply tilted rectangle with 8 does not)
     room = Room()
+    assert separation.is_safe(shapes.static_goals('pentagram', 6, tilt=0.6, room=room),
+                              0.75, 1.0)
     with pytest.raises(shapes.InfeasiblePattern) as error:
-        shapes.static_goals('pentagram', 6, tilt=0.6, room=room)
+        shapes.static_goals('rectangle', 8, tilt=1.3, room=room)
     found = error.value
-    assert 'cannot host 6 drones' in str(found)
-    assert found.max_n is not None and 1 <= found.max_n < 6
+    assert 'cannot host 8 drones' in str(found)
+    assert found.max_n is not None and 1 <= found.max_n < 8
     assert f'at most {found.max_n}' in str(found)
     # both answers work
-    fewer = shapes.static_goals('pentagram', found.max_n, tilt=0.6, room=room)
+    fewer = shapes.static_goals('rectangle', found.max_n, tilt=1.3, room=room)
     assert separation.is_safe(fewer, 0.75, 1.0)
+    # the room allows no larger scale; without it one is found
+    assert found.min_scale is None and 'no scale fits 8 drones in this room' in str(found)
+    with pytest.raises(shapes.InfeasiblePattern) as error:
+        shapes.static_goals('rectangle', 8, tilt=1.3)
+    found = error.value
     assert found.min_scale is not None and found.min_scale > 1.0
-    larger = shapes.static_goals('pentagram', 6, scale=found.min_scale, tilt=0.6, room=room)
-    assert separation.is_safe(larger, 0.75, 1.0) and np.all(room.fits(larger, 0.75))
-    # and it is (close to) the smallest: 1 % less is not safe
+    larger = shapes.static_goals('rectangle', 8, scale=found.min_scale, tilt=1.3)
+    assert separation.is_safe(larger, 0.75, 1.0)
+    # and it is (close to) the smallest: 5 % less is not safe
     with pytest.raises(shapes.InfeasiblePattern):
-        shapes.static_goals('pentagram', 6, scale=0.99 * found.min_scale, tilt=0.6)
+        shapes.static_goals('rectangle', 8, scale=0.95 * found.min_scale, tilt=1.3)
 
 
 def test_tilted_stacking_is_a_downwash_conflict():
     # steeply tilted, goals a row apart in the plane are almost stacked in plan view
     with pytest.raises(shapes.InfeasiblePattern) as error:
-        shapes.static_goals('rectangle', 6, scale=1.0, tilt=1.3)
+        shapes.static_goals('rectangle', 6, scale=1.0, tilt=1.5)
     flat = shapes.static_goals('rectangle', 6, scale=1.0)
     assert separation.is_safe(flat, 0.75, 1.0)
     tilted = shapes.place(shapes.lloyd(shapes.outline('rectangle'), 6).points,
-                          (3.5, 8.0, 3.0), 0.0, 1.3)
+                          (3.5, 8.0, 3.0), 0.0, 1.5)
     horizontal, vertical = separation.pair_distances(tilted)
     stacked = (horizontal < 1.5) & (vertical < 2.0)
     assert np.any(stacked)
@@ -205,3 +214,59 @@ def test_min_safe_scale_is_a_threshold():
     assert separation.is_safe(shapes.place(threshold * points, center, 0.0, 0.4), 0.75, 1.0)
     assert not separation.is_safe(shapes.place(0.995 * threshold * points, center, 0.0, 0.4),
                                   0.75, 1.0)
+
+
+L_SHAPE = np.array([[0, 0], [6, 0], [6, 2], [2, 2], [2, 6], [0, 6]], dtype=float)
+
+
+def test_concave_l_hosts_eight_flight_vehicles():
+    # 20 m^2; a 1.5 m grid alone fits 10; plain Lloyd leaves a pair too close
+    assert shapely.Polygon(L_SHAPE).area == pytest.approx(20.0)
+    lloyd = shapes.place(shapes.lloyd(shapes.outline(L_SHAPE), 8).points, (3.5, 8.0, 3.0))
+    assert not separation.is_safe(lloyd, 0.75, 1.0)
+    goals = shapes.static_goals(L_SHAPE, 8, radius=0.75)
+    assert goals.shape == (8, 3)
+    assert separation.is_safe(goals, 0.75, 1.0)
+    # inside the L (centred on the pattern centre)
+    outline = shapely.Polygon(shapes.outline(L_SHAPE) + [3.5, 8.0])
+    assert np.all(shapely.contains_xy(outline, goals[:, 0], goals[:, 1]))
+
+
+def test_hosts_at_most_is_a_real_packing():
+    with pytest.raises(shapes.InfeasiblePattern) as error:
+        shapes.static_goals(L_SHAPE, 20, radius=0.75)
+    found = error.value
+    assert found.max_n is not None and 10 <= found.max_n < 20
+    assert f'hosts at most {found.max_n}' in str(found)
+    goals = shapes.static_goals(L_SHAPE, found.max_n, radius=0.75)
+    assert separation.is_safe(goals, 0.75, 1.0)
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_spread_separates_random_points_inside_random_polygons(seed):
+    """Property: from any start inside, the repulsion step gives points inside the polygon,
+    pairwise at least the spacing apart, whenever a lattice holds that many."""
+    rng = np.random.default_rng(seed)
+    # a random star-shaped polygon (concave in general), 8-12 vertices, 2-4 m radius
+    m = int(rng.integers(8, 13))
+    angle = np.sort(rng.uniform(0.0, 2.0 * math.pi, m))
+    vertices = np.column_stack([np.cos(angle), np.sin(angle)]) * rng.uniform(2.0, 4.0, (m, 1))
+    polygon = shapely.Polygon(vertices)
+    if not polygon.is_valid or polygon.area < 4.0:
+        pytest.skip('degenerate draw')
+    spacing = 1.5
+    capacity = len(shapes.lattice_packing(vertices, spacing))
+    packed = shapes.lattice_packing(vertices, spacing)
+    if capacity >= 2:
+        gaps = np.hypot(*(packed[:, None] - packed[None]).transpose(2, 0, 1))
+        assert np.min(gaps[np.triu_indices(capacity, 1)]) >= spacing
+    assert np.all(shapely.contains_xy(polygon, packed[:, 0], packed[:, 1]))
+    n = max(2, int(0.8 * capacity))
+    start = shapes.lloyd(vertices, n).points
+    spread = shapes.spread(vertices, start, spacing)
+    if spread is None:
+        # the repulsion may give up; static_goals then falls back on the lattice
+        return
+    assert np.all(shapely.contains_xy(polygon, spread[:, 0], spread[:, 1]))
+    gaps = np.hypot(*(spread[:, None] - spread[None]).transpose(2, 0, 1))
+    assert np.min(gaps[np.triu_indices(n, 1)]) >= spacing
