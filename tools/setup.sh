@@ -114,9 +114,17 @@ exec "\$exe" "\$@"
 LAUNCHER
   chmod +x "$launcher.tmp" && mv "$launcher.tmp" "$launcher"
 }
+warm_planner() {
+  # compile the planner's numba core into its cache now, not at the first switch (seconds
+  # when the cache is already warm); a failure here is reported but does not fail the setup
+  [ -d "$SRC_DIR/orca_planner" ] || return 0
+  ( source "$top/tools/env.sh" && python -m orca_planner.warmup ) 2>&1 | sed 's/^/setup: /' \
+    || say 'warning: the orca_planner warm-up failed; the first switch compiles the core'
+}
 if [ -f "$READY" ] && [ "$(cat "$READY")" = "$build_sum" ]; then
   say 'build: up to date (src unchanged)'
   [ -x "$VENV_DIR/bin/formation" ] || write_launchers
+  warm_planner
   exit 0
 fi
 rm -f "$READY"
@@ -139,3 +147,4 @@ fi
 echo "$build_sum" >"$READY"
 write_launchers
 say "build: done, workspace ready ($(grep -c '^Finished' "$build_log") packages)"
+warm_planner
