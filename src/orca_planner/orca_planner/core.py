@@ -320,14 +320,18 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
                         tau, guard, side_weight, tie_x, tie_y, v_h, kappa):
     """The vertical velocities of one step: the top and bottom faces of the cylinder VOs.
 
-    Two drones horizontally within ``r_sum + guard`` (one above the other, or nearly) must
-    keep their vertical gap ``g = |z_j - z_i| - h_sum`` (Eq. 2) open. The vertical
-    projection of their velocity obstacle over the horizon (Eq. 1, the top and bottom faces
-    of Fig. 5b) is the half-line of closing speeds above ``g / tau``: the lower drone may
-    climb faster than the upper one by at most ``g / tau`` (so within the horizon it cannot
-    reach the other's downwash, and over a step the gap shrinks by at most ``g dt / tau``:
-    it never closes). Both may move away, or move together. Starting from the preferred
-    vertical velocities, every pair that closes too fast gives up the excess half each
+    Two drones horizontally within ``r_sum + guard`` (one above the other, or nearly) whose
+    vertical gap ``g = |z_j - z_i| - h_sum`` (Eq. 2) is open but within ``2 v_v tau`` (they
+    could close it inside the horizon) are a stacked pair: the vertical projection of their
+    velocity obstacle (Eq. 1, the top and bottom faces of Fig. 5b, enlarged to the whole
+    stacked zone) forbids closing the gap. The lower drone may not climb faster than the upper
+    one: each holds its height, moves away, or both move together. One exception: two drones
+    both at their horizontal goals, whose goals keep their vertical order (stacked goals), may
+    close in on their goal heights at ``g / tau`` (over a step the gap shrinks by at most
+    ``g dt / tau``: it never shuts). With ``kappa > 0`` (not used by the planner) a pair
+    is held only when the horizontal ORCA could not separate it in time at ``kappa`` of the
+    relative speed, and may always close at ``g / tau``. Starting from the preferred vertical
+    velocities, every pair that closes too fast gives up the excess half each
     (reciprocally, as ORCA does; the other takes what one cannot at its speed limit), in
     Gauss-Seidel sweeps; velocities still in conflict after ``VERTICAL_SWEEPS`` sweeps are
     scaled towards zero (which satisfies every pair) over their group of stacked drones, so

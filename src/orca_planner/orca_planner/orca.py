@@ -1,19 +1,23 @@
 """Downwash-aware 3D ORCA nominal paths with synchronized arrival (Section 4 of the paper).
 
-Each drone is a vertical cylinder (radius r, half-height h). Its vertical motion is prescribed
-(Algorithm 2 and Eqs. 7-8, modified as in the paper: uniform, ending at the team's arrival
-time t^H), and its horizontal motion is planned by ORCA (Algorithm 1): every step of ``dt`` it
-takes the velocity of Eq. 6, the one closest to its preferred velocity among those permitted
-by the ORCA half-planes of its neighbours (Eqs. 1-4, responsibility alpha = 1/2) and the
-maximum-speed disc (Eq. 5). A pair gets a half-plane only while the two cylinders would
-overlap vertically within the horizon tau (computed exactly from the prescribed heights), so a
-drone never passes over or under another within ``h_i + h_j``: downwash is kept out, and
-drones at clearly different heights ignore each other.
+Each drone is a vertical cylinder (radius r, half-height h). Every step of ``dt`` both its
+vertical and its horizontal velocity are planned. Vertically, its preferred motion is
+Algorithm 2's (Eqs. 7-8, modified as in the paper: uniform, ending at the team's arrival time
+t^H), cut by the top and bottom faces of the cylinder velocity obstacles
+(:func:`core.vertical_velocities`): a drone horizontally within ``r_i + r_j`` (plus margin) of
+a neighbour above or below it, vertically within reach inside the horizon, may not close that
+gap; it holds its height or moves away, and steps aside when it must cross the neighbour's
+layer. Horizontally it takes the velocity of Eq. 6, the one closest to its preferred velocity
+among those permitted by the ORCA half-planes of its neighbours (Eqs. 1-4, responsibility
+alpha = 1/2) and the maximum-speed disc (Eq. 5). A pair gets a half-plane only while the two
+cylinders would overlap vertically within the horizon tau (computed exactly from the vertical
+motion chosen), so a drone never passes over or under another within ``h_i + h_j``: downwash
+is kept out, and drones at clearly different heights ignore each other.
 
 Algorithm 3 (time compensation) holds every drone that arrives early at its goal until the
 last one arrives, so all paths end together; if the horizontal arrival comes later than the
-vertical one the plan is made again with the vertical motion stretched to it, so that, as in
-the paper, ``t^V = t^H`` (the best-synchronized run is kept).
+vertical one (and no drone was held at its height) the plan is made again with the vertical
+motion stretched to it, so that, as in the paper, ``t^V = t^H``.
 
 Beyond the paper: symmetric deadlocks are broken by the random vector of Algorithm 1 and a
 right-hand bias for drones with neighbours; a deadlocked, late or unsafe run is retried with
