@@ -403,3 +403,49 @@ def check_endpoints(starts, goals, radius, half_height, names=None):
                 f'{dv:.3f} m apart vertically (needs {2 * half_height:.3f} m)'
                 + (f'; {len(found) - 1} more pairs' if len(found) > 1 else ''))
     return starts, goals
+
+
+def stacked_closing(positions, radius, half_height):
+    """Steps in which a drone closes in vertically on a neighbour stacked over or under it.
+
+    The rule of the planner's vertical constraints (issue 12): no drone changes its height
+    towards a neighbour that, when the step starts, is horizontally within ``2 r`` and whose
+    cylinder is within ``2 h`` of its own vertically (centres within ``4 h``). Holding the
+    height, moving away, or moving together (the gap unchanged) is allowed; so is closing in
+    on stacked goals (goals horizontally within ``2 r``, in the same vertical order as now)
+    when both drones are already at their horizontal goals.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, n, 3)
+        Waypoints, m; the last sample holds the goals.
+    radius, half_height : float
+        Cylinder radius and half-height, m.
+
+    Returns
+    -------
+    list of (k, i, j)
+        Step ``k`` (from sample k to k + 1) in which drone i closes in on drone j.
+    """
+    positions = np.asarray(positions, dtype=float)
+    goals = positions[-1]
+    stacked_goal = (np.hypot(*(goals[:, None, :2] - goals[None, :, :2]).transpose(2, 0, 1))
+                    < 2.0 * radius)
+    found = []
+    for k in range(len(positions) - 1):
+        now, after = positions[k], positions[k + 1]
+        moved = np.abs(after[:, 2] - now[:, 2]) > 1e-9
+        if not np.any(moved):
+            continue
+        horizontal = np.hypot(*(now[:, None, :2] - now[None, :, :2]).transpose(2, 0, 1))
+        before = np.abs(now[:, None, 2] - now[None, :, 2])
+        later = np.abs(after[:, None, 2] - after[None, :, 2])
+        at_goal = np.hypot(*(now[:, :2] - goals[:, :2]).T) < 1e-6
+        order = np.sign(now[:, None, 2] - now[None, :, 2]) == \
+            np.sign(goals[:, None, 2] - goals[None, :, 2])
+        settled = stacked_goal & order & at_goal[:, None] & at_goal[None, :]
+        bad = ((horizontal < 2.0 * radius) & (before < 4.0 * half_height)
+               & (later < before - 1e-9) & moved[:, None] & ~settled)
+        np.fill_diagonal(bad, False)
+        found += [(k, int(i), int(j)) for i, j in zip(*np.nonzero(bad))]
+    return found

@@ -159,6 +159,7 @@ class _Settings:
     walls: np.ndarray = field(default_factory=core.NO_WALLS.copy)
     v_v: float = math.inf
     guard: float = 0.0
+    vertical: bool = True    # plan the vertical motion (False: Algorithm 2's profile alone)
     steps: int = 0           # counters over every run made with these settings
     fallback_steps: int = 0
 
@@ -314,7 +315,9 @@ def _simulate(start_h, goal_h, z_start, z_goal, steps_v, cfg):
         vz_pref = np.where(on_profile, vz_u if k < steps_v else 0.0,
                            np.clip((target - z) / dt, -cfg.v_v, cfg.v_v))
         # ... cut by the top and bottom faces of the cylinder VOs
-        vz, side, leave, cut = core.vertical_velocities(
+        vz, side, leave, cut = (vz_pref, np.zeros((n, 2)), np.zeros(n, dtype=bool),
+                                np.zeros(n, dtype=bool)) if not cfg.vertical else \
+            core.vertical_velocities(
             pi, pj, position, z, vz_pref, z_goal, goal_h, cfg.speeds, cfg.v_v, cfg.r_sum,
             cfg.h_sum, cfg.tau, cfg.guard, SIDESTEP, tie_x, tie_y, float(cfg.vmax.max()), KAPPA)
         held_steps += int(np.count_nonzero(cut))
@@ -506,6 +509,36 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
     widest = margin + max(attempt[1] for attempt in ATTEMPTS) * radius
     slack = max(0.0, min(endpoint_slack(starts, radius, half_height, widest),
                          endpoint_slack(goals, radius, half_height, widest)))
+    shared = (starts, goals, radius, half_height, v_h, v_v, dt, tau, seed, time_limit,
+              arrival_time, pref_speed, margin, perturbation, bias, goal_tolerance, names,
+              walls, target, dist_h, slack)
+    try:
+        result, failure = _attempts(*shared, True), None
+    except PlanningError as error:
+        result, failure = None, error
+    if result is not None and not result.held_steps:
+        return result    # nobody held: exactly the motion of the paper's Algorithm 2
+    # some drone was held at its height (or no plan): the paper's prescribed vertical motion
+    # may give a plan that is as short, safe, and never closes a gap to a stacked neighbour
+    # (checks.stacked_closing); if so, it is kept (flat and random sets plan as before)
+    try:
+        prescribed = _attempts(*shared, False)
+    except PlanningError:
+        prescribed = None
+    if (prescribed is not None
+            and (result is None or prescribed.transition_duration <= result.transition_duration)
+            and not checks.stacked_closing(prescribed.positions, radius, half_height)):
+        return prescribed
+    if result is None:
+        raise failure
+    return result
+
+
+def _attempts(starts, goals, radius, half_height, v_h, v_v, dt, tau, seed, time_limit,
+              arrival_time, pref_speed, margin, perturbation, bias, goal_tolerance, names,
+              walls, target, dist_h, slack, vertical):
+    """The attempts of :func:`plan_detailed`, with the vertical motion planned or not."""
+    n = len(starts)
     total_steps = total_fallback = 0
     failure = None
     for bias_factor, extra, tau_factor, slowdown in ATTEMPTS:
@@ -520,7 +553,7 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
         cfg = _Settings(dt, max(dt, tau * tau_factor), 2.0 * radius + used,
                         2.0 * half_height + used, np.full(n, v_h), speeds, bias * bias_factor,
                         perturbation, goal_tolerance, int(seed), time_limit, names, walls, v_v,
-                        STACK_GUARD * radius)
+                        STACK_GUARD * radius, vertical)
         try:
             positions, end, steps_v, arrivals, rounds, held = _synchronized(
                 starts, goals, attempt_target, cfg, radius, half_height, used)

@@ -16,35 +16,29 @@ TALL = Room(-6.0, 13.0, 0.0, 16.0, 0.0, 12.0)
 
 
 def closing_under_neighbour(positions, radius, half_height):
-    """Steps in which a drone changes height and so closes the vertical distance to a
-    neighbour that, when the step starts (when the drone chooses its velocity), is
-    horizontally within ``2 r`` and whose cylinder is within ``2 h`` of its own vertically
-    (centres within ``4 h``): ``[(k, i, j)]``. Holding the height, moving away, or moving
-    together with the neighbour (the gap unchanged) is allowed.
+    """The rule checked independently of ``checks.stacked_closing`` would be a copy of it;
+    the planner uses that function to choose between its modes, so the tests use it too and
+    test it on hand-made cases (:func:`test_stacked_closing_rule`)."""
+    return checks.stacked_closing(positions, radius, half_height)
 
-    One exception: two drones whose goals are stacked (horizontally within ``2 r``, in the
-    same vertical order as now), both already at their horizontal goals, close in on their
-    goal heights (the cylinder rule allows such goals, 2 h + 0.2 m apart; reaching them needs
-    it)."""
-    goals = positions[-1]
-    stacked_goal = (np.hypot(*(goals[:, None, :2] - goals[None, :, :2]).transpose(2, 0, 1))
-                    < 2.0 * radius)
-    found = []
-    for k in range(len(positions) - 1):
-        now, after = positions[k], positions[k + 1]
-        moved = np.abs(after[:, 2] - now[:, 2]) > 1e-9
-        horizontal = np.hypot(*(now[:, None, :2] - now[None, :, :2]).transpose(2, 0, 1))
-        before = np.abs(now[:, None, 2] - now[None, :, 2])
-        later = np.abs(after[:, None, 2] - after[None, :, 2])
-        at_goal = np.hypot(*(now[:, :2] - goals[:, :2]).T) < 1e-6
-        order = np.sign(now[:, None, 2] - now[None, :, 2]) == \
-            np.sign(goals[:, None, 2] - goals[None, :, 2])
-        settled = stacked_goal & order & at_goal[:, None] & at_goal[None, :]
-        bad = ((horizontal < 2.0 * radius) & (before < 4.0 * half_height)
-               & (later < before - 1e-9) & moved[:, None] & ~settled)
-        np.fill_diagonal(bad, False)
-        found += [(k, int(i), int(j)) for i, j in zip(*np.nonzero(bad))]
-    return found
+
+def test_stacked_closing_rule():
+    # drone 0 under drone 1, 2.2 m apart; 0 climbs 0.1 m: flagged; both climb, or 1 climbs
+    # away: not; then 1 flies off to its goal
+    column = np.array([[[0.0, 0.0, 0.5], [0.0, 0.0, 2.7]], [[0.0, 0.0, 0.6], [0.0, 0.0, 2.7]],
+                       [[0.0, 0.0, 0.7], [0.0, 0.0, 2.8]], [[0.0, 0.0, 0.7], [0.0, 0.0, 2.9]],
+                       [[0.0, 0.0, 0.7], [3.0, 0.0, 2.9]]])
+    assert checks.stacked_closing(column, RADIUS, HALF_HEIGHT) == [(0, 0, 1)]
+    # the same with stacked goals, both at them: closing in on the goal heights is allowed
+    assert checks.stacked_closing(column[:4], RADIUS, HALF_HEIGHT) == []
+    # 1.6 m apart horizontally: not stacked
+    apart = column.copy()
+    apart[:, 1, 0] = 1.6
+    assert checks.stacked_closing(apart, RADIUS, HALF_HEIGHT) == []
+    # 4.1 m apart vertically: out of reach
+    high = column.copy()
+    high[:, 1, 2] += 1.9
+    assert checks.stacked_closing(high, RADIUS, HALF_HEIGHT) == []
 
 
 def assert_plan_ok(result, starts, goals, radius=RADIUS, half_height=HALF_HEIGHT):
