@@ -14,6 +14,7 @@ Units: metres, seconds; world frame (ENU, z up).
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from formation_core import separation
 
@@ -411,9 +412,9 @@ def stacked_closing(positions, radius, half_height):
     The rule of the planner's vertical constraints (issue 12): no drone changes its height
     towards a neighbour that, when the step starts, is horizontally within ``2 r`` and whose
     cylinder is within ``2 h`` of its own vertically (centres within ``4 h``). Holding the
-    height, moving away, or moving together (the gap unchanged) is allowed; so is closing in
-    on stacked goals (goals horizontally within ``2 r``, in the same vertical order as now)
-    when both drones are already at their horizontal goals.
+    height, moving away, or moving together (the gap unchanged within 1 µm) is allowed; so
+    is closing in on stacked goals (goals horizontally within ``2 r``, in the same vertical
+    order as now) when both drones are already at their horizontal goals.
 
     Parameters
     ----------
@@ -429,23 +430,26 @@ def stacked_closing(positions, radius, half_height):
     """
     positions = np.asarray(positions, dtype=float)
     goals = positions[-1]
-    stacked_goal = (np.hypot(*(goals[:, None, :2] - goals[None, :, :2]).transpose(2, 0, 1))
-                    < 2.0 * radius)
     found = []
     for k in range(len(positions) - 1):
         now, after = positions[k], positions[k + 1]
         moved = np.abs(after[:, 2] - now[:, 2]) > 1e-9
         if not np.any(moved):
             continue
-        horizontal = np.hypot(*(now[:, None, :2] - now[None, :, :2]).transpose(2, 0, 1))
-        before = np.abs(now[:, None, 2] - now[None, :, 2])
-        later = np.abs(after[:, None, 2] - after[None, :, 2])
+        pairs = cKDTree(now[:, :2]).query_pairs(2.0 * radius, output_type='ndarray')
+        if len(pairs) == 0:
+            continue
+        # both orders: (i, j) is i closing in on j
+        i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        horizontal = np.hypot(*(now[i, :2] - now[j, :2]).T)
+        before = np.abs(now[i, 2] - now[j, 2])
+        later = np.abs(after[i, 2] - after[j, 2])
         at_goal = np.hypot(*(now[:, :2] - goals[:, :2]).T) < 1e-6
-        order = np.sign(now[:, None, 2] - now[None, :, 2]) == \
-            np.sign(goals[:, None, 2] - goals[None, :, 2])
-        settled = stacked_goal & order & at_goal[:, None] & at_goal[None, :]
+        settled = ((np.hypot(*(goals[i, :2] - goals[j, :2]).T) < 2.0 * radius)
+                   & (np.sign(now[i, 2] - now[j, 2]) == np.sign(goals[i, 2] - goals[j, 2]))
+                   & at_goal[i] & at_goal[j])
         bad = ((horizontal < 2.0 * radius) & (before < 4.0 * half_height)
-               & (later < before - 1e-9) & moved[:, None] & ~settled)
-        np.fill_diagonal(bad, False)
-        found += [(k, int(i), int(j)) for i, j in zip(*np.nonzero(bad))]
-    return found
+               & (later < before - 1e-6) & moved[i] & ~settled)
+        found += [(k, int(a), int(b)) for a, b in zip(i[bad], j[bad])]
+    return sorted(found)

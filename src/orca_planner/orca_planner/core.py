@@ -303,6 +303,9 @@ def pair_windows(pi, pj, ph, z, vz, t_end, tau, h_sum, r_sum, speed_sum):
     return ki[:kept], kj[:kept], lo[:kept], hi[:kept]
 
 
+#: How close to its horizontal goal a drone counts as at it for the stacked-goals exception
+#: of :func:`vertical_velocities` (as in ``checks.stacked_closing``), m.
+AT_GOAL = 1e-6
 #: Gauss-Seidel sweeps of :func:`vertical_velocities` before its exact fallback.
 VERTICAL_SWEEPS = 16
 
@@ -426,7 +429,7 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
         # drones that both sit at horizontal goals one above the other (stacked goals) and
         # keep their order may close in on their goal heights, the gap shrinking by at most
         # gap / tau (so it never shuts)
-        settled = (_at_goal(ph, goal, i, guard) and _at_goal(ph, goal, j, guard)
+        settled = (_at_goal(ph, goal, i, AT_GOAL) and _at_goal(ph, goal, j, AT_GOAL)
                    and (z_goal[j] - z_goal[i]) * a > 0.0)
         slack[m] = gap / tau if (kappa > 0.0 or settled) else 0.0
         depth[m] = r_sum - dist
