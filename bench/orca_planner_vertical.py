@@ -3,6 +3,7 @@ stacked switches.
 
     tools/with_env python bench/orca_planner_vertical.py [--baseline 7fa4002] [--seeds 50]
         [--big 1000] [--draws 40]
+    tools/with_env python bench/orca_planner_vertical.py --smooth 5
 
 For each case: planning time (s, the whole ``plan_detailed`` call, compiled core loaded),
 transition duration (s) of this planner and of the baseline (the planner at git ``--baseline``,
@@ -10,7 +11,9 @@ loaded beside it by ``bench/_baseline.py``; "refused" when it raises), and the r
 duration to the straight-line lower bound (``orca.straight_line_bound``: each drone's straight
 leg, horizontal and vertical each at the limits with trapezoidal profiles, the slowest drone).
 The nominal ORCA plan has no acceleration limit, so its ratio can be below 1; the flown
-(smoothed) plan is longer.
+(smoothed) plan is longer: ``--smooth SEEDS`` prints instead the duration of the plan that
+``formation plan`` writes (``spline_smoother.smoother.smooth_plan`` with ``Limits()`` and
+``ActuatorLimits()``) and its ratio to the bound, for both planners.
 
 Cases: flat swaps of 2-8 drones (r = h = 1 m), the paper's six drones to the tilted pentagram,
 ``--seeds`` random 50-drone cubes and one ``--big``-drone cube (the paper's study setup), the
@@ -56,14 +59,61 @@ def row(label, starts, goals, old, **kwargs):
     return new, base, bound
 
 
+def flown(result, radius, half_height, room):
+    """Duration of the smoothed plan (``spline_smoother.smoother.smooth_plan``, the one
+    ``formation plan`` flies), s, or None when smoothing fails."""
+    from formation_core.flatness import ActuatorLimits
+    from formation_core.model import Limits
+    from spline_smoother.smoother import SmoothingError, smooth_plan
+    if result is None:
+        return None
+    try:
+        return smooth_plan(result.times, result.positions, Limits(), radius, half_height,
+                           ActuatorLimits(), room).duration
+    except SmoothingError:
+        return None
+
+
+def smoothed(old, seeds):
+    """The flown (smoothed) durations and their ratio to the bound, both planners."""
+    def text(value, bound):
+        return 'refused' if value is None else f'{value:.2f} ({value / bound:.2f})'
+
+    print('\n| case | flown (s) (ratio) | baseline flown (s) (ratio) | bound (s) |')
+    print('| --- | --- | --- | --- |')
+    cases = [(f'flat swap {n}', *scenarios.swap(n, radius=5.0 if n <= 4 else 6.0), 1.0, None)
+             for n in (2, 4)]
+    cases.append(('six drones to the tilted pentagram', *scenarios.circle_to_pentagram(), 1.0,
+                  None))
+    cases += [(f'random 50 seed {seed}', *scenarios.random_cube(50, seed), 1.0, None)
+              for seed in range(seeds)]
+    cases += [(f'{case} {n}', *scenarios.downwash_case(case, n), 0.75,
+               Room() if n <= 3 else TALL)
+              for case in scenarios.DOWNWASH_CASES for n in (2, 3, 4, 5)]
+    for label, starts, goals, radius, room in cases:
+        bound = orca.straight_line_bound(starts, goals, *LIMITS)
+        values = []
+        for module in (orca, old):
+            result, _ = timed(module, starts, goals, radius=radius, half_height=1.0,
+                              room=room)
+            values.append(flown(result, radius, 1.0, room))
+        print(f'| {label} | {text(values[0], bound)} | {text(values[1], bound)} | '
+              f'{bound:.2f} |', flush=True)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--baseline', default='7fa4002')
     parser.add_argument('--seeds', type=int, default=50)
     parser.add_argument('--big', type=int, default=1000)
     parser.add_argument('--draws', type=int, default=40)
+    parser.add_argument('--smooth', type=int, default=None, metavar='SEEDS',
+                        help='only the flown (smoothed) durations, with SEEDS random cubes')
     args = parser.parse_args()
     old = _baseline.load(args.baseline)
+    if args.smooth is not None:
+        smoothed(old, args.smooth)
+        return
     # load (or compile) both cores before timing
     s, g = scenarios.swap(2)
     orca.plan_detailed(s, g)
