@@ -320,7 +320,7 @@ def _find(parent, i):
 
 @numba.njit(cache=True)
 def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum, h_sum,
-                        tau, guard, side_weight, tie_x, tie_y, v_h, kappa):
+                        tau, guard, side_weight, tie_x, tie_y):
     """The vertical velocities of one step: the top and bottom faces of the cylinder VOs.
 
     Two drones horizontally within ``r_sum + guard`` (one above the other, or nearly) whose
@@ -331,9 +331,7 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
     one: each holds its height, moves away, or both move together. One exception: two drones
     both at their horizontal goals, whose goals keep their vertical order (stacked goals), may
     close in on their goal heights at ``g / tau`` (over a step the gap shrinks by at most
-    ``g dt / tau``: it never shuts). With ``kappa > 0`` (not used by the planner) a pair
-    is held only when the horizontal ORCA could not separate it in time at ``kappa`` of the
-    relative speed, and may always close at ``g / tau``. Starting from the preferred vertical
+    ``g dt / tau``: it never shuts). Starting from the preferred vertical
     velocities, every pair that closes too fast gives up the excess half each
     (reciprocally, as ORCA does; the other takes what one cannot at its speed limit), in
     Gauss-Seidel sweeps; velocities still in conflict after ``VERTICAL_SWEEPS`` sweeps are
@@ -395,7 +393,6 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
     low = np.empty(count, dtype=np.int64)
     up = np.empty(count, dtype=np.int64)
     slack = np.empty(count)
-    depth = np.empty(count)
     away_x = np.empty(count)
     away_y = np.empty(count)
     m = 0
@@ -405,7 +402,7 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
         dx = ph[i, 0] - ph[j, 0]
         dy = ph[i, 1] - ph[j, 1]
         dist = math.sqrt(dx * dx + dy * dy)
-        if dist >= (zone if kappa <= 0.0 else r_sum):
+        if dist >= zone:
             continue
         a = z[j] - z[i]
         gap = abs(a) - h_sum
@@ -431,37 +428,19 @@ def vertical_velocities(pi, pj, ph, z, vz_pref, z_goal, goal, speeds, v_v, r_sum
         # gap / tau (so it never shuts)
         settled = (_at_goal(ph, goal, i, AT_GOAL) and _at_goal(ph, goal, j, AT_GOAL)
                    and (z_goal[j] - z_goal[i]) * a > 0.0)
-        slack[m] = gap / tau if (kappa > 0.0 or settled) else 0.0
-        depth[m] = r_sum - dist
+        slack[m] = gap / tau if settled else 0.0
         m += 1
     low = low[:m]
     up = up[:m]
     slack = slack[:m]
-    depth = depth[:m]
     vz = vz_pref.copy()
     side = np.zeros((n, 2))
     leave = np.zeros(n, dtype=np.bool_)
     held = np.zeros(n, dtype=np.bool_)
     if m == 0:
         return vz, side, leave, held
-    # which pairs the vertical constraint holds: all (kappa <= 0), or those the horizontal
-    # ORCA cannot separate in time at kappa of their relative speed, judged on the vertical
-    # velocities of the step (a pair that moves together by preference is judged again once
-    # a constraint below or above has cut one of them)
-    active = np.zeros(m, dtype=np.bool_)
-    for _ in range(m + 1):
-        changed = False
-        for k in range(m):
-            if active[k]:
-                continue
-            closing = vz[low[k]] - vz[up[k]]
-            if kappa <= 0.0 or (closing * tau > slack[k] * tau and
-                                depth[k] * closing > kappa * 2.0 * v_h * slack[k] * tau):
-                active[k] = True
-                changed = True
-        if not changed:
-            break
-        _project(vz, low, up, slack, active, v_v)
+    active = np.ones(m, dtype=np.bool_)
+    _project(vz, low, up, slack, active, v_v)
     for i in range(n):
         held[i] = vz[i] != vz_pref[i]
     # sidesteps of held drones that must cross the layer of the neighbour holding them

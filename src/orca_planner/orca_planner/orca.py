@@ -71,11 +71,6 @@ STACK_GUARD = 0.05
 #: Sidestep speed of a drone held at its height by a neighbour above or below it, as a
 #: fraction of its preferred speed (half when its way to the goal already leads out).
 SIDESTEP = 1.0
-#: How hard the horizontal ORCA must be pressed before a stacked pair gets the vertical
-#: constraint (:func:`core.vertical_velocities`): a pair closing vertically is held only when
-#: it could not move ``r_i + r_j`` apart sideways at this fraction of the largest relative
-#: horizontal speed before its gap closes (0: every stacked pair closing is held).
-KAPPA = 0.0
 
 
 class PlanningError(RuntimeError):
@@ -319,7 +314,7 @@ def _simulate(start_h, goal_h, z_start, z_goal, steps_v, cfg):
                                 np.zeros(n, dtype=bool)) if not cfg.vertical else \
             core.vertical_velocities(
             pi, pj, position, z, vz_pref, z_goal, goal_h, cfg.speeds, cfg.v_v, cfg.r_sum,
-            cfg.h_sum, cfg.tau, cfg.guard, SIDESTEP, tie_x, tie_y, float(cfg.vmax.max()), KAPPA)
+            cfg.h_sum, cfg.tau, cfg.guard, SIDESTEP, tie_x, tie_y)
         held_steps += int(np.count_nonzero(cut))
         on_profile &= ~cut
         # a drone that is not held reaches its target exactly (on the profile, or back on it)
