@@ -107,7 +107,7 @@ def test_straight_line_bound_is_trapezoidal():
         pytest.approx(2.0 * np.sqrt(0.2))
 
 
-SEEDS = range(40)
+SEEDS = range(100)
 
 
 def test_random_draws_with_stacked_points(capsys):
@@ -133,10 +133,9 @@ def test_random_draws_with_stacked_points(capsys):
         print(f'\nstacked draws: {planned} of {len(SEEDS)} planned ({share:.0%})')
         for seed, reason in reasons:
             print(f'  seed {seed}: {reason}')
-    # the draws are feasible (safe starts and goals inside the room, no time limit): the goal
-    # is every one; refusals must name drones
-    assert share >= 0.9, reasons
-    assert all('drone' in reason for _, reason in reasons)
+    # the draws are feasible (safe starts and goals inside the room, the default time limit
+    # far above their straight-line times): every one must be planned (100 of 100 are)
+    assert share == 1.0, reasons
 
 
 def test_start_inside_the_planning_radius_of_a_wall_plans_away_from_it():
