@@ -14,6 +14,7 @@ Units: metres, seconds; world frame (ENU, z up).
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from formation_core import separation
 
@@ -337,7 +338,9 @@ def min_horizontal_separation(times, positions, half_height, reach):
             a = dd[:, 0] ** 2 + dd[:, 1] ** 2
             b = 2.0 * (d0[:, 0] * dd[:, 0] + d0[:, 1] * dd[:, 1])
             vertex = -b / (2.0 * np.where(a > 0.0, a, 1.0))
+            # pairs that never overlap vertically (lo = inf) are masked out below
             s = np.clip(np.where(a > 0.0, vertex, 0.0), lo, np.maximum(lo, hi))
+            s = np.where(lo < hi, s, 0.0)
             d = d0 + dd * s[:, None]
             dist = np.where(lo < hi, np.hypot(d[:, 0], d[:, 1]), np.inf)
             p = int(np.argmin(dist))
@@ -401,3 +404,52 @@ def check_endpoints(starts, goals, radius, half_height, names=None):
                 f'{dv:.3f} m apart vertically (needs {2 * half_height:.3f} m)'
                 + (f'; {len(found) - 1} more pairs' if len(found) > 1 else ''))
     return starts, goals
+
+
+def stacked_closing(positions, radius, half_height):
+    """Steps in which a drone closes in vertically on a neighbour stacked over or under it.
+
+    The rule of the planner's vertical constraints (issue 12): no drone changes its height
+    towards a neighbour that, when the step starts, is horizontally within ``2 r`` and whose
+    cylinder is within ``2 h`` of its own vertically (centres within ``4 h``). Holding the
+    height, moving away, or moving together (the gap unchanged within 1 µm) is allowed; so
+    is closing in on stacked goals (goals horizontally within ``2 r``, in the same vertical
+    order as now) when both drones are already at their horizontal goals.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, n, 3)
+        Waypoints, m; the last sample holds the goals.
+    radius, half_height : float
+        Cylinder radius and half-height, m.
+
+    Returns
+    -------
+    list of (k, i, j)
+        Step ``k`` (from sample k to k + 1) in which drone i closes in on drone j.
+    """
+    positions = np.asarray(positions, dtype=float)
+    goals = positions[-1]
+    found = []
+    for k in range(len(positions) - 1):
+        now, after = positions[k], positions[k + 1]
+        moved = np.abs(after[:, 2] - now[:, 2]) > 1e-9
+        if not np.any(moved):
+            continue
+        pairs = cKDTree(now[:, :2]).query_pairs(2.0 * radius, output_type='ndarray')
+        if len(pairs) == 0:
+            continue
+        # both orders: (i, j) is i closing in on j
+        i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        horizontal = np.hypot(*(now[i, :2] - now[j, :2]).T)
+        before = np.abs(now[i, 2] - now[j, 2])
+        later = np.abs(after[i, 2] - after[j, 2])
+        at_goal = np.hypot(*(now[:, :2] - goals[:, :2]).T) < 1e-6
+        settled = ((np.hypot(*(goals[i, :2] - goals[j, :2]).T) < 2.0 * radius)
+                   & (np.sign(now[i, 2] - now[j, 2]) == np.sign(goals[i, 2] - goals[j, 2]))
+                   & at_goal[i] & at_goal[j])
+        bad = ((horizontal < 2.0 * radius) & (before < 4.0 * half_height)
+               & (later < before - 1e-6) & moved[i] & ~settled)
+        found += [(k, int(a), int(b)) for a, b in zip(i[bad], j[bad])]
+    return sorted(found)
