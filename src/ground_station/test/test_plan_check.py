@@ -277,3 +277,28 @@ def test_check_requires_hover_ends_unless_told_not_to(good_plan, tmp_path, capsy
     out = capsys.readouterr().out
     assert 'hover at both ends' in out and '(not required)' in out
     assert out.strip().splitlines()[-1] == 'SAFE'
+
+
+@pytest.mark.parametrize(('starts', 'goals', 'room'), [
+    # a column of three (2 h + 0.2 m apart) fanning out to a line at one height
+    ('3.5,8,1.2\n3.5,8,3.4\n3.5,8,5.6\n', '3.5,5,2.5\n3.5,8,2.5\n3.5,11,2.5\n',
+     '0,7,0,16,0,7'),
+    # two drones stacked one above the other swap heights
+    ('3.5,8,1.5\n3.5,8,4.0\n', '3.5,8,4.0\n3.5,8,1.5\n', '0,7,0,16,0,6'),
+], ids=['column-to-line', 'stacked-swap'])
+def test_plan_flies_the_downwash_cases(tmp_path, capsys, starts, goals, room):
+    """Issue 12: the stacked cases plan, and no drone climbs into a neighbour's downwash."""
+    from orca_planner.checks import stacked_closing
+    out = tmp_path / 'plan.json'
+    code = cli.main(['plan', '--starts', _csv(tmp_path, 's.csv', starts),
+                     '--goals', _csv(tmp_path, 'g.csv', goals), '--assign', 'labelled',
+                     '--room', room, '--out', str(out)])
+    assert code == 0, capsys.readouterr().err
+    plan = read_plan(out)
+    assert plan.check['safe']
+    points = np.stack([path.points for path in plan.nominal], axis=1)
+    assert stacked_closing(points, 0.75, 1.0) == []
+    for i, line in enumerate(goals.split()):
+        np.testing.assert_allclose(plan.trajectories[i](plan.duration),
+                                   [float(v) for v in line.split(',')], atol=1e-9)
+    assert cli.main(['check', str(out)]) == 0
