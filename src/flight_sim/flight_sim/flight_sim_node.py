@@ -33,6 +33,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
 from flight_sim.autopilot import AutopilotConfig
+from flight_sim.battery import BatteryConfig
 from flight_sim.dynamics import DynamicsConfig
 from flight_sim.simulator import default_homes, TeamSimulator
 from flight_sim.uwb import UwbConfig, UwbModel
@@ -69,12 +70,20 @@ _FLOATS = {
     'home_amsl': (100.0, 'finite'),
     'max_yaw_rate_deg': (60.0, 'positive'),
     'yaw_travel_speed': (0.5, 'positive'),
+    'ekf_start_time': (1.0, 'non-negative'),
+    'ext_nav_timeout': (7.0, 'positive'),
+    'ext_nav_velocity_timeout': (10.0, 'positive'),
+    'ekf_failsafe_delay': (0.9, 'non-negative'),
+    'takeoff_acceptance': (0.4, 'non-negative'),
+    'battery_endurance': (900.0, 'positive'),
+    'battery_start': (100.0, 'percent'),
 }
 _CHECKS = {
     'positive': (lambda v: v > 0.0, 'a float > 0'),
     'non-negative': (lambda v: v >= 0.0, 'a float >= 0'),
     'probability': (lambda v: 0.0 <= v <= 1.0, 'a float in [0, 1]'),
     'finite': (lambda v: True, 'a finite float'),
+    'percent': (lambda v: 0.0 <= v <= 100.0, 'a float in [0, 100]'),
 }
 
 
@@ -96,6 +105,8 @@ class FlightSim(Node):
         self.declare_parameter('sysids', Parameter.Type.INTEGER_ARRAY, _fixed())
         self.declare_parameter('homes', Parameter.Type.DOUBLE_ARRAY, _fixed())
         self.declare_parameter('yaws', Parameter.Type.DOUBLE_ARRAY, _fixed())
+        self.declare_parameter('external_nav', Parameter.Type.BOOL_ARRAY, _fixed())
+        self.declare_parameter('battery_cells', 4, _fixed())
         self.declare_parameter('autopilot', 'ardupilot', _fixed())
         self.declare_parameter('signing_key_file', '', _fixed())
         self.declare_parameter('seed', 0, _fixed())
@@ -113,10 +124,12 @@ class FlightSim(Node):
         homes = value('homes')
         homes = default_homes(n) if not homes else np.asarray(homes, dtype=float)
         yaws = list(value('yaws') or [0.0] * n)
+        external_nav = list(value('external_nav') or [False] * n)
         if homes.size != 3 * n:
             raise ValueError(f'parameter homes has {homes.size} numbers, expected 3 per drone '
                              f'({3 * n} for {n} drones)')
-        for what, values in (('urls/ports', urls), ('sysids', sysids), ('yaws', yaws)):
+        for what, values in (('urls/ports', urls), ('sysids', sysids), ('yaws', yaws),
+                             ('external_nav', external_nav)):
             if len(values) != n:
                 raise ValueError(f'parameter {what} has {len(values)} entries for {n} drones')
         if len(set(sysids)) != n:
@@ -137,7 +150,14 @@ class FlightSim(Node):
             position_gain=value('position_gain'), velocity_gain=value('velocity_gain'),
             ready_delay=value('ready_delay'), disarm_delay=value('disarm_delay'),
             home_amsl=value('home_amsl'), max_yaw_rate=math.radians(value('max_yaw_rate_deg')),
-            yaw_travel_speed=value('yaw_travel_speed'))
+            yaw_travel_speed=value('yaw_travel_speed'), ekf_start_time=value('ekf_start_time'),
+            ext_nav_timeout=value('ext_nav_timeout'),
+            ext_nav_velocity_timeout=value('ext_nav_velocity_timeout'),
+            ekf_failsafe_delay=value('ekf_failsafe_delay'),
+            takeoff_acceptance=value('takeoff_acceptance'),
+            battery=BatteryConfig(cells=value('battery_cells'),
+                                  endurance=value('battery_endurance'),
+                                  start=value('battery_start')))
         uwb = UwbConfig(noise=value('uwb_noise'), dropout_rate=value('uwb_dropout_rate'),
                         dropout_duration=value('uwb_dropout_duration'),
                         outlier_rate=value('uwb_outlier_rate'),
@@ -147,7 +167,7 @@ class FlightSim(Node):
                                  autopilot=autopilot, dynamics=dynamics,
                                  telemetry_rate=value('telemetry_rate'),
                                  signing_key=mav.read_signing_key(key_file) if key_file
-                                 else None, yaws=yaws)
+                                 else None, yaws=yaws, external_nav=external_nav)
         self.uwb = UwbModel(n, uwb, np.random.default_rng(value('seed')))
 
         # no QoS event handlers: one waitable per publisher slows every executor wake-up
@@ -162,10 +182,12 @@ class FlightSim(Node):
         self.uwb_timer = self.create_timer(1.0 / value('uwb_rate'), self._publish_uwb)
         self.truth_timer = self.create_timer(1.0 / value('ground_truth_rate'),
                                              self._publish_truth)
+        indoor = sum(bool(e) for e in external_nav)
         self.get_logger().info(
             f'simulating {n} {autopilot.autopilot} vehicle(s)'
-            + (' with signing' if key_file else '') + ': '
-            + ', '.join(f'{d}={u}#{s}' for d, u, s in zip(names, urls, sysids)))
+            + (' with signing' if key_file else '')
+            + (f', {indoor} without a position of their own (external nav)' if indoor else '')
+            + ': ' + ', '.join(f'{d}={u}#{s}' for d, u, s in zip(names, urls, sysids)))
 
     def _value(self, name):
         try:
@@ -206,6 +228,9 @@ class FlightSim(Node):
             elif name in ('homes', 'yaws') and value is not None:
                 if not all(math.isfinite(v) for v in value):
                     problem = 'entries must be finite'
+            elif name == 'battery_cells':
+                if not (isinstance(value, int) and 1 <= value <= 14):
+                    problem = 'must be an integer in 1..14'
             if problem is not None:
                 return SetParametersResult(successful=False, reason=f'{name}: {problem}')
         return SetParametersResult(successful=True)

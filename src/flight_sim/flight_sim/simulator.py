@@ -55,10 +55,13 @@ class TeamPhysics:
         targets say (:func:`flight_sim.autopilot.steer`).
     max_step : float
         Longest integration sub-step, s.
+    external_nav : sequence of bool or None
+        Per vehicle: no position source of its own (indoors), it needs external positions and
+        the EKF origin from the ground station (default: none does).
     """
 
     def __init__(self, homes, now, autopilot=AutopilotConfig(), dynamics=DynamicsConfig(),
-                 yaws=None, max_step=0.01):
+                 yaws=None, max_step=0.01, external_nav=None):
         homes = np.asarray(homes, dtype=float).reshape(-1, 3)
         n = len(homes)
         if not n:
@@ -68,13 +71,16 @@ class TeamPhysics:
         yaws = [0.0] * n if yaws is None else [float(y) for y in yaws]
         if len(yaws) != n:
             raise ValueError(f'yaws has {len(yaws)} entries for {n} drones')
+        external_nav = [False] * n if external_nav is None else [bool(e) for e in external_nav]
+        if len(external_nav) != n:
+            raise ValueError(f'external_nav has {len(external_nav)} entries for {n} drones')
         self.time = float(now)
         self.max_step = float(max_step)
         self.config = autopilot
         self.dynamics = TeamDynamics(homes, dynamics)
         self.targets = ControlTargets(n)
-        self.autopilots = [Autopilot(autopilot, self.targets, i, homes[i], yaws[i], now)
-                           for i in range(n)]
+        self.autopilots = [Autopilot(autopilot, self.targets, i, homes[i], yaws[i], now,
+                                     external_nav[i]) for i in range(n)]
         self.attitude = np.zeros((n, 3))
         self.attitude[:, 2] = self.yaw
         self.rates = np.zeros((n, 3))
@@ -148,11 +154,13 @@ class TeamSimulator:
         Enforce MAVLink 2 signing with this key on every vehicle.
     on_setpoint : callable or None
         Passed to every :class:`~flight_sim.vehicle.SimVehicle`.
+    external_nav : sequence of bool or None
+        As for :class:`TeamPhysics`.
     """
 
     def __init__(self, names, urls, sysids, homes, now, autopilot=AutopilotConfig(),
                  dynamics=DynamicsConfig(), telemetry_rate=10.0, signing_key=None, yaws=None,
-                 max_step=0.01, on_setpoint=None):
+                 max_step=0.01, on_setpoint=None, external_nav=None):
         names, urls, sysids = list(names), list(urls), [int(s) for s in sysids]
         n = len(names)
         for what, values in (('urls', urls), ('sysids', sysids)):
@@ -163,7 +171,8 @@ class TeamSimulator:
         if np.asarray(homes).size != 3 * n:
             raise ValueError(f'homes needs 3 numbers per drone ({3 * n} for {n} drones)')
         self.names = names
-        self.physics = TeamPhysics(homes, now, autopilot, dynamics, yaws, max_step)
+        self.physics = TeamPhysics(homes, now, autopilot, dynamics, yaws, max_step,
+                                   external_nav)
         self.vehicles = []
         try:
             for i, autopilot_i in enumerate(self.physics.autopilots):

@@ -1,14 +1,17 @@
 """One simulated vehicle on the wire: a pymavlink endpoint that speaks like an autopilot.
 
 :class:`SimVehicle` reads what arrives on its connection (commands, mode changes, setpoints,
-message-interval requests), hands it to its :class:`~flight_sim.autopilot.Autopilot`, answers
-with ``COMMAND_ACK``, and streams telemetry at the configured intervals: ``HEARTBEAT`` (1 Hz),
-``LOCAL_POSITION_NED`` and ``ATTITUDE`` (telemetry rate), ``EXTENDED_SYS_STATE`` (2 Hz and on
-every change of ``landed_state``), ``EKF_STATUS_REPORT`` (ArduPilot) and ``GPS_RAW_INT``,
-``POSITION_TARGET_LOCAL_NED`` (the last accepted setpoint, while flying on setpoints),
-``HOME_POSITION`` and ``STATUSTEXT``. Anything else, malformed bytes and messages addressed to
-another system are counted and ignored. With a signing key, unsigned or wrongly signed
-messages are rejected (and counted) and everything sent is signed.
+message-interval requests, external positions, the EKF origin, the parameter protocol, the
+ground station's heartbeat), hands it to its :class:`~flight_sim.autopilot.Autopilot`, answers
+with ``COMMAND_ACK`` / ``PARAM_VALUE``, and streams telemetry at the configured intervals:
+``HEARTBEAT`` (1 Hz), ``LOCAL_POSITION_NED`` (indoors: once external positions are fused) and
+``ATTITUDE`` (telemetry rate), ``EXTENDED_SYS_STATE`` (2 Hz and on every change of
+``landed_state``), ``SYS_STATUS`` (prearm bit, battery) and ``BATTERY_STATUS`` (1 Hz),
+``EKF_STATUS_REPORT`` (ArduPilot) and ``GPS_RAW_INT``, ``POSITION_TARGET_LOCAL_NED`` (the last
+accepted setpoint, while flying on setpoints), ``HOME_POSITION`` (once home is known),
+``GPS_GLOBAL_ORIGIN`` (when set, and on request) and ``STATUSTEXT``. Anything else, malformed
+bytes and messages addressed to another system are counted and ignored. With a signing key,
+unsigned or wrongly signed messages are rejected (and counted) and everything sent is signed.
 
 Local frame: ``LOCAL_POSITION_NED`` is the world frame in NED (its origin is the world origin),
 so the bridge's ENU telemetry is directly comparable with UWB and ground truth.
@@ -78,6 +81,9 @@ class SimVehicle:
             mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
             mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.25,
             mavlink.MAVLINK_MSG_ID_HOME_POSITION: 5.0,
+            mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+            mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+            mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: None,     # on request and when set
         }
         if autopilot.kind == mav.AUTOPILOT_ARDUPILOT:
             self.defaults[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = 0.5
@@ -85,9 +91,13 @@ class SimVehicle:
         self.next_due = {msgid: now for msgid in self.intervals}
         self.sent_landed_state = None
         self.counts = {'received': 0, 'bad_data': 0, 'bad_signature': 0, 'ignored': 0,
-                       'commands': 0, 'setpoints': 0, 'setpoints_accepted': 0}
+                       'commands': 0, 'setpoints': 0, 'setpoints_accepted': 0,
+                       'external_positions': 0, 'origins': 0, 'param_sets': 0,
+                       'param_reads': 0}
         self.last_gcs_heartbeat = None
+        self.last_external_position = None      # (time, NED position, usec) of the last one
         self._pending_request = None
+        self._pending_params = []
 
     # --- plumbing -----------------------------------------------------------------------
     @property
@@ -134,6 +144,7 @@ class SimVehicle:
     def _on_heartbeat(self, msg, now, position, velocity):
         if msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
             self.last_gcs_heartbeat = now
+            self.autopilot.gcs_heartbeat(now, msg.get_srcSystem())
 
     def _on_command_long(self, msg, now, position, velocity):
         params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
@@ -185,12 +196,88 @@ class SimVehicle:
         if self.on_setpoint is not None:
             self.on_setpoint(self, msg, now, accepted)
 
+    def _external_position(self, now, usec, ned, with_velocity):
+        self.counts['external_positions'] += 1
+        if not all(math.isfinite(v) for v in ned):
+            self.counts['ignored'] += 1
+            return
+        if self.autopilot.external_position(now, usec, with_velocity):
+            self.last_external_position = (now, tuple(float(v) for v in ned), int(usec))
+
+    def _on_vision_position(self, msg, now, position, velocity):
+        # no target system in the message: a vehicle takes what its link carries
+        self._external_position(now, msg.usec, (msg.x, msg.y, msg.z), False)
+
+    def _on_odometry(self, msg, now, position, velocity):
+        frames = ((mav.ODOMETRY_FRAME,) if self.autopilot.kind == mav.AUTOPILOT_ARDUPILOT
+                  else (mav.ODOMETRY_FRAME, mavlink.MAV_FRAME_LOCAL_NED))
+        if msg.frame_id not in frames or msg.child_frame_id != mav.ODOMETRY_CHILD_FRAME:
+            self.counts['ignored'] += 1             # ArduPilot drops other frames silently
+            return
+        self._external_position(now, msg.time_usec, (msg.x, msg.y, msg.z),
+                                all(math.isfinite(v) for v in (msg.vx, msg.vy, msg.vz)))
+
+    def _on_set_origin(self, msg, now, position, velocity):
+        if msg.target_system not in (0, self.sysid):
+            self.counts['ignored'] += 1
+            return
+        self.counts['origins'] += 1
+        self.autopilot.set_origin(now, msg.latitude, msg.longitude, msg.altitude)
+
+    def _on_param_request_read(self, msg, now, position, velocity):
+        if not self._addressed(msg):
+            self.counts['ignored'] += 1
+            return
+        self.counts['param_reads'] += 1
+        table = self.autopilot.params
+        if msg.param_index >= 0:
+            if msg.param_index < len(table):
+                self._pending_params.append(table.specs[msg.param_index].name)
+            return
+        name = mav.param_name(msg.param_id)
+        if name in table:                       # an unknown name gets no answer
+            self._pending_params.append(name)
+
+    def _on_param_request_list(self, msg, now, position, velocity):
+        if not self._addressed(msg):
+            self.counts['ignored'] += 1
+            return
+        self._pending_params.extend(spec.name for spec in self.autopilot.params.specs)
+
+    def _on_param_set(self, msg, now, position, velocity):
+        if not self._addressed(msg, broadcast=False):
+            self.counts['ignored'] += 1
+            return
+        self.counts['param_sets'] += 1
+        autopilot = self.autopilot
+        table = autopilot.params
+        name = mav.param_name(msg.param_id)
+        if name not in table:
+            return
+        spec = table.spec(name)
+        if autopilot.kind == mav.AUTOPILOT_PX4:
+            if msg.param_type != spec.param_type:   # PX4 decodes by the declared type
+                autopilot.messages.append((mavlink.MAV_SEVERITY_ERROR,
+                                           f'[pm] param types mismatch param: {name}'))
+                return
+            value = mav.decode_param(autopilot.kind, msg.param_value, msg.param_type)
+        else:
+            value = float(msg.param_value)          # ArduPilot: a float of the value
+        if table.set(name, value) is None:
+            self._pending_params.append(name)       # the new value, read back
+
     _handlers = {
         'HEARTBEAT': _on_heartbeat,
         'COMMAND_LONG': _on_command_long,
         'COMMAND_INT': _on_command_int,
         'SET_MODE': _on_set_mode,
         'SET_POSITION_TARGET_LOCAL_NED': _on_set_position_target,
+        'VISION_POSITION_ESTIMATE': _on_vision_position,
+        'ODOMETRY': _on_odometry,
+        'SET_GPS_GLOBAL_ORIGIN': _on_set_origin,
+        'PARAM_REQUEST_READ': _on_param_request_read,
+        'PARAM_REQUEST_LIST': _on_param_request_list,
+        'PARAM_SET': _on_param_set,
     }
 
     def _set_interval(self, message_id, interval_us, now):
@@ -214,6 +301,16 @@ class SimVehicle:
         self._pending_request = int(message_id)
         return mavlink.MAV_RESULT_ACCEPTED
 
+    def origin(self, now):
+        """The EKF origin (degE7, degE7, mm AMSL): set by the ground station indoors, the
+        GPS's reference point once ready otherwise; None while there is none."""
+        autopilot = self.autopilot
+        if autopilot.origin is None and not autopilot.external_nav and autopilot.ready(now):
+            lat, lon, _ = self._geodetic(autopilot.home)
+            autopilot.origin = (lat, lon, int((autopilot.config.home_amsl
+                                               - autopilot.home[2]) * 1000))
+        return autopilot.origin
+
     # --- sending --------------------------------------------------------------------------
     def send_due(self, now, position, velocity, attitude, rates):
         """Send the telemetry that is due at ``now``.
@@ -234,10 +331,20 @@ class SimVehicle:
         for severity, text in autopilot.messages:
             link.statustext_send(severity, text[:50].encode('ascii', 'replace'))
         autopilot.messages.clear()
+        table = autopilot.params
+        for name in dict.fromkeys(self._pending_params):
+            spec = table.spec(name)
+            link.param_value_send(name.encode('ascii'),
+                                  mav.encode_param(autopilot.kind, table[name], spec.param_type),
+                                  spec.param_type, len(table), table.index[name])
+        self._pending_params.clear()
         due = [msgid for msgid, interval in self.intervals.items()
                if interval is not None and now >= self.next_due[msgid]]
         if autopilot.landed_state != self.sent_landed_state:
             due.append(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
+        if autopilot.origin_changed:
+            autopilot.origin_changed = False
+            due.append(mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
         if self._pending_request is not None:
             due.append(self._pending_request)
             self._pending_request = None
@@ -260,6 +367,8 @@ class SimVehicle:
             link.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, autopilot.kind, base_mode,
                                 custom_mode, status)
         elif msgid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            if not autopilot.local_position_valid(now):
+                return
             n, e, d = enu_to_ned(position)
             vn, ve, vd = enu_to_ned(velocity)
             link.local_position_ned_send(boot_ms, n, e, d, vn, ve, vd)
@@ -276,8 +385,8 @@ class SimVehicle:
             link.ekf_status_report_send(autopilot.ekf_flags(now), variance, variance, variance,
                                         variance, 0.0)
         elif msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
-            lat, lon, alt = self._geodetic(position)
             fix = autopilot.gps_fix(now)
+            lat, lon, alt = self._geodetic(position) if fix > 1 else (0, 0, 0)
             speed = math.hypot(velocity[0], velocity[1])
             course = math.degrees(math.atan2(velocity[0], velocity[1])) % 360.0
             link.gps_raw_int_send(int(now * 1e6), fix, lat, lon, alt, 80, 120,
@@ -291,13 +400,51 @@ class SimVehicle:
                                                 *echo.position, *echo.velocity,
                                                 *echo.acceleration, echo.yaw, echo.yaw_rate)
         elif msgid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
-            if not autopilot.ready(now):
+            if not autopilot.home_known(now):
                 return
             lat, lon, alt = self._geodetic(autopilot.home)
             n, e, d = enu_to_ned(autopilot.home)
             qx, qy, qz, qw = quaternion_from_euler(0.0, 0.0, math.pi / 2 - autopilot.home_yaw)
             link.home_position_send(lat, lon, alt, n, e, d, [qw, qx, qy, qz], 0.0, 0.0, 0.0,
                                     int(now * 1e6))
+
+        elif msgid == mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            origin = self.origin(now)
+            if origin is not None:
+                link.gps_global_origin_send(*origin, int(now * 1e6))
+        elif msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            self._send_sys_status(now)
+        elif msgid == mavlink.MAVLINK_MSG_ID_BATTERY_STATUS:
+            battery = autopilot.battery
+            cells = [int(battery.voltage / battery.config.cells * 1000)] * battery.config.cells
+            cells += [0xFFFF] * (10 - len(cells))
+            link.battery_status_send(0, mavlink.MAV_BATTERY_FUNCTION_ALL,
+                                     mavlink.MAV_BATTERY_TYPE_LIPO, 0x7FFF, cells[:10],
+                                     int(battery.current * 100), -1, -1, battery.remaining)
+
+    def _send_sys_status(self, now):
+        """SYS_STATUS: the sensors, the pre-arm bit (present; enabled while the checks are
+        on; healthy when they pass or armed) and the battery."""
+        autopilot = self.autopilot
+        sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                   | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+                   | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
+        source = (mavlink.MAV_SYS_STATUS_SENSOR_VISION_POSITION if autopilot.external_nav
+                  else mavlink.MAV_SYS_STATUS_SENSOR_GPS)
+        present = sensors | source | mav.PREARM_CHECK
+        enabled = sensors | source
+        health = sensors
+        if autopilot.position_ok(now):
+            health |= source
+        if autopilot.prearm_checks_enabled():
+            enabled |= mav.PREARM_CHECK
+            if autopilot.prearm_passing(now):
+                health |= mav.PREARM_CHECK
+        battery = autopilot.battery
+        self.connection.mav.sys_status_send(present, enabled, health, 300,
+                                            int(battery.voltage * 1000),
+                                            int(battery.current * 100), battery.remaining,
+                                            0, 0, 0, 0, 0, 0)
 
     def _geodetic(self, position):
         """lat, lon (degE7) and altitude AMSL (mm) of an ENU position (flat earth)."""

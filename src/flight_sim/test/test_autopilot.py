@@ -23,10 +23,12 @@ CALM = DynamicsConfig(downwash_accel=0.0)
 class Flight:
     """One simulated vehicle and a clock."""
 
-    def __init__(self, kind='ardupilot', home=(1.0, 2.0, 0.0), yaw=0.0, **config):
+    def __init__(self, kind='ardupilot', home=(1.0, 2.0, 0.0), yaw=0.0, dynamics=CALM,
+                 external_nav=False, **config):
         config.setdefault('ready_delay', 0.0)
-        self.physics = TeamPhysics([home], 0.0, AutopilotConfig(autopilot=kind, **config), CALM,
-                                   yaws=[yaw], max_step=0.02)
+        self.physics = TeamPhysics([home], 0.0, AutopilotConfig(autopilot=kind, **config),
+                                   dynamics, yaws=[yaw], max_step=0.02,
+                                   external_nav=[external_nav])
         self.pilot = self.physics.autopilots[0]
         self.now = 0.0
 
@@ -110,6 +112,42 @@ def test_ardupilot_takeoff_needs_guided_and_armed(prepare, why):
     assert flight.pilot.messages
 
 
+def test_takeoff_is_complete_when_its_target_arrives_while_the_vehicle_still_climbs():
+    # ModeGuided: landed_state TAKEOFF until AC_AutoTakeoff's target reaches the height, then
+    # IN_AIR with the vehicle (a slow inner loop here) not there yet
+    flight = Flight(takeoff_speed=0.5, dynamics=DynamicsConfig(downwash_accel=0.0, lag=0.3))
+    flight.mode('GUIDED')
+    flight.arm()
+    flight.takeoff(1.5)
+    states = []
+    flight.run(8.0, each=lambda: states.append(
+        (flight.pilot.landed_state, flight.position[2], flight.velocity[2])))
+    first = next(s for s in states if s[0] == IN_AIR)
+    assert all(s[0] == TAKEOFF for s in states[:states.index(first)])
+    assert abs(first[2]) > 0.1                                          # still moving
+    assert all(s[0] == IN_AIR for s in states[states.index(first):])
+    assert flight.position[2] == pytest.approx(1.5, abs=0.05)
+
+
+@pytest.mark.parametrize('kind', ['ardupilot', 'px4'])
+def test_a_setpoint_during_the_takeoff_overrides_it_on_ardupilot_only(kind):
+    flight = Flight(kind)
+    if kind == 'ardupilot':
+        flight.mode('GUIDED')
+    flight.arm()
+    flight.takeoff(1.5 + (flight.pilot.config.home_amsl if kind == 'px4' else 0.0))
+    flight.run(1.0)
+    assert flight.pilot.landed_state == TAKEOFF
+    taken = flight.setpoint(acceleration=(0.0, 0.0, 0.0))
+    if kind == 'px4':                # TAKEOFF is not OFFBOARD: the takeoff goes on
+        assert not taken and flight.pilot.landed_state == TAKEOFF
+        return
+    height = flight.position[2]
+    assert taken and flight.pilot.landed_state == IN_AIR and flight.pilot.control == 'setpoint'
+    flight.run(4.0, each=lambda: flight.setpoint(mav.VELOCITY_ONLY))     # brake: stop there
+    assert flight.position[2] < height + 0.3 < 1.5
+
+
 def test_takeoff_before_the_ekf_is_ready_fails_after_a_successful_arm():
     flight = Flight(ready_delay=5.0)
     flight.mode('GUIDED')
@@ -188,8 +226,6 @@ def test_setpoints_act_only_in_the_air_in_guided():
     flight.arm()
     assert not flight.setpoint(acceleration=(0.0, 0.0, -3.0))          # on the ground
     flight.takeoff(1.0)
-    flight.run(0.5)
-    assert not flight.setpoint(acceleration=(3.0, 0.0, 0.0))           # taking off
     flight.run(6.0)
     flight.mode('LOITER')
     assert not flight.setpoint(acceleration=(3.0, 0.0, 0.0))           # not GUIDED
@@ -310,8 +346,12 @@ def test_unknown_commands_and_modes():
     assert flight.pilot.mode == 'STABILIZE'
 
 
-def test_px4_offboard_needs_a_stream_and_falls_back_to_hold():
-    flight = Flight('px4', offboard_loss_timeout=1.0)
+@pytest.mark.parametrize('action, mode', [(None, 'RTL'), (0, 'RTL'), (3, 'RTL'), (4, 'LAND'),
+                                          (5, 'LOITER')])
+def test_px4_offboard_needs_a_stream_and_on_loss_does_com_obl_rc_act(action, mode):
+    flight = Flight('px4', offboard_loss_timeout=1.0, home=(1.0, 2.0, 0.0))
+    if action is not None:
+        assert flight.pilot.params.set('COM_OBL_RC_ACT', action) is None
     flight.fly()
     assert flight.pilot.mode == 'LOITER'
     assert flight.mode('OFFBOARD') == DENIED
@@ -320,10 +360,37 @@ def test_px4_offboard_needs_a_stream_and_falls_back_to_hold():
     east = enu_to_ned([0.4, 0.0, 0.0])
     flight.run(1.0, each=lambda: flight.setpoint(acceleration=east))
     assert flight.velocity[0] > 0.2
-    flight.run(1.5)
-    assert flight.pilot.mode == 'LOITER'
+    flight.run(0.9)
+    assert flight.pilot.mode == 'OFFBOARD'
+    flight.run(0.3)
+    # Position (0, the default) needs RC: PX4 does NAV_RCL_ACT, Return (as seen on SITL)
+    assert flight.pilot.mode == mode
+    assert any('offboard signal lost' in text for _, text in flight.pilot.messages)
     flight.run(3.0)
-    assert np.linalg.norm(flight.velocity) < 0.05
+    if mode == 'LOITER':
+        assert np.linalg.norm(flight.velocity) < 0.05
+        assert flight.pilot.landed_state == IN_AIR
+    else:
+        flight.run(12.0)
+        assert flight.pilot.landed_state == ON_GROUND
+        if mode == 'RTL':                     # home, then down
+            np.testing.assert_allclose(flight.position[:2], [1.0, 2.0], atol=0.25)
+
+
+def test_px4_offboard_sticks_after_landing_and_fails_the_prearm_checks():
+    flight = Flight('px4')
+    flight.fly()
+    flight.setpoint(mav.VELOCITY_ONLY)
+    assert flight.mode('OFFBOARD') == ACCEPTED
+    flight.run(2.0, each=lambda: flight.setpoint(mav.VELOCITY_ONLY))
+    flight.command(mavlink.MAV_CMD_NAV_LAND)
+    assert flight.pilot.mode == 'LAND'
+    flight.run(8.0, each=lambda: flight.setpoint(mav.VELOCITY_ONLY))
+    assert not flight.pilot.armed and flight.pilot.mode == 'OFFBOARD'
+    assert 'Offboard' in flight.pilot.prearm_failure(flight.now)
+    assert flight.arm() == DENIED
+    assert flight.mode('LOITER') == ACCEPTED
+    assert flight.pilot.prearm_failure(flight.now) is None and flight.arm() == ACCEPTED
 
 
 def test_px4_takeoff_altitude_is_amsl_and_arming_waits_for_the_estimator():
@@ -334,7 +401,9 @@ def test_px4_takeoff_altitude_is_amsl_and_arming_waits_for_the_estimator():
     assert flight.takeoff(401.2) == ACCEPTED and flight.pilot.mode == 'TAKEOFF'
     flight.run(8.0)
     assert flight.pilot.mode == 'LOITER' and flight.pilot.landed_state == IN_AIR
-    assert flight.position[2] == pytest.approx(1.2, abs=0.06)
+    # the navigator ends the takeoff within its acceptance and holds where it stops: short
+    # of the height, as PX4 SITL stopped 0.3-0.5 m short
+    assert 1.2 - 0.5 < flight.position[2] < 1.2 - 0.25
 
 
 def test_px4_acceleration_is_fed_forward_without_feedback():

@@ -143,7 +143,7 @@ def test_garbage_unknown_and_misaddressed_traffic_is_ignored(world):
     a.connection.write(bytes([0xFD, 0, 0, 0, 0, 200, 1, 0xFF, 0xFF, 0x7F, 0, 0]))
     a.connection.mav.command_long_send(9, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0,
                                        0, 0, 0, 0)                       # for sysid 9
-    a.connection.mav.param_request_list_send(1, 1)                       # not simulated
+    a.connection.mav.mission_request_list_send(1, 1)                     # not simulated
     a.run(1.0)
     assert vehicle.counts['bad_data'] >= 1 and vehicle.counts['ignored'] >= 3
     assert not vehicle.autopilot.armed

@@ -13,6 +13,7 @@ import math
 import os
 import re
 import socket
+import struct
 
 os.environ['MAVLINK20'] = '1'
 
@@ -207,6 +208,100 @@ def ekf_ready(flags):
     """True when ``EKF_STATUS_REPORT.flags`` allow a takeoff (0x08 and 0x10 set, 0x80 clear)."""
     flags = int(flags)
     return (flags & EKF_REQUIRED) == EKF_REQUIRED and not flags & EKF_FORBIDDEN
+
+
+# --- prearm state (both autopilots) --------------------------------------------------------
+#: ``SYS_STATUS.onboard_control_sensors_*`` bit of the autopilot's own pre-arm checks: present
+#: (and enabled when arming checks are on) on ArduPilot and PX4; healthy = would arm now (or
+#: armed).
+PREARM_CHECK = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+
+
+def prearm_state(present, enabled, health):
+    """What the ``SYS_STATUS`` prearm bit says: True (passing), False (failing), None (not
+    reported: bit not present, or the vehicle's arming checks are off)."""
+    if not int(present) & PREARM_CHECK or not int(enabled) & PREARM_CHECK:
+        return None
+    return bool(int(health) & PREARM_CHECK)
+
+
+# --- external navigation (position from the ground station) ---------------------------------
+#: The only ODOMETRY frame pair ArduPilot accepts (it silently drops any other).
+ODOMETRY_FRAME = mavlink.MAV_FRAME_LOCAL_FRD
+ODOMETRY_CHILD_FRAME = mavlink.MAV_FRAME_BODY_FRD
+#: EKF3 drops external-nav samples closer than this, s (ArduPilot ``extNavIntervalMin_ms``).
+EXTERNAL_NAV_MIN_INTERVAL = 0.020
+
+
+def geodetic_to_mavlink(lat, lon, alt):
+    """(lat deg, lon deg, alt m AMSL) as the integers of ``SET_GPS_GLOBAL_ORIGIN``:
+    degE7, degE7, mm. ``ValueError`` for an impossible point."""
+    lat, lon, alt = float(lat), float(lon), float(alt)
+    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
+        raise ValueError(f'latitude must be in [-90, 90] deg, got {lat}')
+    if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
+        raise ValueError(f'longitude must be in [-180, 180] deg, got {lon}')
+    if not (math.isfinite(alt) and -1000.0 <= alt <= 10000.0):
+        raise ValueError(f'altitude must be in [-1000, 10000] m AMSL, got {alt}')
+    return int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0))
+
+
+# --- parameter protocol ---------------------------------------------------------------------
+PARAM_REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+PARAM_INT8 = mavlink.MAV_PARAM_TYPE_INT8
+PARAM_INT32 = mavlink.MAV_PARAM_TYPE_INT32
+_INTEGER_TYPES = {
+    mavlink.MAV_PARAM_TYPE_UINT8: ('<B', 0, 2 ** 8 - 1),
+    mavlink.MAV_PARAM_TYPE_INT8: ('<b', -2 ** 7, 2 ** 7 - 1),
+    mavlink.MAV_PARAM_TYPE_UINT16: ('<H', 0, 2 ** 16 - 1),
+    mavlink.MAV_PARAM_TYPE_INT16: ('<h', -2 ** 15, 2 ** 15 - 1),
+    mavlink.MAV_PARAM_TYPE_UINT32: ('<I', 0, 2 ** 32 - 1),
+    mavlink.MAV_PARAM_TYPE_INT32: ('<i', -2 ** 31, 2 ** 31 - 1),
+}
+
+
+def param_is_integer(param_type):
+    """True for the MAV_PARAM_TYPE integer types (up to 32 bits)."""
+    return int(param_type) in _INTEGER_TYPES
+
+
+def param_in_range(value, param_type):
+    """True when ``value`` fits ``param_type`` (finite; an integer type's range)."""
+    if not math.isfinite(value):
+        return False
+    if param_is_integer(param_type):
+        _, low, high = _INTEGER_TYPES[int(param_type)]
+        return low <= round(value) <= high
+    return True
+
+
+def encode_param(autopilot, value, param_type):
+    """The ``param_value`` float of PARAM_SET / PARAM_VALUE for ``value``.
+
+    ArduPilot sends every value as a float of the number (a C cast); PX4 copies the bytes of
+    an integer into the float field (``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``).
+    """
+    if int(autopilot) == AUTOPILOT_PX4 and param_is_integer(param_type):
+        fmt = _INTEGER_TYPES[int(param_type)][0]
+        raw = struct.pack(fmt, int(round(value))).ljust(4, b'\0')
+        return struct.unpack('<f', raw)[0]
+    return float(value)
+
+
+def decode_param(autopilot, param_value, param_type):
+    """The number a PARAM_VALUE (or PARAM_SET) carries: the inverse of :func:`encode_param`."""
+    if int(autopilot) == AUTOPILOT_PX4 and param_is_integer(param_type):
+        fmt = _INTEGER_TYPES[int(param_type)][0]
+        raw = struct.pack('<f', param_value)[:struct.calcsize(fmt)]
+        return float(struct.unpack(fmt, raw)[0])
+    return float(param_value)
+
+
+def param_name(param_id):
+    """A PARAM_* message's ``param_id`` (bytes or str, NUL-padded to 16) as text."""
+    if isinstance(param_id, bytes):
+        param_id = param_id.decode('ascii', 'replace')
+    return str(param_id).split('\0', 1)[0]
 
 
 # --- signing ---------------------------------------------------------------------------------

@@ -6,9 +6,17 @@ Per drone ``d`` (names from ``formation_core.topics``):
   frame ``world``, sensor-data QoS) and forwards it as SET_POSITION_TARGET_LOCAL_NED (with a
   fixed heading: ``yaws`` or the vehicle's own) while the vehicle accepts setpoints;
   non-finite values or another frame are rejected and never sent;
+- for a drone whose ``position_sources`` entry is ``uwb`` (``odometry``), subscribes its
+  ``position_topics`` entry (default ``/<d>/uwb/pose``, geometry_msgs/PoseStamped;
+  ``/<d>/external_nav/odom``, nav_msgs/Odometry) and forwards it as VISION_POSITION_ESTIMATE
+  (ODOMETRY), and sets the EKF ``origin``;
 - publishes ``/<d>/mavlink/state`` (formation_msgs/VehicleState, reliable, depth 1) at
   ``state_publish_rate`` and on every change, and ``/<d>/mavlink/odom`` (nav_msgs/Odometry,
   LOCAL_POSITION_NED and ATTITUDE in ENU, sensor-data QoS) on every LOCAL_POSITION_NED;
+- on every connection sets the failsafe parameters (``guid_timeout``, ``fs_gcs_*`` on
+  ArduPilot, ``com_of_loss_t``, ``com_obl_rc_act``, ``nav_dll_act``, ``com_dl_loss_t`` on PX4)
+  and reads them back; on exit brakes every vehicle it flies and sets back what it changed on
+  the vehicles standing on the ground (see the README: a vehicle in the air keeps them);
 - serves ``/<d>/arm`` (std_srvs/SetBool), ``/<d>/set_setpoint_mode`` (std_srvs/Trigger:
   GUIDED on ArduPilot, OFFBOARD on PX4), ``/<d>/takeoff`` (formation_msgs/Takeoff) and
   ``/<d>/land`` (std_srvs/Trigger); each answers when the COMMAND_ACK arrives or the timeout
@@ -28,15 +36,17 @@ import time
 from formation_core import mavlink as mav
 from formation_core import topics
 from formation_core.mavlink import mavlink
-from formation_core.ned import quaternion_from_euler, rotation_from_euler
+from formation_core.ned import (euler_from_quaternion, quaternion_from_euler,
+                                rotation_from_euler)
 from formation_core.team import default_team, check_drone_names
 from formation_msgs.msg import VehicleState
 from formation_msgs.srv import Takeoff
-from geometry_msgs.msg import AccelStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped
 import numpy as np
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import (NameValidationException, ParameterException,
                               ParameterUninitializedException)
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -49,16 +59,31 @@ from rclpy.task import Future
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from std_srvs.srv import SetBool, Trigger
 
-from mavlink_bridge.link import CommandResult, LinkConfig, VehicleLink
+from mavlink_bridge.link import (CommandResult, FAILSAFE_MODES, LinkConfig, POSITION_SOURCES,
+                                 VehicleLink)
 
 STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 SETPOINT_QOS = qos_profile_sensor_data
 ODOM_QOS = qos_profile_sensor_data
+POSE_QOS = qos_profile_sensor_data
 ACCEPTED_FRAMES = ('', topics.WORLD_FRAME)
 #: Parameters that can change while the bridge runs (the others are read-only).
 _LIVE = ('link_timeout', 'command_timeout', 'command_retries', 'setpoint_timeout',
-         'min_setpoint_rate', 'readiness_grace')
+         'min_setpoint_rate', 'readiness_grace', 'takeoff_settle_speed', 'takeoff_settle_time')
+#: Failsafe parameters: bridge parameter -> (autopilot, vehicle parameter name(s), default,
+#: what the default does). A negative value leaves the vehicle's own.
+FAILSAFES = {
+    'guid_timeout': ('ardupilot', 'GUID_TIMEOUT', 0.5),
+    'fs_gcs_enable': ('ardupilot', 'FS_GCS_ENABLE', 5),
+    'fs_gcs_timeout': ('ardupilot', 'FS_GCS_TIMEOUT', 5.0),
+    'com_of_loss_t': ('px4', 'COM_OF_LOSS_T', 0.5),
+    'com_obl_rc_act': ('px4', 'COM_OBL_RC_ACT', 5),
+    'nav_dll_act': ('px4', 'NAV_DLL_ACT', 3),
+    'com_dl_loss_t': ('px4', 'COM_DL_LOSS_T', 5),
+}
+#: Default topic per position source.
+POSITION_TOPICS = {'uwb': topics.uwb_pose, 'odometry': lambda d: f'/{d}/external_nav/odom'}
 
 
 def _fixed():
@@ -91,6 +116,21 @@ class MavlinkBridge(Node):
         self.declare_parameter('px4_prestream', 1.0)
         self.declare_parameter('io_rate', 50.0, _fixed())
         self.declare_parameter('state_publish_rate', 1.0, _fixed())
+        self.declare_parameter('takeoff_settle_speed', 0.1)
+        self.declare_parameter('takeoff_settle_time', 0.5)
+        self.declare_parameter('setpoint_max_age', 0.5)
+        self.declare_parameter('position_sources', Parameter.Type.STRING_ARRAY, _fixed())
+        self.declare_parameter('position_topics', Parameter.Type.STRING_ARRAY, _fixed())
+        self.declare_parameter('origin', Parameter.Type.DOUBLE_ARRAY, _fixed())
+        self.declare_parameter('external_nav_rate', 50.0, _fixed())
+        self.declare_parameter('external_nav_max_age', 0.3)
+        self.declare_parameter('external_nav_noise', 0.0, _fixed())
+        self.declare_parameter('external_nav_attitude', 'vehicle', _fixed())
+        self.declare_parameter('set_failsafes', True, _fixed())
+        self.declare_parameter('require_failsafes', True, _fixed())
+        for name, (_, _, default) in FAILSAFES.items():
+            self.declare_parameter(name, default, _fixed())
+        self.declare_parameter('restore_timeout', 2.0, _fixed())
 
         names = list(self.get_parameter('drones').value)
         team = default_team(len(names))
@@ -98,8 +138,13 @@ class MavlinkBridge(Node):
         sysids = list(self._array('sysids') or [d.sysid for d in team.drones])
         compids = list(self._array('compids') or [1] * len(names))
         yaws = list(self._array('yaws') or [None] * len(names))
+        sources = list(self._array('position_sources') or ['vehicle'] * len(names))
+        pose_topics = list(self._array('position_topics') or
+                           [POSITION_TOPICS.get(s, lambda d: '')(n)
+                            for s, n in zip(sources, names)])
         for what, values in (('urls', urls), ('sysids', sysids), ('compids', compids),
-                             ('yaws', yaws)):
+                             ('yaws', yaws), ('position_sources', sources),
+                             ('position_topics', pose_topics)):
             if len(values) != len(names):
                 raise ValueError(f'parameter {what} has {len(values)} entries for '
                                  f'{len(names)} drones')
@@ -113,11 +158,13 @@ class MavlinkBridge(Node):
         key_file = self.get_parameter('signing_key_file').value
         self.config = self._link_config(mav.read_signing_key(key_file) if key_file else None)
 
+        self.bridge_start = self.get_clock().now().nanoseconds * 1e-9
         now = time.monotonic()
         self.links = []
         try:
-            for name, url, sysid, compid, yaw in zip(names, urls, sysids, compids, yaws):
-                link = VehicleLink(name, url, sysid, self.config, compid, yaw)
+            for name, url, sysid, compid, yaw, source in zip(
+                    names, urls, sysids, compids, yaws, sources):
+                link = VehicleLink(name, url, sysid, self.config, compid, yaw, source)
                 link.open(now)
                 self.links.append(link)
         except Exception:
@@ -147,6 +194,14 @@ class MavlinkBridge(Node):
             self.create_subscription(AccelStamped, topics.setpoint_accel(name),
                                      lambda msg, link=link: self._on_setpoint(link, msg),
                                      SETPOINT_QOS, **quiet_sub)
+            if link.position_source == 'uwb':
+                self.create_subscription(PoseStamped, pose_topics[self.links.index(link)],
+                                         lambda msg, link=link: self._on_pose(link, msg),
+                                         POSE_QOS, **quiet_sub)
+            elif link.position_source == 'odometry':
+                self.create_subscription(Odometry, pose_topics[self.links.index(link)],
+                                         lambda msg, link=link: self._on_odometry(link, msg),
+                                         POSE_QOS, **quiet_sub)
             # partial() of a coroutine function stays one: the executor awaits it. The
             # reentrant group lets the node's timer and subscriptions run while a call waits
             group = self.service_group
@@ -164,7 +219,15 @@ class MavlinkBridge(Node):
         self.get_logger().info(
             f'bridging {len(self.links)} vehicle(s) as sysid {self.config.own_sysid}/'
             f'{self.config.own_compid}' + (', signing' if self.config.signing_key else '') +
-            ': ' + ', '.join(f'{k.name}={k.url}#{k.sysid}' for k in self.links))
+            ': ' + ', '.join(f'{k.name}={k.url}#{k.sysid}' +
+                             (f' ({k.position_source} -> {pose_topics[i]})'
+                              if k.external_nav else '')
+                             for i, k in enumerate(self.links)))
+        forwarded = [k.name for k in self.links if k.external_nav]
+        if forwarded and self.config.origin is None:
+            self.get_logger().warning(
+                f'{", ".join(forwarded)}: positions are forwarded but no origin is set: '
+                'ArduPilot will not arm without an EKF origin ("AHRS: waiting for home")')
 
     # --- parameters -----------------------------------------------------------------------
     def _array(self, name):
@@ -187,7 +250,40 @@ class MavlinkBridge(Node):
                           readiness_grace=value('readiness_grace').value,
                           reconnect_delay=value('reconnect_delay').value,
                           tick_period=1.0 / value('io_rate').value,
-                          signing_key=signing_key)
+                          signing_key=signing_key,
+                          takeoff_settle_speed=value('takeoff_settle_speed').value,
+                          takeoff_settle_time=value('takeoff_settle_time').value,
+                          origin=self._origin(),
+                          external_nav_rate=value('external_nav_rate').value,
+                          external_nav_noise=value('external_nav_noise').value,
+                          ardupilot_failsafes=self._failsafes('ardupilot'),
+                          px4_failsafes=self._failsafes('px4'),
+                          require_failsafes=(value('require_failsafes').value
+                                             and value('set_failsafes').value))
+
+    def _origin(self):
+        origin = self._array('origin')
+        if not origin:
+            return None
+        if len(origin) != 3:
+            raise ValueError(f'parameter origin: expected [lat deg, lon deg, alt m AMSL], got '
+                             f'{list(origin)}')
+        return mav.geodetic_to_mavlink(*origin)
+
+    def _failsafes(self, autopilot):
+        """The failsafe parameters to set on ``autopilot`` vehicles: ((name, value), ...)."""
+        if not self.get_parameter('set_failsafes').value:
+            return ()
+        wanted = []
+        for parameter, (kind, name, _) in FAILSAFES.items():
+            value = float(self.get_parameter(parameter).value)
+            if kind == autopilot and value >= 0.0:
+                wanted.append((name, value))
+        if autopilot == 'ardupilot' and any(n == 'FS_GCS_ENABLE' and v > 0 for n, v in wanted):
+            # the GCS failsafe watches only MAV_GCS_SYSID's heartbeats: make that the bridge
+            wanted.append(('MAV_GCS_SYSID|SYSID_MYGCS',
+                           float(self.get_parameter('system_id').value)))
+        return tuple(wanted)
 
     def _check_parameters(self, parameters):
         for parameter in parameters:
@@ -203,9 +299,43 @@ class MavlinkBridge(Node):
             elif name in ('telemetry_rate', 'state_rate'):
                 if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
                     problem = 'must be a float >= 0 (Hz, 0 = do not ask)'
-            elif name == 'readiness_grace':
+            elif name in ('readiness_grace', 'takeoff_settle_time', 'setpoint_max_age',
+                          'external_nav_noise'):
                 if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
-                    problem = 'must be a float >= 0 (s)'
+                    problem = 'must be a float >= 0' + (' (m)' if 'noise' in name else
+                                                        ' (s, 0 = no check)'
+                                                        if 'age' in name else ' (s)')
+            elif name in ('takeoff_settle_speed', 'external_nav_max_age', 'restore_timeout'):
+                if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
+                    problem = 'must be a float > 0'
+            elif name == 'external_nav_rate':
+                if not (isinstance(value, float) and math.isfinite(value)
+                        and 0.0 < value <= 50.0):
+                    problem = ('must be a float in (0, 50] Hz: EKF3 drops external-nav samples '
+                               'closer than 20 ms')
+            elif name == 'external_nav_attitude':
+                if value not in ('vehicle', 'pose'):
+                    problem = ("must be 'vehicle' (send the vehicle's own attitude: UWB measures "
+                               "none) or 'pose' (the pose's orientation, e.g. motion capture)")
+            elif name == 'position_sources' and value is not None:
+                bad = [v for v in value if v not in POSITION_SOURCES]
+                if bad:
+                    problem = (f'entries must be one of {", ".join(POSITION_SOURCES)}, got '
+                               f'{", ".join(map(repr, bad))}')
+            elif name == 'origin' and value is not None and len(value):
+                try:
+                    if len(value) != 3:
+                        raise ValueError(f'expected [lat deg, lon deg, alt m AMSL], got '
+                                         f'{list(value)}')
+                    mav.geodetic_to_mavlink(*value)
+                except ValueError as error:
+                    problem = str(error)
+            elif name in FAILSAFES:
+                integer = isinstance(FAILSAFES[name][2], int)
+                kind = int if integer else float
+                if not (isinstance(value, kind) and math.isfinite(value)):
+                    problem = (f'must be {"an integer" if integer else "a float"} (negative: '
+                               "leave the vehicle's value)")
             elif name == 'yaws' and value is not None:
                 if not all(math.isfinite(v) for v in value):
                     problem = 'entries must be finite headings (rad, ENU)'
@@ -273,12 +403,16 @@ class MavlinkBridge(Node):
                 if not future.done():
                     future.set_result(bool(satisfied))
         for index, link in enumerate(self.links):
-            if self._state_key(link) != self._published.get(index):
+            if self._state_key(link, now) != self._published.get(index):
                 self._publish_state(index, link, now)
 
     def _log_events(self, link):
+        """Log the link's events; a warning or error that a later event would replace in
+        ``message`` before the next VehicleState gets a VehicleState of its own."""
         logger = self.get_logger()
-        for level, text in link.events:
+        events, link.events = link.events, []
+        last = link.message
+        for number, (level, text) in enumerate(events):
             line = f'{link.name}: {text}'
             if level == 'error':        # one call site per severity (rclpy requires it)
                 logger.error(line)
@@ -286,7 +420,10 @@ class MavlinkBridge(Node):
                 logger.warning(line)
             else:
                 logger.info(line)
-        link.events.clear()
+            if level != 'info' and number + 1 < len(events) and text != last:
+                link.message = text
+                self._publish_state(self.links.index(link), link, time.monotonic())
+                link.message = last
 
     def _wait(self, predicate, timeout):
         """A future that becomes True when ``predicate()`` holds, False after ``timeout``."""
@@ -303,17 +440,86 @@ class MavlinkBridge(Node):
         return future
 
     # --- topics -----------------------------------------------------------------------------
+    def _age(self, stamp):
+        """s from a message stamp to now on the node's clock (None for an unset stamp)."""
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        if stamp_ns == 0:
+            return None
+        return (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
+
     def _on_setpoint(self, link, msg):
         now = time.monotonic()
         frame = msg.header.frame_id
         a = msg.accel.linear
         values = (a.x, a.y, a.z)
+        max_age = self.get_parameter('setpoint_max_age').value
+        age = self._age(msg.header.stamp) if max_age > 0.0 else None
         if frame not in ACCEPTED_FRAMES:
             link.reject_setpoint(f'frame {frame!r}, expected {topics.WORLD_FRAME!r}', now)
         elif not all(math.isfinite(v) for v in values):
             link.reject_setpoint(f'non-finite acceleration {values}', now)
+        elif age is not None and age > max_age:
+            link.reject_setpoint(f'stale: stamped {age:.2f} s ago (setpoint_max_age '
+                                 f'{max_age:g} s)', now)
         else:
             link.offer_setpoint(values, now)
+        self._log_events(link)
+
+    def _pose_checks(self, link, header, values, now):
+        """Why a position must not be forwarded, or None; and its stamp in us."""
+        frame = header.frame_id
+        if frame not in ACCEPTED_FRAMES:
+            return f'frame {frame!r}, expected {topics.WORLD_FRAME!r}', 0
+        if not all(math.isfinite(v) for v in values):
+            return f'non-finite values {tuple(values)}', 0
+        age = self._age(header.stamp)
+        max_age = self.get_parameter('external_nav_max_age').value
+        if age is not None and age > max_age:
+            return (f'stale: stamped {age:.2f} s ago (external_nav_max_age {max_age:g} s)', 0)
+        stamp = header.stamp
+        usec = (stamp.sec * 1_000_000 + stamp.nanosec // 1000 if age is not None
+                else int(now * 1e6))
+        return None, usec
+
+    def _pose_attitude(self, orientation):
+        if self.get_parameter('external_nav_attitude').value != 'pose':
+            return None
+        q = orientation
+        return euler_from_quaternion((q.x, q.y, q.z, q.w))
+
+    def _on_pose(self, link, msg):
+        now = time.monotonic()
+        p, q = msg.pose.position, msg.pose.orientation
+        why, usec = self._pose_checks(link, msg.header, (p.x, p.y, p.z, q.x, q.y, q.z, q.w), now)
+        if why is None:
+            try:
+                attitude = self._pose_attitude(q)
+            except ValueError as error:
+                why = str(error)
+        if why is not None:
+            link.reject_pose(why, now)
+        else:
+            link.offer_pose((p.x, p.y, p.z), now, usec, attitude)
+        self._log_events(link)
+
+    def _on_odometry(self, link, msg):
+        now = time.monotonic()
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        v = msg.twist.twist.linear
+        why, usec = self._pose_checks(
+            link, msg.header, (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z), now)
+        if why is None:
+            try:
+                # nav_msgs/Odometry: the twist is in child_frame_id, the body the pose orients
+                orientation = euler_from_quaternion((q.x, q.y, q.z, q.w))
+                velocity = rotation_from_euler(*orientation) @ np.array([v.x, v.y, v.z])
+                attitude = self._pose_attitude(q)
+            except ValueError as error:
+                why = str(error)
+        if why is not None:
+            link.reject_pose(why, now)
+        else:
+            link.offer_pose((p.x, p.y, p.z), now, usec, attitude, velocity)
         self._log_events(link)
 
     def _publish_odom(self, index, link):
@@ -334,9 +540,11 @@ class MavlinkBridge(Node):
         v.x, v.y, v.z = (float(c) for c in velocity)
         self.odom_publishers[index].publish(msg)
 
-    def _state_key(self, link):
+    def _state_key(self, link, now):
         return (link.connected, link.autopilot, link.mode, link.armed, link.setpoint_mode,
-                link.landed_state, link.accepting, link.stream.holding, link.message)
+                link.landed_state, link.accepting, link.stream.holding, link.message,
+                link.taking_off, link.ready(now), link.failsafes.status(),
+                link.origin_confirmed)
 
     def _publish_state(self, index, link, now):
         msg = VehicleState()
@@ -356,8 +564,25 @@ class MavlinkBridge(Node):
         msg.holding = link.stream.holding
         msg.setpoints_sent = link.counts['setpoints_sent'] & 0xFFFFFFFF
         msg.message = link.message
+        ready = link.ready(now)
+        msg.ready = ready is True
+        msg.not_ready_reason = '' if msg.ready else link.readiness_text(now)
+        msg.battery_voltage = float(link.battery_voltage)
+        msg.battery_remaining = max(-1, min(100, int(link.battery_remaining)))
+        msg.taking_off = link.taking_off
+        msg.position_source = link.position_source
+        msg.origin_set = link.origin_confirmed
+        msg.poses_forwarded = link.counts['poses_forwarded'] & 0xFFFFFFFF
+        msg.last_pose_age = (math.inf if link.last_pose_time is None
+                             else float(now - link.last_pose_time))
+        msg.failsafes_set = link.failsafes.ok and bool(link.failsafes.entries)
+        msg.failsafes = link.failsafes.summary() if link.failsafes.entries else (
+            'not set (set_failsafes false)' if not self.get_parameter('set_failsafes').value
+            else '')
+        msg.bridge_start = self.bridge_start
+        msg.link_ups = link.link_ups & 0xFFFFFFFF
         self.state_publishers[index].publish(msg)
-        self._published[index] = self._state_key(link)
+        self._published[index] = self._state_key(link, now)
 
     def _publish_all_states(self):
         now = time.monotonic()
@@ -389,13 +614,52 @@ class MavlinkBridge(Node):
             return None, f' (readiness not checked: {link.readiness_text(now)})'
         return None, ''
 
+    async def _ensure_setpoint_mode(self, link, timeout):
+        """ArduPilot arms and takes off in GUIDED: check the heartbeat really says so.
+
+        A vehicle that fell back to its boot mode on the ground (a mode set while ArduPilot
+        boots is ACKed, then lost) gets the setpoint mode re-asserted once, if the operator
+        asked for it on this connection. A failsafe or landing mode, a vehicle in the air, or a
+        second fall-back is refused with the reason: the operator re-enters the mode.
+
+        Returns
+        -------
+        refusal : str or None
+        note : str
+            For the reply when the mode was re-asserted.
+        """
+        mode = link.setpoint_mode_name
+        if link.autopilot != mav.AUTOPILOT_ARDUPILOT or link.mode == mode:
+            return None, ''
+        found = link.mode
+        refusal = f'vehicle is in {found}, not {mode}'
+        if found in FAILSAFE_MODES:
+            return (f'{refusal} (a failsafe or a landing put it there: call set_setpoint_mode '
+                    'to fly on setpoints again)'), ''
+        if not link.mode_requested:
+            return f'{refusal}: call set_setpoint_mode first', ''
+        if link.landed_state not in (mavlink.MAV_LANDED_STATE_ON_GROUND,
+                                     mavlink.MAV_LANDED_STATE_UNDEFINED):
+            return f'{refusal}, and it is flying: not changed automatically', ''
+        if link.mode_reasserted:
+            return f'{refusal} (it fell back again after {mode} was re-asserted once)', ''
+        link.mode_reasserted = True
+        result = await self._command(link, mavlink.MAV_CMD_DO_SET_MODE,
+                                     mav.set_mode_params(link.autopilot, mode))
+        if not (result.success and await self._wait(lambda: link.mode == mode, timeout)):
+            return f'{refusal}; re-asserting {mode}: {result.message}', ''
+        return None, f' ({mode} re-asserted: the vehicle had fallen back to {found})'
+
     async def _arm(self, link, request, response):
         verb = 'arm' if request.data else 'disarm'
         timeout = self._timeout()
         refusal = link.refuse_command(time.monotonic())
         note = ''
         if refusal is None and request.data:
-            refusal, note = await self._wait_ready(link, timeout)
+            refusal, note = await self._ensure_setpoint_mode(link, timeout)
+        if refusal is None and request.data:
+            refusal, ready_note = await self._wait_ready(link, timeout)
+            note += ready_note
         if refusal is not None:
             response.success, response.message = False, f'{verb} {link.name}: {refusal}'
             return response
@@ -422,6 +686,8 @@ class MavlinkBridge(Node):
     async def _setpoint_mode(self, link, request, response):
         now = time.monotonic()
         refusal = link.refuse_command(now)
+        if refusal is None:
+            link.mode_requested = True      # the operator's intent, for a boot fall-back
         mode = link.setpoint_mode_name
         if refusal is None and mode is None:
             refusal = (f'autopilot {mav.autopilot_name(link.autopilot)} has no setpoint mode '
@@ -460,12 +726,20 @@ class MavlinkBridge(Node):
             refusal = 'not armed'
         note = ''
         if refusal is None:
-            refusal, note = await self._wait_ready(link, timeout)
+            refusal, note = await self._ensure_setpoint_mode(link, timeout)
+        if refusal is None:
+            refusal, ready_note = await self._wait_ready(link, timeout)
+            note += ready_note
         param7 = altitude
         if refusal is None and link.autopilot == mav.AUTOPILOT_PX4:
-            if link.home_amsl is None:
-                refusal = ('no HOME_POSITION from the vehicle yet (PX4 takes the takeoff '
-                           'altitude above mean sea level)')
+            # param 7 is AMSL: home + height, with the home PX4 set again at arming
+            if not link.home_current():
+                link.request_home()
+                await self._wait(link.home_current, timeout)
+            if not link.home_current():
+                refusal = (f'no HOME_POSITION from the vehicle since it armed, within '
+                           f'{timeout:g} s (PX4 takes the takeoff altitude above mean sea '
+                           'level)')
             else:
                 param7 = link.home_amsl + altitude
         if refusal is not None:
@@ -474,6 +748,8 @@ class MavlinkBridge(Node):
         nan = float('nan')
         result = await self._command(link, mavlink.MAV_CMD_NAV_TAKEOFF,
                                      [0.0, 0.0, 0.0, nan, nan, nan, param7], timeout)
+        if result.success:
+            link.takeoff_height = altitude
         response.success = result.success
         response.message = f'takeoff {link.name} to {altitude:g} m: {result.message}{note}'
         return response
@@ -485,6 +761,61 @@ class MavlinkBridge(Node):
         response.success = result.success
         response.message = f'land {link.name}: {result.message}'
         return response
+
+    # --- exit ----------------------------------------------------------------------------
+    def leave_vehicles(self):
+        """What the bridge does to its vehicles when it stops (MAVLink only: it works after
+        the ROS context is gone).
+
+        - Every vehicle the bridge streams to gets a brake (zero velocity) at once, so that it
+          hovers now instead of acting on the last setpoint for GUID_TIMEOUT.
+        - A vehicle in the air (or armed) keeps the failsafe parameters: without a ground
+          station it must brake on setpoint silence (GUID_TIMEOUT 0.5 s) and land on the GCS
+          failsafe (FS_GCS_*, NAV_DLL_ACT); a restarted bridge takes it over.
+        - A vehicle on the ground, disarmed, gets back the values the bridge changed, read
+          back within ``restore_timeout``.
+
+        Returns
+        -------
+        list of str
+            One line per vehicle, for the log.
+        """
+        lines = []
+        now = time.monotonic()
+        restoring = []
+        for link in self.links:
+            if link.connection is None:
+                continue
+            if link.accepting or link.stream_required(now):
+                for _ in range(2):              # UDP may lose one
+                    link.send_brake(now)
+                lines.append(f'{link.name}: stopping: sent a zero-velocity hold')
+            plan = link.restore_plan()
+            grounded = link.connected and not link.armed and link.landed_state in (
+                mavlink.MAV_LANDED_STATE_ON_GROUND, mavlink.MAV_LANDED_STATE_UNDEFINED)
+            if plan and grounded:
+                link.send_restore()
+                restoring.append(link)
+            elif plan:
+                lines.append(f'{link.name}: in the air or armed: failsafe parameters left as '
+                             f'set ({link.failsafes.summary()}): it holds, and lands after '
+                             'the GCS failsafe timeout unless a bridge takes it over')
+        deadline = now + self.get_parameter('restore_timeout').value
+        while any(link.restoring for link in restoring) and time.monotonic() < deadline:
+            for link in restoring:
+                link.poll(time.monotonic())
+            time.sleep(0.02)
+        for link in restoring:
+            restored = ', '.join(f'{name}={value:g}' for name, value, _ in link.restore_plan()
+                                 if name not in link.restoring)
+            if link.restoring:
+                lines.append(f'{link.name}: failsafe parameters NOT read back as restored '
+                             f'within {self.get_parameter("restore_timeout").value:g} s: '
+                             f'{", ".join(link.restoring)}' +
+                             (f' (restored: {restored})' if restored else ''))
+            else:
+                lines.append(f'{link.name}: failsafe parameters restored: {restored}')
+        return lines
 
     def destroy_node(self):
         for link in getattr(self, 'links', []):
@@ -501,11 +832,21 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT shuts the context down while a callback still publishes: that is the
+        # shutdown, not an error (anything else is)
+        if rclpy.ok():
+            raise
     except (ValueError, ParameterException, NameValidationException) as error:
         print(f'mavlink_bridge: {error}', file=sys.stderr, flush=True)
         status = 1
     finally:
         if node is not None:
+            try:
+                for line in node.leave_vehicles():
+                    print(f'mavlink_bridge: {line}', file=sys.stderr, flush=True)
+            except KeyboardInterrupt:       # a second Ctrl-C: leave now
+                pass
             node.destroy_node()
         rclpy.try_shutdown()
     return status

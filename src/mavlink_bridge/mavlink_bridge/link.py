@@ -6,12 +6,24 @@ autopilot component ``compid``) and speaks as the ground station (``own_sysid`` 
 is readable and :meth:`VehicleLink.tick` often (the bridge node does both from one timer).
 
 - State from the link: the vehicle's HEARTBEAT (autopilot, mode, armed), EXTENDED_SYS_STATE
-  (landed state), EKF_STATUS_REPORT and GPS_RAW_INT (ready to take off: both must say so; one
-  not reported within ``readiness_grace`` of the connection makes readiness unknown),
-  HOME_POSITION; ``connected`` while a heartbeat arrived within ``link_timeout``; link loss
-  and restoration are reported as events. Stream links (TCP, serial) are re-opened after a loss
-  or a failed read (``connected`` is false from then on); UDP needs nothing (the bridge's
-  heartbeats reach the vehicle again when it is back).
+  (landed state), SYS_STATUS (the autopilot's own pre-arm state, battery) and BATTERY_STATUS,
+  the "PreArm:" STATUSTEXTs (the reason), EKF_STATUS_REPORT and GPS_RAW_INT (the readiness rule
+  where the pre-arm bit is not reported), GPS_GLOBAL_ORIGIN, HOME_POSITION; ``connected`` while
+  a heartbeat arrived within ``link_timeout``; link loss and restoration are reported as
+  events. Stream links (TCP, serial) are re-opened after a loss or a failed read
+  (``connected`` is false from then on); UDP needs nothing (the bridge's heartbeats reach the
+  vehicle again when it is back).
+- Takeoff: the vehicle accepts setpoints only once its own takeoff is over: in the air, out
+  of the autopilot's takeoff (ArduCopter reports IN_AIR when its climb *target* arrives, with
+  the vehicle still climbing) and with the vertical speed below ``takeoff_settle_speed`` for
+  ``takeoff_settle_time`` (``taking_off`` until then).
+- External position (``position_source`` ``uwb`` or ``odometry``): poses are forwarded as
+  VISION_POSITION_ESTIMATE (or ODOMETRY, frames LOCAL_FRD / BODY_FRD, when a velocity comes
+  with them), ENU -> NED, at most ``external_nav_rate`` by their stamps; the EKF origin is
+  sent with SET_GPS_GLOBAL_ORIGIN and asked back (MAV_CMD_REQUEST_MESSAGE) every
+  ``origin_retry`` until GPS_GLOBAL_ORIGIN echoes it.
+- Failsafe parameters (:mod:`mavlink_bridge.params`): read, set and read back on every
+  (re)connection; :meth:`VehicleLink.restore` sets back what the bridge changed.
 - Telemetry: LOCAL_POSITION_NED and ATTITUDE, converted to ENU/FLU; on every (re)connection
   the link asks for them at ``telemetry_rate`` and for EXTENDED_SYS_STATE, EKF_STATUS_REPORT
   and GPS_RAW_INT at ``state_rate`` (MAV_CMD_SET_MESSAGE_INTERVAL).
@@ -39,9 +51,11 @@ import threading
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
 from formation_core.ned import (enu_euler_to_ned, enu_to_ned, frd_rates_to_flu,
-                                ned_euler_to_enu, ned_to_enu, wrap_angle)
+                                ned_euler_to_enu, ned_to_enu, quaternion_from_euler,
+                                rotation_from_euler, wrap_angle)
 import numpy as np
 
+from mavlink_bridge.params import ParameterSession, same_value
 from mavlink_bridge.stream import ACCELERATION, SetpointStream
 
 #: Duplicate-sysid detection: this many sequence regressions within the window, s.
@@ -50,6 +64,10 @@ DUPLICATE_WINDOW = 5.0
 #: Report bad data at most this often, s.
 REPORT_INTERVAL = 5.0
 NAN = float('nan')
+#: Where a vehicle's position comes from (see :class:`VehicleLink`).
+POSITION_SOURCES = ('vehicle', 'uwb', 'odometry')
+#: Modes a failsafe or a landing puts an ArduPilot vehicle in: never left automatically.
+FAILSAFE_MODES = ('LAND', 'RTL', 'SMART_RTL', 'BRAKE', 'AUTO_RTL')
 
 
 @dataclass(frozen=True)
@@ -87,6 +105,28 @@ class LinkConfig:
         sends one tick early so that no gap exceeds ``1 / min_setpoint_rate``.
     signing_key : bytes or None
         32-byte MAVLink 2 signing key: sign everything, accept only correctly signed messages.
+    takeoff_settle_speed, takeoff_settle_time : float
+        After the autopilot's takeoff, setpoints are forwarded once the vertical speed stayed
+        below this (m/s) for this long (s).
+    origin : tuple or None
+        EKF origin ``(lat degE7, lon degE7, alt mm AMSL)`` for vehicles that get their
+        position from the bridge; None: none is set.
+    origin_retry : float
+        s between SET_GPS_GLOBAL_ORIGIN attempts until the vehicle echoes it.
+    external_nav_rate : float
+        Most positions forwarded per second, Hz (<= 50: EKF3 drops samples closer than 20 ms).
+    external_nav_noise : float
+        Position standard deviation sent with each sample, m (0: NaN, the autopilot's own
+        ``VISO_POS_M_NSE`` / ``EKF2_EVP_NOISE``).
+    ardupilot_failsafes, px4_failsafes : tuple of (str, float)
+        Parameters set on connection, per autopilot (see :mod:`mavlink_bridge.params`).
+    require_failsafes : bool
+        Refuse to arm until the failsafe parameters read back as set.
+    param_retry : float
+        s between resends of a parameter read or set.
+    prearm_poll : float
+        While the pre-arm checks fail, ask for their reason (MAV_CMD_RUN_PREARM_CHECKS) this
+        often, s.
     """
 
     own_sysid: int = 255
@@ -103,6 +143,17 @@ class LinkConfig:
     reconnect_delay: float = 2.0
     tick_period: float = 0.0
     signing_key: bytes = None
+    takeoff_settle_speed: float = 0.1
+    takeoff_settle_time: float = 0.5
+    origin: tuple = None
+    origin_retry: float = 1.0
+    external_nav_rate: float = 50.0
+    external_nav_noise: float = 0.0
+    ardupilot_failsafes: tuple = ()
+    px4_failsafes: tuple = ()
+    require_failsafes: bool = True
+    param_retry: float = 1.0
+    prearm_poll: float = 5.0
 
     def __post_init__(self):
         if not 1 <= self.own_sysid <= 255:
@@ -128,6 +179,20 @@ class LinkConfig:
             raise ValueError(f'command_retries must be >= 0, got {self.command_retries}')
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise ValueError('signing_key must be 32 bytes')
+        for name in ('takeoff_settle_speed', 'origin_retry', 'param_retry', 'prearm_poll'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ValueError(f'{name} must be > 0, got {value}')
+        for name in ('takeoff_settle_time', 'external_nav_noise'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ValueError(f'{name} must be >= 0, got {value}')
+        if not (math.isfinite(self.external_nav_rate) and 0.0 < self.external_nav_rate
+                <= 1.0 / mav.EXTERNAL_NAV_MIN_INTERVAL):
+            raise ValueError('external_nav_rate must be in (0, 50] Hz (EKF3 drops samples '
+                             f'closer than 20 ms), got {self.external_nav_rate}')
+        if self.origin is not None and len(self.origin) != 3:
+            raise ValueError('origin must be (lat degE7, lon degE7, alt mm)')
 
 
 @dataclass(frozen=True)
@@ -187,13 +252,21 @@ class VehicleLink:
     yaw : float or None
         Heading to hold in every setpoint, rad, world ENU (from east, counter-clockwise); None:
         the vehicle's own heading when it starts accepting setpoints (from ATTITUDE).
+    position_source : str
+        ``'vehicle'``: it has its own position (GPS, a companion computer), the bridge
+        forwards none; ``'uwb'`` / ``'odometry'``: the bridge forwards the ground station's
+        position (:meth:`offer_pose`) and sets the EKF origin.
     """
 
-    def __init__(self, name, url, sysid, config=LinkConfig(), compid=1, yaw=None):
+    def __init__(self, name, url, sysid, config=LinkConfig(), compid=1, yaw=None,
+                 position_source='vehicle'):
         if not 1 <= int(sysid) <= 255:
             raise ValueError(f'{name}: sysid must be in 1..255, got {sysid}')
         if yaw is not None and not math.isfinite(yaw):
             raise ValueError(f'{name}: yaw must be finite, got {yaw}')
+        if position_source not in POSITION_SOURCES:
+            raise ValueError(f'{name}: position source must be one of '
+                             f'{", ".join(POSITION_SOURCES)}, got {position_source!r}')
         self.name = name
         self.url = mav.parse_url(url)
         self.sysid = int(sysid)
@@ -220,9 +293,41 @@ class VehicleLink:
         self.armed = False
         self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
         self.connected_since = None
+        self.link_ups = 0
         self.ekf_flags = None
         self.gps_fix = None
         self.home_amsl = None
+        self.home_position = None     # ENU, m
+        self.home_stamp = None        # receipt time of the last HOME_POSITION, s
+        self.armed_since = None       # when the heartbeat first said armed, s
+        # the autopilot's own pre-arm state and power
+        self.sys_status_seen = False
+        self.prearm = None            # True / False from SYS_STATUS, None: not reported
+        self.prearm_reason = ''       # the last "PreArm: ..." text
+        self._next_prearm_poll = -math.inf
+        self.battery_voltage = NAN
+        self.battery_remaining = -1
+        # the autopilot's own takeoff
+        self.takeoff_done = False
+        self._settled_since = None
+        self.takeoff_height = None
+        # modes: the operator asked for the setpoint mode; the one re-assertion allowed
+        self.mode_requested = False
+        self.mode_reasserted = False
+        self._next_hold_mode = -math.inf
+        # position forwarding and the EKF origin
+        self.position_source = position_source
+        self._last_pose_usec = None
+        self.last_pose_time = None
+        self.origin_confirmed = False
+        self.origin_echo = None
+        self.origin_mismatch = False
+        self._next_origin = -math.inf
+        self.origin_attempts = 0
+        # the failsafe parameters
+        self.failsafes = ParameterSession((), config.param_retry)
+        self._failsafe_state = None
+        self.restoring = {}           # name -> original value sent back on exit
         # the heading held in setpoints (ENU, rad): configured, or the vehicle's own
         self.fixed_yaw = None if yaw is None else float(wrap_angle(yaw))
         self.heading = self.fixed_yaw
@@ -231,7 +336,8 @@ class VehicleLink:
         # counters
         self.counts = {'received': 0, 'bad_data': 0, 'bad_signature': 0, 'setpoints_sent': 0,
                        'brakes_sent': 0, 'setpoints_dropped': 0, 'setpoints_rejected': 0,
-                       'echoes': 0}
+                       'echoes': 0, 'poses_forwarded': 0, 'poses_skipped': 0,
+                       'poses_rejected': 0, 'poses_dropped': 0}
         self._reported = {}
         self._next_heartbeat = -math.inf
         self._last_seq = {}
@@ -313,6 +419,11 @@ class VehicleLink:
         self.connected_since = None
         self.telemetry.attitude = None
         self.heading = self.fixed_yaw
+        self.takeoff_done = False
+        self._settled_since = None
+        self.origin_confirmed = False       # a rebooted vehicle has lost it
+        self.mode_requested = False
+        self.mode_reasserted = False
 
     def close(self):
         """Close the connection (a thread still opening one is left to finish alone)."""
@@ -351,27 +462,66 @@ class VehicleLink:
         return self.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
 
     @property
+    def external_nav(self):
+        """The bridge forwards this vehicle's position (it has none of its own)."""
+        return self.position_source != 'vehicle'
+
+    @property
     def accepting(self):
-        """Connected, armed, in the setpoint mode and in the air."""
-        return self.connected and self.armed and self.setpoint_mode and self.in_air
+        """Connected, armed, in the setpoint mode, in the air and its own takeoff over."""
+        return (self.connected and self.armed and self.setpoint_mode and self.in_air
+                and self.takeoff_done)
+
+    @property
+    def taking_off(self):
+        """The autopilot's own takeoff is on (or not yet settled): nothing is forwarded."""
+        return self.connected and self.armed and (
+            self.landed_state == mavlink.MAV_LANDED_STATE_TAKEOFF
+            or (self.in_air and not self.takeoff_done))
 
     def stream_required(self, now):
         """PX4 needs a setpoint stream in OFFBOARD and before switching to it."""
         return (self.connected and self.autopilot == mav.AUTOPILOT_PX4
                 and (self.mode == 'OFFBOARD' or now < self.prestream_until))
 
-    def _readiness(self):
-        """(what the reports say is wrong, the readiness messages not received)."""
+    @property
+    def prearm_reported(self):
+        return self.prearm is not None
+
+    def _readiness(self, now):
+        """(what is wrong, the reports not received yet) for arming and takeoff.
+
+        The autopilot's own pre-arm state (SYS_STATUS bit) where it reports it, with the EKF
+        flags where EKF_STATUS_REPORT comes too; otherwise the EKF flags with GPS_RAW_INT (own
+        position) or the echoed origin (position from the bridge). Then the bridge's own
+        conditions: the EKF origin echoed, the failsafe parameters read back.
+        """
         problems, missing = [], []
-        if self.ekf_flags is None:
-            missing.append('EKF_STATUS_REPORT')
-        elif not mav.ekf_ready(self.ekf_flags):
+        if self.prearm is False:
+            problems.append(self.prearm_reason or 'pre-arm checks failing (SYS_STATUS; no '
+                            'PreArm: reason received yet)')
+        if self.ekf_flags is not None and not mav.ekf_ready(self.ekf_flags):
             problems.append(f'EKF flags 0x{self.ekf_flags:04x} (need 0x08 and 0x10 set, '
                             '0x80 clear)')
-        if self.gps_fix is None:
-            missing.append('GPS_RAW_INT')
-        elif self.gps_fix < mav.GPS_FIX_REQUIRED:
-            problems.append(f'GPS fix type {self.gps_fix} (need >= 3)')
+        if self.prearm is None:
+            if not self.sys_status_seen and self._in_grace(now):
+                missing.append('SYS_STATUS')
+            if self.ekf_flags is None:
+                missing.append('EKF_STATUS_REPORT')
+            if not self.external_nav:
+                if self.gps_fix is None:
+                    missing.append('GPS_RAW_INT')
+                elif self.gps_fix < mav.GPS_FIX_REQUIRED:
+                    problems.append(f'GPS fix type {self.gps_fix} (need >= 3)')
+        if self.external_nav and self.config.origin is not None and not self.origin_confirmed:
+            problems.append("EKF origin of the vehicle differs from the team's"
+                            if self.origin_mismatch else
+                            f'EKF origin not confirmed yet ({self.origin_attempts} '
+                            'SET_GPS_GLOBAL_ORIGIN sent, no GPS_GLOBAL_ORIGIN back)')
+        if self.config.require_failsafes and not self.failsafes.ok:
+            status = self.failsafes.status()
+            problems.append('failsafe parameters not set yet' if status == 'setting'
+                            else f'failsafe parameters {status}')
         return problems, missing
 
     def _in_grace(self, now):
@@ -379,16 +529,18 @@ class VehicleLink:
                 or now - self.connected_since < self.config.readiness_grace)
 
     def ready(self, now):
-        """Ready to take off per EKF_STATUS_REPORT and GPS_RAW_INT (MAVLINK_NOTES).
+        """Ready to arm and take off through this bridge (see :meth:`_readiness`).
 
         Returns
         -------
         bool or None
-            True: both received and both say ready. False: one says not ready, or one has
-            not arrived yet within ``readiness_grace`` of the connection. None: the grace
-            period is over and one of them never arrived (readiness unknown).
+            True: every report received says ready. False: one says not ready, or one has not
+            arrived yet within ``readiness_grace`` of the connection. None: the grace period
+            is over and the readiness reports never arrived (readiness unknown).
         """
-        problems, missing = self._readiness()
+        if not self.connected:
+            return False
+        problems, missing = self._readiness(now)
         if problems:
             return False
         if missing:
@@ -397,7 +549,9 @@ class VehicleLink:
 
     def readiness_text(self, now):
         """Why the vehicle is not (known to be) ready, for messages."""
-        problems, missing = self._readiness()
+        if not self.connected:
+            return 'not connected'
+        problems, missing = self._readiness(now)
         if missing:
             when = ('yet' if self._in_grace(now) else
                     f'within {self.config.readiness_grace:g} s of connecting')
@@ -495,13 +649,25 @@ class VehicleLink:
         if not self.connected:
             self.connected = True
             self.connected_since = now
+            self.link_ups += 1
             self.ekf_flags = None           # what a vehicle reported before a loss is stale
             self.gps_fix = None
+            self.sys_status_seen = False
+            self.prearm = None
+            self.prearm_reason = ''
+            self._next_prearm_poll = now + 1.0   # after the first SYS_STATUS
+            self.origin_attempts = 0
+            self._next_origin = -math.inf
+            self.origin_mismatch = False
             self._event('info', f'link up: {mav.autopilot_name(msg.autopilot)} {mode} '
                         f'{"armed" if armed else "disarmed"} (sysid {self.sysid})')
+            self._start_failsafes(msg.autopilot)
             self._request_telemetry()
         elif mode != self.mode or armed != self.armed:
             self._event('info', f'{mode} {"armed" if armed else "disarmed"}')
+        if armed and not self.armed:
+            self.armed_since = now
+            self.request_home()             # the autopilot sets home again at arming
         self.mode = mode
         self.armed = armed
 
@@ -548,12 +714,73 @@ class VehicleLink:
         self.gps_fix = int(msg.fix_type)
 
     def _on_home(self, msg, now):
+        self.home_stamp = now
         self.home_amsl = msg.altitude / 1000.0
+        self.home_position = ned_to_enu((msg.x, msg.y, msg.z))
 
     def _on_statustext(self, msg, now):
         text = msg.text if isinstance(msg.text, str) else msg.text.decode('ascii', 'replace')
+        text = text.split('\0', 1)[0]
         level = 'warn' if msg.severity <= mavlink.MAV_SEVERITY_WARNING else 'info'
+        if text.startswith(('PreArm:', 'Arm:', 'Preflight Fail:', 'Arming denied:')):
+            self.prearm_reason = text
         self._event(level, f'vehicle says: {text}')
+
+    def _on_sys_status(self, msg, now):
+        self.sys_status_seen = True
+        prearm = mav.prearm_state(msg.onboard_control_sensors_present,
+                                  msg.onboard_control_sensors_enabled,
+                                  msg.onboard_control_sensors_health)
+        if prearm != self.prearm:
+            if prearm is True:
+                self.prearm_reason = ''
+                self._event('info', 'pre-arm checks pass')
+            elif prearm is False and not self.armed:
+                self._next_prearm_poll = now    # ask why
+        self.prearm = prearm
+        if msg.voltage_battery not in (0, 0xFFFF):
+            self.battery_voltage = msg.voltage_battery / 1000.0
+        if msg.battery_remaining >= 0:
+            self.battery_remaining = int(msg.battery_remaining)
+
+    def _on_battery(self, msg, now):
+        if msg.id != 0:
+            return
+        cells = [v for v in msg.voltages if v != 0xFFFF]
+        if cells and all(v not in (0, 0xFFFF) for v in cells):
+            self.battery_voltage = sum(cells) / 1000.0
+        if msg.battery_remaining >= 0:
+            self.battery_remaining = int(msg.battery_remaining)
+
+    def _on_origin(self, msg, now):
+        self.origin_echo = (int(msg.latitude), int(msg.longitude), int(msg.altitude))
+        if not self.external_nav or self.config.origin is None or self.origin_confirmed:
+            return
+        lat, lon, alt = self.config.origin
+        # about 1 cm in latitude/longitude; ArduPilot keeps the altitude in cm
+        if abs(msg.latitude - lat) <= 2 and abs(msg.longitude - lon) <= 2 \
+                and abs(msg.altitude - alt) <= 20:
+            self.origin_confirmed = True
+            self.origin_mismatch = False
+            self._event('info', f'EKF origin set: {lat * 1e-7:.7f}, {lon * 1e-7:.7f}, '
+                        f'{alt / 1000:.1f} m (after {self.origin_attempts} '
+                        'SET_GPS_GLOBAL_ORIGIN)')
+        elif not self.origin_mismatch:
+            self.origin_mismatch = True
+            self._event('error', f'the vehicle has another EKF origin ({msg.latitude * 1e-7:.7f}'
+                        f', {msg.longitude * 1e-7:.7f}, {msg.altitude / 1000:.1f} m) than the '
+                        f"team's ({lat * 1e-7:.7f}, {lon * 1e-7:.7f}, {alt / 1000:.1f} m): "
+                        'it cannot be moved; reboot the vehicle')
+
+    def _on_param_value(self, msg, now):
+        name = mav.param_name(msg.param_id)
+        value = mav.decode_param(self.autopilot, msg.param_value, msg.param_type)
+        if name in self.restoring:
+            if same_value(value, self.restoring[name]):
+                del self.restoring[name]
+            return
+        if self.failsafes.on_value(name, value, msg.param_type, now):
+            self._check_failsafes()
 
     def _on_target(self, msg, now):
         self.counts['echoes'] += 1
@@ -569,6 +796,10 @@ class VehicleLink:
         'HOME_POSITION': _on_home,
         'STATUSTEXT': _on_statustext,
         'POSITION_TARGET_LOCAL_NED': _on_target,
+        'SYS_STATUS': _on_sys_status,
+        'BATTERY_STATUS': _on_battery,
+        'GPS_GLOBAL_ORIGIN': _on_origin,
+        'PARAM_VALUE': _on_param_value,
     }
 
     # --- sending ----------------------------------------------------------------------------
@@ -586,16 +817,233 @@ class VehicleLink:
                             1e6 / self.config.state_rate))
             # the echo of accepted targets is only counted: 1 Hz is plenty
             streams.append((mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, 1e6))
-        # readiness to take off needs both, whatever the vehicle streams by itself
+        # readiness and power, whatever the vehicle streams by itself
         readiness = 1e6 / self.config.state_rate if self.config.state_rate > 0.0 else 1e6
-        streams += [(mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT, readiness),
-                    (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, readiness)]
+        streams += [(mavlink.MAVLINK_MSG_ID_SYS_STATUS, readiness),
+                    (mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT, readiness),
+                    (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, readiness),
+                    (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 1e6)]
         send = self.connection.mav.command_long_send
         for message_id, interval in streams:
             send(self.sysid, self.compid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                  message_id, interval, 0, 0, 0, 0, 0)
         send(self.sysid, self.compid, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
              mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+
+    def request_home(self):
+        """Ask for HOME_POSITION (MAV_CMD_REQUEST_MESSAGE)."""
+        if self.connection is not None:
+            self.connection.mav.command_long_send(
+                self.sysid, self.compid, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+
+    def home_current(self):
+        """A HOME_POSITION arrived since the vehicle armed (PX4 sets home again at arming)."""
+        return self.home_stamp is not None and (self.armed_since is None
+                                                or self.home_stamp >= self.armed_since)
+
+    def _start_failsafes(self, autopilot):
+        """A (re)connection: read, set and read back the failsafe parameters of this autopilot."""
+        wanted = (self.config.px4_failsafes if autopilot == mav.AUTOPILOT_PX4 else
+                  self.config.ardupilot_failsafes if autopilot == mav.AUTOPILOT_ARDUPILOT
+                  else ())
+        if [e.names for e in self.failsafes.entries] != [tuple(n.split('|')) for n, _ in wanted]:
+            self.failsafes = ParameterSession(wanted, self.config.param_retry)
+        self.failsafes.start()
+        self._failsafe_state = None
+
+    def _check_failsafes(self):
+        state = self.failsafes.status()
+        if state == self._failsafe_state:
+            return
+        self._failsafe_state = state
+        if state == 'set':
+            self._event('info', f'failsafes set, read back: {self.failsafes.summary()}')
+        elif state.startswith('failed'):
+            self._event('error', f'failsafe parameters: {state} (the vehicle will not be '
+                        'armed)' if self.config.require_failsafes else
+                        f'failsafe parameters: {state}')
+
+    def _send_parameters(self, now):
+        send = self.connection.mav
+        for action in self.failsafes.due(now):
+            name = action[1].encode('ascii')
+            if action[0] == 'read':
+                send.param_request_read_send(self.sysid, self.compid, name, -1)
+            else:
+                _, _, value, param_type = action
+                send.param_set_send(self.sysid, self.compid, name,
+                                    mav.encode_param(self.autopilot, value, param_type),
+                                    param_type)
+        self._check_failsafes()
+
+    def restore_plan(self):
+        """What :meth:`restore` would set back: ``[(name, original, type), ...]``."""
+        return self.failsafes.restore_plan()
+
+    def send_restore(self):
+        """PARAM_SET every failsafe parameter the bridge changed back to its original value
+        (the caller checks the vehicle is on the ground and waits for the read-back)."""
+        if self.connection is None:
+            return []
+        plan = self.restore_plan()
+        for name, value, param_type in plan:
+            self.restoring[name] = value
+            self.connection.mav.param_set_send(
+                self.sysid, self.compid, name.encode('ascii'),
+                mav.encode_param(self.autopilot, value, param_type), param_type)
+        return plan
+
+    def _send_origin(self, now):
+        """SET_GPS_GLOBAL_ORIGIN (no ACK; lost while the EKF starts) and ask for it back."""
+        if not (self.external_nav and self.config.origin is not None and self.connected) or \
+                self.origin_confirmed or self.origin_mismatch or now < self._next_origin:
+            return
+        self._next_origin = now + self.config.origin_retry
+        self.origin_attempts += 1
+        lat, lon, alt = self.config.origin
+        mav_link = self.connection.mav
+        mav_link.set_gps_global_origin_send(self.sysid, lat, lon, alt, 0)
+        mav_link.command_long_send(self.sysid, self.compid, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                   mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, 0, 0, 0, 0, 0, 0)
+        if self.origin_attempts % 10 == 0:
+            self._event('warn', f'EKF origin: no GPS_GLOBAL_ORIGIN after '
+                        f'{self.origin_attempts} attempts (is the EKF using external nav?)')
+
+    def _poll_prearm(self, now):
+        """While the pre-arm checks fail, ask the vehicle why (MAV_CMD_RUN_PREARM_CHECKS: the
+        answer is a "PreArm:" STATUSTEXT; PX4 does not support it)."""
+        if self.prearm is not False or self.armed or now < self._next_prearm_poll:
+            return
+        self._next_prearm_poll = now + self.config.prearm_poll
+        if self.autopilot == mav.AUTOPILOT_ARDUPILOT:
+            self.connection.mav.command_long_send(self.sysid, self.compid,
+                                                  mavlink.MAV_CMD_RUN_PREARM_CHECKS, 0,
+                                                  0, 0, 0, 0, 0, 0, 0)
+
+    def _px4_hold_after_landing(self, now):
+        """PX4 keeps OFFBOARD as its mode after disarming, and will not arm in it: put a
+        landed vehicle in AUTO.LOITER (Hold)."""
+        if not (self.autopilot == mav.AUTOPILOT_PX4 and self.connected and not self.armed
+                and self.mode == 'OFFBOARD'
+                and self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+                and now >= self._next_hold_mode
+                and mavlink.MAV_CMD_DO_SET_MODE not in self.pending):
+            return
+        self._next_hold_mode = now + 3.0
+        self._event('info', 'landed in OFFBOARD: switching to AUTO.LOITER so that it arms '
+                    'again')
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, mav.set_mode_params(self.autopilot, 'LOITER'),
+                     now, lambda result: self._event(
+                         'info' if result.success else 'warn', f'AUTO.LOITER after landing: '
+                         f'{result.message}'))
+
+    def _update_takeoff(self, now):
+        """The autopilot's takeoff is over once in the air, out of the autopilot's takeoff, and
+        the vertical speed has stayed below ``takeoff_settle_speed`` for
+        ``takeoff_settle_time`` (ArduCopter says IN_AIR when its climb target arrives, before
+        the vehicle does)."""
+        flying = (self.connected and self.in_air
+                  and not (self.autopilot == mav.AUTOPILOT_PX4 and self.mode == 'TAKEOFF'))
+        if not flying:
+            self.takeoff_done = False
+            self._settled_since = None
+            return
+        if self.takeoff_done:
+            return
+        t = self.telemetry
+        fresh = t.stamp is not None and now - t.stamp < 1.0
+        if fresh and abs(float(t.velocity[2])) < self.config.takeoff_settle_speed:
+            if self._settled_since is None:
+                self._settled_since = now
+        else:
+            self._settled_since = None
+        if self._settled_since is not None and \
+                now - self._settled_since >= self.config.takeoff_settle_time:
+            self.takeoff_done = True
+            height = ''
+            if t.position is not None and self.home_position is not None:
+                height = f' at {float(t.position[2] - self.home_position[2]):.2f} m'
+                if self.takeoff_height is not None:
+                    height += f' (asked {self.takeoff_height:g} m)'
+            self._event('info', f'takeoff complete{height}: setpoints are forwarded in '
+                        f'{self.setpoint_mode_name or "the setpoint mode"}')
+
+    def offer_pose(self, position_enu, now, stamp_usec, attitude=None, velocity_enu=None):
+        """Forward one external position (VISION_POSITION_ESTIMATE, or ODOMETRY with a
+        velocity) if this vehicle takes one and the rate allows.
+
+        Parameters
+        ----------
+        position_enu : sequence of 3 floats
+            m, world ENU (finite).
+        now : float
+            s (monotonic).
+        stamp_usec : int
+            The measurement's time, us (its ROS stamp); the rate limit is on these.
+        attitude : tuple of 3 floats or None
+            Roll, pitch, yaw of the FLU body in ENU, rad, when the source measures it; None:
+            the vehicle's own attitude from ATTITUDE is sent (UWB measures none, so the yaw
+            must come from the compass, EK3_SRC1_YAW 1).
+        velocity_enu : sequence of 3 floats or None
+            World ENU velocity, m/s: sent as ODOMETRY.
+
+        Returns
+        -------
+        bool
+            True when it went out.
+        """
+        if not self.external_nav:
+            return False
+        if self.connection is None or not self.connected:
+            self.counts['poses_dropped'] += 1
+            return False
+        stamp_usec = int(stamp_usec)
+        interval = 1e6 / self.config.external_nav_rate
+        last = self._last_pose_usec
+        if last is not None and 0 <= stamp_usec - last < interval - 1.0:
+            self.counts['poses_skipped'] += 1
+            return False
+        if attitude is None:
+            raw = self.telemetry.attitude
+            if raw is None:
+                self.counts['poses_dropped'] += 1
+                self._report('pose_attitude', 'warn', 'positions held back: no ATTITUDE from '
+                             'the vehicle yet (sent with each position)', now)
+                return False
+            attitude = raw
+        roll, pitch, yaw = enu_euler_to_ned(*attitude)
+        x, y, z = (float(v) for v in enu_to_ned(position_enu))
+        noise = self.config.external_nav_noise
+        covariance = [NAN] * 21
+        if noise > 0.0:
+            covariance = [0.0] * 21
+            for index in (0, 6, 11):                 # x, y, z variances (upper triangle)
+                covariance[index] = noise * noise
+            for index in (15, 18, 20):               # roll, pitch, yaw: not measured
+                covariance[index] = 1.0
+        link = self.connection.mav
+        if velocity_enu is None:
+            link.vision_position_estimate_send(stamp_usec, x, y, z, roll, pitch, yaw,
+                                               covariance)
+        else:
+            # ODOMETRY: the velocity in the body frame of the attitude sent with it
+            body = rotation_from_euler(roll, pitch, yaw).T @ enu_to_ned(velocity_enu)
+            qx, qy, qz, qw = quaternion_from_euler(roll, pitch, yaw)
+            link.odometry_send(stamp_usec, mav.ODOMETRY_FRAME, mav.ODOMETRY_CHILD_FRAME,
+                               x, y, z, [qw, qx, qy, qz], *(float(v) for v in body),
+                               NAN, NAN, NAN, covariance, [NAN] * 21, 0,
+                               mavlink.MAV_ESTIMATOR_TYPE_VISION, 0)
+        self._last_pose_usec = stamp_usec
+        self.last_pose_time = now
+        self.counts['poses_forwarded'] += 1
+        return True
+
+    def reject_pose(self, why, now):
+        """Count and report a position that must not be forwarded."""
+        self.counts['poses_rejected'] += 1
+        self._report('pose_rejected', 'warn', f'position not forwarded '
+                     f'({self.counts["poses_rejected"]} so far): {why}', now)
 
     def command(self, command, params, now, on_done, timeout=None):
         """Send a COMMAND_LONG and call ``on_done(CommandResult)`` when it ends.
@@ -677,6 +1125,10 @@ class VehicleLink:
         self.counts['brakes_sent'] += int(sent)
         return sent
 
+    def send_brake(self, now):
+        """Send the brake (a zero velocity on the held heading) now; False when not sent."""
+        return self._send_brake(now)
+
     # --- time -----------------------------------------------------------------------------
     def tick(self, now):
         """Heartbeat, link loss, command retries and timeouts, the setpoint stream."""
@@ -697,6 +1149,12 @@ class VehicleLink:
                                                mavlink.MAV_STATE_ACTIVE)
             self._next_heartbeat = max(self._next_heartbeat + self.config.heartbeat_period,
                                        now)
+        if self.connected:
+            self._send_parameters(now)
+            self._send_origin(now)
+            self._poll_prearm(now)
+            self._px4_hold_after_landing(now)
+        self._update_takeoff(now)
         was_holding = self.stream.holding
         action = self.stream.due(now, self.accepting, self.stream_required(now))
         if action is not None:

@@ -151,10 +151,46 @@ def test_refusals_name_the_reason(rig):
     assert not response.success and 'not armed' in response.message
     response = r.call('arm', data=False)
     assert response.success                                 # already disarmed
-    response = r.call('arm', data=True)                      # STABILIZE: armable
-    assert response.success
-    response = r.call('takeoff', altitude=1.0)               # not GUIDED: the autopilot says
-    assert not response.success and 'FAILED' in response.message
+    response = r.call('arm', data=True)                      # ArduPilot arms in GUIDED
+    assert not response.success and 'vehicle is in STABILIZE, not GUIDED' in response.message
+    assert 'call set_setpoint_mode first' in response.message
+    assert not r.vehicle().autopilot.armed
+
+
+def _fall_back(r, mode):
+    """Put the simulated vehicle in ``mode`` behind the bridge's back (a boot or failsafe)."""
+    pilot = r.vehicle().autopilot
+    pilot.set_mode(mode, r.sim.time, r.position(), r.velocity())
+    r.wait_state(lambda s: s.mode == mode, what=mode)
+
+
+def test_a_mode_lost_at_boot_is_reasserted_once_then_refused(rig):
+    r = rig(bridge={'command_timeout': 2.0})
+    r.wait_state(lambda s: s.connected and s.ready, what='ready')
+    assert r.call('mode').success
+    _fall_back(r, 'STABILIZE')                # ArduPilot back in its boot mode, ACK or not
+    response = r.call('arm', data=True)
+    assert response.success, response.message
+    assert 'GUIDED re-asserted: the vehicle had fallen back to STABILIZE' in response.message
+    assert r.vehicle().autopilot.mode == 'GUIDED' and r.vehicle().autopilot.armed
+    _fall_back(r, 'STABILIZE')                # once is all it gets
+    response = r.call('takeoff', altitude=1.0)
+    assert not response.success and 'fell back again' in response.message
+    assert r.vehicle().autopilot.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_a_failsafe_mode_is_never_left_automatically(rig):
+    r = rig(bridge={'command_timeout': 2.0})
+    r.fly()
+    _fall_back(r, 'LAND')                     # e.g. the EKF or GCS failsafe
+    r.wait_state(lambda s: s.landed_state == VehicleState.LANDED_STATE_ON_GROUND and
+                 not s.armed, timeout=20.0, what='landed')
+    assert r.state().mode == 'LAND' and not r.state().accepting_setpoints
+    response = r.call('arm', data=True)
+    assert not response.success and 'vehicle is in LAND, not GUIDED' in response.message
+    assert 'call set_setpoint_mode' in response.message
+    assert r.call('mode').success             # the operator's explicit choice
+    assert r.call('arm', data=True).success
 
 
 def test_disarm_in_the_air_is_refused_by_the_vehicle(rig):
@@ -172,7 +208,8 @@ def test_px4_gets_offboard_with_a_prestream_and_amsl_takeoff(rig, recorder):
     log = recorder(r.vehicle())
     r.fly(altitude=0.8)
     assert r.state().mode == 'OFFBOARD'
-    assert r.position()[2] == pytest.approx(0.8, abs=0.07)      # 250.8 m AMSL asked
+    # 250.8 m AMSL asked; PX4 ends its takeoff within its acceptance radius, short of it
+    assert 0.8 - 0.45 < r.position()[2] < 0.8 - 0.1
     assert log.since(0.0, mav.VELOCITY_YAW)                     # streamed before the switch
     r.ros.spin_for(2.5)                                         # > COM_OF_LOSS_T: stays
     assert r.state().mode == 'OFFBOARD' and r.vehicle().autopilot.mode == 'OFFBOARD'
@@ -185,6 +222,7 @@ def test_a_vehicle_that_never_answers_blocks_nothing(ros, rig, recorder):
     # d1's link goes to a port where a mute "vehicle" only sends heartbeats
     r = rig(n=2, start_bridge=False)
     mute = r.vehicle('d1')
+    mute.autopilot.mode = 'GUIDED'                            # armable as it stands
     mute.autopilot.command = lambda *args: None               # swallows every command
     mute.connection.mav.command_ack_send = lambda *args, **kwargs: None
     r.start_bridge(command_timeout=3.0)
@@ -247,11 +285,13 @@ def test_arming_waits_for_the_ekf_within_the_timeout(rig):
     from rclpy.parameter import Parameter
     r = rig(sim={'ready_delay': 4.0}, bridge={'command_timeout': 1.0})
     r.wait_state(lambda s: s.connected, what='connection')
+    assert r.call('mode').success
     r.ros.wait_for(lambda: r.link().ready(time.monotonic()) is False and r.link().ekf_flags,
                    5.0, 'the EKF report')
     response = r.call('arm', data=True)
     assert not response.success and 'not ready to fly after waiting 1 s' in response.message
     assert 'EKF flags' in response.message and not r.vehicle().autopilot.armed
+    assert 'PreArm: ' in response.message          # the autopilot's own reason
     assert r.bridge.set_parameters([Parameter('command_timeout', value=6.0)])[0].successful
     ready_at = r.vehicle().autopilot.start + 4.0              # the simulator's clock
     response = r.call('arm', data=True)
@@ -299,9 +339,11 @@ def test_a_configured_yaw_is_what_the_vehicle_turns_to(rig, recorder):
     assert euler_from_quaternion((q.x, q.y, q.z, q.w))[2] == pytest.approx(1.2, abs=0.02)
 
 
-@pytest.mark.parametrize('lacking', [['EKF_STATUS_REPORT'],
-                                     ['EKF_STATUS_REPORT', 'GPS_RAW_INT']])
+@pytest.mark.parametrize('lacking', [['SYS_STATUS', 'EKF_STATUS_REPORT'],
+                                     ['SYS_STATUS', 'EKF_STATUS_REPORT', 'GPS_RAW_INT']])
 def test_readiness_never_reported_is_waited_for_then_named_in_the_reply(rig, lacking):
+    # without the pre-arm bit (no SYS_STATUS) the bridge falls back to EKF_STATUS_REPORT and
+    # GPS_RAW_INT; one of them never coming is waited for during the grace period
     r = rig(start_bridge=False)
     vehicle = r.vehicle()
     for name in lacking:                  # a vehicle that has no such message at all
@@ -309,10 +351,11 @@ def test_readiness_never_reported_is_waited_for_then_named_in_the_reply(rig, lac
         del vehicle.defaults[msgid], vehicle.intervals[msgid]
     r.start_bridge(readiness_grace=1.5)
     r.wait_state(lambda s: s.connected, what='connection')
+    assert r.call('mode').success
     response = r.call('arm', data=True)
     assert response.success, response.message
     assert time.monotonic() - r.link().connected_since >= 1.5     # it waited for the grace
-    missing = ' or '.join(lacking)
+    missing = ' or '.join(lacking[1:])
     assert (f'readiness not checked: no {missing} from the vehicle within 1.5 s of connecting'
             in response.message)
     if len(lacking) == 1:
@@ -324,12 +367,18 @@ def test_readiness_messages_are_requested_and_gps_without_a_fix_is_not_ready(rig
     vehicle = r.vehicle()
     vehicle.intervals[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = None    # not streamed
     vehicle.intervals[mavlink.MAVLINK_MSG_ID_GPS_RAW_INT] = None          # unless asked
+    vehicle.intervals[mavlink.MAVLINK_MSG_ID_SYS_STATUS] = None
     vehicle.autopilot.gps_fix = lambda now: mavlink.GPS_FIX_TYPE_NO_GPS
+    # ARMING_CHECK 0: the pre-arm bit is present but not enabled, so the bridge falls back to
+    # its EKF and GPS rule
+    vehicle.autopilot.prearm_checks_enabled = lambda: False
     r.start_bridge(command_timeout=1.0)
     r.wait_state(lambda s: s.connected, what='connection')
-    r.ros.wait_for(lambda: r.link().gps_fix is not None and r.link().ekf_flags is not None,
-                   5.0, 'the requested EKF_STATUS_REPORT and GPS_RAW_INT')
-    assert mav.ekf_ready(r.link().ekf_flags)
+    assert r.call('mode').success
+    r.ros.wait_for(lambda: r.link().gps_fix is not None and r.link().ekf_flags is not None
+                   and r.link().sys_status_seen, 5.0,
+                   'the requested SYS_STATUS, EKF_STATUS_REPORT and GPS_RAW_INT')
+    assert r.link().prearm is None and mav.ekf_ready(r.link().ekf_flags)
     response = r.call('arm', data=True)
     assert not response.success, response.message
     assert 'GPS fix type 0 (need >= 3)' in response.message and not vehicle.autopilot.armed
