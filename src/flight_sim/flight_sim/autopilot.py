@@ -147,6 +147,10 @@ class AutopilotConfig:
         Horizontal speed of RTL towards home, m/s.
     prearm_display_period : float
         ArduPilot repeats a failing "PreArm:" text this often while disarmed, s.
+    boot_time : float
+        ArduPilot: s after start at which it finishes booting ("ArduPilot Ready") and goes
+        back to its initial mode (STABILIZE) if disarmed, losing a mode set before (seen on
+        SITL about 1.4 s after the first heartbeat); 0: not modelled.
     battery : BatteryConfig
     """
 
@@ -175,6 +179,7 @@ class AutopilotConfig:
     takeoff_acceptance: float = 0.4
     rtl_speed: float = 1.0
     prearm_display_period: float = 30.0
+    boot_time: float = 0.0
     battery: BatteryConfig = field(default_factory=BatteryConfig)
 
     def __post_init__(self):
@@ -188,7 +193,7 @@ class AutopilotConfig:
                 raise ValueError(f'{name} must be finite and > 0, got {value}')
         for name in ('position_gain', 'velocity_gain', 'ready_delay', 'disarm_delay',
                      'land_disarm_delay', 'ekf_start_time', 'ekf_failsafe_delay',
-                     'takeoff_acceptance'):
+                     'takeoff_acceptance', 'boot_time'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be finite and >= 0, got {value}')
@@ -407,6 +412,7 @@ class Autopilot:
         self.prearm_shown = -math.inf
         self.battery = Battery(config.battery)
         self._last_update = float(now)
+        self._booted = not (self.kind == mav.AUTOPILOT_ARDUPILOT and config.boot_time > 0.0)
         self._grounded()
 
     @property
@@ -911,6 +917,11 @@ class Autopilot:
         self.battery.drain(now - self._last_update, bool(self.targets.motors[self.index]))
         self._last_update = now
         self._estimator(now)
+        if not self._booted and now - self.start >= config.boot_time:
+            self._booted = True
+            self._say('ArduPilot Ready')
+            if not self.armed and self.mode != 'STABILIZE':
+                self.mode = self.intended_mode = 'STABILIZE'     # the mode set before is lost
         if not self.armed and self.landed_state != ON_GROUND and on_floor:
             self.landed_state = ON_GROUND      # fell after a forced disarm
             self._grounded()

@@ -75,6 +75,7 @@ _FLOATS = {
     'ext_nav_velocity_timeout': (10.0, 'positive'),
     'ekf_failsafe_delay': (0.9, 'non-negative'),
     'takeoff_acceptance': (0.4, 'non-negative'),
+    'boot_time': (0.0, 'non-negative'),
     'battery_endurance': (900.0, 'positive'),
     'battery_start': (100.0, 'percent'),
 }
@@ -155,6 +156,7 @@ class FlightSim(Node):
             ext_nav_velocity_timeout=value('ext_nav_velocity_timeout'),
             ekf_failsafe_delay=value('ekf_failsafe_delay'),
             takeoff_acceptance=value('takeoff_acceptance'),
+            boot_time=value('boot_time'),
             battery=BatteryConfig(cells=value('battery_cells'),
                                   endurance=value('battery_endurance'),
                                   start=value('battery_start')))

@@ -446,3 +446,152 @@ def test_a_drone_flown_under_another_sags_in_its_downwash():
     assert sag > 0.2
     assert abs(1.0 - hover(apart, 3.0)[0, 2]) < 0.02
     assert abs(1.0 - hover(stacked, 0.0)[0, 2]) < 0.02
+
+
+# --- failsafes and the indoor position source (MAVLINK_NOTES: ArduCopter SITL, GPS disabled) --
+def _push(flight, east=0.5, seconds=2.0):
+    """Fly on an open-loop east acceleration, then go silent; the speed over the next 4 s."""
+    push = enu_to_ned([east, 0.0, 0.0])
+    flight.run(seconds, each=lambda: flight.setpoint(acceleration=push))
+    speeds = []
+    flight.run(4.0, each=lambda: speeds.append(np.linalg.norm(flight.velocity)))
+    return np.array(speeds)
+
+
+@pytest.mark.parametrize('timeout', [3.0, 0.5])
+def test_guid_timeout_is_a_parameter_and_the_last_setpoint_acts_that_long(timeout):
+    flight = Flight()
+    flight.fly()
+    assert flight.pilot.params['GUID_TIMEOUT'] == 3.0          # ArduCopter's default
+    assert flight.pilot.params.set('GUID_TIMEOUT', timeout) is None
+    speeds = _push(flight)
+    peak = int(np.argmax(speeds)) * 0.02
+    if timeout == 3.0:       # SITL: kept accelerating to 2.56 m/s
+        assert speeds.max() > 2.0 and peak > 2.5
+    else:                    # SITL: peak 0.7 s after the last message, about 0 at 2 s
+        assert speeds.max() < 1.5 and 0.4 < peak < 1.0
+        assert speeds[int(2.0 / 0.02)] < 0.15
+    assert flight.pilot.mode == 'GUIDED'
+
+
+def test_guid_timeout_below_0_1_s_acts_as_0_1_s():
+    flight = Flight()
+    assert flight.pilot.params.set('GUID_TIMEOUT', 0.0) is None
+    assert flight.pilot.guid_timeout == pytest.approx(0.1)
+
+
+def test_gcs_failsafe_lands_after_its_timeout_and_the_mode_stays_land():
+    flight = Flight()
+    params = flight.pilot.params
+    assert params.set('FS_GCS_ENABLE', 5) is None and params.set('FS_GCS_TIMEOUT', 2.0) is None
+    flight.fly()
+    flight.run(5.0)                                 # no GCS heartbeat ever: never triggers
+    assert flight.pilot.mode == 'GUIDED' and flight.pilot.landed_state == IN_AIR
+    flight.pilot.gcs_heartbeat(flight.now, 9)      # not MAV_GCS_SYSID (255): ignored
+    flight.run(3.0)
+    assert flight.pilot.mode == 'GUIDED'
+    flight.pilot.gcs_heartbeat(flight.now, 255)
+    last = flight.now
+    flight.run(1.9)
+    assert flight.pilot.mode == 'GUIDED'
+    flight.run(0.3)
+    assert flight.pilot.mode == 'LAND' and flight.now - last < 2.3
+    assert any('GCS Failsafe' in text for _, text in flight.pilot.messages)
+    flight.pilot.gcs_heartbeat(flight.now, 255)    # the ground station is back
+    flight.run(10.0, each=lambda: flight.pilot.gcs_heartbeat(flight.now, 255))
+    assert flight.pilot.mode == 'LAND' and not flight.pilot.armed       # stays LAND
+    assert flight.pilot.landed_state == ON_GROUND
+
+
+def test_px4_link_loss_does_nav_dll_act():
+    flight = Flight('px4')
+    params = flight.pilot.params
+    assert params.set('NAV_DLL_ACT', 3) is None and params.set('COM_DL_LOSS_T', 2) is None
+    flight.fly()
+    flight.pilot.gcs_heartbeat(flight.now, 255)
+    flight.run(2.3)
+    assert flight.pilot.mode == 'LAND'
+
+
+def _indoor(kind='ardupilot', **config):
+    config.setdefault('ekf_start_time', 1.0)
+    return Flight(kind, external_nav=True, **config)
+
+
+def _feed(flight, seconds, rate=30.0, velocity=False):
+    """External positions at ``rate`` while the simulation runs."""
+    state = {'next': flight.now}
+
+    def each():
+        if flight.now >= state['next'] - 1e-9:
+            flight.pilot.external_position(flight.now, int(flight.now * 1e6), velocity)
+            state['next'] += 1.0 / rate
+    flight.run(seconds, each=each)
+
+
+def test_an_indoor_vehicle_is_ready_only_with_positions_and_an_origin():
+    flight = _indoor()
+    flight.run(2.0)
+    pilot = flight.pilot
+    assert pilot.gps_fix(flight.now) == mavlink.GPS_FIX_TYPE_NO_GPS      # streamed, fix 0
+    assert pilot.prearm_failure(flight.now) == 'PreArm: Need Position Estimate'
+    assert mav.ekf_ready(pilot.ekf_flags(flight.now)) is False
+    assert not pilot.local_position_valid(flight.now)
+    assert flight.mode('GUIDED') == ACCEPTED          # GUIDED with no position at all
+    assert flight.arm() == FAILED and not pilot.armed
+    _feed(flight, 1.0)
+    assert pilot.local_position_valid(flight.now)
+    # EKF flags look ready before the origin exists: not a ready test
+    assert mav.ekf_ready(pilot.ekf_flags(flight.now))
+    assert pilot.prearm_failure(flight.now) == 'PreArm: AHRS: waiting for home'
+    assert not pilot.prearm_passing(flight.now) and flight.arm() == FAILED
+    assert not pilot.home_known(flight.now)
+    assert pilot.set_origin(flight.now, 473977420, 85455940, 400000)
+    assert pilot.prearm_passing(flight.now) and pilot.home_known(flight.now)
+    assert flight.arm() == ACCEPTED
+
+
+def test_the_origin_and_positions_are_lost_while_the_ekf_starts_and_samples_need_20_ms():
+    flight = _indoor(ekf_start_time=3.0)
+    pilot = flight.pilot
+    flight.run(1.0)
+    assert not pilot.set_origin(flight.now, 473977420, 85455940, 400000)
+    assert not pilot.external_position(flight.now, 1_000_000)
+    assert pilot.origin is None and pilot.counts['origin_lost'] == 1
+    flight.run(2.5)
+    assert pilot.set_origin(flight.now, 473977420, 85455940, 400000)
+    assert not pilot.set_origin(flight.now, 1, 2, 3)           # cannot be moved
+    assert pilot.external_position(flight.now, 4_000_000)
+    assert not pilot.external_position(flight.now, 4_015_000)   # 15 ms later: dropped
+    assert pilot.external_position(flight.now, 4_020_000)
+    assert pilot.counts['ext_nav'] == 2 and pilot.counts['ext_nav_dropped'] == 2
+
+
+def test_a_position_outage_triggers_the_ekf_failsafe_and_the_mode_stays_land():
+    flight = _indoor(ext_nav_timeout=2.0)
+    flight.run(1.2)
+    flight.pilot.set_origin(flight.now, 473977420, 85455940, 400000)
+    _feed(flight, 0.5)
+    assert flight.mode('GUIDED') == ACCEPTED and flight.arm() == ACCEPTED
+    assert flight.takeoff(1.0) == ACCEPTED
+    _feed(flight, 6.0)
+    assert flight.pilot.landed_state == IN_AIR
+    flight.run(1.5)                                    # 1.5 s outage: nothing changes
+    assert flight.pilot.mode == 'GUIDED'
+    flight.run(1.6)                                    # > 2 s + ekf_failsafe_delay
+    assert flight.pilot.mode == 'LAND'
+    assert any('EKF Failsafe' in text for _, text in flight.pilot.messages)
+    _feed(flight, 8.0)                                 # positions back: still LAND
+    assert flight.pilot.mode == 'LAND' and flight.pilot.landed_state == ON_GROUND
+
+
+def test_a_mode_set_while_ardupilot_boots_is_acked_then_lost():
+    flight = Flight(boot_time=1.5)
+    flight.run(0.5)
+    assert flight.mode('GUIDED') == ACCEPTED and flight.pilot.mode == 'GUIDED'
+    flight.run(1.2)
+    assert flight.pilot.mode == 'STABILIZE'
+    assert any('ArduPilot Ready' in text for _, text in flight.pilot.messages)
+    assert flight.mode('GUIDED') == ACCEPTED
+    flight.run(2.0)
+    assert flight.pilot.mode == 'GUIDED'
