@@ -76,11 +76,11 @@ _LIVE = ('link_timeout', 'command_timeout', 'command_retries', 'setpoint_timeout
 FAILSAFES = {
     'guid_timeout': ('ardupilot', 'GUID_TIMEOUT', 0.5),
     'fs_gcs_enable': ('ardupilot', 'FS_GCS_ENABLE', 5),
-    'fs_gcs_timeout': ('ardupilot', 'FS_GCS_TIMEOUT', 5.0),
+    'fs_gcs_timeout': ('ardupilot', 'FS_GCS_TIMEOUT', 10.0),
     'com_of_loss_t': ('px4', 'COM_OF_LOSS_T', 0.5),
     'com_obl_rc_act': ('px4', 'COM_OBL_RC_ACT', 5),
     'nav_dll_act': ('px4', 'NAV_DLL_ACT', 3),
-    'com_dl_loss_t': ('px4', 'COM_DL_LOSS_T', 5),
+    'com_dl_loss_t': ('px4', 'COM_DL_LOSS_T', 10),
 }
 #: Default topic per position source.
 POSITION_TOPICS = {'uwb': topics.uwb_pose, 'odometry': lambda d: f'/{d}/external_nav/odom'}
@@ -122,6 +122,7 @@ class MavlinkBridge(Node):
         self.declare_parameter('position_sources', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('position_topics', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('origin', Parameter.Type.DOUBLE_ARRAY, _fixed())
+        self.declare_parameter('origin_retry', 1.0, _fixed())
         self.declare_parameter('external_nav_rate', 50.0, _fixed())
         self.declare_parameter('external_nav_max_age', 0.3)
         self.declare_parameter('external_nav_noise', 0.0, _fixed())
@@ -254,6 +255,7 @@ class MavlinkBridge(Node):
                           takeoff_settle_speed=value('takeoff_settle_speed').value,
                           takeoff_settle_time=value('takeoff_settle_time').value,
                           origin=self._origin(),
+                          origin_retry=value('origin_retry').value,
                           external_nav_rate=value('external_nav_rate').value,
                           external_nav_noise=value('external_nav_noise').value,
                           ardupilot_failsafes=self._failsafes('ardupilot'),
@@ -305,7 +307,8 @@ class MavlinkBridge(Node):
                     problem = 'must be a float >= 0' + (' (m)' if 'noise' in name else
                                                         ' (s, 0 = no check)'
                                                         if 'age' in name else ' (s)')
-            elif name in ('takeoff_settle_speed', 'external_nav_max_age', 'restore_timeout'):
+            elif name in ('takeoff_settle_speed', 'external_nav_max_age', 'restore_timeout',
+                          'origin_retry'):
                 if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
                     problem = 'must be a float > 0'
             elif name == 'external_nav_rate':

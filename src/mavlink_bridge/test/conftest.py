@@ -11,7 +11,7 @@ from geometry_msgs.msg import AccelStamped
 from mavlink_bridge.bridge_node import MavlinkBridge, STATE_QOS
 import pytest
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from std_srvs.srv import SetBool, Trigger
 
 
@@ -39,7 +39,11 @@ class Rig:
                                   'urls': [f'udpout:127.0.0.1:{p}' for p in self.ports],
                                   **(bridge or {})}
         self.bridge = None
-        self.states = {d: ros.collect(VehicleState, topics.mavlink_state(d), STATE_QOS)
+        # a deeper reader than the bridge's depth 1: a state published only to carry a
+        # warning (then replaced) is kept for the tests
+        history = QoSProfile(depth=50, reliability=STATE_QOS.reliability,
+                             durability=STATE_QOS.durability)
+        self.states = {d: ros.collect(VehicleState, topics.mavlink_state(d), history)
                        for d in self.names}
         self.publishers = {d: ros.publisher(AccelStamped, topics.setpoint_accel(d),
                                             qos_profile_sensor_data) for d in self.names}
@@ -72,6 +76,11 @@ class Rig:
     def state(self, drone='d0'):
         states = self.states[drone]
         return states[-1] if states else None
+
+    def wait_message(self, text, drone='d0', timeout=15.0):
+        """Wait until some VehicleState of ``drone`` carried ``text`` in its message."""
+        self.ros.wait_for(lambda: any(text in s.message for s in self.states[drone]), timeout,
+                          f'a VehicleState of {drone} saying {text!r}')
 
     def wait_state(self, predicate, drone='d0', timeout=15.0, what='the vehicle state'):
         self.ros.wait_for(lambda: self.state(drone) is not None and predicate(self.state(drone)),

@@ -165,10 +165,12 @@ def _fall_back(r, mode):
 
 
 def test_a_mode_lost_at_boot_is_reasserted_once_then_refused(rig):
-    r = rig(bridge={'command_timeout': 2.0})
-    r.wait_state(lambda s: s.connected and s.ready, what='ready')
-    assert r.call('mode').success
-    _fall_back(r, 'STABILIZE')                # ArduPilot back in its boot mode, ACK or not
+    r = rig(sim={'boot_time': 3.0}, bridge={'command_timeout': 2.0})
+    r.wait_state(lambda s: s.connected, what='connection')
+    response = r.call('mode')                 # while it boots: ACKed, then lost
+    assert response.success and 'ACCEPTED' in response.message
+    r.ros.wait_for(lambda: r.vehicle().autopilot._booted, 10.0, 'ArduPilot Ready')
+    r.wait_state(lambda s: s.mode == 'STABILIZE' and s.ready, what='back in STABILIZE')
     response = r.call('arm', data=True)
     assert response.success, response.message
     assert 'GUIDED re-asserted: the vehicle had fallen back to STABILIZE' in response.message
@@ -252,7 +254,7 @@ def test_malformed_traffic_to_the_bridge_is_counted_and_survived(rig):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rogue:
         for _ in range(5):
             rogue.sendto(b'\xfd\x09garbage that is not MAVLink', address)
-    r.wait_state(lambda s: 'malformed' in s.message, what='the malformed-packet report')
+    r.wait_message('malformed')
     assert r.link().counts['bad_data'] >= 5
     response = r.call('mode')
     assert response.success
@@ -261,7 +263,7 @@ def test_malformed_traffic_to_the_bridge_is_counted_and_survived(rig):
 def test_another_vehicle_on_the_link_is_reported_and_ignored(rig):
     r = rig(start_bridge=False)
     r.start_bridge(sysids=[7])
-    r.wait_state(lambda s: 'another vehicle (sysid 1)' in s.message, what='the report')
+    r.wait_message('another vehicle (sysid 1)')
     assert not r.state().connected
     response = r.call('arm', data=True)
     assert not response.success and 'no heartbeat from sysid 7' in response.message
@@ -277,7 +279,7 @@ def test_duplicate_sysids_on_one_link_are_reported(rig):
                                    [[1.0, 2.0, 0.0], [3.0, 2.0, 0.0]], time.monotonic())
     r.bridge_parameters.update(drones=['d0'], urls=[f'udpin:127.0.0.1:{port}'])
     r.start_bridge()
-    r.wait_state(lambda s: 'duplicate sysid 1' in s.message, what='the duplicate report')
+    r.wait_message('duplicate sysid 1')
     assert r.link().duplicate
 
 
@@ -329,8 +331,7 @@ def test_a_configured_yaw_is_what_the_vehicle_turns_to(rig, recorder):
     r = rig(sim={'yaws': [0.2]}, bridge={'yaws': [1.2]})
     odom = r.ros.collect(Odometry, topics.mavlink_odom('d0'), qos_profile_sensor_data)
     r.fly()
-    assert 'heading held at 68.8 deg ENU (configured)' in ''.join(
-        s.message for s in r.states['d0'])
+    r.wait_message('heading held at 68.8 deg ENU (configured)', timeout=3.0)
     log = recorder(r.vehicle())
     r.stream((0.0, 0.0, 0.0), 2.0)                    # 1 rad at 60 deg/s: about 1 s
     assert all(m.yaw == pytest.approx(_ned_yaw(1.2)) for m in log.since(0.0))

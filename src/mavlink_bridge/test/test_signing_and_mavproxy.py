@@ -47,7 +47,7 @@ def test_signing_right_key_accepted_wrong_or_missing_key_rejected(rig, tmp_path,
         assert vehicle.counts['bad_signature'] >= 2
         assert not vehicle.autopilot.armed
         if bridge_key == 'wrong':
-            r.wait_state(lambda s: 'signature' in s.message, what='the signature report')
+            r.wait_message('signature')
             assert not r.state().connected
             response = r.call('arm', data=True)
             assert not response.success and 'not connected' in response.message
