@@ -491,16 +491,17 @@ class VehicleLink:
     def _readiness(self, now):
         """(what is wrong, the reports not received yet) for arming and takeoff.
 
-        The autopilot's own pre-arm state (SYS_STATUS bit) where it reports it, with the EKF
-        flags where EKF_STATUS_REPORT comes too; otherwise the EKF flags with GPS_RAW_INT (own
-        position) or the echoed origin (position from the bridge). Then the bridge's own
-        conditions: the EKF origin echoed, the failsafe parameters read back.
+        The autopilot's own pre-arm state (SYS_STATUS bit) where it reports it; only where it
+        does not, the EKF flags with GPS_RAW_INT (own position; indoors neither is a test).
+        Then the bridge's own conditions: the EKF origin echoed, the failsafe parameters read
+        back.
         """
         problems, missing = [], []
         if self.prearm is False:
             problems.append(self.prearm_reason or 'pre-arm checks failing (SYS_STATUS; no '
                             'PreArm: reason received yet)')
-        if self.ekf_flags is not None and not mav.ekf_ready(self.ekf_flags):
+        if self.prearm is None and self.ekf_flags is not None and \
+                not mav.ekf_ready(self.ekf_flags):
             problems.append(f'EKF flags 0x{self.ekf_flags:04x} (need 0x08 and 0x10 set, '
                             '0x80 clear)')
         if self.prearm is None:

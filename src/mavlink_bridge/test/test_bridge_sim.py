@@ -292,8 +292,9 @@ def test_arming_waits_for_the_ekf_within_the_timeout(rig):
                    5.0, 'the EKF report')
     response = r.call('arm', data=True)
     assert not response.success and 'not ready to fly after waiting 1 s' in response.message
-    assert 'EKF flags' in response.message and not r.vehicle().autopilot.armed
-    assert 'PreArm: ' in response.message          # the autopilot's own reason
+    # the autopilot's own reason (the pre-arm bit is reported: the EKF flags are not judged)
+    assert 'PreArm: ' in response.message and not r.vehicle().autopilot.armed
+    assert 'EKF flags' not in response.message
     assert r.bridge.set_parameters([Parameter('command_timeout', value=6.0)])[0].successful
     ready_at = r.vehicle().autopilot.start + 4.0              # the simulator's clock
     response = r.call('arm', data=True)
