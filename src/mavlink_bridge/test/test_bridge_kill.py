@@ -123,7 +123,8 @@ def test_a_killed_bridge_leaves_hovering_vehicles_and_a_restarted_one_takes_over
                        f'drift {drift:.2f} m, lowest {p[:, 2].min():.2f} m')
         # ArduCopter's default 3 s would have reached about 2 m/s and moved 3-4 m
         assert hover < 1.5 and v.max() < 1.0 and drift < 0.8, figures[-1]
-        assert p[:, 2].min() > HEIGHT - 0.8, figures[-1]                 # no fall
+        # no fall: it lost little height after the kill (the push before it is the test's)
+        assert p[:, 2].min() > max(0.5, p[0, 2] - 0.6), figures[-1]
         assert np.all(v[t > 2.0] < 0.1), figures[-1]
     print('; '.join(figures))
 
