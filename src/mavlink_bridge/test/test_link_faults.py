@@ -14,8 +14,13 @@ from formation_testing.processes import executable
 from geometry_msgs.msg import AccelStamped
 from mavlink_bridge.bridge_node import MavlinkBridge, STATE_QOS
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from std_srvs.srv import SetBool, Trigger
+
+
+#: the bridge's state QoS with a deeper reader: a message replaced within one tick is kept
+HISTORY = QoSProfile(depth=50, reliability=STATE_QOS.reliability,
+                     durability=STATE_QOS.durability)
 
 
 def _bridge(ros, url, **extra):
@@ -35,7 +40,7 @@ def test_a_killed_simulator_is_reported_lost_and_found_again(ros, processes):
                '-p', 'ready_delay:=0.0']
     sim = processes.start(command)
     bridge = _bridge(ros, f'udpout:127.0.0.1:{port}')
-    states = ros.collect(VehicleState, topics.mavlink_state('d0'), STATE_QOS)
+    states = ros.collect(VehicleState, topics.mavlink_state('d0'), HISTORY)
     ros.wait_for(lambda: _last(states).connected, 60.0, 'the first connection')
     response = ros.call(Trigger, topics.mode_service('d0'), Trigger.Request(), 15.0)
     assert response.success, response.message
@@ -52,7 +57,7 @@ def test_a_killed_simulator_is_reported_lost_and_found_again(ros, processes):
 
     processes.start(command)                      # the same port again: a fresh vehicle
     ros.wait_for(lambda: _last(states).connected, 60.0, 'the reconnection')
-    assert 'link up' in _last(states).message and _last(states).mode == 'STABILIZE'
+    assert _last(states).mode == 'STABILIZE' and _last(states).link_ups == 2   # link up again
     response = ros.call(Trigger, topics.mode_service('d0'), Trigger.Request(), 15.0)
     assert response.success, response.message
     assert bridge.links[0].counts['bad_data'] == 0

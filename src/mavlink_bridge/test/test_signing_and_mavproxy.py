@@ -26,6 +26,7 @@ def test_signing_right_key_accepted_wrong_or_missing_key_rejected(rig, tmp_path,
     vehicle = r.vehicle()
     if bridge_key == 'right':
         r.wait_state(lambda s: s.connected, what='the signed link')
+        assert r.call('mode').success
         response = r.call('arm', data=True)
         assert response.success, response.message
         assert vehicle.autopilot.armed and vehicle.counts['bad_signature'] == 0
@@ -54,8 +55,9 @@ def test_signing_right_key_accepted_wrong_or_missing_key_rejected(rig, tmp_path,
         else:
             # unsigned bridge: it hears the (signed) vehicle but its commands go nowhere
             r.wait_state(lambda s: s.connected, what='the one-way link')
-            response = r.call('arm', data=True)
+            response = r.call('mode')
             assert not response.success and 'no COMMAND_ACK' in response.message
+            assert vehicle.autopilot.mode == 'STABILIZE'
         assert not vehicle.autopilot.armed
 
 
