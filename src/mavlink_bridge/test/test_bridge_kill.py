@@ -3,7 +3,7 @@ on setpoints; judged from flight_sim's ground truth.
 
 The bridge set GUID_TIMEOUT to 0.5 s on connection, so each vehicle brakes and hovers by itself
 about 0.5 s after the last setpoint instead of acting on it for ArduCopter's default 3 s. A
-restarted bridge takes the hovering vehicles over without moving them.
+restarted bridge takes the hovering vehicles over without moving them, and stops cleanly.
 """
 
 import os
@@ -129,7 +129,7 @@ def test_a_killed_bridge_leaves_hovering_vehicles_and_a_restarted_one_takes_over
     print('; '.join(figures))
 
     restart = time.monotonic()
-    processes.start(bridge_command, log=str(tmp_path / 'bridge2.log'))
+    second = processes.start(bridge_command, log=str(tmp_path / 'bridge2.log'))
     for drone in DRONES:
         ros.wait_for(lambda: state(drone).connected and state(drone).bridge_start != first_start
                      and state(drone).accepting_setpoints, 60.0, f'{drone} taken over')
@@ -144,3 +144,15 @@ def test_a_killed_bridge_leaves_hovering_vehicles_and_a_restarted_one_takes_over
         assert moved < 0.05, f'{drone} moved {moved:.3f} m while the bridge came back'
         assert state(drone).failsafes_set
     assert taken_over - restart < 60.0
+
+    # land, then stop the second bridge with SIGINT: the vehicles are on the ground, so it sets
+    # back what it changed (nothing: it found GUID_TIMEOUT 0.5 already) and exits cleanly
+    for drone in DRONES:
+        call(Trigger, topics.land_service(drone), Trigger.Request())
+    for drone in DRONES:
+        ros.wait_for(lambda: not state(drone).armed and state(drone).landed_state ==
+                     VehicleState.LANDED_STATE_ON_GROUND, 30.0, f'{drone} landed')
+    os.killpg(second.pid, signal.SIGINT)
+    assert second.wait(timeout=15) == 0
+    log = (tmp_path / 'bridge2.log').read_text()
+    assert 'Traceback' not in log, log
