@@ -175,3 +175,36 @@ def test_a_vehicle_with_its_own_position_gets_no_poses_and_no_origin(rig):
     vehicle = r.vehicle()
     assert vehicle.counts['external_positions'] == 0 and vehicle.counts['origins'] == 0
     assert r.state().position_source == 'vehicle' and not r.state().origin_set
+
+
+def test_odometry_goes_out_in_the_frames_ardupilot_takes_with_a_body_velocity(rig):
+    from nav_msgs.msg import Odometry
+    r = rig(sim={'external_nav': [True], 'ekf_start_time': 0.5},
+            bridge={'position_sources': ['odometry'], 'position_topics': [POSE_TOPIC],
+                    'origin': ORIGIN})
+    received = []
+    vehicle = r.vehicle()
+    handler = vehicle._handlers['ODOMETRY']
+    vehicle._handlers = dict(vehicle._handlers, ODOMETRY=lambda v, msg, *rest: (
+        received.append(msg), handler(v, msg, *rest)))
+    publisher = r.ros.publisher(Odometry, POSE_TOPIC, qos_profile_sensor_data)
+    r.wait_state(lambda s: s.connected, what='connection')
+    r.ros.spin_for(1.0)                          # ATTITUDE: sent with each position
+
+    def publish():
+        msg = Odometry()
+        msg.header.frame_id = 'world'
+        msg.header.stamp = r.ros.helper.get_clock().now().to_msg()
+        msg.pose.pose.position.x, msg.pose.pose.position.y = 1.0, 2.0
+        msg.pose.pose.orientation.w = 1.0        # body = world: the twist is in ENU
+        msg.twist.twist.linear.x = 0.3            # east
+        publisher.publish(msg)
+
+    r.ros.wait_for(lambda: publish() or received, 5.0, 'an ODOMETRY at the vehicle')
+    msg = received[-1]
+    assert msg.frame_id == mav.ODOMETRY_FRAME and msg.child_frame_id == mav.ODOMETRY_CHILD_FRAME
+    assert (msg.x, msg.y, msg.z) == pytest.approx((2.0, 1.0, 0.0))          # NED
+    # the velocity in the body frame (FRD) of the vehicle's own attitude (heading east)
+    assert np.hypot(msg.vx, msg.vy) == pytest.approx(0.3, abs=1e-4) and msg.vz == 0.0
+    assert msg.vx == pytest.approx(0.3, abs=0.02)          # heading east: forward
+    assert vehicle.autopilot.counts['ext_nav'] >= 1 and vehicle.autopilot.ext_nav_velocity
