@@ -151,3 +151,41 @@ def test_check_urls_names_the_bad_one():
     mav.check_urls(None)
     with pytest.raises(ValueError, match="'udp:nowhere'"):
         mav.check_urls(['udpout:127.0.0.1:1', 'udp:nowhere'])
+
+
+@pytest.mark.parametrize('present, enabled, health, state', [
+    (0x10000000, 0x10000000, 0x10000000, True),
+    (0x10000000, 0x10000000, 0, False),
+    (0x10000000, 0, 0, None),                # ArduPilot ARMING_CHECK 0: not reported
+    (0, 0, 0x10000000, None),
+])
+def test_prearm_state_from_sys_status(present, enabled, health, state):
+    assert mav.PREARM_CHECK == 0x10000000
+    assert mav.prearm_state(present, enabled, health) is state
+
+
+@pytest.mark.parametrize('param_type, value', [
+    (mav.PARAM_INT32, 5), (mav.PARAM_INT32, -3), (mav.PARAM_INT8, 7),
+    (mavlink.MAV_PARAM_TYPE_INT16, 255), (mav.PARAM_REAL32, 0.5)])
+def test_parameter_values_round_trip_per_autopilot(param_type, value):
+    for autopilot in (mav.AUTOPILOT_ARDUPILOT, mav.AUTOPILOT_PX4):
+        wire = mav.encode_param(autopilot, value, param_type)
+        assert mav.decode_param(autopilot, wire, param_type) == pytest.approx(value)
+    assert mav.encode_param(mav.AUTOPILOT_ARDUPILOT, value, param_type) == value
+    if param_type != mav.PARAM_REAL32 and value:
+        # PX4 copies the integer's bytes: 5 is a denormal float, not 5.0
+        assert mav.encode_param(mav.AUTOPILOT_PX4, value, param_type) != value
+
+
+def test_parameter_ranges_and_names():
+    assert mav.param_in_range(127, mav.PARAM_INT8) and not mav.param_in_range(128, mav.PARAM_INT8)
+    assert not mav.param_in_range(math.nan, mav.PARAM_REAL32)
+    assert mav.param_name(b'GUID_TIMEOUT\0\0\0\0') == 'GUID_TIMEOUT'
+    assert mav.param_name('FS_GCS_ENABLE') == 'FS_GCS_ENABLE'
+
+
+def test_origin_to_mavlink_integers_and_bad_points():
+    assert mav.geodetic_to_mavlink(47.397742, 8.545594, 488.0) == (473977420, 85455940, 488000)
+    for bad in ((91.0, 0.0, 0.0), (0.0, 181.0, 0.0), (0.0, 0.0, math.inf)):
+        with pytest.raises(ValueError):
+            mav.geodetic_to_mavlink(*bad)
