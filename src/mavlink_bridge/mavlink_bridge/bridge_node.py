@@ -491,31 +491,25 @@ class MavlinkBridge(Node):
         return euler_from_quaternion((q.x, q.y, q.z, q.w))
 
     def _on_pose(self, link, msg):
-        now = time.monotonic()
-        p, q = msg.pose.position, msg.pose.orientation
-        why, usec = self._pose_checks(link, msg.header, (p.x, p.y, p.z, q.x, q.y, q.z, q.w), now)
-        if why is None:
-            try:
-                attitude = self._pose_attitude(q)
-            except ValueError as error:
-                why = str(error)
-        if why is not None:
-            link.reject_pose(why, now)
-        else:
-            link.offer_pose((p.x, p.y, p.z), now, usec, attitude)
-        self._log_events(link)
+        self._forward(link, msg.header, msg.pose.position, msg.pose.orientation)
 
     def _on_odometry(self, link, msg):
+        self._forward(link, msg.header, msg.pose.pose.position, msg.pose.pose.orientation,
+                      msg.twist.twist.linear)
+
+    def _forward(self, link, header, p, q, v=None):
+        """Check one external position (with a body-frame velocity ``v`` from nav_msgs/
+        Odometry, whose twist is in child_frame_id, the body the pose orients) and forward
+        it, or reject it with the reason."""
         now = time.monotonic()
-        p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        v = msg.twist.twist.linear
-        why, usec = self._pose_checks(
-            link, msg.header, (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z), now)
+        values = (p.x, p.y, p.z, q.x, q.y, q.z, q.w) + (() if v is None else (v.x, v.y, v.z))
+        why, usec = self._pose_checks(link, header, values, now)
+        velocity = None
         if why is None:
             try:
-                # nav_msgs/Odometry: the twist is in child_frame_id, the body the pose orients
-                orientation = euler_from_quaternion((q.x, q.y, q.z, q.w))
-                velocity = rotation_from_euler(*orientation) @ np.array([v.x, v.y, v.z])
+                if v is not None:
+                    orientation = euler_from_quaternion((q.x, q.y, q.z, q.w))
+                    velocity = rotation_from_euler(*orientation) @ np.array([v.x, v.y, v.z])
                 attitude = self._pose_attitude(q)
             except ValueError as error:
                 why = str(error)
