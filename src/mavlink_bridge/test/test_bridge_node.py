@@ -20,6 +20,14 @@ def test_defaults_follow_the_team_convention(ros):
     assert [k.sysid for k in node.links] == [1, 2]
     assert node.config.own_sysid == 255 and node.config.own_compid == 190
     assert node.config.min_setpoint_rate >= 2.0 and node.config.signing_key is None
+    # failsafes: short GUID_TIMEOUT and a landing GCS failsafe with this bridge as the GCS
+    assert dict(node.config.ardupilot_failsafes) == {
+        'GUID_TIMEOUT': 0.5, 'FS_GCS_ENABLE': 5.0, 'FS_GCS_TIMEOUT': 10.0,
+        'MAV_GCS_SYSID|SYSID_MYGCS': 255.0}
+    assert dict(node.config.px4_failsafes) == {
+        'COM_OF_LOSS_T': 0.5, 'COM_OBL_RC_ACT': 5.0, 'NAV_DLL_ACT': 3.0, 'COM_DL_LOSS_T': 10.0}
+    assert [k.position_source for k in node.links] == ['vehicle', 'vehicle']
+    assert node.config.origin is None
 
 
 @pytest.mark.parametrize('parameters, match', [
@@ -49,6 +57,12 @@ def test_a_taken_udpin_port_is_refused(ros):
     ({'drones': ['has space']}, 'drones'),
     ({'yaws': [float('inf')]}, 'yaws'),
     ({'readiness_grace': -1.0}, 'readiness_grace'),
+    ({'position_sources': ['gps']}, 'position_sources'),
+    ({'origin': [95.0, 8.0, 400.0]}, 'latitude'),
+    ({'origin': [47.0, 8.0]}, 'origin'),
+    ({'external_nav_rate': 60.0}, '20 ms'),
+    ({'guid_timeout': float('nan')}, 'guid_timeout'),
+    ({'external_nav_attitude': 'compass'}, 'external_nav_attitude'),
 ])
 def test_bad_values_are_refused(ros, parameters, match):
     with pytest.raises(InvalidParameterValueException, match=match):
