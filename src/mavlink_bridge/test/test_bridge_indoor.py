@@ -208,3 +208,39 @@ def test_odometry_goes_out_in_the_frames_ardupilot_takes_with_a_body_velocity(ri
     assert np.hypot(msg.vx, msg.vy) == pytest.approx(0.3, abs=1e-4) and msg.vz == 0.0
     assert msg.vx == pytest.approx(0.3, abs=0.02)          # heading east: forward
     assert vehicle.autopilot.counts['ext_nav'] >= 1 and vehicle.autopilot.ext_nav_velocity
+
+
+def _silence(r):
+    """The bridge stops dead (no brake, no goodbye): its node is no longer spun."""
+    r.ros.executor.remove_node(r.bridge)
+    return time.monotonic()
+
+
+def test_px4_holds_by_itself_when_the_bridge_dies_in_offboard(rig):
+    r = rig(sim={'autopilot': 'px4'})
+    r.wait_state(lambda s: s.failsafes_set, what='failsafes set')
+    r.fly()
+    r.stream((0.4, 0.0, 0.0), 1.0)
+    pilot = r.vehicle().autopilot
+    dead = _silence(r)
+    r.ros.wait_for(lambda: pilot.mode != 'OFFBOARD', 3.0, 'the offboard loss')
+    assert time.monotonic() - dead < 1.2                 # COM_OF_LOSS_T 0.5 s
+    assert pilot.mode == 'LOITER'                        # COM_OBL_RC_ACT 5: Hold, not Return
+    r.ros.spin_for(2.0)
+    assert np.linalg.norm(r.velocity()) < 0.1
+    assert pilot.landed_state == VehicleState.LANDED_STATE_IN_AIR
+
+
+def test_ardupilot_brakes_then_lands_on_the_gcs_failsafe_and_stays_in_land(rig):
+    r = rig(bridge={'fs_gcs_timeout': 2.0})
+    r.wait_state(lambda s: s.failsafes_set, what='failsafes set')
+    r.fly()
+    r.stream((0.4, 0.0, 0.0), 1.0)
+    pilot = r.vehicle().autopilot
+    _silence(r)
+    r.ros.spin_for(0.95)              # the last heartbeat was at most 1 s before the silence
+    assert pilot.mode == 'GUIDED' and np.linalg.norm(r.velocity()) < 0.5   # braking
+    r.ros.wait_for(lambda: pilot.mode == 'LAND', 3.0, 'the GCS failsafe')
+    assert 2.0 <= r.sim.time - pilot.gcs_last < 2.2       # FS_GCS_TIMEOUT after the last one
+    r.ros.wait_for(lambda: not pilot.armed, 10.0, 'the landing')
+    assert pilot.mode == 'LAND'
