@@ -17,9 +17,14 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrackingStatus.msg"
   "msg/VehicleState.msg"
   "msg/PlanStatus.msg"
+  "msg/TeamHold.msg"
+  "msg/DroneHealth.msg"
+  "msg/TeamHealth.msg"
   "srv/SwitchFormation.srv"
   "srv/ListPatterns.srv"
   "srv/Takeoff.srv"
+  "srv/TeamTakeoff.srv"
+  "srv/TeamCommand.srv"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

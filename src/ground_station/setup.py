@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'formation = ground_station.cli:main',
             'recorder = ground_station.recorder_node:main',
+            'supervisor = ground_station.supervisor_node:main',
         ],
     },
 )

@@ -17,7 +17,11 @@ Format (every section but ``drones`` is optional and takes the DESIGN.md default
 extended by it (:attr:`Team.planning_vehicle`), so tracking errors of up to about that much per
 drone keep the flown separation above ``2 * radius``, which is what a flight is checked against.
 
-Errors raise :class:`TeamConfigError` naming the file and the field.
+Errors raise :class:`TeamConfigError` naming the file and the field. Beyond each field, the
+team as a whole is checked at load time (:func:`check_layout`): homes closer than the safety
+distance (the cylinder rule with the planning vehicle: a team standing there could take off
+but never switch), two drones on one MAVLink endpoint (the same URL, or the same host and port,
+or one serial device), and duplicate sysids are refused with one line.
 """
 
 from dataclasses import dataclass, field
@@ -190,7 +194,7 @@ def _drones(data, where, room):
             value = getattr(drone, key)
             if value in seen:
                 raise TeamConfigError(f'{where}[{index}].{key}: {value!r} is also used by '
-                                      f'{where}[{seen[value]}]')
+                                      f'drones[{seen[value]}]')
             seen[value] = index
     return tuple(drones)
 
@@ -235,7 +239,69 @@ def parse_team(data, source='team config'):
     for node, values in parameters.items():
         _mapping(values, f'{source}: parameters.{node}')
     drones = _drones(data['drones'], f'{source}: drones', room)
-    return Team(drones, vehicle, limits, room, dict(parameters), margin)
+    team = Team(drones, vehicle, limits, room, dict(parameters), margin)
+    check_layout(team, source)
+    return team
+
+
+# --- the team as a whole (load-time validation) -------------------------------------------
+#: Host names that all mean this machine for a MAVLink endpoint.
+_THIS_MACHINE = ('localhost', '127.0.0.1', '0.0.0.0', '::1', '::', '')
+
+
+def _endpoint(url):
+    """What a MAVLink URL occupies: ('net', host, port), ('serial', device), or the URL
+    itself when it does not parse (the bridge refuses it when it starts)."""
+    from formation_core.mavlink import parse_url   # pymavlink: only when a team is loaded
+    try:
+        link = parse_url(url)
+    except ValueError:
+        return ('url', url)
+    if link.kind == 'serial':
+        return ('serial', link.device)
+    host = link.host.strip('[]').lower()
+    return ('net', 'this machine' if host in _THIS_MACHINE else host, link.port)
+
+
+def check_layout(team, source='team config'):
+    """Refuse a team whose drones share an endpoint or stand too close (``TeamConfigError``).
+
+    - MAVLink: two drones with the same URL, the same host and port (whatever the direction:
+      ``udpout:127.0.0.1:14600`` and ``udpin:0.0.0.0:14600`` meet on one port of this machine),
+      or the same serial device.
+    - (two drones with the same name or sysid are refused with the fields, above.)
+    - homes: two homes that break the cylinder rule for the planning vehicle (radius plus
+      ``safety_margin``, half-height): closer than ``2 (radius + safety_margin)`` horizontally
+      while within ``2 half_height`` vertically. The planners refuse every switch from such a
+      start, so the team would take off and then be stuck until it lands.
+    """
+    drones, where = team.drones, 'drones'
+    seen = {}
+    for index, drone in enumerate(drones):
+        here = f'{where}[{index}]'
+        key = _endpoint(drone.mavlink_url)
+        if key in seen:
+            other = seen[key]
+            what = {'serial': lambda: f'serial device {key[1]}',
+                    'net': lambda: f'port {key[2]} on {key[1]}',
+                    'url': lambda: 'URL'}[key[0]]()
+            raise TeamConfigError(f'{source}: {here}.mavlink_url: {drone.mavlink_url} uses the '
+                                  f'{what} of {where}[{other}] ({drones[other].mavlink_url}): '
+                                  'every drone needs a MAVLink endpoint of its own')
+        seen[key] = index
+    vehicle = team.planning_vehicle
+    homes = [(index, drone.home) for index, drone in enumerate(drones) if drone.home is not None]
+    for a, (i, home_i) in enumerate(homes):
+        for j, home_j in homes[a + 1:]:
+            horizontal = math.hypot(home_i[0] - home_j[0], home_i[1] - home_j[1])
+            vertical = abs(home_i[2] - home_j[2])
+            if horizontal < 2.0 * vehicle.radius - 1e-9 \
+                    and vertical < 2.0 * vehicle.half_height - 1e-9:
+                raise TeamConfigError(
+                    f'{source}: {where}[{j}].home: {horizontal:.2f} m from {where}[{i}].home, '
+                    f'closer than the safety distance {2.0 * vehicle.radius:.2f} m (2 x (radius '
+                    f'{team.vehicle.radius:g} + safety_margin {team.safety_margin:g})): the '
+                    'planners would refuse every switch of a team standing there')
 
 
 def load_team(path):

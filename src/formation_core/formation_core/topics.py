@@ -11,7 +11,16 @@ name                           type                                  publisher
 ``PLAN_STATUS`` (volatile, 10) formation_msgs/PlanStatus             every planning stage
 ``SWITCH`` (service)           formation_msgs/SwitchFormation        pattern_server
 ``LIST_PATTERNS`` (service)    formation_msgs/ListPatterns           pattern_server
+``TEAM_HOLD``                  formation_msgs/TeamHold               supervisor
+``HEALTH``                     formation_msgs/TeamHealth             supervisor
+``TAKEOFF`` (service)          formation_msgs/TeamTakeoff            supervisor
+``LAND`` (service)             formation_msgs/TeamCommand            supervisor
+``HOLD`` (service)             formation_msgs/TeamCommand            supervisor
+``EMERGENCY_LAND`` (service)   formation_msgs/TeamCommand            supervisor
 =============================  ====================================  ========================
+
+The supervisor also listens on a UNIX-domain socket per ROS domain
+(:func:`supervisor_socket`), the ``formation`` command's discovery-free way to it.
 
 Per drone, under ``/<drone>/``:
 
@@ -32,6 +41,8 @@ function                       type                                  publisher
 =============================  ====================================  ========================
 """
 
+import os
+
 #: Frame of every pose, point and vector on the ROS side (ENU, metres).
 WORLD_FRAME = 'world'
 
@@ -41,6 +52,28 @@ TRAJECTORIES = '/formation/trajectories'
 PLAN_STATUS = '/formation/plan_status'
 SWITCH = '/formation/switch'
 LIST_PATTERNS = '/formation/list_patterns'
+
+# the supervisor (ground_station): team hold, health and team commands
+TEAM_HOLD = '/formation/team_hold'
+HEALTH = '/formation/health'
+TAKEOFF = '/formation/takeoff'
+LAND = '/formation/land'
+HOLD = '/formation/hold'
+EMERGENCY_LAND = '/formation/emergency_land'
+
+
+def supervisor_socket(domain_id, uid=None):
+    """Name of the supervisor's UNIX-domain socket for ROS domain ``domain_id``.
+
+    An abstract socket name (Linux: no file, gone with the process that bound it, even after
+    SIGKILL), as ``bytes`` with the leading NUL. It holds the user id and the domain id, so two
+    users or two ROS domains (parallel test sessions) never reach each other's supervisor.
+    """
+    domain = int(domain_id)
+    if not 0 <= domain <= 232:
+        raise ValueError(f'ROS domain id must be in 0..232, got {domain_id!r}')
+    uid = os.getuid() if uid is None else int(uid)
+    return f'\0formation-supervisor-uid{uid}-domain{domain}'.encode()
 
 
 def uwb_pose(drone):

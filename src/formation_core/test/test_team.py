@@ -84,3 +84,53 @@ def test_safety_margin_extends_the_planning_radius():
     with pytest.raises(TeamConfigError, match='safety_margin must be >= 0'):
         parse_team({'drones': [{'name': 'a', 'mavlink_url': 'x'}],
                     'vehicle': {'safety_margin': -0.1}})
+
+
+def _team(*drones, vehicle=None):
+    data = {'drones': [dict(d) for d in drones]}
+    if vehicle:
+        data['vehicle'] = vehicle
+    return data
+
+
+@pytest.mark.parametrize(('data', 'message'), [
+    # homes closer than the safety distance: 2 x (0.75 + 0.15) = 1.80 m
+    (_team({'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14600', 'home': [1.0, 2.0, 0.0]},
+           {'name': 'b', 'mavlink_url': 'udpout:127.0.0.1:14601', 'home': [1.8, 2.0, 0.0]},
+           vehicle={'radius': 0.75, 'safety_margin': 0.15}),
+     r'drones\[1\].home: 0.80 m from drones\[0\].home, closer than the safety distance 1.80 m'),
+    # the same port on this machine, whatever the direction or the spelling of the host
+    (_team({'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14600'},
+           {'name': 'b', 'mavlink_url': 'udpout:127.0.0.1:14600'}),
+     r'drones\[1\].mavlink_url: udpout:127.0.0.1:14600 uses the port 14600 on this machine of '
+     r'drones\[0\]'),
+    (_team({'name': 'a', 'mavlink_url': 'udpout:localhost:14600'},
+           {'name': 'b', 'mavlink_url': 'udpin:0.0.0.0:14600'}),
+     'uses the port 14600 on this machine'),
+    (_team({'name': 'a', 'mavlink_url': 'serial:/dev/ttyACM0:921600'},
+           {'name': 'b', 'mavlink_url': '/dev/ttyACM0:57600'}),
+     'uses the serial device /dev/ttyACM0'),
+    (_team({'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14600', 'sysid': 4},
+           {'name': 'b', 'mavlink_url': 'udpout:127.0.0.1:14601', 'sysid': 4}),
+     r'drones\[1\].sysid: 4 is also used by drones\[0\]'),
+])
+def test_the_team_as_a_whole_is_checked_at_load_time(tmp_path, data, message):
+    import yaml
+    with pytest.raises(TeamConfigError, match=message):
+        parse_team(data)
+    path = tmp_path / 'team.yaml'
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(TeamConfigError) as caught:
+        load_team(path)
+    text = str(caught.value)
+    assert text.startswith(str(path)) and '\n' not in text
+
+
+def test_separate_endpoints_and_homes_far_enough_apart_are_accepted():
+    team = parse_team(_team(
+        {'name': 'a', 'mavlink_url': 'udpout:192.168.1.11:14550', 'home': [1.0, 2.0, 0.0]},
+        {'name': 'b', 'mavlink_url': 'udpout:192.168.1.12:14550', 'home': [2.8, 2.0, 0.0]},
+        # stacked 2 m apart vertically: the cylinder rule allows it
+        {'name': 'c', 'mavlink_url': 'tcp:127.0.0.1:5760', 'home': [1.0, 2.0, 2.0]},
+        vehicle={'radius': 0.75, 'safety_margin': 0.15}))
+    assert team.names == ['a', 'b', 'c']

@@ -16,3 +16,11 @@ float64 virtual_time                    # s, s(t): where on the trajectory the r
 float64 s_dot                           # 1, virtual-time rate exp(-k_s |p_e|), 1 = real time
 bool saturated                          # the acceleration or tilt limit clipped the command
 bool stale_pose                         # the last pose is older than the limit or NaN
+
+# the fault-safety rules (rpt_controller README: stale plans, team holds)
+bool acting                             # the last VehicleState (fresh) says the vehicle acts
+                                        # on setpoints; false also while none was ever heard
+uint32 hold_id                          # the newest TeamHold this controller obeys (0: none)
+uint32 refused_switch_id                # the last trajectory this controller refused to fly
+                                        # (stale: started before it could join and its drone is
+                                        # not at that plan's position); 0: none

@@ -45,6 +45,10 @@ TEAM_PARAMETERS = {
     'recorder': ('drones',),
 }
 
+# the supervisor (health watchdog, team hold, team commands), in a block of its own
+NODES['supervisor'] = ('ground_station', 'supervisor')
+TEAM_PARAMETERS['supervisor'] = ('drones', 'radius', 'half_height')
+
 
 def sim_port(url):
     """The UDP port of a bridge URL (``udpout:HOST:PORT`` / ``udpin:HOST:PORT``)."""

@@ -36,8 +36,9 @@ import traceback
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from formation_core import topics
@@ -244,18 +245,29 @@ def check_room(room, times, positions, radius, names):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
+    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
+    # context stays valid until the node is destroyed (no publish on a shut-down context)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = OrcaPlannerNode()
-        rclpy.spin(node)
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
+        # while nothing arrives
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            node.destroy_node()
+        executor.remove_node(node)
+        node.destroy_node()
         rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

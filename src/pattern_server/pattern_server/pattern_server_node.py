@@ -26,6 +26,15 @@ Parameters (all validated when declared and when set):
 - ``pose_window`` (s): a drone's position is the median of its poses over this window.
 - ``hold_tolerance`` (m): a drone that close to its last goal starts from that goal (see
   :func:`pattern_server.switch.resolve_positions`); 0 always uses the measured pose.
+- ``require_health`` (bool): refuse switches unless the supervisor's ``TeamHealth`` (on
+  ``topics.HEALTH``) is fresh and says every drone is healthy; ``health_timeout`` (s): how
+  old that report may be.
+
+A ``TeamHold`` (``topics.TEAM_HOLD``) ends the plans it covers here too: a switch still
+waiting for its trajectories is answered as cancelled, the team is no longer where those
+plans leave it (dynamic patterns start from the measured positions), a held switch no longer
+keeps the server busy, and switch ids continue above the hold's. A drone that lands is
+forgotten the same way.
 """
 
 import math
@@ -41,8 +50,9 @@ import numpy as np
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
 
@@ -50,8 +60,8 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Header
 
-from formation_msgs.msg import (FormationGoals, PlanStatus, SampledReference, TrajectorySet,
-                                VehicleState)
+from formation_msgs.msg import (FormationGoals, PlanStatus, SampledReference, TeamHealth,
+                                TeamHold, TrajectorySet, VehicleState)
 from formation_msgs.srv import ListPatterns, SwitchFormation
 
 from formation_core import topics
@@ -64,7 +74,7 @@ _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _POSITIVE = ('radius', 'half_height', 'v_h', 'a_h', 'v_v', 'a_v', 'pose_timeout', 'pose_window',
              'response_timeout', 'default_scale', 'angular_velocity_max',
              'angular_acceleration_max', 'angular_jerk_max', 'reference_dt',
-             'vehicle_state_timeout')
+             'vehicle_state_timeout', 'health_timeout')
 _STAGES = {PlanStatus.STAGE_PATTERN: 'pattern_server', PlanStatus.STAGE_PLANNER: 'orca_planner',
            PlanStatus.STAGE_SMOOTHER: 'spline_smoother'}
 
@@ -144,6 +154,8 @@ class PatternServer(Node):
         self.declare_parameter('pose_window', 0.5)
         self.declare_parameter('hold_tolerance', 0.5)
         self.declare_parameter('vehicle_state_timeout', 3.0)
+        self.declare_parameter('require_health', True)
+        self.declare_parameter('health_timeout', 1.0)
 
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -160,6 +172,8 @@ class PatternServer(Node):
         self.waiting = {}     # switch_id -> (Future, asked at s, pattern)
         self.flight = None    # (switch_id, pattern, start s, end s) of the latest TrajectorySet
         self.last_id = 0
+        self.health = None    # (receipt s, {name: (healthy, problem)}) of the last TeamHealth
+        self.hold = None      # the last TeamHold
         self.lock = threading.Lock()
 
         self.goals_publisher = self.create_publisher(FormationGoals, topics.GOALS, latched)
@@ -167,6 +181,8 @@ class PatternServer(Node):
         self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
                                  latched)
         self.create_subscription(PlanStatus, topics.PLAN_STATUS, self.on_plan_status, status_qos)
+        self.create_subscription(TeamHealth, topics.HEALTH, self.on_health, latched)
+        self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
         for name in self.names:
             self.create_subscription(PoseStamped, topics.uwb_pose(name),
                                      partial(self.on_pose, name), qos_profile_sensor_data)
@@ -209,7 +225,27 @@ class PatternServer(Node):
     def now(self):
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def on_health(self, msg):
+        self.health = (self.now(), {d.drone: (d.healthy, d.problem) for d in msg.drones})
+
+    def on_team_hold(self, msg):
+        """A team hold: the plans it covers are over (see the module docstring)."""
+        if self.hold is not None and self.hold.hold_id == msg.hold_id \
+                and self.hold.header.stamp == msg.header.stamp:
+            return
+        self.hold = msg
+        self.last_id = max(self.last_id, msg.switch_id)
+        self.formation.clear()
+        if self.flight is not None and self.flight[0] <= msg.switch_id:
+            self.flight = None
+        for switch_id, (future, _, _) in list(self.waiting.items()):
+            if switch_id <= msg.switch_id and not future.done():
+                future.set_result(msg)
+
     def on_vehicle_state(self, name, msg):
+        if msg.landed_state == VehicleState.LANDED_STATE_ON_GROUND:
+            # landed: the plan that left it somewhere is over
+            self.formation.pop(name, None)
         landed = _LANDED.get(msg.landed_state, 'landed state unknown')
         detail = (f'mode {msg.mode or "?"}, {"armed" if msg.armed else "disarmed"}, {landed}')
         self.vehicles[name] = (self.now(), msg.connected, msg.accepting_setpoints, detail)
@@ -236,7 +272,8 @@ class PatternServer(Node):
 
     def on_trajectories(self, msg):
         self.last_id = max(self.last_id, msg.switch_id)
-        if msg.check.safe:
+        held = self.hold is not None and msg.switch_id <= self.hold.switch_id
+        if msg.check.safe and not held:
             start = stamp_seconds(msg.header.stamp)
             self.flight = (msg.switch_id, msg.pattern, start, start + msg.duration)
             for trajectory in msg.trajectories:
@@ -316,6 +353,9 @@ class PatternServer(Node):
                  for name, (stamp, position) in self.poses.items()}
         switch.check_vehicles(self.names, self.vehicles, now,
                               self.get_parameter('vehicle_state_timeout').value)
+        if self.get_parameter('require_health').value:
+            switch.check_health(self.names, self.health, now,
+                                self.get_parameter('health_timeout').value)
         starts = switch.resolve_positions(self.names, poses, self.formation, now,
                                           self.get_parameter('pose_timeout').value,
                                           self.get_parameter('hold_tolerance').value)
@@ -413,6 +453,9 @@ class PatternServer(Node):
         if isinstance(outcome, PlanStatus):
             stage = _STAGES.get(outcome.stage, f'stage {outcome.stage}')
             response.message = f'switch {switch_id}: {stage} refused it: {outcome.message}'
+        elif isinstance(outcome, TeamHold):
+            response.message = (f'switch {switch_id}: cancelled by team hold {outcome.hold_id} '
+                                f'({outcome.reason})')
         else:
             response.message = (
                 f'switch {switch_id}: no trajectories and no refusal within {timeout:g} s '
@@ -423,18 +466,29 @@ class PatternServer(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
+    # context stays valid until the node is destroyed (no publish on a shut-down context)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = PatternServer()
     except (InvalidParameterValueException, InvalidParameterTypeException, ValueError) as error:
         print(f'pattern_server: bad parameter: {" ".join(str(error).split())}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
+        # while nothing arrives
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -296,6 +296,44 @@ def check_vehicles(names, states, now, state_timeout):
         raise Refused(f'{", ".join(problems)} cannot fly a switch; recover or land it first')
 
 
+def check_health(names, health, now, health_timeout):
+    """Refuse a switch while the supervisor says a drone is unhealthy, or says nothing.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The team, in order.
+    health : tuple or None
+        ``(receipt time s, {name: (healthy, problem)})`` of the supervisor's last TeamHealth,
+        or None when none arrived.
+    now : float
+        Current time, s (same clock as the receipt time).
+    health_timeout : float
+        Largest age of the health report, s.
+
+    Raises
+    ------
+    Refused
+        Naming every unhealthy drone and why, or saying the supervisor is silent.
+    """
+    if health is None:
+        raise Refused('no health report from the supervisor (is it running? start it with '
+                      'scripts/supervisor CONFIG): switches wait until every drone is known '
+                      'to be healthy')
+    received, drones = health
+    age = now - received
+    if age > health_timeout:
+        raise Refused(f"the supervisor's last health report is {age:.1f} s old (is it still "
+                      'running?): switches wait until every drone is known to be healthy')
+    problems = []
+    for name in names:
+        healthy, problem = drones.get(name, (False, 'not supervised (not in its team)'))
+        if not healthy:
+            problems.append(f'{name} ({problem})')
+    if problems:
+        raise Refused(f'unhealthy: {"; ".join(problems)}; recover it before switching')
+
+
 def _center(request, settings):
     if any(request.center):
         return np.asarray(request.center, dtype=float)

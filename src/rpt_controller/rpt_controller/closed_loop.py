@@ -94,7 +94,7 @@ def plant_matrices(inner_lag, step=PLANT_STEP):
 
 def simulate(duration, start_position, trajectory=None, trajectory_start=0.0,
              config=TrackerConfig(), inner_lag=0.1, sensor=Sensor(), disturbance=None,
-             seed=0, extra_trajectories=(), accepting=None, start_velocity=(0.0, 0.0, 0.0)):
+             seed=0, extra_trajectories=(), accepting=True, start_velocity=(0.0, 0.0, 0.0)):
     """Fly one drone for ``duration`` seconds.
 
     Parameters
@@ -116,7 +116,8 @@ def simulate(duration, start_position, trajectory=None, trajectory_start=0.0,
     extra_trajectories : sequence of (time, curve, start, switch_id)
         Trajectories handed to the tracker later, at ``time`` s.
     accepting : bool or None
-        Vehicle state given to the tracker at t = 0 (None: none ever).
+        Vehicle state given to the tracker at t = 0 (default True: the simulated vehicle acts
+        on the setpoints; None: none ever, which the tracker takes as not acting).
     start_velocity : array_like, shape (3,)
         True velocity at t = 0, m/s.
 

@@ -3,11 +3,12 @@
 Subscribes ``topics.TRAJECTORIES`` (formation_msgs/TrajectorySet, reliable + transient-local;
 takes the trajectory whose ``drone`` is this node's), ``topics.uwb_pose(drone)``
 (geometry_msgs/PoseStamped, sensor-data QoS) and ``topics.mavlink_state(drone)``
-(formation_msgs/VehicleState, reliable, volatile, depth 1). A timer at ``rate`` Hz publishes
-geometry_msgs/AccelStamped on ``topics.setpoint_accel(drone)`` (frame ``world``, the limited
-kinematic ENU acceleration, hover = 0) and formation_msgs/TrackingStatus on
-``topics.tracking(drone)`` (both sensor-data QoS). The loop itself is
-:class:`rpt_controller.tracker.Tracker`.
+(formation_msgs/VehicleState, reliable, volatile, depth 1) and ``topics.TEAM_HOLD``
+(formation_msgs/TeamHold, reliable + transient-local: the supervisor's team hold). A timer
+at ``rate`` Hz publishes geometry_msgs/AccelStamped on ``topics.setpoint_accel(drone)``
+(frame ``world``, the limited kinematic ENU acceleration, hover = 0) and
+formation_msgs/TrackingStatus on ``topics.tracking(drone)`` (both sensor-data QoS). The loop
+itself is :class:`rpt_controller.tracker.Tracker`.
 
 Run: ``install/rpt_controller/lib/rpt_controller/rpt_controller --ros-args -p drone:=drone_0``
 (the node is named ``rpt_controller_<drone>``).
@@ -21,8 +22,9 @@ import numpy as np
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -30,7 +32,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from formation_core import topics
 from formation_core.conversions import curve_from_msg, seconds_stamp, stamp_seconds
 from formation_core.flatness import ActuatorLimits, GRAVITY
-from formation_msgs.msg import TrackingStatus, TrajectorySet, VehicleState
+from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
 from geometry_msgs.msg import AccelStamped, PoseStamped
 
 from rpt_controller.rpt import CommandLimits, HORIZONTAL, RptGains, VERTICAL
@@ -69,6 +71,12 @@ PARAMETERS = {
     'kalman.accel_noise': (1.0, 'Kalman acceleration noise density, m/s^2/sqrt(Hz)'),
     'kalman.gate': (30.0, 'chi-square outlier gate on a fix (0: off)'),
     'kalman.command_input': (True, 'the filter propagates with the commanded acceleration'),
+    'vehicle_timeout': (2.5, 'a vehicle state older than this no longer says the vehicle acts '
+                             'on setpoints, s'),
+    'join_tolerance': (0.75, 'a trajectory is refused when the drone is farther than this from '
+                             'where it asks the drone to be, m'),
+    'late_start': (0.5, 'a trajectory taken over more than this after its start is late and '
+                        'joined only where the drone is on it, s'),
 }
 
 
@@ -92,7 +100,9 @@ def config_from(values):
         latch_poses=values['latch_poses'],
         position_noise=(xy_noise, xy_noise, z_noise),
         accel_noise=(accel_noise,) * 3, gate=values['kalman.gate'],
-        anti_windup=values['anti_windup'], command_input=values['kalman.command_input'])
+        anti_windup=values['anti_windup'], command_input=values['kalman.command_input'],
+        vehicle_timeout=values['vehicle_timeout'], join_tolerance=values['join_tolerance'],
+        late_start=values['late_start'])
 
 
 def _drone_from(parameter_overrides, argv):
@@ -153,6 +163,7 @@ class RptController(Node):
         self.create_subscription(PoseStamped, topics.uwb_pose(self.drone), self.on_pose, sensor)
         self.create_subscription(VehicleState, topics.mavlink_state(self.drone),
                                  self.on_vehicle_state, state_qos)
+        self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
         self.timer = self.create_timer(1.0 / self.tracker.config.rate, self.on_timer)
         #: stamp (s) of the newest fix the last step used; the benchmark reads it
         self.last_fix_stamp = None
@@ -216,11 +227,33 @@ class RptController(Node):
                 f'TrajectorySet switch_id={msg.switch_id}: bad trajectory for {self.drone}: '
                 f'{error}; ignored')
             return
-        if self.tracker.on_trajectory(curve, start, msg.switch_id):
-            lead = start - self.now()
+        now = self.now()
+        if self.tracker.on_trajectory(curve, start, msg.switch_id, now=now):
             self.get_logger().info(
                 f'trajectory switch_id={msg.switch_id} ({curve.duration:.1f} s) starts in '
-                f'{lead:.2f} s')
+                f'{start - now:.2f} s')
+        self._log_events()
+
+    def on_team_hold(self, msg):
+        try:
+            applied = self.tracker.on_hold(stamp_seconds(msg.header.stamp), msg.switch_id,
+                                           msg.mode, msg.stop_time, msg.hold_id)
+        except ValueError as error:
+            self.get_logger().error(f'TeamHold {msg.hold_id} ignored: {error}')
+            return
+        if applied:
+            self.get_logger().warning(
+                f'team hold {msg.hold_id} (switches up to {msg.switch_id}): {msg.reason}')
+        self._log_events()
+
+    def _log_events(self):
+        logger = self.get_logger()
+        for level, text in self.tracker.events:
+            if level == 'warning':        # one call site per severity (rclpy requires it)
+                logger.warning(text)
+            else:
+                logger.info(text)
+        self.tracker.events.clear()
 
     def on_pose(self, msg):
         if msg.header.frame_id not in ('', topics.WORLD_FRAME):
@@ -244,7 +277,7 @@ class RptController(Node):
 
     def on_vehicle_state(self, msg):
         landed = msg.landed_state == VehicleState.LANDED_STATE_ON_GROUND
-        self.tracker.on_vehicle_state(msg.accepting_setpoints, landed=landed)
+        self.tracker.on_vehicle_state(msg.accepting_setpoints, landed=landed, stamp=self.now())
 
     # the loop ------------------------------------------------------------------------------
     def now(self):
@@ -276,11 +309,18 @@ class RptController(Node):
         status.s_dot = float(step.s_dot)
         status.saturated = bool(step.saturated)
         status.stale_pose = bool(step.stale)
+        status.acting = bool(step.acting)
+        status.hold_id = int(self.tracker.hold_id)
+        status.refused_switch_id = int(self.tracker.refused_switch_id)
         self.tracking_publisher.publish(status)
+        if self.tracker.events:
+            self._log_events()
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
+    # context stays valid until the node is destroyed (no publish on a shut-down context)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     argv = sys.argv if args is None else args
     try:
         node = RptController(drone=_drone_from(None, argv))
@@ -288,11 +328,20 @@ def main(args=None):
         print(f'rpt_controller: bad parameter: {" ".join(str(error).split())}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
+        # while nothing arrives
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

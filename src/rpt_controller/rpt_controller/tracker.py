@@ -5,19 +5,37 @@ poses (:meth:`Tracker.on_pose`), autopilot states (:meth:`Tracker.on_vehicle_sta
 trajectories (:meth:`Tracker.on_trajectory`) as they arrive and calls :meth:`Tracker.step` at
 the control rate; each step returns the limited acceleration setpoint and the tracking status.
 
-Rules (the lead's contracts, DESIGN.md and the issue):
+Rules (the lead's contracts, DESIGN.md and the issues):
 
-* No trajectory: hold. While the last vehicle state says the vehicle is not acting on
-  setpoints (or is landed), the hold point follows the estimate and the integrator is reset;
-  once it acts on them the hold point stays where it was latched. It is latched only once the
-  filter has fused ``latch_poses`` fixes since it (re)started: a hold point taken from the
-  first fix after a gap carries that fix's noise (0.1 m, or an outlier) for the whole hold.
-  With no vehicle state ever received the first settled estimate is held.
+* Acting: the vehicle acts on the setpoints only while the last vehicle state says so
+  (``accepting`` and not landed) and is younger than ``vehicle_timeout``. No vehicle state
+  ever heard is *unknown*, and unknown is not acting: the integrator is reset and the command
+  is not fed to the filter as an input.
+* No trajectory: hold. While the vehicle does not act, the hold point follows the estimate;
+  it is latched where the drone is once the vehicle acts and the filter has fused
+  ``latch_poses`` fixes since it (re)started (a hold point taken from the first fix after a
+  gap carries that fix's noise, 0.1 m or an outlier, for the whole hold).
 * A trajectory waits for its start stamp; until then the tracker keeps doing what it did (hold,
   or the previous trajectory). At the start stamp it takes over without a jump in the
   setpoint: the difference between the last setpoint and the new reference's command fades out
   over ``blend_time`` (bumpless transfer; the integral is left alone). After its end the
   tracker holds the end point (``FINISHED``).
+* Stale plans (never fly toward a plan the drone is not on): a trajectory is *refused* (and
+  its switch id reported as ``refused_switch_id``) when the drone is more than
+  ``join_tolerance`` from where it asks the drone to be: from its first point when it arrives
+  before its start (checked at once if the estimate is fresh, and again at the start), and,
+  when it is taken over more than ``late_start`` after its start stamp (a controller that came
+  up after the plan started, or one that already ended), from its reference at that time.
+  A trajectory is also refused while the vehicle is known not to act, and a running one is
+  dropped (hold where the drone is) when the vehicle stops acting: landing, a lost link or a
+  dead bridge end the plan, and the next takeoff does not replay it.
+* Team hold (:meth:`Tracker.on_hold`, the supervisor's ``TeamHold``): every trajectory of a
+  switch up to the hold's switch id is stopped (running) or cancelled (waiting, or arriving
+  later). A running one stops over ``stop_time`` from the hold stamp: ``MODE_PLAN`` ramps the
+  virtual-time rate linearly from 1 to 0 (``s = s_h + tau - tau^2 / (2 T)``), so every drone
+  of the team decelerates along its own verified trajectory in step with the others;
+  ``MODE_BRAKE`` runs the same deceleration profile along the tangent of the reference at the
+  hold stamp (brake in place). Then it holds the point it stopped at.
 * The reference is the trajectory at virtual time ``s``, ``ds/dt = exp(-k_s |p_e|)`` (Section
   6.2): ``p_r = P(s)``, ``v_r = s' P'(s)``, ``a_r = s'^2 P''(s)`` (the ``s''`` term, a
   derivative of a noisy error norm, is left out). ``k_s = 0`` is real time.
@@ -45,6 +63,10 @@ STATE_HOLD = 0
 STATE_TRACKING = 1
 STATE_FINISHED = 2
 STATE_STALE = 3
+
+#: Team-hold stop modes; the values of formation_msgs/TeamHold.MODE_*.
+HOLD_PLAN = 0
+HOLD_BRAKE = 1
 
 
 @dataclass(frozen=True)
@@ -80,6 +102,14 @@ class TrackerConfig:
         Fixes the filter must have fused since it (re)started before a hold point is latched.
     command_input : bool
         Give the filter the commanded accelerations as a known input.
+    vehicle_timeout : float
+        A vehicle state older than this no longer says the vehicle acts, s (the bridge
+        publishes one every second and on every change).
+    join_tolerance : float
+        Largest distance, m, between the drone and where a trajectory asks it to be for the
+        tracker to fly it (see the stale-plan rule).
+    late_start : float
+        A trajectory taken over more than this after its start stamp is late, s.
     """
 
     rate: float = 50.0
@@ -96,9 +126,13 @@ class TrackerConfig:
     gate: float = 30.0
     anti_windup: bool = True
     command_input: bool = True
+    vehicle_timeout: float = 2.5
+    join_tolerance: float = 0.75
+    late_start: float = 0.5
 
     def __post_init__(self):
-        for name in ('rate', 'pose_timeout', 'brake_time', 'blend_time'):
+        for name in ('rate', 'pose_timeout', 'brake_time', 'blend_time', 'vehicle_timeout',
+                     'join_tolerance', 'late_start'):
             positive(name, getattr(self, name))
         if isinstance(self.latch_poses, bool) or not isinstance(self.latch_poses, int) \
                 or self.latch_poses < 0:
@@ -144,10 +178,33 @@ class Plan:
     s: float = 0.0
     #: real time minus virtual time accumulated so far, s: ``s = now - start - lag``
     lag: float = 0.0
+    #: the team hold that stops it: (stamp s, mode, stop_time s, s at the stamp, reference
+    #: position and velocity at the stamp), or None
+    stop: tuple = None
 
     def advance(self, now):
         """Set the virtual time for ``now`` (s) from the accumulated lag (at most the end)."""
+        if self.stop is not None:
+            stamp, _, stop_time, s_hold = self.stop[:4]
+            tau = max(0.0, now - stamp)
+            self.s = min(s_hold + ramp_distance(tau, stop_time), self.curve.end)
+            return
         self.s = min(max(0.0, now - self.start - self.lag), self.curve.end)
+
+    def stopped(self, now):
+        """True once a team hold has brought it to rest (its ramp is over)."""
+        return self.stop is not None and now - self.stop[0] >= self.stop[2]
+
+
+def ramp_rate(tau, stop_time):
+    """Rate of the stop ramp ``tau`` s after the hold stamp: 1 falling linearly to 0."""
+    return max(0.0, 1.0 - max(0.0, tau) / stop_time)
+
+
+def ramp_distance(tau, stop_time):
+    """Integral of :func:`ramp_rate` from the hold stamp: ``tau - tau^2 / (2 T)``, then T/2."""
+    tau = min(max(0.0, tau), stop_time)
+    return tau - tau * tau / (2.0 * stop_time)
 
 
 @dataclass
@@ -170,6 +227,8 @@ class Step:
     #: estimated position and velocity used, m and m/s (NaN when none)
     position: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     velocity: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    #: the vehicle acts on the setpoints (a fresh vehicle state says so)
+    acting: bool = False
 
 
 class Tracker:
@@ -191,6 +250,10 @@ class Tracker:
         self.unsettled = config.latch_poses
         #: last ``accepting`` from the autopilot (None: never heard)
         self.accepting = None
+        #: when that vehicle state arrived (s), or None: it never goes stale
+        self.state_time = None
+        #: the vehicle acted on the setpoints at the last step
+        self.was_acting = False
         self.active = None
         self.pending = None
         self.invalid_pose = False
@@ -200,6 +263,14 @@ class Tracker:
         #: re-seat the integral at the next step (new gains)
         self.rebase = False
         self.brake_velocity = np.zeros(3)
+        #: the newest team hold obeyed: its id, stamp (s), and the switch ids it cancelled
+        self.hold_id = 0
+        self.hold_stamp = -math.inf
+        self.cancelled_through = 0
+        #: the last trajectory refused (stale plan), its switch id (0: none)
+        self.refused_switch_id = 0
+        #: what happened that the node should log: (level, text), drained by the caller
+        self.events = []
         self.poses = {'started': 0, 'fused': 0, 'restarted': 0, 'old': 0, 'invalid': 0,
                       'outlier': 0}
 
@@ -233,15 +304,34 @@ class Tracker:
             self.unsettled = max(0, self.unsettled - 1)
         return verdict
 
-    def on_vehicle_state(self, accepting_setpoints, landed=False):
-        """The autopilot's state: does the vehicle act on setpoints now, is it landed."""
-        self.accepting = bool(accepting_setpoints) and not landed
+    def on_vehicle_state(self, accepting_setpoints, landed=False, stamp=None):
+        """The autopilot's state: does the vehicle act on setpoints now, is it landed.
 
-    def on_trajectory(self, curve, start, switch_id=0):
+        ``stamp`` (s) is when the state arrived: it stops counting as acting
+        ``vehicle_timeout`` later (None: it never goes stale).
+        """
+        self.accepting = bool(accepting_setpoints) and not landed
+        self.state_time = None if stamp is None else float(stamp)
+
+    def acting_at(self, now):
+        """True when a fresh vehicle state says the vehicle acts on setpoints at ``now``."""
+        if self.accepting is not True:
+            return False
+        return self.state_time is None or now - self.state_time <= self.config.vehicle_timeout
+
+    def known_not_acting(self, now):
+        """True when a vehicle state was heard and the vehicle does not act now (False, landed
+        or gone stale); unknown (never heard: no bridge in the loop) is not "known"."""
+        return self.accepting is not None and not self.acting_at(now)
+
+    def on_trajectory(self, curve, start, switch_id=0, now=None):
         """A trajectory that takes over at absolute time ``start`` (s).
 
         The newest one wins: it replaces a trajectory still waiting for its start. A repeat of
-        the active or waiting one (same switch id and start) is ignored.
+        the active or waiting one (same switch id and start) is ignored, and so is one that a
+        team hold cancelled (switch id up to the hold's). With ``now`` (s), a trajectory that
+        has not started is checked at once against the fresh estimate (its first point within
+        ``join_tolerance``) and refused if the drone is not there.
 
         Returns
         -------
@@ -253,7 +343,58 @@ class Tracker:
         for plan in (self.active, self.pending):
             if plan is not None and plan.switch_id == switch_id and plan.start == start:
                 return False
-        self.pending = Plan(curve=curve, start=float(start), switch_id=int(switch_id))
+        if self.hold_stamp > -math.inf and switch_id <= self.cancelled_through:
+            self._refuse(switch_id, f'switch {switch_id} was cancelled by team hold '
+                                    f'{self.hold_id}', quiet=True)
+            return False
+        plan = Plan(curve=curve, start=float(start), switch_id=int(switch_id))
+        if now is not None and now < plan.start and not self.stale_at(now):
+            position, _ = self.filter.estimate(now)
+            reason = self._off_plan(plan, curve.evaluate(curve.start), position,
+                                    'its first point')
+            if reason is not None:
+                self._refuse(plan.switch_id, reason)
+                return False
+        self.pending = plan
+        return True
+
+    def on_hold(self, stamp, switch_id, mode=HOLD_PLAN, stop_time=1.0, hold_id=0):
+        """A team hold at ``stamp`` (s): stop or cancel every trajectory up to ``switch_id``.
+
+        A hold older than the newest one obeyed only raises the cancelled switch id. A running
+        trajectory stops over ``stop_time`` s (``mode`` HOLD_PLAN along itself, HOLD_BRAKE
+        along its tangent); a waiting one is dropped.
+
+        Returns
+        -------
+        bool
+            True if it is the newest hold (it was applied).
+        """
+        if mode not in (HOLD_PLAN, HOLD_BRAKE):
+            raise ValueError(f'hold mode must be HOLD_PLAN or HOLD_BRAKE, got {mode!r}')
+        if not (math.isfinite(stop_time) and stop_time > 0.0):
+            raise ValueError(f'stop_time must be a finite number > 0 s, got {stop_time!r}')
+        if not math.isfinite(stamp):
+            raise ValueError(f'hold stamp must be finite, got {stamp!r}')
+        self.cancelled_through = max(self.cancelled_through, int(switch_id))
+        if stamp < self.hold_stamp or (stamp == self.hold_stamp and hold_id == self.hold_id):
+            return False
+        self.hold_stamp, self.hold_id = float(stamp), int(hold_id)
+        if self.pending is not None and self.pending.switch_id <= self.cancelled_through:
+            self.events.append(('info', f'team hold {hold_id}: switch '
+                                        f'{self.pending.switch_id} cancelled before its start'))
+            self.pending = None
+        plan = self.active
+        if plan is not None and plan.switch_id <= self.cancelled_through and plan.stop is None:
+            s_hold = min(max(0.0, stamp - plan.start - plan.lag), plan.curve.end)
+            curve = plan.curve
+            s_hold = max(s_hold, curve.start)
+            position = curve.evaluate(s_hold)
+            velocity = np.zeros(3) if s_hold >= curve.end else curve.evaluate(s_hold, 1)
+            plan.stop = (float(stamp), int(mode), float(stop_time), s_hold, position, velocity)
+            self.events.append(('info', f'team hold {hold_id}: stopping switch '
+                                        f'{plan.switch_id} over {stop_time:g} s ('
+                                        f'{"along the plan" if mode == HOLD_PLAN else "brake"})'))
         return True
 
     # the loop ------------------------------------------------------------------------------
@@ -262,10 +403,42 @@ class Tracker:
         return (not self.filter.initialized or self.invalid_pose
                 or now - self.filter.stamp > self.config.pose_timeout)
 
-    def _reference(self, plan, error_position=None):
+    def _refuse(self, switch_id, reason, quiet=False):
+        if switch_id:
+            self.refused_switch_id = max(self.refused_switch_id, int(switch_id))
+        if not quiet:
+            self.events.append(('warning', f'trajectory switch_id={switch_id} refused: '
+                                           f'{reason}; holding where the drone is'))
+
+    def _off_plan(self, plan, wanted, position, where):
+        """Why ``plan`` must not be flown from ``position`` (m), or None."""
+        distance = float(np.linalg.norm(np.asarray(wanted) - position))
+        if distance > self.config.join_tolerance:
+            return (f'the drone is {distance:.2f} m from {where} (more than join_tolerance '
+                    f'{self.config.join_tolerance:g} m)')
+        return None
+
+    def _reference(self, plan, error_position=None, now=None):
         """Reference at the plan's virtual time; ``(p_r, v_r, a_r, s_dot, finished)``."""
         curve = plan.curve
         s = min(max(plan.s, curve.start), curve.end)
+        if plan.stop is not None and now is not None:
+            stamp, mode, stop_time, _, p_hold, v_hold = plan.stop
+            tau = max(0.0, now - stamp)
+            rate = ramp_rate(tau, stop_time)
+            slowing = rate > 0.0
+            if mode == HOLD_BRAKE:
+                p_r = p_hold + v_hold * ramp_distance(tau, stop_time)
+                a_r = -v_hold / stop_time if slowing else np.zeros(3)
+                return p_r, rate * v_hold, a_r, rate, False
+            p_r = curve.evaluate(s)
+            if s >= curve.end:
+                return p_r, np.zeros(3), np.zeros(3), rate, False
+            velocity = curve.evaluate(s, 1)
+            a_r = rate * rate * curve.evaluate(s, 2)
+            if slowing:
+                a_r = a_r - velocity / stop_time
+            return p_r, rate * velocity, a_r, rate, False
         p_r = curve.evaluate(s)
         if plan.s >= curve.end:
             return p_r, np.zeros(3), np.zeros(3), 1.0, True
@@ -277,14 +450,36 @@ class Tracker:
         return p_r, v_r, a_r, s_dot, False
 
     def _take_over(self, now, position, velocity):
+        """Make the waiting plan the active one, unless the stale-plan rule refuses it."""
         plan = self.pending
         self.pending = None
         plan.lag = 0.0
         plan.advance(now)
+        if self.known_not_acting(now):
+            self._refuse(plan.switch_id, 'the vehicle does not act on setpoints (not accepting, '
+                                         'landed or no fresh vehicle state)')
+            return False
+        if position is not None:
+            late = now - plan.start > self.config.late_start
+            wanted = plan.curve.evaluate(max(plan.s, plan.curve.start)) if late \
+                else plan.curve.evaluate(plan.curve.start)
+            where = (f'its reference {now - plan.start:.2f} s after its start (it started '
+                     'before this controller could join it)' if late else 'its first point')
+            reason = self._off_plan(plan, wanted, position, where)
+            if reason is not None:
+                self._refuse(plan.switch_id, reason)
+                return False
         self.active = plan
         if position is not None:
-            p_r, v_r, a_r, _, _ = self._reference(plan, position)
+            p_r, v_r, a_r, _, _ = self._reference(plan, position, now)
             self.rpt.bumpless(p_r - position, v_r - velocity, a_r, self.last_command)
+        return True
+
+    def _drop_active(self, why):
+        plan, self.active = self.active, None
+        self.hold_latched = False
+        self.events.append(('info', f'switch {plan.switch_id} ended: {why}; holding where the '
+                                    'drone is'))
 
     def step(self, now):
         """One control step at time ``now`` (s).
@@ -296,54 +491,69 @@ class Tracker:
         config = self.config
         elapsed = config.dt if self.last_time is None else max(0.0, now - self.last_time)
         self.last_time = now
+        acting = self.acting_at(now)
+        if self.was_acting and not acting:
+            # landing, a lost link, a dead bridge: the plan is over for this drone
+            if self.active is not None:
+                self._drop_active('the vehicle stopped acting on setpoints')
+            if self.pending is not None:
+                self._refuse(self.pending.switch_id, 'the vehicle stopped acting on setpoints')
+                self.pending = None
+        self.was_acting = acting
         if self.active is not None:
             self.active.advance(now)
         stale = self.stale_at(now)
         if stale:
-            return self._stale_step(now, elapsed)
+            return self._stale_step(now, elapsed, acting)
         position, velocity = self.filter.estimate(now)
         recovering = self.was_stale or self.rebase
         self.was_stale = self.rebase = False
         if self.pending is not None and now >= self.pending.start:
-            self._take_over(now, position, velocity)
-            recovering = False
+            if self._take_over(now, position, velocity):
+                recovering = False
+        if self.active is not None and self.active.stopped(now):
+            # the team hold brought it to rest: hold the point it stopped at
+            p_r = self._reference(self.active, position, now)[0]
+            plan, self.active = self.active, None
+            self.hold_point, self.hold_latched = np.array(p_r, dtype=float), acting
+            self.events.append(('info', f'switch {plan.switch_id} stopped by team hold '
+                                        f'{self.hold_id}'))
         if self.active is None:
-            if self.accepting is False:
+            if not acting:
                 self.hold_latched = False
             if not self.hold_latched:
                 self.hold_point = position.copy()
                 self.rpt.reset()
-                self.hold_latched = self.accepting is not False and self.unsettled == 0
+                self.hold_latched = acting and self.unsettled == 0
             p_r, v_r, a_r, s_dot, finished = self.hold_point, np.zeros(3), np.zeros(3), 1.0, False
             state = STATE_HOLD
         else:
-            p_r, v_r, a_r, s_dot, finished = self._reference(self.active, position)
+            p_r, v_r, a_r, s_dot, finished = self._reference(self.active, position, now)
             state = STATE_FINISHED if finished else STATE_TRACKING
         error, error_rate = p_r - position, v_r - velocity
         if recovering:
             self.rpt.bumpless(error, error_rate, a_r, self.last_command)
-        acting = self.accepting is not False
         if not acting:
             self.rpt.reset()
         # the exact integral update over the step actually elapsed (bounded: a stalled timer
         # must not turn into a large integral jump)
         command, saturated = self.rpt.step(error, error_rate, a_r, integrate=acting,
                                            dt=min(elapsed, 5.0 * config.dt))
-        if self.active is not None and not finished:
+        if self.active is not None and not finished and self.active.stop is None:
             self.active.lag += (1.0 - s_dot) * elapsed
         self._record(now, command if acting else np.zeros(3))
         return Step(time=now, acceleration=command, state=state,
                     switch_id=self.active.switch_id if self.active else 0,
                     position_error=error, virtual_time=self.active.s if self.active else 0.0,
                     s_dot=s_dot, saturated=saturated, stale=False, reference=np.array(p_r),
-                    position=position, velocity=velocity)
+                    position=position, velocity=velocity, acting=acting)
 
     def _record(self, now, applied):
         self.last_command = applied
         if self.config.command_input:
             self.filter.command(now, applied)
 
-    def _stale_step(self, now, elapsed):
+    def _stale_step(self, now, elapsed, acting):
         config = self.config
         if not self.was_stale:
             # entering: brake the last velocity estimate to zero, dead-reckoned on the command
@@ -353,15 +563,20 @@ class Tracker:
         brake = -self.brake_velocity / config.brake_time
         command, saturated = config.limits.apply(brake)
         self.brake_velocity = self.brake_velocity + command * elapsed
-        self._record(now, command if self.accepting is not False else np.zeros(3))
-        if self.pending is not None and now >= self.pending.start:
-            # the new trajectory takes over on time; the integral is re-seated on recovery
+        self._record(now, command if acting else np.zeros(3))
+        if self.pending is not None and now >= self.pending.start \
+                and now - self.pending.start <= config.late_start:
+            # the new trajectory takes over on time (a late one waits for a fresh estimate
+            # to be checked against); the integral is re-seated on recovery
             self._take_over(now, None, None)
+        if self.active is not None and self.active.stopped(now):
+            p_r = self._reference(self.active, None, now)[0]
+            self.active = None
+            self.hold_point, self.hold_latched = np.array(p_r, dtype=float), acting
         position = self.filter.state[:, 0].copy() if self.filter.initialized \
             else np.full(3, np.nan)
         if self.active is not None:
-            plan = self.active
-            reference = plan.curve.evaluate(min(max(plan.s, plan.curve.start), plan.curve.end))
+            reference = self._reference(self.active, None, now)[0]
         elif self.hold_point is not None:
             reference = self.hold_point
         else:
@@ -373,4 +588,4 @@ class Tracker:
                     switch_id=self.active.switch_id if self.active else 0,
                     position_error=error, virtual_time=self.active.s if self.active else 0.0,
                     s_dot=1.0, saturated=saturated, stale=True, reference=np.array(reference),
-                    position=position, velocity=self.brake_velocity.copy())
+                    position=position, velocity=self.brake_velocity.copy(), acting=acting)

@@ -12,7 +12,8 @@ from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
 from formation_core import topics
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.conversions import curve_to_msg, seconds_stamp
-from formation_msgs.msg import BSplineTrajectory, TrackingStatus, TrajectorySet, VehicleState
+from formation_msgs.msg import (BSplineTrajectory, TeamHold, TrackingStatus, TrajectorySet,
+                                VehicleState)
 from formation_testing.processes import executable
 from geometry_msgs.msg import AccelStamped, Point, PoseStamped
 
@@ -226,6 +227,48 @@ def test_bad_start_parameters_raise_a_clear_error(ros):
         make_controller(ros, 'd7', pose_timeout=-0.2)
     with pytest.raises(ValueError, match='drone'):
         RptController(drone='7bad', context=ros.context)
+
+
+def test_a_team_hold_stops_the_flying_trajectory_and_the_drone_hovers(ros):
+    controller = make_controller(ros, 'd10')
+    drone = SimulatedDrone(ros, 'd10', [1.0, 1.0, 2.0])
+    statuses = ros.collect(TrackingStatus, topics.tracking('d10'), SENSOR)
+    state = ros.publisher(VehicleState, topics.mavlink_state('d10'), STATE_QOS)
+    ros.helper.create_timer(0.5, lambda: state.publish(VehicleState(
+        drone='d10', accepting_setpoints=True, landed_state=VehicleState.LANDED_STATE_IN_AIR)))
+    ros.wait_for(lambda: statuses and statuses[-1].acting and not statuses[-1].stale_pose,
+                 20.0, 'a fresh pose and a vehicle acting on setpoints')
+    start = now_of(controller) + 0.5
+    ros.publisher(TrajectorySet, topics.TRAJECTORIES, LATCHED).publish(
+        line_set('d10', drone.position, [5.0, 1.0, 2.0], 6.0, start, switch_id=3))
+    ros.wait_for(lambda: now_of(controller) > start + 2.0, 20.0, 'mid-way')
+    assert statuses[-1].state == TrackingStatus.STATE_TRACKING
+    hold = TeamHold(hold_id=4, switch_id=3, mode=TeamHold.MODE_PLAN, stop_time=1.0,
+                    reason='test')
+    hold.header.stamp = seconds_stamp(now_of(controller))
+    ros.publisher(TeamHold, topics.TEAM_HOLD, LATCHED).publish(hold)
+    ros.wait_for(lambda: statuses[-1].hold_id == 4, 5.0, 'the hold confirmed')
+    ros.wait_for(lambda: statuses[-1].state == TrackingStatus.STATE_HOLD, 5.0, 'a hover')
+    ros.spin_for(1.5)
+    assert np.linalg.norm(drone.velocity) < 0.15
+    assert drone.position[0] < 4.0              # it did not fly on to the end of the plan
+    assert controller.tracker.cancelled_through == 3
+
+
+def test_a_restarted_controller_does_not_fly_the_latched_plan_from_elsewhere(ros):
+    now = ros.helper.get_clock().now().nanoseconds * 1e-9
+    ros.publisher(TrajectorySet, topics.TRAJECTORIES, LATCHED).publish(
+        line_set('d11', [3.0, 1.0, 2.0], [5.0, 1.0, 2.0], 6.0, now - 45.9, switch_id=8))
+    drone = SimulatedDrone(ros, 'd11', [1.0, 1.0, 2.0])
+    ros.spin_for(0.5)
+    make_controller(ros, 'd11')
+    statuses = ros.collect(TrackingStatus, topics.tracking('d11'), SENSOR)
+    ros.wait_for(lambda: statuses and statuses[-1].refused_switch_id == 8, 20.0,
+                 'the stale plan refused')
+    ros.spin_for(1.0)
+    assert all(s.state in (TrackingStatus.STATE_HOLD, TrackingStatus.STATE_STALE)
+               for s in statuses)
+    np.testing.assert_allclose(drone.position, [1.0, 1.0, 2.0], atol=0.1)
 
 
 def test_runs_as_a_process(ros, processes):

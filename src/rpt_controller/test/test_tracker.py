@@ -8,8 +8,9 @@ import pytest
 
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from rpt_controller import closed_loop
-from rpt_controller.tracker import (STATE_FINISHED, STATE_HOLD, STATE_STALE, STATE_TRACKING,
-                                    Tracker, TrackerConfig)
+from rpt_controller.tracker import (HOLD_BRAKE, HOLD_PLAN, ramp_distance, STATE_FINISHED,
+                                    STATE_HOLD, STATE_STALE, STATE_TRACKING, Tracker,
+                                    TrackerConfig)
 
 DT = 0.02
 
@@ -22,10 +23,15 @@ def line(start, end, duration):
 
 
 class Plant:
-    """A drone that does exactly what it is told (ZOH double integrator), fixes every 20 ms."""
+    """A drone that does exactly what it is told (ZOH double integrator), fixes every 20 ms.
 
-    def __init__(self, tracker, position, velocity=(0.0, 0.0, 0.0)):
+    Its autopilot says it accepts setpoints (a vehicle state without a stamp: never stale).
+    """
+
+    def __init__(self, tracker, position, velocity=(0.0, 0.0, 0.0), accepting=True):
         self.tracker = tracker
+        if accepting is not None:
+            tracker.on_vehicle_state(accepting)
         self.p = np.array(position, float)
         self.v = np.array(velocity, float)
         self.t = 0.0
@@ -51,13 +57,59 @@ def test_no_pose_yet_is_stale_and_commands_nothing():
     np.testing.assert_allclose(step.acceleration, 0.0)
 
 
-def test_holds_the_first_pose_without_vehicle_state():
+def test_holds_the_first_settled_pose_once_the_vehicle_acts():
     tracker = Tracker()
     plant = Plant(tracker, [1.0, 2.0, 3.0])
     steps = plant.run(1.0)
     assert all(s.state == STATE_HOLD and not s.stale and s.switch_id == 0 for s in steps[1:])
+    assert all(s.acting for s in steps)
     np.testing.assert_allclose(steps[-1].reference, [1.0, 2.0, 3.0], atol=1e-9)
     np.testing.assert_allclose(plant.p, [1.0, 2.0, 3.0], atol=1e-6)
+
+
+def test_an_unknown_vehicle_state_is_not_acting_and_latches_nothing():
+    """The takeoff of the flaky end-to-end run: no VehicleState yet while the autopilot climbs,
+    then the bridge says it accepts setpoints at 2 m; the hold point is where the drone is
+    then, not where it was when the filter settled (0.7 m)."""
+    tracker = Tracker()
+    for k in range(150):                     # the autopilot's own climb (1 m/s), then it hovers
+        t = k * DT
+        tracker.on_pose(t, [1.0, 2.0, min(2.0, 0.02 * k)])
+        step = tracker.step(t)
+        assert step.state == STATE_HOLD and not step.acting
+    assert not tracker.hold_latched
+    np.testing.assert_allclose(tracker.rpt.integral, 0.0)
+    np.testing.assert_allclose(tracker.hold_point, step.position)
+    tracker.on_vehicle_state(True)
+    plant = Plant(tracker, [1.0, 2.0, 2.0], accepting=None)
+    plant.t = 150 * DT
+    plant.run(1.0)
+    np.testing.assert_allclose(tracker.hold_point, [1.0, 2.0, 2.0], atol=0.05)
+    assert tracker.hold_latched
+    np.testing.assert_allclose(plant.p, [1.0, 2.0, 2.0], atol=0.05)
+
+
+def test_a_silent_bridge_stops_the_acting_and_the_drone_is_held_where_it_is_on_return():
+    config = TrackerConfig(vehicle_timeout=1.0)
+    tracker = Tracker(config)
+    plant = Plant(tracker, [1.0, 2.0, 2.0], accepting=None)
+    tracker.on_vehicle_state(True, stamp=0.0)
+    steps = plant.run(0.8)
+    assert steps[-1].acting and tracker.hold_latched
+    # the bridge dies: no vehicle state any more, and the vehicle drifts off on its own
+    for k in range(100):
+        plant.p = plant.p + [0.01, 0.0, -0.004]
+        step = plant.run(DT)[-1]
+    step = plant.run(1.0)[-1]                # then its own brake: it hovers 1 m away
+    assert not step.acting and not tracker.hold_latched
+    np.testing.assert_allclose(tracker.rpt.integral, 0.0)
+    # the bridge is back: the hold is latched where the drone is now, not where it was
+    tracker.on_vehicle_state(True, stamp=plant.t)
+    here = plant.p.copy()
+    steps = plant.run(0.2)
+    assert steps[-1].acting and tracker.hold_latched
+    np.testing.assert_allclose(tracker.hold_point, here, atol=0.05)
+    assert max(np.linalg.norm(s.acceleration) for s in steps) < 0.3
 
 
 def test_hold_point_follows_the_estimate_until_the_vehicle_accepts_setpoints():
@@ -290,3 +342,145 @@ def test_simulated_outage_in_hover_does_not_fly_away():
     drift = np.linalg.norm(log['position'] - [3.0, 8.0, 2.0], axis=1)
     assert drift.max() < 0.4
     assert drift[-1] < 0.25 and log['state'][-1] == STATE_HOLD
+
+
+# stale plans ---------------------------------------------------------------------------------
+def test_a_plan_that_started_before_the_controller_came_up_is_not_flown_from_elsewhere():
+    """The restarted controller of the issue: the latched set started 45.9 s ago; its drone
+    hovers 2 m from that plan's end point. It holds where it is and reports the refusal."""
+    tracker = Tracker()
+    plant = Plant(tracker, [3.0, 5.0, 2.0])
+    plant.t = 100.0
+    plant.run(0.6)
+    old = line([1.0, 5.0, 2.0], [1.0, 7.0, 2.0], 10.0)
+    assert tracker.on_trajectory(old, 100.6 - 45.9, switch_id=3, now=plant.t)
+    steps = plant.run(2.0)
+    assert all(s.state == STATE_HOLD and s.switch_id == 0 for s in steps)
+    assert tracker.refused_switch_id == 3 and tracker.pending is None
+    assert any('refused' in text and 'started before' in text for _, text in tracker.events)
+    np.testing.assert_allclose(plant.p, [3.0, 5.0, 2.0], atol=0.02)
+
+
+def test_a_late_plan_is_joined_when_the_drone_is_on_it():
+    tracker = Tracker()
+    plant = Plant(tracker, [1.0, 7.0, 2.0])
+    plant.t = 100.0
+    plant.run(0.6)
+    ended = line([1.0, 5.0, 2.0], [1.0, 7.0, 2.0], 10.0)   # ended 20 s ago, where it holds
+    tracker.on_trajectory(ended, 70.0, switch_id=3, now=plant.t)
+    steps = plant.run(1.0)
+    assert steps[-1].state == STATE_FINISHED and steps[-1].switch_id == 3
+    assert tracker.refused_switch_id == 0
+    np.testing.assert_allclose(plant.p, [1.0, 7.0, 2.0], atol=0.02)
+
+
+def test_a_plan_starting_far_from_the_drone_is_refused_when_it_arrives():
+    tracker = Tracker()
+    plant = Plant(tracker, [3.0, 5.0, 2.0])
+    plant.run(0.6)
+    far = line([3.0, 6.0, 2.0], [4.0, 8.0, 2.0], 6.0)       # starts 1 m away
+    assert not tracker.on_trajectory(far, plant.t + 2.0, switch_id=5, now=plant.t)
+    assert tracker.refused_switch_id == 5 and tracker.pending is None
+    near = line([3.2, 5.1, 2.0], [4.0, 8.0, 2.0], 6.0)      # 0.22 m: a normal re-plan
+    assert tracker.on_trajectory(near, plant.t + 2.0, switch_id=6, now=plant.t)
+
+
+def test_landing_ends_the_plan_and_the_next_takeoff_does_not_replay_it():
+    tracker = Tracker()
+    plant = Plant(tracker, [1.0, 1.0, 2.0])
+    plant.run(0.6)
+    plan = line([1.0, 1.0, 2.0], [3.0, 1.0, 2.0], 4.0)
+    tracker.on_trajectory(plan, plant.t + 0.1, switch_id=2, now=plant.t)
+    finished = plant.run(6.0)
+    assert finished[-1].state == STATE_FINISHED
+    tracker.on_vehicle_state(False, landed=True)            # landed at the end point
+    landed = plant.run(0.1)
+    assert landed[-1].state == STATE_HOLD and landed[-1].switch_id == 0
+    assert not landed[-1].acting
+    # carried home, takes off again: nothing pulls it back to the old end point
+    plant.p = np.array([1.0, 1.0, 2.0])
+    plant.run(0.6)
+    tracker.on_vehicle_state(True)
+    again = plant.run(1.0)
+    assert all(s.state == STATE_HOLD for s in again)
+    np.testing.assert_allclose(plant.p, [1.0, 1.0, 2.0], atol=0.05)
+    # the latched set delivered again (a restart of the smoother, say) is refused
+    assert not tracker.on_trajectory(plan, plant.t - 7.0, switch_id=2, now=plant.t) \
+        or tracker.pending is not None
+    plant.run(0.5)
+    assert tracker.active is None and tracker.refused_switch_id == 2
+
+
+# team hold -------------------------------------------------------------------------------
+def _flying(mode_plan=True):
+    tracker = Tracker()
+    plant = Plant(tracker, [1.0, 1.0, 2.0])
+    plant.run(0.6)
+    curve = BSplineCurve(clamped_uniform_knots(5, 8.0), np.array(
+        [[1.0, 1.0, 2.0], [1.0, 1.0, 2.0], [2.5, 1.5, 2.0], [3.5, 3.5, 2.5], [2.5, 5.0, 2.5],
+         [2.0, 6.0, 2.5], [2.0, 6.0, 2.5], [2.0, 6.0, 2.5]]), 3)
+    tracker.on_trajectory(curve, plant.t + 0.1, switch_id=4, now=plant.t)
+    plant.run(3.0)
+    return tracker, plant, curve
+
+
+@pytest.mark.parametrize('mode', [HOLD_PLAN, HOLD_BRAKE])
+def test_a_team_hold_stops_a_flying_plan_over_the_stop_time(mode):
+    tracker, plant, curve = _flying()
+    start = tracker.active.start
+    stamp = plant.t - 0.01              # the supervisor's stamp, a little before it arrives
+    s_hold = stamp - start
+    assert tracker.on_hold(stamp, 4, mode, stop_time=1.0, hold_id=1)
+    steps = plant.run(8.0)
+    assert tracker.active is None and steps[-1].state == STATE_HOLD
+    assert tracker.hold_id == 1
+    stop = s_hold + ramp_distance(10.0, 1.0)
+    if mode == HOLD_PLAN:
+        # every reference lies on the verified curve, at s_hold + tau - tau^2 / 2
+        for step in steps[:45]:
+            tau = step.time - stamp
+            np.testing.assert_allclose(step.reference, curve(s_hold + ramp_distance(tau, 1.0)),
+                                       atol=1e-9)
+        np.testing.assert_allclose(tracker.hold_point, curve(stop), atol=1e-9)
+    else:
+        tangent = curve.evaluate(s_hold, 1)
+        np.testing.assert_allclose(tracker.hold_point, curve(s_hold) + 0.5 * tangent,
+                                   atol=1e-9)
+    np.testing.assert_allclose(plant.p, tracker.hold_point, atol=0.05)
+    speeds = [np.linalg.norm(s.velocity) for s in steps]
+    assert speeds[-1] < 0.02
+    # a constant deceleration |v| / stop_time: the setpoint steps by that at the ramp's start
+    # and end (about 1 m/s^2 here), and no more
+    speed = np.linalg.norm(curve.evaluate(s_hold, 1))
+    assert 0.8 < speed < 1.2
+    assert jump(steps) < speed / 1.0 + 0.2
+    # it stays there: the plan is over for good, and a repeat of it is not flown again
+    assert not tracker.on_trajectory(curve, start, switch_id=4, now=plant.t)
+    assert plant.run(1.0)[-1].state == STATE_HOLD
+
+
+def test_a_team_hold_cancels_waiting_and_later_plans_it_covers_but_not_newer_ones():
+    tracker = Tracker()
+    plant = Plant(tracker, [1.0, 1.0, 2.0])
+    plant.run(0.6)
+    here = [1.0, 1.0, 2.0]
+    tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 2.0, 7, now=plant.t)
+    tracker.on_hold(plant.t, 8, HOLD_PLAN, 1.0, hold_id=3)
+    assert tracker.pending is None
+    assert not tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 2.0, 8,
+                                     now=plant.t)
+    assert tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 0.5, 9,
+                                 now=plant.t)
+    steps = plant.run(5.0)
+    assert steps[-1].state == STATE_FINISHED and steps[-1].switch_id == 9
+    # an older hold (a second supervisor's, or a repeat) changes nothing
+    assert not tracker.on_hold(plant.t - 10.0, 2, HOLD_PLAN, 1.0, hold_id=1)
+    assert tracker.hold_id == 3
+
+
+def test_hold_inputs_are_checked():
+    tracker = Tracker()
+    with pytest.raises(ValueError, match='mode'):
+        tracker.on_hold(1.0, 1, 7, 1.0)
+    with pytest.raises(ValueError, match='stop_time'):
+        tracker.on_hold(1.0, 1, HOLD_PLAN, 0.0)

@@ -21,8 +21,9 @@ import numpy as np
 import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
@@ -258,18 +259,29 @@ class SplineSmoother(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
+    # context stays valid until the node is destroyed (no publish on a shut-down context)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = SplineSmoother()
     except (ValueError, ParameterException) as error:   # a bad override: one line, exit 1
         print(f'spline_smoother: {" ".join(str(error).split())}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
+        # while nothing arrives
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

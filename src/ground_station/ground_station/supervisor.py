@@ -1,0 +1,459 @@
+"""The supervisor's judgement, without ROS: who is healthy, when the team must hold.
+
+:class:`Watchdog` keeps, per drone, when each stream was last heard and what it said (the node
+feeds it from the topics: the controller's tracking status, the UWB poses, the bridge's
+vehicle state and telemetry) and the team's plans (goals and trajectory sets by switch id).
+:meth:`Watchdog.update` judges every drone at the time passed in and says whether the team
+must hold now, and why.
+
+Health, per drone:
+
+- controller: its tracking status within ``controller_timeout`` (the controller publishes it
+  at its 50 Hz control rate);
+- pose: a UWB pose within ``pose_timeout``, and the controller does not call it stale;
+- link: the bridge's vehicle state within ``state_timeout`` saying ``connected``, and the
+  bridge's telemetry (``/<drone>/mavlink/odom``, 10 Hz) within ``link_timeout`` once it has
+  been heard at all (the vehicle state alone comes only once a second: too slow to notice a
+  dead bridge in a few hundred ms).
+
+A drone is healthy when all three are. Nothing heard within ``grace`` of the supervisor's
+start is not judged yet (``problem`` says so, and it is not healthy).
+
+When the team holds (each is one :class:`HoldOrder`):
+
+1. a drone goes from healthy to unhealthy while any drone is flying;
+2. the team is unhealthy (after the grace) while a switch newer than the last hold is known:
+   a plan flying when the supervisor started, or one accepted just before the fault, is
+   stopped or cancelled;
+3. a new trajectory set is refused by the plan gate: it must cover every drone, start in the
+   future, and start each drone within ``start_tolerance`` of where it is;
+4. a controller reports that it refused the current plan (``refused_switch_id``): a plan is
+   safe only if every drone flies it.
+
+A hold covers every switch known so far (``switch_id``): the controllers stop those and fly
+only later ones. Times are seconds on one clock, passed in.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from formation_core import separation
+
+#: VehicleState.LANDED_STATE_* values
+LANDED_UNDEFINED = 0
+LANDED_ON_GROUND = 1
+LANDED_IN_AIR = 2
+LANDED_TAKEOFF = 3
+LANDED_LANDING = 4
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    """Timeouts of the health rules, s, and the plan gate's start tolerance, m.
+
+    Parameters
+    ----------
+    controller_timeout : float
+        Largest age of a controller's tracking status (50 Hz), s.
+    pose_timeout : float
+        Largest age of a UWB pose, s (the simulated UWB drops out for 0.2 s now and then).
+    link_timeout : float
+        Largest age of the bridge's telemetry (10 Hz), s.
+    state_timeout : float
+        Largest age of the bridge's vehicle state (1 Hz and on change), s.
+    grace : float
+        Seconds after the start during which a stream never heard is not a fault.
+    start_tolerance : float
+        Largest distance between a drone and the first point of its new trajectory, m.
+    """
+
+    controller_timeout: float = 0.3
+    pose_timeout: float = 0.5
+    link_timeout: float = 0.5
+    state_timeout: float = 3.0
+    grace: float = 2.0
+    start_tolerance: float = 0.75
+
+    def __post_init__(self):
+        for name in ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout',
+                     'start_tolerance'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
+        if not (math.isfinite(self.grace) and self.grace >= 0):
+            raise ValueError(f'grace must be a finite number >= 0 s, got {self.grace!r}')
+
+
+@dataclass
+class VehicleReport:
+    """What the bridge last said about one vehicle (VehicleState, converted)."""
+
+    connected: bool = False
+    armed: bool = False
+    mode: str = ''
+    landed_state: int = LANDED_UNDEFINED
+    accepting: bool = False
+    ready: bool = False
+    not_ready_reason: str = ''
+    battery_voltage: float = math.nan
+    battery_remaining: int = -1
+    message: str = ''
+
+
+@dataclass
+class TrackingReport:
+    """What the controller last said (TrackingStatus, converted)."""
+
+    state: int = 0
+    switch_id: int = 0
+    error: float = math.nan
+    s_dot: float = math.nan
+    stale_pose: bool = False
+    acting: bool = False
+    hold_id: int = 0
+    refused_switch_id: int = 0
+
+
+@dataclass
+class DroneRecord:
+    """Everything heard about one drone, with the receipt times (s; None: never)."""
+
+    name: str
+    tracking_time: float = None
+    pose_time: float = None
+    odom_time: float = None
+    state_time: float = None
+    tracking: TrackingReport = None
+    vehicle: VehicleReport = None
+    position: np.ndarray = None
+    #: recent poses (receipt time, position), for a robust position
+    recent: list = field(default_factory=list)
+
+    def robust_position(self, window=0.5):
+        """Per-axis median of the poses of the last ``window`` s (None: no pose)."""
+        if not self.recent:
+            return None if self.position is None else np.array(self.position)
+        newest = self.recent[-1][0]
+        points = [p for t, p in self.recent if t >= newest - window]
+        return np.median(np.array(points), axis=0)
+
+
+@dataclass(frozen=True)
+class Health:
+    """One drone's health at one instant (the fields of formation_msgs/DroneHealth)."""
+
+    drone: str
+    healthy: bool
+    controller_ok: bool
+    pose_ok: bool
+    link_ok: bool
+    flying: bool
+    controller_age: float
+    pose_age: float
+    link_age: float
+    state_age: float
+    problem: str
+
+
+@dataclass(frozen=True)
+class HoldOrder:
+    """A team hold to publish (the fields of formation_msgs/TeamHold but the mode)."""
+
+    hold_id: int
+    stamp: float
+    switch_id: int
+    reason: str
+    drones: tuple = ()
+
+
+@dataclass
+class PlanRecord:
+    """A switch the supervisor knows of."""
+
+    switch_id: int
+    pattern: str = ''
+    goals_time: float = None
+    start: float = None
+    duration: float = None
+    min_separation: float = math.nan
+    #: drone -> first point of its trajectory, m
+    first_points: dict = None
+    refused: str = ''
+
+
+def _age(now, then):
+    return math.inf if then is None else max(0.0, now - then)
+
+
+class Watchdog:
+    """Health of the team and the hold decisions (see the module docstring).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The team, in order.
+    config : WatchdogConfig
+    now : float
+        Start time, s (the grace runs from it).
+    """
+
+    def __init__(self, names, config=WatchdogConfig(), now=0.0):
+        names = list(names)
+        if not names or len(set(names)) != len(names):
+            raise ValueError(f'the watchdog needs unique drone names, got {names}')
+        self.names = names
+        self.config = config
+        self.started = float(now)
+        self.drones = {name: DroneRecord(name) for name in names}
+        self.plans = {}
+        self.hold_id = 0
+        self.last_hold = None
+        self.healthy = {name: None for name in names}
+        self.health = {}
+
+    # inputs --------------------------------------------------------------------------------
+    def _record(self, name):
+        return self.drones.get(name)
+
+    def on_tracking(self, name, now, report):
+        record = self._record(name)
+        if record is not None:
+            record.tracking_time, record.tracking = now, report
+
+    def on_pose(self, name, now, position):
+        record = self._record(name)
+        position = np.asarray(position, dtype=float)
+        if record is None or not np.all(np.isfinite(position)):
+            return
+        record.pose_time, record.position = now, position
+        record.recent.append((now, position))
+        while record.recent and record.recent[0][0] < now - 1.0:
+            record.recent.pop(0)
+
+    def on_odom(self, name, now):
+        record = self._record(name)
+        if record is not None:
+            record.odom_time = now
+
+    def on_vehicle_state(self, name, now, report):
+        record = self._record(name)
+        if record is not None:
+            record.state_time, record.vehicle = now, report
+
+    def plan(self, switch_id):
+        """The :class:`PlanRecord` of ``switch_id`` (made when first heard of)."""
+        switch_id = int(switch_id)
+        if switch_id not in self.plans:
+            self.plans[switch_id] = PlanRecord(switch_id)
+        return self.plans[switch_id]
+
+    def on_goals(self, switch_id, now, pattern=''):
+        plan = self.plan(switch_id)
+        plan.goals_time = now if plan.goals_time is None else plan.goals_time
+        plan.pattern = pattern or plan.pattern
+
+    def on_switch_id(self, switch_id):
+        """A switch id seen anywhere (plan status, tracking): holds must cover it."""
+        if switch_id:
+            self.plan(switch_id)
+
+    def on_trajectories(self, switch_id, now, start, duration, first_points, pattern='',
+                        min_separation=math.nan):
+        """A trajectory set arrived; returns the :class:`HoldOrder` if the plan gate refuses
+        it, else None.
+
+        ``first_points``: drone -> first point of its trajectory (m).
+        """
+        plan = self.plan(switch_id)
+        new = plan.first_points is None
+        plan.start, plan.duration = float(start), float(duration)
+        plan.first_points = {k: np.asarray(v, dtype=float) for k, v in first_points.items()}
+        plan.pattern = pattern or plan.pattern
+        plan.min_separation = float(min_separation)
+        if not new or self.covered(switch_id) or plan.start <= now:
+            # a repeat, a plan a hold already covers, or one flying when we came up: the
+            # unhealthy-team rule judges those
+            return None
+        reason = self.gate(plan)
+        if reason is None:
+            return None
+        plan.refused = reason
+        return self.order(now, f'switch {switch_id} refused by the plan gate: {reason}')
+
+    # judgement -----------------------------------------------------------------------------
+    def covered(self, switch_id):
+        """True when a hold already stopped or cancelled ``switch_id``."""
+        return self.last_hold is not None and switch_id <= self.last_hold.switch_id
+
+    def gate(self, plan):
+        """Why the trajectory set of ``plan`` must not be flown, or None."""
+        missing = [n for n in self.names if n not in plan.first_points]
+        if missing:
+            return f'no trajectory for {", ".join(missing)}'
+        unhealthy = [n for n in self.names if self.health.get(n) is not None
+                     and not self.health[n].healthy]
+        if unhealthy:
+            return 'unhealthy: ' + '; '.join(f'{n} {self.health[n].problem}' for n in unhealthy)
+        far = []
+        for name in self.names:
+            position = self.drones[name].robust_position()
+            if position is None:
+                far.append(f'{name} (position unknown)')
+                continue
+            distance = float(np.linalg.norm(plan.first_points[name] - position))
+            if distance > self.config.start_tolerance:
+                far.append(f'{name} ({distance:.2f} m from its start)')
+        if far:
+            return (f'drones not where the plan starts them (start_tolerance '
+                    f'{self.config.start_tolerance:g} m): {", ".join(far)}')
+        return None
+
+    def newest_switch(self):
+        """The highest switch id heard of (0: none)."""
+        ids = list(self.plans)
+        for record in self.drones.values():
+            if record.tracking is not None:
+                ids.append(record.tracking.switch_id)
+        return max(ids, default=0)
+
+    def flying(self):
+        """Names of the drones whose autopilot last said they are in the air."""
+        return [n for n in self.names if self._flying(self.drones[n])]
+
+    @staticmethod
+    def _flying(record):
+        vehicle = record.vehicle
+        if vehicle is None:
+            return False
+        return vehicle.landed_state in (LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING) \
+            or vehicle.accepting
+
+    def judge(self, name, now):
+        """The :class:`Health` of drone ``name`` at ``now``."""
+        config = self.config
+        record = self.drones[name]
+        in_grace = now - self.started < config.grace
+        controller_age = _age(now, record.tracking_time)
+        pose_age = _age(now, record.pose_time)
+        odom_age = _age(now, record.odom_time)
+        state_age = _age(now, record.state_time)
+        problems = []
+        controller_ok = controller_age <= config.controller_timeout
+        if not controller_ok:
+            problems.append(f'controller silent for {controller_age:.1f} s'
+                            if record.tracking_time is not None else
+                            f'no controller heard (is rpt_controller_{name} running?)')
+        pose_ok = pose_age <= config.pose_timeout
+        if not pose_ok:
+            problems.append(f'no pose for {pose_age:.1f} s' if record.pose_time is not None
+                            else 'no pose heard')
+        elif controller_ok and record.tracking.stale_pose:
+            pose_ok = False
+            problems.append('the controller calls its pose stale')
+        vehicle = record.vehicle
+        link_age = odom_age if record.odom_time is not None else state_age
+        if state_age > config.state_timeout:
+            link_ok = False
+            problems.append(f'link lost: no vehicle state from the bridge for {state_age:.1f} s'
+                            if record.state_time is not None else
+                            'no vehicle state heard (is mavlink_bridge running?)')
+        elif record.odom_time is not None and odom_age > config.link_timeout:
+            link_ok = False
+            problems.append(f'link lost: no telemetry from the bridge for {odom_age:.1f} s')
+        elif not vehicle.connected:
+            link_ok = False
+            problems.append('link lost: the bridge hears no heartbeat'
+                            + (f' ({vehicle.message})' if vehicle.message else ''))
+        else:
+            link_ok = True
+        healthy = controller_ok and pose_ok and link_ok
+        problem = '; '.join(problems)
+        if not healthy and in_grace:
+            problem = f'starting up ({problem})'
+        return Health(name, healthy, controller_ok, pose_ok, link_ok, self._flying(record),
+                      controller_age, pose_age, link_age, state_age, problem)
+
+    def update(self, now):
+        """Judge every drone at ``now``; return the :class:`HoldOrder` to publish, or None."""
+        self.health = {name: self.judge(name, now) for name in self.names}
+        in_grace = now - self.started < self.config.grace
+        flying = self.flying()
+        order = None
+        fallen = [n for n in self.names if self.healthy[n] and not self.health[n].healthy]
+        unhealthy = [n for n in self.names if not self.health[n].healthy]
+        for name in self.names:
+            was = self.healthy[name]
+            if self.health[name].healthy:
+                self.healthy[name] = True
+            elif was or not in_grace:
+                self.healthy[name] = False
+        if fallen and flying:
+            order = self.order(now, self._problems(fallen), fallen)
+        elif unhealthy and not in_grace and not self.covered(self.newest_switch()):
+            order = self.order(now, self._problems(unhealthy), unhealthy)
+        if order is None:
+            order = self._refusals(now)
+        return order
+
+    def _refusals(self, now):
+        newest = self.newest_switch()
+        if self.covered(newest):
+            return None
+        refusing = [n for n in self.names if self.drones[n].tracking is not None
+                    and self.drones[n].tracking.refused_switch_id >= newest > 0
+                    and self.health[n].controller_ok]
+        if not refusing:
+            return None
+        return self.order(now, f'switch {newest} refused by the controller of '
+                               f'{", ".join(refusing)} (its drone is not on that plan)',
+                          refusing)
+
+    def _problems(self, names):
+        return '; '.join(f'{n}: {self.health[n].problem}' for n in names)
+
+    def order(self, now, reason, drones=()):
+        """Make the next :class:`HoldOrder`, covering every switch heard of so far."""
+        self.hold_id += 1
+        self.last_hold = HoldOrder(self.hold_id, float(now), self.newest_switch(), reason,
+                                   tuple(drones))
+        return self.last_hold
+
+    def team_healthy(self):
+        """True when every drone was healthy at the last :meth:`update`."""
+        return bool(self.health) and all(h.healthy for h in self.health.values())
+
+    def current_plan(self):
+        """The newest switch with trajectories, or None."""
+        flown = [p for p in self.plans.values() if p.first_points is not None]
+        return max(flown, key=lambda p: p.switch_id) if flown else None
+
+
+def stacked_pairs(positions, names, radius, clearance=0.0):
+    """Pairs whose vertical columns overlap: one could land onto the other.
+
+    Parameters
+    ----------
+    positions : array_like, shape (n, 3)
+        m, world ENU.
+    names : sequence of str
+    radius : float
+        Vehicle radius, m: two drones closer than ``2 * radius + clearance`` horizontally
+        share a column.
+
+    Returns
+    -------
+    list of (lower, upper, horizontal distance m)
+    """
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    found = []
+    if len(positions) < 2:
+        return found
+    i, j = separation.pair_indices(len(positions))
+    horizontal = np.hypot(*(positions[i, :2] - positions[j, :2]).T)
+    for a, b, distance in zip(i, j, horizontal):
+        if distance < 2.0 * radius + clearance:
+            lower, upper = (a, b) if positions[a, 2] <= positions[b, 2] else (b, a)
+            found.append((names[lower], names[upper], float(distance)))
+    return found

@@ -1,0 +1,695 @@
+"""The supervisor node: health watchdog, team hold and the team commands.
+
+Per drone ``d`` it listens to ``/<d>/tracking`` (the controller is alive), ``/<d>/uwb/pose``
+(the pose stream), ``/<d>/mavlink/state`` and ``/<d>/mavlink/odom`` (the bridge and its link),
+and team-wide to the goals, trajectories and plan statuses (which switches exist). A timer at
+``rate`` Hz judges the team (:class:`ground_station.supervisor.Watchdog`); when the team must
+hold it publishes a ``formation_msgs/TeamHold`` on ``topics.TEAM_HOLD`` (reliable,
+transient-local) at once, in the same timer tick. ``formation_msgs/TeamHealth`` goes out on
+``topics.HEALTH`` (reliable, transient-local) at ``health_rate`` and on every change.
+
+Team services (coroutines in a reentrant group, so the watchdog never waits for them):
+``topics.TAKEOFF`` (formation_msgs/TeamTakeoff), ``topics.LAND``, ``topics.HOLD`` and
+``topics.EMERGENCY_LAND`` (formation_msgs/TeamCommand); each calls the bridge's per-drone
+services and names the drones that did not comply.
+
+The same commands, ``status`` and ``switch`` are served on a UNIX-domain socket
+(:func:`formation_core.topics.supervisor_socket` of the ROS domain), one JSON object per line
+each way, so the ``formation`` command reaches a running supervisor without ROS start-up or
+DDS discovery (:mod:`ground_station.operator`). The ROS services remain the contract.
+"""
+
+from functools import partial
+import json
+import math
+import os
+import socket
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+
+from formation_core import topics
+from formation_core.conversions import seconds_stamp, stamp_seconds
+from formation_core.team import check_drone_names
+from formation_msgs.msg import (DroneHealth, FormationGoals, PlanStatus, TeamHealth, TeamHold,
+                                TrackingStatus, TrajectorySet, VehicleState)
+from formation_msgs.srv import SwitchFormation, TeamCommand, TeamTakeoff, Takeoff
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Odometry
+from std_srvs.srv import SetBool, Trigger
+
+from ground_station.supervisor import (stacked_pairs, TrackingReport, VehicleReport, Watchdog,
+                                       WatchdogConfig)
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+STATUS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+HOLD_MODES = {'plan': TeamHold.MODE_PLAN, 'brake': TeamHold.MODE_BRAKE}
+_TRACKING = {TrackingStatus.STATE_HOLD: 'hold', TrackingStatus.STATE_TRACKING: 'tracking',
+             TrackingStatus.STATE_FINISHED: 'finished', TrackingStatus.STATE_STALE: 'stale'}
+_LANDED = {VehicleState.LANDED_STATE_ON_GROUND: 'ground', VehicleState.LANDED_STATE_IN_AIR: 'air',
+           VehicleState.LANDED_STATE_TAKEOFF: 'takeoff',
+           VehicleState.LANDED_STATE_LANDING: 'landing'}
+
+# parameter name -> (default, description)
+PARAMETERS = {
+    'drones': (['drone_0'], 'the team, in order (read-only)'),
+    'radius': (0.75, 'vehicle radius for the landing columns, m'),
+    'half_height': (1.0, 'vehicle half-height, m'),
+    'rate': (50.0, "watchdog rate, Hz (the controllers' control rate)"),
+    'health_rate': (5.0, 'TeamHealth publication rate, Hz (and on every change)'),
+    'controller_timeout': (0.3, 'a controller silent this long is unhealthy, s'),
+    'pose_timeout': (0.5, 'a pose stream silent this long is unhealthy, s'),
+    'link_timeout': (0.5, 'bridge telemetry silent this long is a lost link, s'),
+    'state_timeout': (3.0, 'a bridge vehicle state this old is a lost link, s'),
+    'grace': (2.0, 'after start, streams never heard are not faults for this long, s'),
+    'start_tolerance': (0.75, 'a new plan must start every drone this close to where it is, m'),
+    'hold_mode': ('plan', 'how a team hold stops a flying plan: plan (along it) or brake'),
+    'stop_time': (1.0, 'length of the stop ramp of a team hold, s'),
+    'command_timeout': (10.0, 'how long a bridge service call may take, s'),
+    'takeoff_timeout': (90.0, 'how long a team takeoff waits for every drone to hover, s'),
+    'hold_confirm_timeout': (0.5, 'how long a hold waits for every controller to confirm, s'),
+    'socket': (True, 'serve the formation command on the UNIX socket of the ROS domain'),
+}
+_LIVE = ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
+         'start_tolerance', 'hold_mode', 'stop_time', 'command_timeout', 'takeoff_timeout',
+         'hold_confirm_timeout', 'health_rate')
+
+
+def _check(name, value):
+    """Why ``value`` is not acceptable for parameter ``name``, or None."""
+    if name == 'drones':
+        try:
+            check_drone_names(value)
+        except ValueError as error:
+            return f'drones: {error}'
+    elif name == 'hold_mode':
+        if value not in HOLD_MODES:
+            return f'hold_mode must be one of {", ".join(HOLD_MODES)}, got {value!r}'
+    elif name == 'grace':
+        if not (math.isfinite(value) and value >= 0.0):
+            return f'grace must be a finite number >= 0 s, got {value!r}'
+    elif isinstance(PARAMETERS.get(name, (None,))[0], float):
+        if not (math.isfinite(value) and value > 0.0):
+            return f'{name} must be a finite number > 0, got {value!r}'
+    return None
+
+
+def domain_id():
+    """The ROS domain id of this process (``ROS_DOMAIN_ID``, default 0)."""
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    return int(text) if text else 0
+
+
+class Supervisor(Node):
+    """Health watchdog, team hold and team commands (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('supervisor', **kwargs)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, read_only=name not in _LIVE))
+        self.names = list(self.get_parameter('drones').value)
+        self.lock = threading.RLock()
+        self.watchdog = Watchdog(self.names, self._watchdog_config(), self.now())
+        self.started = time.monotonic()
+        self.last_health = None
+        self.last_health_time = -math.inf
+        self.vehicle_states = {}
+        self.hold_message = None
+        self.group = ReentrantCallbackGroup()
+
+        self.hold_publisher = self.create_publisher(TeamHold, topics.TEAM_HOLD, LATCHED)
+        self.health_publisher = self.create_publisher(TeamHealth, topics.HEALTH, LATCHED)
+        sensor = qos_profile_sensor_data
+        for name in self.names:
+            self.create_subscription(TrackingStatus, topics.tracking(name),
+                                     partial(self.on_tracking, name), sensor)
+            self.create_subscription(PoseStamped, topics.uwb_pose(name),
+                                     partial(self.on_pose, name), sensor)
+            self.create_subscription(Odometry, topics.mavlink_odom(name),
+                                     partial(self.on_odom, name), sensor)
+            self.create_subscription(VehicleState, topics.mavlink_state(name),
+                                     partial(self.on_vehicle_state, name), STATE_QOS)
+        self.create_subscription(FormationGoals, topics.GOALS, self.on_goals, LATCHED)
+        self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
+                                 LATCHED)
+        self.create_subscription(PlanStatus, topics.PLAN_STATUS, self.on_plan_status,
+                                 STATUS_QOS)
+        self.clients = {name: {
+            'mode': self.create_client(Trigger, topics.mode_service(name),
+                                       callback_group=self.group),
+            'arm': self.create_client(SetBool, topics.arm_service(name),
+                                      callback_group=self.group),
+            'takeoff': self.create_client(Takeoff, topics.takeoff_service(name),
+                                          callback_group=self.group),
+            'land': self.create_client(Trigger, topics.land_service(name),
+                                       callback_group=self.group),
+        } for name in self.names}
+        self.switch_client = self.create_client(SwitchFormation, topics.SWITCH,
+                                                callback_group=self.group)
+        self.create_service(TeamTakeoff, topics.TAKEOFF, self.on_takeoff,
+                            callback_group=self.group)
+        self.create_service(TeamCommand, topics.LAND, partial(self.on_command, 'land'),
+                            callback_group=self.group)
+        self.create_service(TeamCommand, topics.HOLD, partial(self.on_command, 'hold'),
+                            callback_group=self.group)
+        self.create_service(TeamCommand, topics.EMERGENCY_LAND,
+                            partial(self.on_command, 'emergency'), callback_group=self.group)
+        self.timer = self.create_timer(1.0 / self.get_parameter('rate').value, self.on_timer)
+        self.server = None
+        if self.get_parameter('socket').value:
+            self.server = SocketServer(self, topics.supervisor_socket(domain_id()))
+        self.get_logger().info(
+            f'supervising {len(self.names)} drones ({", ".join(self.names)}): controller '
+            f'{self.value("controller_timeout"):g} s, pose {self.value("pose_timeout"):g} s, '
+            f'link {self.value("link_timeout"):g} s; hold mode {self.value("hold_mode")}'
+            + (f'; operator socket for ROS domain {domain_id()}' if self.server else ''))
+
+    # parameters ----------------------------------------------------------------------------
+    def value(self, name):
+        return self.get_parameter(name).value
+
+    def _watchdog_config(self, overrides=None):
+        values = {name: self.value(name) for name in (
+            'controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
+            'start_tolerance')}
+        values.update(overrides or {})
+        return WatchdogConfig(**values)
+
+    def on_set_parameters(self, parameters):
+        overrides = {}
+        for parameter in parameters:
+            reason = _check(parameter.name, parameter.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            if parameter.name in WatchdogConfig.__dataclass_fields__:
+                overrides[parameter.name] = parameter.value
+        if overrides and hasattr(self, 'watchdog'):
+            try:
+                config = self._watchdog_config(overrides)
+            except ValueError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            with self.lock:
+                self.watchdog.config = config
+        return SetParametersResult(successful=True)
+
+    def now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # inputs --------------------------------------------------------------------------------
+    def on_tracking(self, name, msg):
+        report = TrackingReport(msg.state, msg.switch_id, msg.position_error_norm, msg.s_dot,
+                                msg.stale_pose, msg.acting, msg.hold_id, msg.refused_switch_id)
+        with self.lock:
+            self.watchdog.on_tracking(name, self.now(), report)
+
+    def on_pose(self, name, msg):
+        p = msg.pose.position
+        with self.lock:
+            self.watchdog.on_pose(name, self.now(), (p.x, p.y, p.z))
+
+    def on_odom(self, name, msg):
+        with self.lock:
+            self.watchdog.on_odom(name, self.now())
+
+    def on_vehicle_state(self, name, msg):
+        report = VehicleReport(msg.connected, msg.armed, msg.mode, msg.landed_state,
+                               msg.accepting_setpoints, msg.ready, msg.not_ready_reason,
+                               float(msg.battery_voltage), int(msg.battery_remaining),
+                               msg.message)
+        with self.lock:
+            self.watchdog.on_vehicle_state(name, self.now(), report)
+
+    def on_goals(self, msg):
+        with self.lock:
+            self.watchdog.on_goals(msg.switch_id, self.now(), msg.pattern)
+
+    def on_plan_status(self, msg):
+        with self.lock:
+            self.watchdog.on_switch_id(msg.switch_id)
+
+    def on_trajectories(self, msg):
+        if not msg.check.safe:
+            return
+        first = {}
+        from formation_core.conversions import curve_from_msg
+        for trajectory in msg.trajectories:
+            try:
+                curve = curve_from_msg(trajectory)
+                first[trajectory.drone] = curve.evaluate(curve.start)
+            except ValueError:
+                continue
+        with self.lock:
+            order = self.watchdog.on_trajectories(
+                msg.switch_id, self.now(), stamp_seconds(msg.header.stamp), msg.duration,
+                first, msg.pattern, msg.check.min_horizontal_separation)
+        if order is not None:
+            self.publish_hold(order)
+
+    # the watchdog --------------------------------------------------------------------------
+    def on_timer(self):
+        now = self.now()
+        with self.lock:
+            order = self.watchdog.update(now)
+            health = self.health_message(now)
+        if order is not None:
+            self.publish_hold(order)
+        key = [(h.drone, h.healthy, h.problem.split(' for ')[0]) for h in health.drones]
+        if key != self.last_health or now - self.last_health_time >= \
+                1.0 / self.value('health_rate'):
+            self.health_publisher.publish(health)
+            self.last_health, self.last_health_time = key, now
+
+    def health_message(self, now):
+        msg = TeamHealth()
+        msg.header.stamp = seconds_stamp(now)
+        msg.hold_id = self.watchdog.hold_id
+        for name in self.names:
+            h = self.watchdog.health[name]
+            msg.drones.append(DroneHealth(
+                drone=name, healthy=h.healthy, controller_ok=h.controller_ok,
+                pose_ok=h.pose_ok, link_ok=h.link_ok, flying=h.flying,
+                controller_age=h.controller_age, pose_age=h.pose_age, link_age=h.link_age,
+                state_age=h.state_age, problem=h.problem))
+        msg.healthy = all(d.healthy for d in msg.drones)
+        msg.message = '; '.join(f'{d.drone}: {d.problem}' for d in msg.drones if not d.healthy)
+        return msg
+
+    def publish_hold(self, order):
+        msg = TeamHold(hold_id=order.hold_id, switch_id=order.switch_id,
+                       mode=HOLD_MODES[self.value('hold_mode')],
+                       stop_time=float(self.value('stop_time')), reason=order.reason,
+                       drones=list(order.drones))
+        msg.header.stamp = seconds_stamp(order.stamp)
+        self.hold_publisher.publish(msg)
+        self.hold_message = msg
+        self.get_logger().warning(f'TEAM HOLD {order.hold_id} (switches up to '
+                                  f'{order.switch_id}): {order.reason}')
+
+    def hold(self, reason, drones=()):
+        """Order a team hold now; returns the HoldOrder."""
+        with self.lock:
+            order = self.watchdog.order(self.now(), reason, drones)
+        self.publish_hold(order)
+        return order
+
+    # waiting inside coroutines ---------------------------------------------------------------
+    async def sleep(self, seconds):
+        future = Future()
+        timer = self.create_timer(max(seconds, 1e-3), lambda: future.done() or
+                                  future.set_result(True), callback_group=self.group)
+        try:
+            await future
+        finally:
+            timer.cancel()
+            self.destroy_timer(timer)
+
+    async def wait_until(self, predicate, timeout, step=0.02):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() >= deadline:
+                return False
+            await self.sleep(step)
+        return True
+
+    async def call(self, client, request, timeout):
+        """Call a service; returns (response or None, why not)."""
+        if not await self.wait_until(client.service_is_ready, min(timeout, 2.0)):
+            return None, f'{client.srv_name} is not available (is mavlink_bridge running?)'
+        future = client.call_async(request)
+        if not await self.wait_until(future.done, timeout):
+            client.remove_pending_request(future)
+            return None, f'no answer from {client.srv_name} within {timeout:g} s'
+        return future.result(), ''
+
+    # team commands ---------------------------------------------------------------------------
+    def _snapshot(self):
+        with self.lock:
+            return ({n: self.watchdog.health.get(n) for n in self.names},
+                    {n: self.watchdog.drones[n].vehicle for n in self.names},
+                    {n: self.watchdog.drones[n].robust_position() for n in self.names})
+
+    async def team_hold(self, reason='operator'):
+        order = self.hold(f'operator hold: {reason}' if reason else 'operator hold')
+        timeout = self.value('hold_confirm_timeout')
+
+        def confirmed(name):
+            record = self.watchdog.drones[name]
+            return record.tracking is not None and record.tracking.hold_id >= order.hold_id
+
+        await self.wait_until(lambda: all(confirmed(n) for n in self.names), timeout)
+        health, vehicles, _ = self._snapshot()
+        failed, notes = [], []
+        for name in self.names:
+            if not confirmed(name):
+                failed.append(name)
+                notes.append(f'{name}: its controller did not confirm within {timeout:g} s'
+                             + (f' ({health[name].problem})' if health[name] and
+                                health[name].problem else ''))
+            elif vehicles[name] is not None and vehicles[name].landed_state == \
+                    VehicleState.LANDED_STATE_IN_AIR and not vehicles[name].accepting:
+                failed.append(name)
+                notes.append(f'{name}: in the air but not accepting setpoints (mode '
+                             f'{vehicles[name].mode or "?"})')
+        message = (f'team hold {order.hold_id}: every controller stops the plans up to switch '
+                   f'{order.switch_id} and hovers')
+        return not failed, message + ('; ' + '; '.join(notes) if notes else ''), failed
+
+    async def _land_each(self, names, what):
+        futures = {}
+        for name in names:
+            futures[name] = self.executor.create_task(
+                self.call, self.clients[name]['land'], Trigger.Request(),
+                self.value('command_timeout'))
+        failed, notes = [], []
+        for name, task in futures.items():
+            response, why = await task
+            if response is None or not response.success:
+                failed.append(name)
+                notes.append(f'{name}: {why or response.message}')
+        return failed, notes
+
+    async def team_land(self, emergency=False, reason=''):
+        what = 'emergency land' if emergency else 'land'
+        order = self.hold(f'{what}' + (f': {reason}' if reason else ''))
+        health, vehicles, positions = self._snapshot()
+        airborne = [n for n in self.names if vehicles[n] is not None and
+                    vehicles[n].landed_state != VehicleState.LANDED_STATE_ON_GROUND]
+        known = [n for n in self.names if positions[n] is not None]
+        stacked = stacked_pairs([positions[n] for n in known], known, self.value('radius'))
+        refused, notes = [], []
+        if not emergency:
+            for lower, upper, distance in stacked:
+                if upper in airborne and upper not in refused:
+                    refused.append(upper)
+                    notes.append(f'{upper}: not landed, it is above {lower} ({distance:.2f} m '
+                                 'apart horizontally): switch to a flat formation first, or '
+                                 'use formation emergency')
+        to_land = [n for n in airborne if n not in refused]
+        failed, more = await self._land_each(to_land, what)
+        notes += more
+        if emergency and stacked:
+            notes.append('warning: stacked pairs land onto each other: ' + ', '.join(
+                f'{upper} above {lower}' for lower, upper, _ in stacked))
+        landing = [n for n in to_land if n not in failed]
+        message = (f'{what}: team hold {order.hold_id}, '
+                   f'{len(landing)} drone(s) landing ({", ".join(landing) or "none"})')
+        if len(airborne) < len(self.names):
+            message += f', {len(self.names) - len(airborne)} already on the ground'
+        failed = refused + failed
+        return not failed, message + ('; ' + '; '.join(notes) if notes else ''), failed
+
+    async def team_takeoff(self, altitude, stagger=0.0, timeout=0.0):
+        if not (math.isfinite(altitude) and altitude > 0.0):
+            return False, f'altitude must be a finite height > 0 m, got {altitude}', []
+        if not (math.isfinite(stagger) and stagger >= 0.0):
+            return False, f'stagger must be a finite number >= 0 s, got {stagger}', []
+        timeout = timeout if (math.isfinite(timeout) and timeout > 0.0) \
+            else self.value('takeoff_timeout')
+        health, vehicles, _ = self._snapshot()
+        sick = [n for n in self.names if health[n] is None or not health[n].healthy]
+        if sick:
+            return False, 'takeoff refused: ' + '; '.join(
+                f'{n}: {health[n].problem if health[n] else "not judged yet"}' for n in sick), sick
+        # a new flight: no controller may fly a plan of the last one
+        order = self.hold('takeoff: plans of the previous flight end')
+        command_timeout = self.value('command_timeout')
+        failed, notes = [], []
+        grounded = [n for n in self.names if vehicles[n].landed_state !=
+                    VehicleState.LANDED_STATE_IN_AIR]
+        for index, name in enumerate(grounded):
+            if index and stagger:
+                await self.sleep(stagger)
+            clients = self.clients[name]
+            for key, request in (('mode', Trigger.Request()),
+                                 ('arm', SetBool.Request(data=True)),
+                                 ('takeoff', Takeoff.Request(altitude=float(altitude)))):
+                response, why = await self.call(clients[key], request, command_timeout)
+                if response is None or not response.success:
+                    failed.append(name)
+                    notes.append(f'{name}: {key}: {why or response.message}')
+                    break
+        flying = [n for n in self.names if n not in failed]
+
+        def hovering():
+            return all(self.watchdog.drones[n].vehicle is not None
+                       and self.watchdog.drones[n].vehicle.landed_state ==
+                       VehicleState.LANDED_STATE_IN_AIR
+                       and self.watchdog.drones[n].vehicle.accepting for n in flying)
+
+        if not await self.wait_until(hovering, timeout, step=0.1):
+            late = [n for n in flying if not (
+                self.watchdog.drones[n].vehicle.landed_state ==
+                VehicleState.LANDED_STATE_IN_AIR and self.watchdog.drones[n].vehicle.accepting)]
+            failed += late
+            notes += [f'{n}: not hovering and accepting setpoints within {timeout:g} s'
+                      for n in late]
+        message = (f"takeoff to {altitude:g} m (hold {order.hold_id} ended the last flight's "
+                   f'plans): {len(self.names) - len(failed)} of {len(self.names)} drones '
+                   'hovering and accepting setpoints')
+        return not failed, message + ('; ' + '; '.join(notes) if notes else ''), failed
+
+    async def switch(self, fields, timeout):
+        request = SwitchFormation.Request()
+        for key, value in fields.items():
+            if key == 'center':
+                request.center = Point(**dict(zip('xyz', value)))
+            elif key == 'polygon':
+                request.polygon = [Point(x=float(x), y=float(y)) for x, y in value]
+            else:
+                setattr(request, key, value)
+        response, why = await self.call(self.switch_client, request, timeout)
+        if response is None:
+            return {'ok': False, 'message': why.replace('is mavlink_bridge running?',
+                                                        'is pattern_server running?')}
+        return {'ok': bool(response.accepted), 'message': response.message,
+                'switch_id': int(response.switch_id), 'duration': float(response.duration),
+                'min_separation': float(response.min_separation)}
+
+    # ROS services ------------------------------------------------------------------------------
+    async def on_command(self, kind, request, response):
+        if kind == 'hold':
+            result = await self.team_hold(request.reason)
+        else:
+            result = await self.team_land(kind == 'emergency', request.reason)
+        response.success, response.message, response.failed = result[0], result[1], result[2]
+        return response
+
+    async def on_takeoff(self, request, response):
+        result = await self.team_takeoff(request.altitude, request.stagger, request.timeout)
+        response.success, response.message, response.failed = result[0], result[1], result[2]
+        return response
+
+    # status --------------------------------------------------------------------------------
+    def status(self):
+        """The team's state as one JSON-able dict (what ``formation status`` prints)."""
+        now = self.now()
+        with self.lock:
+            watchdog = self.watchdog
+            drones = []
+            for name in self.names:
+                record, health = watchdog.drones[name], watchdog.health.get(name)
+                vehicle, tracking = record.vehicle, record.tracking
+                position = record.robust_position()
+                drones.append({
+                    'drone': name,
+                    'healthy': bool(health and health.healthy),
+                    'problem': health.problem if health else 'not judged yet',
+                    'position': None if position is None else [float(v) for v in position],
+                    'link': None if vehicle is None else (
+                        'up' if health and health.link_ok else 'lost'),
+                    'link_problem': '' if health is None or health.link_ok else
+                    next((p for p in health.problem.split('; ') if 'link' in p or
+                          'vehicle state' in p), ''),
+                    'armed': None if vehicle is None else vehicle.armed,
+                    'mode': None if vehicle is None else vehicle.mode,
+                    'landed': None if vehicle is None else _LANDED.get(vehicle.landed_state, '?'),
+                    'accepting': None if vehicle is None else vehicle.accepting,
+                    'ready': None if vehicle is None else vehicle.ready,
+                    'not_ready_reason': '' if vehicle is None else vehicle.not_ready_reason,
+                    'battery_voltage': None if vehicle is None or
+                    not math.isfinite(vehicle.battery_voltage) else vehicle.battery_voltage,
+                    'battery_remaining': None if vehicle is None or vehicle.battery_remaining < 0
+                    else vehicle.battery_remaining,
+                    'tracking': None if tracking is None or not (
+                        health and health.controller_ok) else _TRACKING.get(tracking.state, '?'),
+                    'acting': None if tracking is None else tracking.acting,
+                    'error': None if tracking is None or not tracking.acting or
+                    not math.isfinite(tracking.error) else tracking.error,
+                    's_dot': None if tracking is None or not math.isfinite(tracking.s_dot)
+                    else tracking.s_dot,
+                })
+            plan = watchdog.current_plan()
+            hold = watchdog.last_hold
+            pattern = None
+            if plan is not None:
+                pattern = {'switch_id': plan.switch_id, 'pattern': plan.pattern,
+                           'start': plan.start, 'duration': plan.duration,
+                           'min_separation': plan.min_separation,
+                           'held': hold is not None and plan.switch_id <= hold.switch_id,
+                           'refused': plan.refused}
+            return {'now': now, 'source': 'supervisor', 'uptime': time.monotonic() - self.started,
+                    'healthy': watchdog.team_healthy(), 'drones': drones, 'pattern': pattern,
+                    'hold': None if hold is None else {
+                        'hold_id': hold.hold_id, 'stamp': hold.stamp, 'reason': hold.reason,
+                        'switch_id': hold.switch_id}}
+
+    def destroy_node(self):
+        if self.server is not None:
+            self.server.close()
+            self.server = None
+        return super().destroy_node()
+
+
+class SocketServer:
+    """The supervisor's operator socket: one thread accepting, one thread per connection.
+
+    A request is one JSON object on one line: ``{"op": OP, ...}`` with OP ``status``,
+    ``hold``, ``land``, ``emergency``, ``takeoff`` (``altitude``, ``stagger``, ``timeout``) or
+    ``switch`` (``fields``, ``timeout``); the answer is one JSON object on one line with at
+    least ``ok`` and ``message``. Commands run as tasks of the node's executor, exactly what
+    the ROS services run.
+    """
+
+    def __init__(self, node, address):
+        self.node = node
+        self.address = address
+        self.socket = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            self.socket.bind(address)
+        except OSError as error:
+            self.socket.close()
+            raise RuntimeError(f'another supervisor already serves this ROS domain '
+                               f'({address[1:].decode()}: {error.strerror})') from None
+        self.socket.listen(16)
+        self.closed = False
+        self.thread = threading.Thread(target=self._accept, name='operator-socket',
+                                       daemon=True)
+        self.thread.start()
+
+    def close(self):
+        self.closed = True
+        try:
+            self.socket.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        self.socket.close()
+
+    def _accept(self):
+        while not self.closed:
+            try:
+                connection, _ = self.socket.accept()
+            except OSError:
+                return
+            threading.Thread(target=self._serve, args=(connection,), daemon=True).start()
+
+    def _serve(self, connection):
+        with connection:
+            try:
+                connection.settimeout(5.0)
+                data = b''
+                while not data.endswith(b'\n') and len(data) < 1 << 20:
+                    chunk = connection.recv(65536)
+                    if not chunk:
+                        break
+                    data += chunk
+                request = json.loads(data.decode() or 'null')
+                connection.settimeout(None)
+                answer = self.answer(request)
+            except (ValueError, TypeError, KeyError) as error:
+                answer = {'ok': False, 'message': f'bad request: {error}'}
+            except OSError:
+                return
+            try:
+                connection.sendall(json.dumps(answer).encode() + b'\n')
+            except OSError:
+                pass
+
+    def _run(self, coroutine_function, *args, timeout):
+        """Run a coroutine on the node's executor; wait for it here (another thread)."""
+        executor = self.node.executor
+        if executor is None:
+            raise RuntimeError('the supervisor is not spinning')
+        done = threading.Event()
+        task = executor.create_task(coroutine_function, *args)
+        task.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout):
+            return None
+        return task.result()
+
+    def answer(self, request):
+        if not isinstance(request, dict) or 'op' not in request:
+            raise ValueError('expected a JSON object with "op"')
+        node, op = self.node, request['op']
+        if op == 'status':
+            return {'ok': True, 'message': '', 'status': node.status()}
+        if op in ('hold', 'land', 'emergency'):
+            reason = str(request.get('reason', ''))
+            function = node.team_hold if op == 'hold' else partial(node.team_land,
+                                                                   op == 'emergency')
+            result = self._run(function, reason, timeout=60.0)
+        elif op == 'takeoff':
+            timeout = float(request.get('timeout', 0.0))
+            result = self._run(node.team_takeoff, float(request['altitude']),
+                               float(request.get('stagger', 0.0)), timeout,
+                               timeout=(timeout or node.value('takeoff_timeout')) + 60.0)
+        elif op == 'switch':
+            timeout = float(request.get('timeout', 90.0))
+            result = self._run(node.switch, dict(request['fields']), timeout,
+                               timeout=timeout + 5.0)
+            return result or {'ok': False, 'message': 'the supervisor did not finish in time'}
+        else:
+            raise ValueError(f'unknown op {op!r}')
+        if result is None:
+            return {'ok': False, 'message': 'the supervisor did not finish in time'}
+        ok, message, failed = result
+        return {'ok': bool(ok), 'message': message, 'failed': list(failed)}
+
+
+def main(args=None):
+    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in spin, the context stays
+    # valid until the node is destroyed (no callback publishes on a shut-down context)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = Supervisor()
+    except (ValueError, RuntimeError, ParameterException) as error:
+        print(f'supervisor: error: {" ".join(str(error).split())}', file=sys.stderr,
+              flush=True)
+        rclpy.try_shutdown()
+        return 1
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
+        # while nothing arrives
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
