@@ -24,13 +24,18 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f'{self.prog}: error: {" ".join(message.split())} (see --help)\n')
 
 
-def build_parser():
+def build_parser(only=None):
+    """The ``formation`` parser; with ``only`` (a subcommand), the other subcommands' modules
+    are not imported (their parsers are empty placeholders)."""
     parser = OneLineParser(
         prog='formation',
         description='Ground station for indoor quadrotor formation flight.')
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND',
                                        parser_class=OneLineParser)
     for name in COMMANDS:
+        if only is not None and name != only:
+            subparsers.add_parser(name)
+            continue
         module = importlib.import_module(f'ground_station.commands.{name}')
         sub = subparsers.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(sub)
@@ -39,7 +44,9 @@ def build_parser():
 
 
 def main(argv=None):
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # import only the subcommand that runs (an in-flight command must start fast)
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
     if not getattr(args, 'run', None):
         parser.print_help()

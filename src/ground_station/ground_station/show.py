@@ -2,16 +2,17 @@
 
 What ``formation show`` (and ``make demo``) runs:
 
-1. starts the recorder, flight_sim, mavlink_bridge, one rpt_controller per drone,
-   spline_smoother, orca_planner and pattern_server, each through its run script's launch
-   layer (:mod:`ground_station.launch`) with parameters from the team config, logs in
+1. starts the recorder, flight_sim, mavlink_bridge, the supervisor, one rpt_controller per
+   drone, spline_smoother, orca_planner and pattern_server, each through its run script's
+   launch layer (:mod:`ground_station.launch`) with parameters from the team config, logs in
    ``runs/<timestamp>/logs/``;
-2. waits for every vehicle's MAVLink link, switches each to its setpoint mode, arms it and
-   takes it off (bridge services);
+2. waits for every vehicle's MAVLink link and the supervisor's word that every drone is
+   healthy, then takes the team off with the supervisor's ``/formation/takeoff`` (setpoint
+   mode, arm and takeoff of every drone through the bridge);
 3. switches the team through the sequence (``SwitchFormation`` calls), waiting for each
    switch to be flown;
-4. lands and disarms the team, stops every process (the recorder last, so the bag is closed
-   cleanly), and writes the report of the bag.
+4. lands the team (``/formation/land``) and disarms it, stops every process (the recorder
+   last, so the bag is closed cleanly), and writes the report of the bag.
 
 Ctrl-C at any point still stops every process it started.
 """
@@ -147,7 +148,8 @@ class Show:
         parameters = str(self.run_dir / 'params')
         self.processes = ProcessGroup()
         self.bag = self.run_dir / 'flight'
-        nodes = [('recorder', None), ('flight_sim', None), ('mavlink_bridge', None)]
+        nodes = [('recorder', None), ('flight_sim', None), ('mavlink_bridge', None),
+                 ('supervisor', None)]
         nodes += [('rpt_controller', name) for name in self.team.names]
         nodes += [('spline_smoother', None), ('orca_planner', None), ('pattern_server', None)]
         self.named = {}
@@ -214,7 +216,7 @@ class Show:
 
     # ROS side --------------------------------------------------------------------------
     def connect(self):
-        from formation_msgs.msg import TrajectorySet, VehicleState
+        from formation_msgs.msg import TeamHealth, TrajectorySet, VehicleState
         from formation_testing.harness import RosHarness
         from nav_msgs.msg import Odometry
         from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
@@ -233,6 +235,7 @@ class Show:
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.trajectories = self.ros.collect(TrajectorySet, topics.TRAJECTORIES, latched)
+        self.health = self.ros.collect(TeamHealth, topics.HEALTH, latched)
 
     def wait(self, predicate, timeout, what):
         deadline = time.monotonic() + timeout
@@ -259,20 +262,16 @@ class Show:
 
     def take_off(self):
         from formation_msgs.msg import VehicleState
-        from formation_msgs.srv import Takeoff
-        from std_srvs.srv import SetBool, Trigger
+        from formation_msgs.srv import TeamTakeoff
         self.wait(lambda: self._all(lambda s, _: s.connected), 90.0,
                   "every vehicle's MAVLink heartbeat")
         self.say(f'show: {len(self.team.names)} vehicles connected')
-        for name in self.team.names:
-            for srv_type, service, request in (
-                    (Trigger, topics.mode_service(name), Trigger.Request()),
-                    (SetBool, topics.arm_service(name), SetBool.Request(data=True)),
-                    (Takeoff, topics.takeoff_service(name),
-                     Takeoff.Request(altitude=self.altitude))):
-                response = self.call(srv_type, service, request, 30.0)
-                if not response.success:
-                    raise ShowError(f'{service} refused: {response.message}')
+        self.wait(lambda: self.health and self.health[-1].healthy, 90.0,
+                  'the supervisor to report every drone healthy')
+        response = self.call(TeamTakeoff, topics.TAKEOFF,
+                             TeamTakeoff.Request(altitude=self.altitude, timeout=120.0), 180.0)
+        if not response.success:
+            raise ShowError(f'{topics.TAKEOFF} refused: {response.message}')
         self.wait(lambda: self._all(
             lambda s, n: s.landed_state == VehicleState.LANDED_STATE_IN_AIR
             and s.accepting_setpoints and abs(self._height(n) - self.altitude) < 0.25),
@@ -320,11 +319,12 @@ class Show:
 
     def land(self):
         from formation_msgs.msg import VehicleState
-        from std_srvs.srv import SetBool, Trigger
-        for name in self.team.names:
-            response = self.call(Trigger, topics.land_service(name), Trigger.Request(), 30.0)
-            if not response.success:
-                raise ShowError(f'{topics.land_service(name)} refused: {response.message}')
+        from formation_msgs.srv import TeamCommand
+        from std_srvs.srv import SetBool
+        response = self.call(TeamCommand, topics.LAND, TeamCommand.Request(reason='show over'),
+                             60.0)
+        if not response.success:
+            raise ShowError(f'{topics.LAND} refused: {response.message}')
         self.wait(lambda: self._all(
             lambda s, _: s.landed_state == VehicleState.LANDED_STATE_ON_GROUND), 120.0,
             'every drone on the ground')

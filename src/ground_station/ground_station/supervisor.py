@@ -391,7 +391,8 @@ class Watchdog:
                 self.healthy[name] = False
         if fallen and flying:
             order = self.order(now, self._problems(fallen), fallen)
-        elif unhealthy and not in_grace and not self.covered(self.newest_switch()):
+        elif unhealthy and not in_grace and self.newest_switch() > 0 \
+                and not self.covered(self.newest_switch()):
             order = self.order(now, self._problems(unhealthy), unhealthy)
         if order is None:
             order = self._refusals(now)

@@ -22,7 +22,6 @@ DDS discovery (:mod:`ground_station.operator`). The ROS services remain the cont
 from functools import partial
 import json
 import math
-import os
 import socket
 import sys
 import threading
@@ -48,6 +47,7 @@ from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool, Trigger
 
+from ground_station.operator import domain_id
 from ground_station.supervisor import (stacked_pairs, TrackingReport, VehicleReport, Watchdog,
                                        WatchdogConfig)
 
@@ -58,6 +58,8 @@ STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
 STATUS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 HOLD_MODES = {'plan': TeamHold.MODE_PLAN, 'brake': TeamHold.MODE_BRAKE}
+#: After the supervisor's own timer stalled, s to wait before judging again (the queue drains).
+STALL_SETTLE = 0.25
 _TRACKING = {TrackingStatus.STATE_HOLD: 'hold', TrackingStatus.STATE_TRACKING: 'tracking',
              TrackingStatus.STATE_FINISHED: 'finished', TrackingStatus.STATE_STALE: 'stale'}
 _LANDED = {VehicleState.LANDED_STATE_ON_GROUND: 'ground', VehicleState.LANDED_STATE_IN_AIR: 'air',
@@ -108,12 +110,6 @@ def _check(name, value):
     return None
 
 
-def domain_id():
-    """The ROS domain id of this process (``ROS_DOMAIN_ID``, default 0)."""
-    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
-    return int(text) if text else 0
-
-
 class Supervisor(Node):
     """Health watchdog, team hold and team commands (see the module docstring)."""
 
@@ -131,6 +127,8 @@ class Supervisor(Node):
         self.last_health_time = -math.inf
         self.vehicle_states = {}
         self.hold_message = None
+        self.last_tick = None
+        self.judge_after = -math.inf
         self.group = ReentrantCallbackGroup()
 
         self.hold_publisher = self.create_publisher(TeamHold, topics.TEAM_HOLD, LATCHED)
@@ -150,7 +148,7 @@ class Supervisor(Node):
                                  LATCHED)
         self.create_subscription(PlanStatus, topics.PLAN_STATUS, self.on_plan_status,
                                  STATUS_QOS)
-        self.clients = {name: {
+        self.bridge = {name: {
             'mode': self.create_client(Trigger, topics.mode_service(name),
                                        callback_group=self.group),
             'arm': self.create_client(SetBool, topics.arm_service(name),
@@ -264,6 +262,17 @@ class Supervisor(Node):
     # the watchdog --------------------------------------------------------------------------
     def on_timer(self):
         now = self.now()
+        period = 1.0 / self.value('rate')
+        if self.last_tick is not None and now - self.last_tick > max(3.0 * period, 0.1):
+            # this process stalled (a loaded machine): the messages queued meanwhile are
+            # older than they look; let the executor take them before judging again
+            self.judge_after = now + STALL_SETTLE
+            self.get_logger().warning(f'the supervisor stalled for {now - self.last_tick:.2f} '
+                                      f's; judging again in {STALL_SETTLE:g} s',
+                                      throttle_duration_sec=10.0)
+        self.last_tick = now
+        if now < self.judge_after:
+            return
         with self.lock:
             order = self.watchdog.update(now)
             health = self.health_message(now)
@@ -374,7 +383,7 @@ class Supervisor(Node):
         futures = {}
         for name in names:
             futures[name] = self.executor.create_task(
-                self.call, self.clients[name]['land'], Trigger.Request(),
+                self.call, self.bridge[name]['land'], Trigger.Request(),
                 self.value('command_timeout'))
         failed, notes = [], []
         for name, task in futures.items():
@@ -435,7 +444,7 @@ class Supervisor(Node):
         for index, name in enumerate(grounded):
             if index and stagger:
                 await self.sleep(stagger)
-            clients = self.clients[name]
+            clients = self.bridge[name]
             for key, request in (('mode', Trigger.Request()),
                                  ('arm', SetBool.Request(data=True)),
                                  ('takeoff', Takeoff.Request(altitude=float(altitude)))):

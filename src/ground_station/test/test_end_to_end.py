@@ -71,8 +71,12 @@ def _pipeline(ros):
             drones=NAMES, ports=ports, homes=[v for h in HOMES for v in h])),
         MavlinkBridge(context=ros.context, parameter_overrides=_params(
             drones=NAMES, urls=[f'udpout:127.0.0.1:{p}' for p in ports])),
+        # no supervisor here: one executor stalls every node while the planner and the
+        # smoother work (the autopilots coast on their last setpoint meanwhile), and the
+        # supervisor's plan gate rightly refuses a plan the drones drifted away from; the
+        # supervisor is covered by the run-script test below and the fault tests
         PatternServer(context=ros.context, parameter_overrides=_params(
-            drones=NAMES, radius=plan_radius, half_height=HALF_HEIGHT)),
+            drones=NAMES, radius=plan_radius, half_height=HALF_HEIGHT, require_health=False)),
         OrcaPlannerNode(context=ros.context, parameter_overrides=_params(
             radius=plan_radius, half_height=HALF_HEIGHT)),
         SplineSmoother(context=ros.context),
@@ -198,7 +202,7 @@ def test_the_same_switch_with_node_processes_started_by_the_run_scripts(tmp_path
     # every process was started through its run script, $FORMATION_ROOT/scripts/<node>, and
     # is gone now
     scripts = Path(os.environ['FORMATION_ROOT']).resolve() / 'scripts'
-    assert len(show.named) == 6 + len(NAMES)
+    assert len(show.named) == 7 + len(NAMES)
     for label, process in show.named.items():
         command = Path(process.args[0])
         assert command.parent.resolve() == scripts and label.startswith(command.name), \
@@ -285,7 +289,7 @@ def test_ctrl_c_stops_every_process_of_the_show(tmp_path):
         children = _descendants(show.pid)
         started = [line for line in text.splitlines() if line.startswith('show: started ')
                    and '(pid ' in line]
-        assert len(started) == 6 + len(names), text
+        assert len(started) == 7 + len(names), text
         pids = {int(line.split('(pid ')[1].split(')')[0]) for line in started}
         assert pids <= set(children), (pids, children)
         time.sleep(2.0)     # into the takeoff, and the recorder has heard every drone
@@ -379,5 +383,5 @@ def test_the_show_says_which_processes_did_not_start_through_their_run_script(
     assert any(line.startswith('show: started pattern_server (pid ')
                and f'no executable {root / "scripts" / "pattern_server"}: the launch layer '
                f'directly, {fallback}' in line for line in lines), lines
-    assert f'{6 + len(NAMES)} node processes, 1 of them with their scripts/ run script' \
+    assert f'{7 + len(NAMES)} node processes, 1 of them with their scripts/ run script' \
         in lines[-1]

@@ -38,7 +38,8 @@ def _formation(ros, *args, timeout=60.0):
 def _server(ros):
     node = ros.add(PatternServer(context=ros.context, parameter_overrides=[
         Parameter('drones', value=NAMES), Parameter('radius', value=0.9),
-        Parameter('wait_for_trajectories', value=False)]))
+        Parameter('wait_for_trajectories', value=False),
+        Parameter('require_health', value=False)]))
     poses = {name: ros.publisher(PoseStamped, topics.uwb_pose(name), qos_profile_sensor_data)
              for name in NAMES}
     return node, poses

@@ -12,8 +12,8 @@ from rclpy.qos import qos_profile_sensor_data
 from geometry_msgs.msg import Point, PoseStamped
 from std_msgs.msg import Header
 
-from formation_msgs.msg import (BSplineTrajectory, FormationGoals, PlanCheck, PlanStatus,
-                                TrajectorySet, VehicleState)
+from formation_msgs.msg import (BSplineTrajectory, DroneHealth, FormationGoals, PlanCheck,
+                                PlanStatus, TeamHealth, TeamHold, TrajectorySet, VehicleState)
 from formation_msgs.srv import ListPatterns, SwitchFormation
 
 from formation_core import separation, topics
@@ -31,6 +31,8 @@ WAIT = 30.0
 
 
 def make_server(ros, **parameters):
+    """A server; without the supervisor's health unless the test asks for it."""
+    parameters.setdefault('require_health', False)
     overrides = [Parameter(name, value=value) for name, value in parameters.items()]
     return ros.add(PatternServer(context=ros.context, parameter_overrides=overrides))
 
@@ -340,3 +342,59 @@ def test_parameters_are_validated(ros):
     assert not server.set_parameters([Parameter('drones', value=['x'])])[0].successful
     assert server.set_parameters([Parameter('radius', value=0.5)])[0].successful
     assert server.settings().vehicle.radius == 0.5
+
+
+# the supervisor's health and team hold --------------------------------------------------------
+def _health(ros, server, problems=None, stamp=None):
+    problems = problems or {}
+    msg = TeamHealth(healthy=not problems, drones=[
+        DroneHealth(drone=name, healthy=name not in problems, problem=problems.get(name, ''))
+        for name in NAMES])
+    msg.header.stamp = seconds_stamp(server.now() if stamp is None else stamp)
+    publisher = ros.publisher(TeamHealth, topics.HEALTH, latched_qos())
+    publisher.publish(msg)
+    ros.wait_for(lambda: server.health is not None and server.health[1] ==
+                 {d.drone: (d.healthy, d.problem) for d in msg.drones}, WAIT,
+                 'the health at the server')
+    return publisher
+
+
+def test_switches_wait_for_the_supervisor_to_say_every_drone_is_healthy(ros):
+    server = make_server(ros, wait_for_trajectories=False, require_health=True,
+                         health_timeout=1.0)
+    feed_poses(ros, server, positions=FLOOR)
+    response = switch(ros, pattern='circle')
+    assert not response.accepted and 'no health report from the supervisor' in response.message
+    _health(ros, server, {'drone_2': 'controller silent for 2.3 s'})
+    response = switch(ros, pattern='circle')
+    assert not response.accepted
+    assert 'unhealthy: drone_2 (controller silent for 2.3 s)' in response.message
+    assert 'drone_1' not in response.message
+    _health(ros, server)
+    assert switch(ros, pattern='circle').accepted
+    ros.spin_for(1.2)               # the supervisor went silent: its report is too old
+    response = switch(ros, pattern='octagon')
+    assert not response.accepted and 's old (is it still running?)' in response.message
+
+
+def test_a_team_hold_cancels_the_awaited_switch_and_ends_the_held_plan(ros):
+    server = make_server(ros, response_timeout=2.0)
+    goals = ros.collect(FormationGoals, topics.GOALS, latched_qos())
+    feed_poses(ros, server, positions=FLOOR)
+    future = call_async(ros, pattern='circle')
+    ros.wait_for(lambda: goals, WAIT, 'the goals')
+    hold = TeamHold(hold_id=2, switch_id=goals[-1].switch_id, reason='drone_3: controller '
+                    'silent for 0.3 s', mode=TeamHold.MODE_PLAN, stop_time=1.0)
+    hold.header.stamp = seconds_stamp(server.now())
+    ros.publisher(TeamHold, topics.TEAM_HOLD, latched_qos()).publish(hold)
+    ros.wait_for(future.done, WAIT, 'the switch response')
+    response = future.result()
+    assert not response.accepted
+    assert 'cancelled by team hold 2 (drone_3: controller silent' in response.message
+    # a late trajectory set of the held switch keeps nothing busy and leaves no formation
+    ros.publisher(TrajectorySet, topics.TRAJECTORIES, latched_qos()).publish(
+        trajectory_set(goals[-1], now=server.now()))
+    ros.spin_for(0.5)
+    assert server.flight is None and not server.formation
+    response = switch(ros, pattern='octagon')
+    assert response.switch_id > hold.switch_id

@@ -20,7 +20,7 @@ def test_switch_served_by_the_executable(ros, processes):
     server = processes.start([executable('pattern_server', 'pattern_server'), '--ros-args',
                               '-p', f'drones:=[{",".join(NAMES)}]',
                               '-p', 'wait_for_trajectories:=false',
-                              '-p', 'pose_timeout:=30.0'])
+                              '-p', 'pose_timeout:=30.0', '-p', 'require_health:=false'])
     publishers = [ros.publisher(PoseStamped, topics.uwb_pose(name), qos_profile_sensor_data)
                   for name in NAMES]
     client = ros.helper.create_client(SwitchFormation, topics.SWITCH)

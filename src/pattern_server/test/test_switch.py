@@ -175,3 +175,20 @@ def test_robust_position_ignores_an_outlier():
     np.testing.assert_allclose(switch.robust_position(samples), (1.045, 2.0, 3.0))
     with pytest.raises(ValueError, match='at least one'):
         switch.robust_position([])
+
+
+def test_check_health_names_the_unhealthy_and_a_silent_supervisor():
+    names = ['a', 'b', 'c']
+    with pytest.raises(switch.Refused, match='no health report from the supervisor'):
+        switch.check_health(names, None, 10.0, 1.0)
+    good = (9.5, {n: (True, '') for n in names})
+    switch.check_health(names, good, 10.0, 1.0)
+    with pytest.raises(switch.Refused, match=r'2.5 s old \(is it still running\?\)'):
+        switch.check_health(names, good, 12.0, 1.0)
+    sick = (9.5, {'a': (True, ''), 'b': (False, 'link lost: no telemetry from the bridge for '
+                                                '0.6 s'), 'c': (True, '')})
+    with pytest.raises(switch.Refused, match=r'unhealthy: b \(link lost: no telemetry') as info:
+        switch.check_health(names, sick, 10.0, 1.0)
+    assert "'a'" not in str(info.value) and 'a (' not in str(info.value)
+    with pytest.raises(switch.Refused, match=r'c \(not supervised'):
+        switch.check_health(names, (9.5, {'a': (True, ''), 'b': (True, '')}), 10.0, 1.0)

@@ -73,8 +73,8 @@ PARAMETERS = {
     'kalman.command_input': (True, 'the filter propagates with the commanded acceleration'),
     'vehicle_timeout': (2.5, 'a vehicle state older than this no longer says the vehicle acts '
                              'on setpoints, s'),
-    'join_tolerance': (0.75, 'a trajectory is refused when the drone is farther than this from '
-                             'where it asks the drone to be, m'),
+    'join_tolerance': (0.75, 'a late trajectory is joined only when the drone is within this of '
+                             'its reference, m'),
     'late_start': (0.5, 'a trajectory taken over more than this after its start is late and '
                         'joined only where the drone is on it, s'),
 }
@@ -228,7 +228,7 @@ class RptController(Node):
                 f'{error}; ignored')
             return
         now = self.now()
-        if self.tracker.on_trajectory(curve, start, msg.switch_id, now=now):
+        if self.tracker.on_trajectory(curve, start, msg.switch_id):
             self.get_logger().info(
                 f'trajectory switch_id={msg.switch_id} ({curve.duration:.1f} s) starts in '
                 f'{start - now:.2f} s')

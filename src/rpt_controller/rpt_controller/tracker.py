@@ -20,15 +20,15 @@ Rules (the lead's contracts, DESIGN.md and the issues):
   setpoint: the difference between the last setpoint and the new reference's command fades out
   over ``blend_time`` (bumpless transfer; the integral is left alone). After its end the
   tracker holds the end point (``FINISHED``).
-* Stale plans (never fly toward a plan the drone is not on): a trajectory is *refused* (and
-  its switch id reported as ``refused_switch_id``) when the drone is more than
-  ``join_tolerance`` from where it asks the drone to be: from its first point when it arrives
-  before its start (checked at once if the estimate is fresh, and again at the start), and,
-  when it is taken over more than ``late_start`` after its start stamp (a controller that came
-  up after the plan started, or one that already ended), from its reference at that time.
-  A trajectory is also refused while the vehicle is known not to act, and a running one is
-  dropped (hold where the drone is) when the vehicle stops acting: landing, a lost link or a
-  dead bridge end the plan, and the next takeoff does not replay it.
+* Stale plans (never fly toward a plan the drone is not on): a trajectory taken over more
+  than ``late_start`` after its start stamp (a controller that came up after the plan
+  started, or one that already ended) is *refused*, and its switch id reported as
+  ``refused_switch_id``, unless the drone is within ``join_tolerance`` of the plan's reference
+  at that time. A trajectory is also refused while the vehicle is known not to act, and a
+  running one is dropped (hold where the drone is) when the vehicle stops acting: landing, a
+  lost link or a dead bridge end the plan, and the next takeoff does not replay it. (Whether
+  an on-time plan starts where the team is, is the supervisor's plan gate: a plan holds only
+  if every drone flies it, so one drone alone must not refuse it.)
 * Team hold (:meth:`Tracker.on_hold`, the supervisor's ``TeamHold``): every trajectory of a
   switch up to the hold's switch id is stopped (running) or cancelled (waiting, or arriving
   later). A running one stops over ``stop_time`` from the hold stamp: ``MODE_PLAN`` ramps the
@@ -106,8 +106,8 @@ class TrackerConfig:
         A vehicle state older than this no longer says the vehicle acts, s (the bridge
         publishes one every second and on every change).
     join_tolerance : float
-        Largest distance, m, between the drone and where a trajectory asks it to be for the
-        tracker to fly it (see the stale-plan rule).
+        Largest distance, m, between the drone and a late trajectory's reference for the
+        tracker to join it (see the stale-plan rule).
     late_start : float
         A trajectory taken over more than this after its start stamp is late, s.
     """
@@ -324,14 +324,12 @@ class Tracker:
         or gone stale); unknown (never heard: no bridge in the loop) is not "known"."""
         return self.accepting is not None and not self.acting_at(now)
 
-    def on_trajectory(self, curve, start, switch_id=0, now=None):
+    def on_trajectory(self, curve, start, switch_id=0):
         """A trajectory that takes over at absolute time ``start`` (s).
 
         The newest one wins: it replaces a trajectory still waiting for its start. A repeat of
         the active or waiting one (same switch id and start) is ignored, and so is one that a
-        team hold cancelled (switch id up to the hold's). With ``now`` (s), a trajectory that
-        has not started is checked at once against the fresh estimate (its first point within
-        ``join_tolerance``) and refused if the drone is not there.
+        team hold cancelled (switch id up to the hold's).
 
         Returns
         -------
@@ -347,15 +345,7 @@ class Tracker:
             self._refuse(switch_id, f'switch {switch_id} was cancelled by team hold '
                                     f'{self.hold_id}', quiet=True)
             return False
-        plan = Plan(curve=curve, start=float(start), switch_id=int(switch_id))
-        if now is not None and now < plan.start and not self.stale_at(now):
-            position, _ = self.filter.estimate(now)
-            reason = self._off_plan(plan, curve.evaluate(curve.start), position,
-                                    'its first point')
-            if reason is not None:
-                self._refuse(plan.switch_id, reason)
-                return False
-        self.pending = plan
+        self.pending = Plan(curve=curve, start=float(start), switch_id=int(switch_id))
         return True
 
     def on_hold(self, stamp, switch_id, mode=HOLD_PLAN, stop_time=1.0, hold_id=0):
@@ -459,12 +449,10 @@ class Tracker:
             self._refuse(plan.switch_id, 'the vehicle does not act on setpoints (not accepting, '
                                          'landed or no fresh vehicle state)')
             return False
-        if position is not None:
-            late = now - plan.start > self.config.late_start
-            wanted = plan.curve.evaluate(max(plan.s, plan.curve.start)) if late \
-                else plan.curve.evaluate(plan.curve.start)
+        if position is not None and now - plan.start > self.config.late_start:
+            wanted = plan.curve.evaluate(max(plan.s, plan.curve.start))
             where = (f'its reference {now - plan.start:.2f} s after its start (it started '
-                     'before this controller could join it)' if late else 'its first point')
+                     'before this controller could join it)')
             reason = self._off_plan(plan, wanted, position, where)
             if reason is not None:
                 self._refuse(plan.switch_id, reason)

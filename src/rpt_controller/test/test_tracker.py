@@ -353,7 +353,7 @@ def test_a_plan_that_started_before_the_controller_came_up_is_not_flown_from_els
     plant.t = 100.0
     plant.run(0.6)
     old = line([1.0, 5.0, 2.0], [1.0, 7.0, 2.0], 10.0)
-    assert tracker.on_trajectory(old, 100.6 - 45.9, switch_id=3, now=plant.t)
+    assert tracker.on_trajectory(old, 100.6 - 45.9, switch_id=3)
     steps = plant.run(2.0)
     assert all(s.state == STATE_HOLD and s.switch_id == 0 for s in steps)
     assert tracker.refused_switch_id == 3 and tracker.pending is None
@@ -367,22 +367,11 @@ def test_a_late_plan_is_joined_when_the_drone_is_on_it():
     plant.t = 100.0
     plant.run(0.6)
     ended = line([1.0, 5.0, 2.0], [1.0, 7.0, 2.0], 10.0)   # ended 20 s ago, where it holds
-    tracker.on_trajectory(ended, 70.0, switch_id=3, now=plant.t)
+    tracker.on_trajectory(ended, 70.0, switch_id=3)
     steps = plant.run(1.0)
     assert steps[-1].state == STATE_FINISHED and steps[-1].switch_id == 3
     assert tracker.refused_switch_id == 0
     np.testing.assert_allclose(plant.p, [1.0, 7.0, 2.0], atol=0.02)
-
-
-def test_a_plan_starting_far_from_the_drone_is_refused_when_it_arrives():
-    tracker = Tracker()
-    plant = Plant(tracker, [3.0, 5.0, 2.0])
-    plant.run(0.6)
-    far = line([3.0, 6.0, 2.0], [4.0, 8.0, 2.0], 6.0)       # starts 1 m away
-    assert not tracker.on_trajectory(far, plant.t + 2.0, switch_id=5, now=plant.t)
-    assert tracker.refused_switch_id == 5 and tracker.pending is None
-    near = line([3.2, 5.1, 2.0], [4.0, 8.0, 2.0], 6.0)      # 0.22 m: a normal re-plan
-    assert tracker.on_trajectory(near, plant.t + 2.0, switch_id=6, now=plant.t)
 
 
 def test_landing_ends_the_plan_and_the_next_takeoff_does_not_replay_it():
@@ -390,7 +379,7 @@ def test_landing_ends_the_plan_and_the_next_takeoff_does_not_replay_it():
     plant = Plant(tracker, [1.0, 1.0, 2.0])
     plant.run(0.6)
     plan = line([1.0, 1.0, 2.0], [3.0, 1.0, 2.0], 4.0)
-    tracker.on_trajectory(plan, plant.t + 0.1, switch_id=2, now=plant.t)
+    tracker.on_trajectory(plan, plant.t + 0.1, switch_id=2)
     finished = plant.run(6.0)
     assert finished[-1].state == STATE_FINISHED
     tracker.on_vehicle_state(False, landed=True)            # landed at the end point
@@ -405,7 +394,7 @@ def test_landing_ends_the_plan_and_the_next_takeoff_does_not_replay_it():
     assert all(s.state == STATE_HOLD for s in again)
     np.testing.assert_allclose(plant.p, [1.0, 1.0, 2.0], atol=0.05)
     # the latched set delivered again (a restart of the smoother, say) is refused
-    assert not tracker.on_trajectory(plan, plant.t - 7.0, switch_id=2, now=plant.t) \
+    assert not tracker.on_trajectory(plan, plant.t - 7.0, switch_id=2) \
         or tracker.pending is not None
     plant.run(0.5)
     assert tracker.active is None and tracker.refused_switch_id == 2
@@ -419,7 +408,7 @@ def _flying(mode_plan=True):
     curve = BSplineCurve(clamped_uniform_knots(5, 8.0), np.array(
         [[1.0, 1.0, 2.0], [1.0, 1.0, 2.0], [2.5, 1.5, 2.0], [3.5, 3.5, 2.5], [2.5, 5.0, 2.5],
          [2.0, 6.0, 2.5], [2.0, 6.0, 2.5], [2.0, 6.0, 2.5]]), 3)
-    tracker.on_trajectory(curve, plant.t + 0.1, switch_id=4, now=plant.t)
+    tracker.on_trajectory(curve, plant.t + 0.1, switch_id=4)
     plant.run(3.0)
     return tracker, plant, curve
 
@@ -455,7 +444,7 @@ def test_a_team_hold_stops_a_flying_plan_over_the_stop_time(mode):
     assert 0.8 < speed < 1.2
     assert jump(steps) < speed / 1.0 + 0.2
     # it stays there: the plan is over for good, and a repeat of it is not flown again
-    assert not tracker.on_trajectory(curve, start, switch_id=4, now=plant.t)
+    assert not tracker.on_trajectory(curve, start, switch_id=4)
     assert plant.run(1.0)[-1].state == STATE_HOLD
 
 
@@ -464,13 +453,11 @@ def test_a_team_hold_cancels_waiting_and_later_plans_it_covers_but_not_newer_one
     plant = Plant(tracker, [1.0, 1.0, 2.0])
     plant.run(0.6)
     here = [1.0, 1.0, 2.0]
-    tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 2.0, 7, now=plant.t)
+    tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 2.0, 7)
     tracker.on_hold(plant.t, 8, HOLD_PLAN, 1.0, hold_id=3)
     assert tracker.pending is None
-    assert not tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 2.0, 8,
-                                     now=plant.t)
-    assert tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 0.5, 9,
-                                 now=plant.t)
+    assert not tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 2.0, 8)
+    assert tracker.on_trajectory(line(here, [2.0, 1.0, 2.0], 3.0), plant.t + 0.5, 9)
     steps = plant.run(5.0)
     assert steps[-1].state == STATE_FINISHED and steps[-1].switch_id == 9
     # an older hold (a second supervisor's, or a repeat) changes nothing

@@ -1,3 +1,8 @@
-"""Subcommands of ``formation``, in help order. Add a module here and its name to COMMANDS."""
+"""Subcommands of ``formation``, in help order. Add a module here and its name to COMMANDS.
 
-COMMANDS = ['plan', 'check', 'switch', 'patterns', 'status', 'show', 'record', 'replay', 'report']
+A module is imported only when its subcommand runs (or for ``formation --help``), so that the
+operator's in-flight commands start fast; keep their top-level imports light.
+"""
+
+COMMANDS = ['takeoff', 'switch', 'hold', 'land', 'emergency', 'status', 'patterns', 'show',
+            'plan', 'check', 'record', 'replay', 'report']

@@ -1,10 +1,11 @@
-"""``formation switch PATTERN``: ask pattern_server for a formation and wait for the answer."""
+"""``formation switch PATTERN``: ask pattern_server for a formation and wait for the answer.
+
+Through the supervisor's socket when one runs on this machine (it relays the request to
+pattern_server, already discovered: no ROS start-up here), else by calling
+``/formation/switch`` through ROS.
+"""
 
 import math
-
-from formation_core import topics
-from formation_msgs.srv import SwitchFormation
-from geometry_msgs.msg import Point
 
 from ground_station.cli import CommandError
 
@@ -25,7 +26,7 @@ def _numbers(text, count, what):
 def _polygon(text):
     vertices = []
     for index, pair in enumerate(text.split(';')):
-        vertices.append(Point(**dict(zip('xy', _numbers(pair, 2, f'--polygon vertex {index}')))))
+        vertices.append(_numbers(pair, 2, f'--polygon vertex {index}'))
     if len(vertices) < 3:
         raise CommandError('--polygon needs at least 3 vertices "x,y;x,y;x,y"')
     return vertices
@@ -51,23 +52,41 @@ def add_arguments(parser):
                         help='how long to wait for the answer (s)')
 
 
-def build_request(args):
-    """The SwitchFormation request for parsed ``args``."""
+def request_fields(args):
+    """The SwitchFormation request fields for parsed ``args``, as plain values."""
     for name in ('scale', 'yaw', 'tilt', 'arrival_time', 'angle', 'duration'):
         if not math.isfinite(getattr(args, name)):
             raise CommandError(f'--{name.replace("_", "-")} must be a finite number')
-    request = SwitchFormation.Request(
-        pattern=args.pattern, scale=args.scale, yaw=math.radians(args.yaw),
-        tilt=math.radians(args.tilt), assignment=args.assign, arrival_time=args.arrival_time,
-        angle=math.radians(args.angle), duration=args.duration)
+    fields = dict(pattern=args.pattern, scale=args.scale, yaw=math.radians(args.yaw),
+                  tilt=math.radians(args.tilt), assignment=args.assign,
+                  arrival_time=args.arrival_time, angle=math.radians(args.angle),
+                  duration=args.duration)
     if args.center:
-        request.center = Point(**dict(zip('xyz', _numbers(args.center, 3, '--center'))))
+        fields['center'] = _numbers(args.center, 3, '--center')
     if args.polygon:
-        request.polygon = _polygon(args.polygon)
+        fields['polygon'] = _polygon(args.polygon)
+    return fields
+
+
+def build_request(args):
+    """The SwitchFormation request for parsed ``args``."""
+    from formation_msgs.srv import SwitchFormation
+    from geometry_msgs.msg import Point
+    fields = request_fields(args)
+    request = SwitchFormation.Request()
+    for key, value in fields.items():
+        if key == 'center':
+            request.center = Point(**dict(zip('xyz', value)))
+        elif key == 'polygon':
+            request.polygon = [Point(x=x, y=y) for x, y in value]
+        else:
+            setattr(request, key, value)
     return request
 
 
-def run(args):
+def _by_ros(args):
+    from formation_core import topics
+    from formation_msgs.srv import SwitchFormation
     from formation_testing.harness import RosHarness
     request = build_request(args)
     with RosHarness() as ros:
@@ -76,9 +95,24 @@ def run(args):
         except AssertionError:
             raise CommandError(f'no answer from {topics.SWITCH} within {args.timeout:g} s '
                                '(is pattern_server running?)') from None
-    if not response.accepted:
-        raise CommandError(f'refused: {response.message}')
-    print(f'switch {response.switch_id} to {args.pattern} accepted: {response.message}')
-    print(f'  duration {response.duration:.2f} s, minimum separation '
-          f'{response.min_separation:.2f} m')
+    return {'ok': response.accepted, 'message': response.message,
+            'switch_id': response.switch_id, 'duration': response.duration,
+            'min_separation': response.min_separation}
+
+
+def run(args):
+    from ground_station.operator import NoSupervisor, request
+    fields = request_fields(args)
+    try:
+        answer = request('switch', wait=args.timeout + 10.0, fields=fields,
+                         timeout=args.timeout)
+    except NoSupervisor:
+        answer = _by_ros(args)
+    except TimeoutError as error:
+        raise CommandError(str(error)) from None
+    if not answer['ok']:
+        raise CommandError(f'refused: {answer["message"]}')
+    print(f'switch {answer["switch_id"]} to {args.pattern} accepted: {answer["message"]}')
+    print(f'  duration {answer["duration"]:.2f} s, minimum separation '
+          f'{answer["min_separation"]:.2f} m')
     return 0

@@ -1,0 +1,25 @@
+"""``formation takeoff``: take the team off and wait until every drone hovers."""
+
+import math
+
+HELP = 'take the team off to a height and wait until every drone hovers accepting setpoints'
+
+
+def add_arguments(parser):
+    from ground_station.commands._team import add_common
+    parser.add_argument('--height', type=float, default=2.0,
+                        help='takeoff height above each home (m, default %(default)g)')
+    parser.add_argument('--stagger', type=float, default=0.0,
+                        help="seconds between two drones' takeoffs (default 0: together)")
+    add_common(parser, 120.0)
+
+
+def run(args):
+    from ground_station.cli import CommandError
+    from ground_station.commands._team import run_team_command
+    if not (math.isfinite(args.height) and args.height > 0):
+        raise CommandError(f'--height must be a finite height > 0 m, got {args.height}')
+    if not (math.isfinite(args.stagger) and args.stagger >= 0):
+        raise CommandError(f'--stagger must be a finite number >= 0 s, got {args.stagger}')
+    return run_team_command('takeoff', args, altitude=args.height, stagger=args.stagger,
+                            timeout=args.timeout)
