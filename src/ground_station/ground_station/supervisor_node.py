@@ -441,6 +441,15 @@ class Supervisor(Node):
         failed, notes = [], []
         grounded = [n for n in self.names if vehicles[n].landed_state !=
                     VehicleState.LANDED_STATE_IN_AIR]
+        for name in self.names:
+            if name not in grounded and not vehicles[name].accepting:
+                # in the air in another mode (an autopilot failsafe, a pilot): back to the
+                # setpoint mode, where it hovers under its controller
+                response, why = await self.call(self.bridge[name]['mode'], Trigger.Request(),
+                                                command_timeout)
+                if response is None or not response.success:
+                    failed.append(name)
+                    notes.append(f'{name}: mode: {why or response.message}')
         for index, name in enumerate(grounded):
             if index and stagger:
                 await self.sleep(stagger)

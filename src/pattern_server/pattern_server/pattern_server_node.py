@@ -31,10 +31,13 @@ Parameters (all validated when declared and when set):
   old that report may be.
 
 A ``TeamHold`` (``topics.TEAM_HOLD``) ends the plans it covers here too: a switch still
-waiting for its trajectories is answered as cancelled, the team is no longer where those
-plans leave it (dynamic patterns start from the measured positions), a held switch no longer
-keeps the server busy, and switch ids continue above the hold's. A drone that lands is
-forgotten the same way.
+waiting for its trajectories is answered as cancelled, a held switch no longer keeps the
+server busy, switch ids continue above the hold's, and the team is taken to be where the hold
+stops it (:func:`formation_core.hold.stop_point` of each drone's trajectory, what its
+controller flies): with ``MODE_PLAN`` a configuration of the verified plan, so the next switch
+starts from points that plan checked (a drone that is not there, e.g. one whose controller
+died, starts from its measured position; see ``hold_tolerance``). A drone that lands is
+forgotten.
 """
 
 import math
@@ -67,6 +70,7 @@ from formation_msgs.srv import ListPatterns, SwitchFormation
 from formation_core import topics
 from formation_core.conversions import (curve_from_msg, plan_status, point_msgs, points_array,
                                         seconds_stamp, stamp_seconds, vector_msgs)
+from formation_core.hold import stop_point
 from formation_core.model import Limits, Room, Vehicle, SMOOTH_DT
 from pattern_server import switch
 
@@ -171,6 +175,7 @@ class PatternServer(Node):
         self.vehicles = {}    # name -> (receipt s, connected, accepting, detail)
         self.waiting = {}     # switch_id -> (Future, asked at s, pattern)
         self.flight = None    # (switch_id, pattern, start s, end s) of the latest TrajectorySet
+        self.curves = {}      # name -> its trajectory in that set
         self.last_id = 0
         self.health = None    # (receipt s, {name: (healthy, problem)}) of the last TeamHealth
         self.hold = None      # the last TeamHold
@@ -235,8 +240,16 @@ class PatternServer(Node):
             return
         self.hold = msg
         self.last_id = max(self.last_id, msg.switch_id)
-        self.formation.clear()
         if self.flight is not None and self.flight[0] <= msg.switch_id:
+            stamp, start = stamp_seconds(msg.header.stamp), self.flight[2]
+            for name, curve in self.curves.items():
+                try:
+                    point = stop_point(curve, start, stamp, msg.mode, msg.stop_time)
+                except ValueError as error:
+                    self.get_logger().warning(f'team hold {msg.hold_id}: {error}')
+                    self.formation.pop(name, None)
+                    continue
+                self.formation[name] = tuple(float(c) for c in point)
             self.flight = None
         for switch_id, (future, _, _) in list(self.waiting.items()):
             if switch_id <= msg.switch_id and not future.done():
@@ -276,6 +289,7 @@ class PatternServer(Node):
         if msg.check.safe and not held:
             start = stamp_seconds(msg.header.stamp)
             self.flight = (msg.switch_id, msg.pattern, start, start + msg.duration)
+            self.curves = {}
             for trajectory in msg.trajectories:
                 if trajectory.drone not in self.names:
                     continue
@@ -286,6 +300,7 @@ class PatternServer(Node):
                                               f'trajectory of {trajectory.drone}: {error}')
                     continue
                 end = curve(curve.end)
+                self.curves[trajectory.drone] = curve
                 if np.all(np.isfinite(end)):
                     self.formation[trajectory.drone] = tuple(float(c) for c in end)
         pending = self.waiting.get(msg.switch_id)

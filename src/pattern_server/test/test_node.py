@@ -398,3 +398,32 @@ def test_a_team_hold_cancels_the_awaited_switch_and_ends_the_held_plan(ros):
     assert server.flight is None and not server.formation
     response = switch(ros, pattern='octagon')
     assert response.switch_id > hold.switch_id
+
+
+def test_after_a_team_hold_the_team_starts_from_where_the_hold_stopped_it(ros):
+    from formation_core.conversions import curve_from_msg
+    from formation_core.hold import stop_point
+    server = make_server(ros, wait_for_trajectories=False)
+    goals = ros.collect(FormationGoals, topics.GOALS, latched_qos())
+    hover = FLOOR + [0.0, 6.0, 2.5]
+    earlier = FormationGoals(switch_id=3, pattern='line', drone_names=NAMES,
+                             starts=point_msgs(FLOOR + [0.0, 0.0, 2.5]), goals=point_msgs(hover))
+    flying = trajectory_set(earlier, duration=12.0, start_in=-4.0, now=server.now())
+    ros.publisher(TrajectorySet, topics.TRAJECTORIES, latched_qos()).publish(flying)
+    ros.wait_for(lambda: server.flight is not None, WAIT, 'the trajectory set at the server')
+    hold = TeamHold(hold_id=1, switch_id=3, mode=TeamHold.MODE_PLAN, stop_time=1.0,
+                    reason='drone_5: controller silent for 0.3 s')
+    hold.header.stamp = seconds_stamp(server.now())
+    ros.publisher(TeamHold, topics.TEAM_HOLD, latched_qos()).publish(hold)
+    ros.wait_for(lambda: server.flight is None, WAIT, 'the hold at the server')
+    start = flying.header.stamp.sec + 1e-9 * flying.header.stamp.nanosec
+    stamp = hold.header.stamp.sec + 1e-9 * hold.header.stamp.nanosec
+    stops = np.array([stop_point(curve_from_msg(t), start, stamp, 0, 1.0)
+                      for t in flying.trajectories])
+    np.testing.assert_allclose([server.formation[n] for n in NAMES], stops, atol=1e-9)
+    # the drones hover there (within hold_tolerance): the next switch starts from the stops
+    feed_poses(ros, server, positions=stops + [0.05, -0.05, 0.0])
+    response = switch(ros, pattern='octagon')
+    assert response.accepted, response.message
+    ros.wait_for(lambda: goals, WAIT, 'the goals')
+    np.testing.assert_allclose(points_array(goals[-1].starts), stops, atol=1e-9)

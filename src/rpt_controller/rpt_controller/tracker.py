@@ -26,7 +26,9 @@ Rules (the lead's contracts, DESIGN.md and the issues):
   ``refused_switch_id``, unless the drone is within ``join_tolerance`` of the plan's reference
   at that time. A trajectory is also refused while the vehicle is known not to act, and a
   running one is dropped (hold where the drone is) when the vehicle stops acting: landing, a
-  lost link or a dead bridge end the plan, and the next takeoff does not replay it. (Whether
+  lost link or a dead bridge end the plan, and the next takeoff does not replay it. A switch
+  id is flown once: the same switch again with another start stamp (a restarted planner or
+  smoother re-planning the latched goals of a switch already flown) is refused. (Whether
   an on-time plan starts where the team is, is the supervisor's plan gate: a plan holds only
   if every drone flies it, so one drone alone must not refuse it.)
 * Team hold (:meth:`Tracker.on_hold`, the supervisor's ``TeamHold``): every trajectory of a
@@ -54,6 +56,7 @@ import math
 
 import numpy as np
 
+from formation_core.hold import MODE_BRAKE, MODE_PLAN, ramp_distance, ramp_rate
 from rpt_controller.checks import non_negative, positive
 from rpt_controller.estimator import PoseFilter
 from rpt_controller.rpt import AxisRpt, CommandLimits, HORIZONTAL, RptGains, VERTICAL
@@ -64,9 +67,9 @@ STATE_TRACKING = 1
 STATE_FINISHED = 2
 STATE_STALE = 3
 
-#: Team-hold stop modes; the values of formation_msgs/TeamHold.MODE_*.
-HOLD_PLAN = 0
-HOLD_BRAKE = 1
+#: Team-hold stop modes; the values of formation_msgs/TeamHold.MODE_* (formation_core.hold).
+HOLD_PLAN = MODE_PLAN
+HOLD_BRAKE = MODE_BRAKE
 
 
 @dataclass(frozen=True)
@@ -196,17 +199,6 @@ class Plan:
         return self.stop is not None and now - self.stop[0] >= self.stop[2]
 
 
-def ramp_rate(tau, stop_time):
-    """Rate of the stop ramp ``tau`` s after the hold stamp: 1 falling linearly to 0."""
-    return max(0.0, 1.0 - max(0.0, tau) / stop_time)
-
-
-def ramp_distance(tau, stop_time):
-    """Integral of :func:`ramp_rate` from the hold stamp: ``tau - tau^2 / (2 T)``, then T/2."""
-    tau = min(max(0.0, tau), stop_time)
-    return tau - tau * tau / (2.0 * stop_time)
-
-
 @dataclass
 class Step:
     """What one control step produced."""
@@ -269,6 +261,8 @@ class Tracker:
         self.cancelled_through = 0
         #: the last trajectory refused (stale plan), its switch id (0: none)
         self.refused_switch_id = 0
+        #: the highest switch id taken over so far (a switch is flown once)
+        self.flown_through = 0
         #: what happened that the node should log: (level, text), drained by the caller
         self.events = []
         self.poses = {'started': 0, 'fused': 0, 'restarted': 0, 'old': 0, 'invalid': 0,
@@ -344,6 +338,11 @@ class Tracker:
         if self.hold_stamp > -math.inf and switch_id <= self.cancelled_through:
             self._refuse(switch_id, f'switch {switch_id} was cancelled by team hold '
                                     f'{self.hold_id}', quiet=True)
+            return False
+        if 0 < switch_id <= self.flown_through:
+            # a planner or smoother that restarted re-planned an old switch from its old starts
+            self._refuse(switch_id, f'switch {switch_id} was flown already (a repeat with another '
+                                    'start stamp is not flown again)')
             return False
         self.pending = Plan(curve=curve, start=float(start), switch_id=int(switch_id))
         return True
@@ -458,6 +457,7 @@ class Tracker:
                 self._refuse(plan.switch_id, reason)
                 return False
         self.active = plan
+        self.flown_through = max(self.flown_through, plan.switch_id)
         if position is not None:
             p_r, v_r, a_r, _, _ = self._reference(plan, position, now)
             self.rpt.bumpless(p_r - position, v_r - velocity, a_r, self.last_command)

@@ -393,11 +393,14 @@ def test_landing_ends_the_plan_and_the_next_takeoff_does_not_replay_it():
     again = plant.run(1.0)
     assert all(s.state == STATE_HOLD for s in again)
     np.testing.assert_allclose(plant.p, [1.0, 1.0, 2.0], atol=0.05)
-    # the latched set delivered again (a restart of the smoother, say) is refused
-    assert not tracker.on_trajectory(plan, plant.t - 7.0, switch_id=2) \
-        or tracker.pending is not None
+    # the latched set delivered again is refused when it comes due: it started long ago and
+    # the drone is not on it
+    assert tracker.on_trajectory(plan, plant.t - 7.0, switch_id=3)
     plant.run(0.5)
-    assert tracker.active is None and tracker.refused_switch_id == 2
+    assert tracker.active is None and tracker.refused_switch_id == 3
+    # the same switch re-planned with a new start (a restarted planner) is not flown again
+    assert not tracker.on_trajectory(plan, plant.t + 1.0, switch_id=2)
+    assert tracker.refused_switch_id == 3 and tracker.pending is None
 
 
 # team hold -------------------------------------------------------------------------------

@@ -1,0 +1,446 @@
+"""Fault injection: a process of the running system dies (SIGKILL) while the team is flying.
+
+Three simulated drones fly from the run scripts (every node its own process, as an operator
+runs them: the recorder, flight_sim, mavlink_bridge, the supervisor, three rpt_controllers,
+spline_smoother, orca_planner, pattern_server) and take off with ``formation takeoff``. One
+airborne team serves every case, in turn (each case starts from a healthy hovering team and
+leaves one):
+
+- one controller killed mid-rotation: the team holds, status names the drone, switches are
+  refused, the controller restarted by its run script holds where its drone is;
+- the planner killed while a switch is being planned: nothing flies meanwhile; the planner
+  restarted by its run script plans the waiting switch, which is flown from where the team is;
+- the recorder killed mid-rotation: the flight goes on untouched (no hold); the bag it left is
+  readable; a new recorder records the next switch;
+- the bridge killed mid-rotation: the supervisor holds the team and status says "link lost";
+  the bridge restarted by its run script resumes, the controllers start from where each drone
+  is.
+
+Each case judges the stamp-aligned ground truth of the simulator (the test's own
+subscriptions, resampled on one 50 Hz grid with ``report.grid_positions``) over the whole
+case: no pair below the safety distance (the cylinder rule with the vehicle's own radius), no
+drone near the floor, no drone more than 0.3 m outside the room margin (its radius from the
+walls); and after the restart a new switch flies normally (every drone reaches its goal). The
+time from the kill to the hold and to the whole team at rest is printed (``-s``) and recorded
+in the ground_station README.
+"""
+
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data
+import yaml
+
+from formation_core import topics
+from formation_core.conversions import points_array, stamp_seconds
+from formation_core.model import Room
+from formation_core.separation import conflicts
+from formation_msgs.msg import FormationGoals, TeamHealth, TeamHold, TrajectorySet
+from formation_testing.harness import latched_qos
+from formation_testing.isolation import free_udp_ports
+from formation_testing.processes import ProcessGroup
+from ground_station.flight import DroneFlight, Flight, Series
+from ground_station.report import grid_positions
+from nav_msgs.msg import Odometry
+
+NAMES = ['drone_0', 'drone_1', 'drone_2']
+HOMES = [[1.25, 6.0, 0.0], [3.5, 6.0, 0.0], [5.75, 6.0, 0.0]]
+RADIUS, MARGIN, HALF_HEIGHT = 0.75, 0.15, 1.0
+ALTITUDE = 2.0
+#: how far outside the room margin (radius from the walls) a drone may get, m
+ROOM_SLACK = 0.3
+#: lowest height a flying drone may reach, m (it hovers at 2 m; the floor is 0)
+FLOOR_CLEARANCE = 0.5
+GOAL_TOLERANCE = 0.35
+#: the rotation every case interrupts: short, so each case stays short
+ROTATION = ['rotation', '--angle', '120']
+ROOT = Path(os.environ.get('FORMATION_ROOT', '.'))
+
+
+class GroundTruth:
+    """The simulator's ground truth, heard all the time by a thread of its own."""
+
+    def __init__(self, names):
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('fault_ground_truth', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self.samples = {name: [] for name in names}
+        self.holds, self.health, self.goals, self.trajectories = [], [], [], []
+        for name in names:
+            self.node.create_subscription(Odometry, topics.ground_truth(name),
+                                          lambda m, d=name: self._truth(d, m),
+                                          qos_profile_sensor_data)
+        for msg_type, topic, store in ((TeamHold, topics.TEAM_HOLD, self.holds),
+                                       (TeamHealth, topics.HEALTH, self.health),
+                                       (FormationGoals, topics.GOALS, self.goals),
+                                       (TrajectorySet, topics.TRAJECTORIES, self.trajectories)):
+            self.node.create_subscription(msg_type, topic,
+                                          lambda m, s=store: self._keep(s, m), latched_qos())
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _truth(self, name, msg):
+        p = msg.pose.pose.position
+        with self.lock:
+            self.samples[name].append((stamp_seconds(msg.header.stamp), p.x, p.y, p.z))
+
+    def _keep(self, store, msg):
+        with self.lock:
+            store.append((time.time(), msg))
+
+    def _spin(self):
+        while self.running and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def latest(self, store):
+        with self.lock:
+            return store[-1][1] if store else None
+
+    def since(self, store, t):
+        with self.lock:
+            return [m for received, m in store if received >= t]
+
+    def flight(self, start, end=math.inf):
+        """Ground truth between two wall-clock times as the report's Flight."""
+        drones = {}
+        with self.lock:
+            for name, rows in self.samples.items():
+                rows = [r for r in rows if start <= r[0] <= end]
+                drones[name] = DroneFlight(name, 'ground truth', Series.build(
+                    [r[0] for r in rows], [r[1:] for r in rows], 3))
+        return Flight('', 0, 0.0, True, [], {}, drones=drones)
+
+    def positions(self):
+        with self.lock:
+            return np.array([self.samples[n][-1][1:] for n in NAMES])
+
+    def speeds(self, window=0.2):
+        """Each drone's ground speed over the last ``window`` s, m/s."""
+        speeds = []
+        with self.lock:
+            for name in NAMES:
+                rows = self.samples[name]
+                last = rows[-1]
+                first = next((r for r in reversed(rows) if r[0] <= last[0] - window), rows[0])
+                dt = max(last[0] - first[0], 1e-3)
+                speeds.append(math.dist(last[1:], first[1:]) / dt)
+        return np.array(speeds)
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=5.0)
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown(timeout_sec=1.0)
+        rclpy.try_shutdown(context=self.context)
+
+
+class FaultTeam:
+    """The node processes of the team, started and restarted through their run scripts."""
+
+    def __init__(self, directory):
+        self.directory = Path(directory)
+        self.logs = self.directory / 'logs'
+        self.logs.mkdir(parents=True)
+        self.params = str(self.directory / 'params')
+        ports = free_udp_ports(len(NAMES))
+        self.config = self.directory / 'team.yaml'
+        self.config.write_text(yaml.safe_dump({
+            'drones': [{'name': n, 'mavlink_url': f'udpout:127.0.0.1:{p}', 'home': h}
+                       for n, p, h in zip(NAMES, ports, HOMES)],
+            'vehicle': {'radius': RADIUS, 'half_height': HALF_HEIGHT, 'safety_margin': MARGIN},
+            'parameters': {'rpt_controller': {'pose_timeout': 0.5}},
+        }))
+        self.group = ProcessGroup()
+        self.processes = {}
+        self.bags = 0
+        self.truth = GroundTruth(NAMES)
+
+    def command(self, label):
+        node, _, drone = label.partition(':')
+        script = str(ROOT / 'scripts' / node)
+        if node == 'rpt_controller':
+            return [script, str(self.config), drone, '--params-dir', self.params]
+        if node == 'recorder':
+            self.bags += 1
+            self.bag = self.directory / f'flight_{self.bags}'
+            return [script, str(self.config), str(self.bag), '--params-dir', self.params]
+        return [script, str(self.config), '--params-dir', self.params]
+
+    def start(self, label):
+        log = self.logs / f'{label.replace(":", "_")}.log'
+        self.processes[label] = self.group.start(self.command(label), log=log)
+        return self.processes[label]
+
+    def kill(self, label):
+        """SIGKILL the process (its whole process group: the run script execs the node)."""
+        process = self.processes[label]
+        killed = time.time()
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=10.0)
+        return killed
+
+    def dead(self):
+        return [label for label, p in self.processes.items() if p.poll() is not None]
+
+    def formation(self, *args, timeout=120.0):
+        """Run ``formation ARGS`` (a real process); return (code, out, err)."""
+        result = subprocess.run(['formation', *args], capture_output=True, text=True,
+                                timeout=timeout)
+        return result.returncode, result.stdout, result.stderr
+
+    def healthy(self):
+        health = self.truth.latest(self.truth.health)
+        return health is not None and health.healthy \
+            and time.time() - stamp_seconds(health.header.stamp) < 1.0
+
+    def wait(self, predicate, timeout, what):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            dead = self.dead()
+            assert not dead or dead == getattr(self, 'killed', []), \
+                f'{dead} exited; logs in {self.logs}'
+            time.sleep(0.05)
+        raise AssertionError(f'timed out after {timeout:.0f} s waiting for {what} (logs in '
+                             f'{self.logs})')
+
+    def close(self):
+        try:
+            self.formation('land', '--timeout', '20', timeout=60.0)
+        except subprocess.TimeoutExpired:
+            pass
+        for label in list(self.processes):
+            if label != 'recorder':
+                self.group.stop(self.processes[label], timeout=10.0)
+        self.group.stop_all(timeout=20.0)
+        self.truth.close()
+
+
+@pytest.fixture(scope='module')
+def team(tmp_path_factory):
+    team = FaultTeam(tmp_path_factory.mktemp('faults'))
+    try:
+        for label in ['recorder', 'flight_sim', 'mavlink_bridge', 'supervisor',
+                      *[f'rpt_controller:{n}' for n in NAMES], 'spline_smoother',
+                      'orca_planner', 'pattern_server']:
+            team.start(label)
+        team.wait(team.healthy, 120.0, 'the supervisor to report every drone healthy')
+        code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout', '120')
+        assert code == 0, out + err
+        assert 'takeoff to 2 m' in out and '3 of 3 drones hovering' in out, out
+        code, out, err = team.formation('switch', 'circle')
+        assert code == 0, out + err
+        fly_to_the_end(team)
+        yield team
+    finally:
+        team.close()
+
+
+def latest_switch(team):
+    return team.truth.latest(team.truth.trajectories)
+
+
+def fly_to_the_end(team, switch_id=None, settle=1.0):
+    """Wait until the newest trajectory set (or ``switch_id``'s) has been flown."""
+    team.wait(lambda: latest_switch(team) is not None and (
+        switch_id is None or latest_switch(team).switch_id >= switch_id), 60.0,
+        f'the trajectories of switch {switch_id}')
+    flown = latest_switch(team)
+    end = stamp_seconds(flown.header.stamp) + flown.duration + settle
+    team.wait(lambda: time.time() >= end, flown.duration + 60.0, 'the end of the switch')
+    return flown
+
+
+def start_switch(team, *args):
+    """``formation switch ARGS`` in the background; returns (process, its switch id)."""
+    before = latest_switch(team).switch_id if latest_switch(team) else 0
+    process = subprocess.Popen(['formation', 'switch', *args, '--timeout', '90'],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return process, before + 1
+
+
+def mid_switch(team, switch_id, fraction=0.4):
+    """Wait until switch ``switch_id`` is ``fraction`` of the way through its flight."""
+    team.wait(lambda: latest_switch(team) is not None
+              and latest_switch(team).switch_id == switch_id, 60.0,
+              f'the trajectories of switch {switch_id}')
+    flown = latest_switch(team)
+    at = stamp_seconds(flown.header.stamp) + fraction * flown.duration
+    team.wait(lambda: time.time() >= at, flown.duration + 30.0, f'{fraction:.0%} of the switch')
+    return flown
+
+
+def judge(team, start, what):
+    """The safety rules of the issue over the ground truth since ``start``."""
+    grid, positions = grid_positions(team.truth.flight(start), NAMES)
+    assert len(grid) > 50, f'{what}: too little ground truth ({len(grid)} samples)'
+    conflict, i, j = conflicts(positions, RADIUS, HALF_HEIGHT)
+    if conflict.any():
+        k, pair = np.argwhere(conflict)[0]
+        a, b = NAMES[i[pair]], NAMES[j[pair]]
+        gap = np.hypot(*(positions[k, i[pair], :2] - positions[k, j[pair], :2]))
+        raise AssertionError(f'{what}: {a} and {b} {gap:.2f} m apart horizontally at '
+                             f'{grid[k] - start:.1f} s (safety distance {2 * RADIUS:.2f} m)')
+    lowest = positions[:, :, 2].min()
+    assert lowest > FLOOR_CLEARANCE, f'{what}: a drone came down to {lowest:.2f} m'
+    inside = Room().fits(positions, RADIUS - ROOM_SLACK)
+    assert inside.all(), f'{what}: a drone went more than {ROOM_SLACK} m past the room margin'
+    return grid, positions
+
+
+def at_rest_after(team, since, timeout=10.0):
+    """Seconds from ``since`` until every drone's ground speed is below 0.1 m/s."""
+    team.wait(lambda: np.all(team.truth.speeds() < 0.1), timeout, 'the team at rest')
+    return time.time() - since
+
+
+def hold_after(team, since, drones=None, timeout=5.0):
+    """The first team hold ordered after ``since`` (naming one of ``drones``)."""
+    def found():
+        for hold in team.truth.since(team.truth.holds, since):
+            if drones is None or set(drones) & set(hold.drones):
+                return hold
+        return None
+
+    team.wait(lambda: found() is not None, timeout, 'a team hold')
+    return found()
+
+
+def recover_and_switch(team, start, what):
+    """After the restart: healthy, hovering and accepting, then a new switch flies normally."""
+    team.wait(team.healthy, 60.0, 'every drone healthy again')
+    code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout', '60')
+    assert code == 0, f'{what}: the team does not hover and accept setpoints: {out}{err}'
+    code, out, err = team.formation('switch', 'circle', '--scale', '0.9')
+    assert code == 0, f'{what}: the new switch was refused: {out}{err}'
+    switch_id = int(out.split()[1])
+    flown = fly_to_the_end(team, switch_id)
+    goals = next(m for m in reversed(team.truth.since(team.truth.goals, 0))
+                 if m.switch_id == switch_id)
+    reached = team.truth.positions()
+    order = [list(goals.drone_names).index(n) for n in NAMES]
+    missed = np.linalg.norm(reached - points_array(goals.goals)[order], axis=1)
+    assert np.all(missed < GOAL_TOLERANCE), f'{what}: goals missed by {missed} m'
+    judge(team, start, what)
+    return flown
+
+
+def report(what, **figures):
+    print(f'\nfault {what}: ' + ', '.join(f'{k} {v:.2f} s' for k, v in figures.items()),
+          flush=True)
+
+
+def test_a_killed_controller_holds_the_team_and_its_restart_flies_on(team):
+    start = time.time()
+    process, switch_id = start_switch(team, *ROTATION)
+    mid_switch(team, switch_id)
+    team.killed = ['rpt_controller:drone_1']
+    killed = team.kill('rpt_controller:drone_1')
+    hold = hold_after(team, killed, ['drone_1'])
+    assert 'controller silent' in hold.reason and hold.switch_id >= switch_id
+    rest = at_rest_after(team, killed)
+    report('controller', kill_to_hold=stamp_seconds(hold.header.stamp) - killed,
+           kill_to_rest=rest)
+    code, out, _ = team.formation('status')
+    assert code == 0
+    row = next(line for line in out.splitlines() if line.startswith('drone_1 '))
+    assert row.split()[1] == 'FAULT' and 'drone_1: controller silent' in out, out
+    assert 'stopped by a team hold' in out
+    code, _, err = team.formation('switch', 'octagon')
+    assert code == 1 and 'drone_1 (controller silent' in err, err
+    process.communicate(timeout=30)
+    judge(team, start, 'controller killed')
+    team.start('rpt_controller:drone_1')
+    team.killed = []
+    recover_and_switch(team, start, 'controller killed')
+
+
+def test_a_killed_planner_leaves_the_team_hovering_and_its_restart_plans_the_switch(team):
+    start = time.time()
+    before = len(team.truth.goals)
+    process, switch_id = start_switch(team, *ROTATION)
+    team.wait(lambda: len(team.truth.goals) > before, 30.0, 'the goals of the switch')
+    team.killed = ['orca_planner']
+    killed = team.kill('orca_planner')         # planning takes a few seconds: mid-planning
+    time.sleep(3.0)
+    assert latest_switch(team).switch_id < switch_id, 'the killed planner still published'
+    assert np.all(team.truth.speeds() < 0.3), 'the team moved without a plan'
+    assert team.healthy()
+    team.start('orca_planner')
+    team.killed = []
+    flown = fly_to_the_end(team, switch_id)
+    assert flown.switch_id == switch_id
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 0, out + err
+    report('planner', kill_to_planned=stamp_seconds(flown.header.stamp) - killed)
+    judge(team, start, 'planner killed')
+    recover_and_switch(team, start, 'planner killed')
+
+
+def test_a_killed_recorder_changes_nothing_in_flight_and_leaves_a_readable_bag(team):
+    from ground_station.bag import open_bag
+    start = time.time()
+    holds = len(team.truth.holds)
+    process, switch_id = start_switch(team, *ROTATION)
+    mid_switch(team, switch_id)
+    team.killed = ['recorder']
+    killed = team.kill('recorder')
+    bag = team.bag
+    flown = fly_to_the_end(team, switch_id)
+    out, err = process.communicate(timeout=30)
+    assert process.returncode == 0, out + err
+    assert len(team.truth.holds) == holds, 'the recorder is not a flight process'
+    judge(team, start, 'recorder killed')
+    with open_bag(bag) as recorded:
+        truth = recorded.topics[topics.ground_truth('drone_0')]
+        assert truth.count > 0
+        last = max(t for _, t, _ in recorded.messages([topics.ground_truth('drone_0')])) * 1e-9
+        assert last > killed - 2.5, f'the bag ends {killed - last:.1f} s before the kill'
+    team.start('recorder')
+    team.killed = []
+    recover_and_switch(team, start, 'recorder killed')
+    del flown
+
+
+def _bridge_sets_failsafes():
+    """The bridge sets GUID_TIMEOUT / FS_GCS on connection (the autopilot engineer's branch)."""
+    import mavlink_bridge.link
+    return 'GUID_TIMEOUT' in Path(mavlink_bridge.link.__file__).read_text()
+
+
+@pytest.mark.xfail(not _bridge_sets_failsafes(), strict=False,
+                   reason='on this branch the bridge sets no GUID_TIMEOUT/FS_GCS failsafe, so the '
+                          'simulated autopilots keep the last setpoint for 3 s after the bridge '
+                          'dies (the autopilot engineer\'s branch makes it about 1 s)')
+def test_a_killed_bridge_holds_the_team_and_its_restart_resumes(team):
+    start = time.time()
+    process, switch_id = start_switch(team, *ROTATION)
+    mid_switch(team, switch_id)
+    team.killed = ['mavlink_bridge']
+    killed = team.kill('mavlink_bridge')
+    hold = hold_after(team, killed)
+    assert 'link lost' in hold.reason
+    code, out, _ = team.formation('status')
+    assert 'link lost' in out and 'LOST' in out, out
+    rest = at_rest_after(team, killed, timeout=15.0)
+    report('bridge', kill_to_hold=stamp_seconds(hold.header.stamp) - killed, kill_to_rest=rest)
+    process.communicate(timeout=30)
+    judge(team, start, 'bridge killed')
+    team.start('mavlink_bridge')
+    team.killed = []
+    recover_and_switch(team, start, 'bridge killed')

@@ -1,0 +1,169 @@
+"""The supervisor's judgement without ROS (ground_station.supervisor), then its node."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ground_station.supervisor import (HoldOrder, LANDED_IN_AIR, LANDED_ON_GROUND,
+                                       stacked_pairs, TrackingReport, VehicleReport, Watchdog,
+                                       WatchdogConfig)
+
+NAMES = ['a', 'b', 'c']
+HOVER = {'a': (1.0, 6.0, 2.0), 'b': (3.5, 6.0, 2.0), 'c': (6.0, 6.0, 2.0)}
+FLYING = VehicleReport(connected=True, armed=True, mode='GUIDED', landed_state=LANDED_IN_AIR,
+                       accepting=True)
+
+
+def feed(watchdog, now, names=NAMES, tracking=True, pose=True, odom=True, state=FLYING,
+         report=None):
+    for name in names:
+        if tracking:
+            watchdog.on_tracking(name, now, report or TrackingReport(acting=True))
+        if pose:
+            watchdog.on_pose(name, now, HOVER[name])
+        if odom:
+            watchdog.on_odom(name, now)
+        if state is not None:
+            watchdog.on_vehicle_state(name, now, state)
+
+
+def healthy_team(now=10.0):
+    watchdog = Watchdog(NAMES, WatchdogConfig(), now=0.0)
+    for t in np.arange(now - 1.0, now + 1e-9, 0.02):
+        feed(watchdog, t)
+        assert watchdog.update(t) is None
+    assert watchdog.team_healthy()
+    return watchdog
+
+
+def test_streams_never_heard_are_not_judged_during_the_grace_and_hold_nothing_on_the_ground():
+    watchdog = Watchdog(NAMES, WatchdogConfig(grace=2.0), now=0.0)
+    assert watchdog.update(1.0) is None
+    health = watchdog.health['a']
+    assert not health.healthy and health.problem.startswith('starting up (')
+    assert 'no controller heard (is rpt_controller_a running?)' in health.problem
+    assert watchdog.update(3.0) is None           # nothing flying, no plan: nothing to stop
+    assert not watchdog.team_healthy()
+    assert 'no vehicle state heard (is mavlink_bridge running?)' in watchdog.health['c'].problem
+
+
+def test_a_silent_controller_holds_the_team_at_the_first_update_past_the_timeout():
+    watchdog = healthy_team()
+    watchdog.on_goals(4, 10.0, 'rotation')
+    t = 10.0
+    while True:
+        t += 0.02
+        feed(watchdog, t, names=['a', 'c'])
+        feed(watchdog, t, names=['b'], tracking=False)
+        order = watchdog.update(t)
+        if order is not None:
+            break
+    assert t - 10.0 == pytest.approx(0.3, abs=0.021)     # the first tick past 0.3 s
+    assert isinstance(order, HoldOrder) and order.drones == ('b',)
+    assert order.switch_id == 4 and order.stamp == t
+    assert order.reason == 'b: controller silent for 0.3 s'
+    assert watchdog.update(t + 0.02) is None               # once, not at every tick
+    assert not watchdog.health['b'].healthy and watchdog.health['b'].link_ok
+
+
+@pytest.mark.parametrize(('silence', 'words'), [
+    (dict(pose=False), 'no pose for 0.5 s'),
+    (dict(odom=False), 'link lost: no telemetry from the bridge for 0.5 s'),
+    (dict(report=TrackingReport(stale_pose=True)), 'the controller calls its pose stale'),
+    (dict(state=VehicleReport(connected=False, landed_state=LANDED_IN_AIR,
+                              message='no heartbeat for 3.0 s')),
+     'link lost: the bridge hears no heartbeat (no heartbeat for 3.0 s)'),
+])
+def test_each_fault_is_named(silence, words):
+    watchdog = healthy_team()
+    order = None
+    for t in np.arange(10.02, 11.0, 0.02):
+        feed(watchdog, t, names=['a', 'c'])
+        feed(watchdog, t, names=['b'], **silence)
+        order = order or watchdog.update(t)
+    assert order is not None and order.drones == ('b',) and words in order.reason
+
+
+def test_a_dead_bridge_is_a_lost_link_of_every_drone_within_the_link_timeout():
+    watchdog = healthy_team()
+    for t in np.arange(10.02, 10.6, 0.02):
+        feed(watchdog, t, odom=False, state=None)     # the bridge's topics stop
+        order = watchdog.update(t)
+        if order is not None:
+            break
+    assert t - 10.0 == pytest.approx(0.5, abs=0.021)
+    assert order.drones == tuple(NAMES)
+    assert all('link lost' in h.problem for h in watchdog.health.values())
+    # its vehicle state stops too: after state_timeout the problem says so
+    for t in np.arange(10.6, 13.2, 0.02):
+        feed(watchdog, t, odom=False, state=None)
+        watchdog.update(t)
+    assert 'no vehicle state from the bridge for 3.' in watchdog.health['a'].problem
+
+
+def test_an_unhealthy_team_cancels_a_plan_it_hears_of():
+    watchdog = healthy_team()
+    t = 10.0
+    for t in np.arange(10.02, 10.5, 0.02):
+        feed(watchdog, t, names=['a', 'b'])           # c's streams stop
+        first = watchdog.update(t) or locals().get('first')
+    assert first.switch_id == 0 and first.drones == ('c',)
+    watchdog.on_goals(5, t, 'circle')                 # asked just before the fault, say
+    order = watchdog.update(t + 0.02)
+    assert order is not None and order.switch_id == 5 and order.hold_id == first.hold_id + 1
+
+
+def _first_points(offsets=None):
+    offsets = offsets or {}
+    return {n: np.add(HOVER[n], offsets.get(n, (0.0, 0.0, 0.0))) for n in NAMES}
+
+
+def test_the_plan_gate_refuses_a_plan_that_does_not_start_where_the_team_is():
+    watchdog = healthy_team()
+    assert watchdog.on_trajectories(6, 10.0, 12.0, 8.0, _first_points({'b': (0.3, 0.2, 0.0)}),
+                                    'circle') is None
+    order = watchdog.on_trajectories(7, 10.0, 12.0, 8.0, _first_points({'b': (1.0, 0.0, 0.0)}),
+                                     'circle')
+    assert order is not None and order.switch_id == 7
+    assert 'b (1.00 m from its start)' in order.reason and 'a (' not in order.reason
+    assert watchdog.plans[7].refused
+    missing = {k: v for k, v in _first_points().items() if k != 'c'}
+    order = watchdog.on_trajectories(8, 10.0, 12.0, 8.0, missing, 'circle')
+    assert order is not None and 'no trajectory for c' in order.reason
+    # a set that started before the supervisor heard of it (it came up late) is not gated
+    assert watchdog.on_trajectories(9, 10.0, 2.0, 8.0, missing, 'circle') is None
+
+
+def test_a_controller_refusing_the_plan_holds_the_team():
+    watchdog = healthy_team()
+    watchdog.on_trajectories(3, 10.0, 12.0, 8.0, _first_points(), 'circle')
+    feed(watchdog, 10.02, names=['a', 'c'])
+    feed(watchdog, 10.02, names=['b'], report=TrackingReport(refused_switch_id=3, acting=True))
+    order = watchdog.update(10.02)
+    assert order is not None and order.drones == ('b',) and order.switch_id == 3
+    assert 'refused by the controller of b' in order.reason
+    assert watchdog.update(10.04) is None
+
+
+def test_watchdog_settings_are_checked():
+    with pytest.raises(ValueError, match='controller_timeout'):
+        WatchdogConfig(controller_timeout=0.0)
+    with pytest.raises(ValueError, match='grace'):
+        WatchdogConfig(grace=math.nan)
+    with pytest.raises(ValueError, match='unique'):
+        Watchdog(['a', 'a'])
+
+
+def test_stacked_pairs_are_the_columns_one_drone_could_land_onto():
+    positions = [[1.0, 1.0, 1.0], [1.5, 1.0, 3.5], [5.0, 5.0, 2.0]]
+    assert stacked_pairs(positions, ['low', 'high', 'far'], 0.75) == \
+        [('low', 'high', pytest.approx(0.5))]
+    assert stacked_pairs(positions[:1], ['low'], 0.75) == []
+
+
+def test_a_landed_drone_is_not_flying():
+    watchdog = healthy_team()
+    feed(watchdog, 10.02, state=VehicleReport(connected=True, landed_state=LANDED_ON_GROUND))
+    watchdog.update(10.02)
+    assert watchdog.flying() == []
