@@ -559,7 +559,9 @@ class Supervisor(Node):
                 pattern = {'switch_id': plan.switch_id, 'pattern': plan.pattern,
                            'start': plan.start, 'duration': plan.duration,
                            'min_separation': plan.min_separation,
-                           'held': hold is not None and plan.switch_id <= hold.switch_id,
+                           # a hold after the plan ended did not stop it
+                           'held': hold is not None and plan.switch_id <= hold.switch_id
+                           and hold.stamp < plan.start + plan.duration,
                            'refused': plan.refused}
             return {'now': now, 'source': 'supervisor', 'uptime': time.monotonic() - self.started,
                     'healthy': watchdog.team_healthy(), 'drones': drones, 'pattern': pattern,

@@ -209,7 +209,9 @@ def listen(configured, wait):
         pattern = {'switch_id': current.switch_id, 'pattern': current.pattern,
                    'start': stamp_seconds(current.header.stamp), 'duration': current.duration,
                    'min_separation': current.check.min_horizontal_separation,
-                   'held': hold is not None and current.switch_id <= hold.switch_id}
+                   'held': hold is not None and current.switch_id <= hold.switch_id
+                   and stamp_seconds(hold.header.stamp) < stamp_seconds(current.header.stamp)
+                   + current.duration}
     hold = None
     if holds:
         last = holds[-1]
