@@ -8,7 +8,8 @@ leaves one):
 
 - one controller killed mid-rotation: the team holds, status names the drone, switches are
   refused, the controller restarted by its run script holds where its drone is;
-- the planner killed while a switch is being planned: nothing flies meanwhile; the planner
+- the planner killed while a switch is being planned (frozen with SIGSTOP before the switch
+  is asked for, SIGKILLed once its goals are out): nothing flies meanwhile; the planner
   restarted by its run script plans the waiting switch, which is flown from where the team is;
 - the recorder killed mid-rotation: the flight goes on untouched (no hold); the bag it left is
   readable; a new recorder records the next switch;
@@ -373,10 +374,15 @@ def test_a_killed_controller_holds_the_team_and_its_restart_flies_on(team):
 def test_a_killed_planner_leaves_the_team_hovering_and_its_restart_plans_the_switch(team):
     start = time.time()
     before = len(team.truth.goals)
+    # planning 3 drones takes well under a second: to die surely mid-switch the planner is
+    # frozen (SIGSTOP) before the switch is asked for, and killed once the goals are out (its
+    # goals delivered, nothing published)
+    team.killed = ['orca_planner']
+    os.killpg(team.processes['orca_planner'].pid, signal.SIGSTOP)
     process, switch_id = start_switch(team, *ROTATION)
     team.wait(lambda: len(team.truth.goals) > before, 30.0, 'the goals of the switch')
-    team.killed = ['orca_planner']
-    killed = team.kill('orca_planner')         # planning takes a few seconds: mid-planning
+    time.sleep(0.5)
+    killed = team.kill('orca_planner')
     time.sleep(3.0)
     assert latest_switch(team).switch_id < switch_id, 'the killed planner still published'
     assert np.all(team.truth.speeds() < 0.3), 'the team moved without a plan'

@@ -82,7 +82,7 @@ def test_a_replayed_flight_drives_a_controller_on_the_bag_clock(ros, processes, 
     ros.spin_for(0.5)
 
     replay = processes.start([sys.executable, '-m', 'ground_station.cli', 'replay', str(bag),
-                              '--clock', '100', '--delay', '1.5'])
+                              '--live', '--clock', '100', '--delay', '1.5'])
     ros.wait_for(lambda: replay.poll() is not None, 90.0, 'formation replay to end')
     ros.spin_for(0.3)
     out, err = replay.communicate()
