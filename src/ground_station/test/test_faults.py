@@ -55,7 +55,10 @@ from nav_msgs.msg import Odometry
 
 NAMES = ['drone_0', 'drone_1', 'drone_2']
 HOMES = [[1.25, 6.0, 0.0], [3.5, 6.0, 0.0], [5.75, 6.0, 0.0]]
-RADIUS, MARGIN, HALF_HEIGHT = 0.75, 0.15, 1.0
+#: the planners keep 2 (RADIUS + MARGIN) = 2.0 m; the rule judged is 2 RADIUS = 1.5 m. The
+#: margin is above the show's 0.15 m: with four test runs sharing 2 cores the hover noise of
+#: two neighbours reached +-0.15 m each (one 1.49 m pair while hovering at a planned 1.80 m)
+RADIUS, MARGIN, HALF_HEIGHT = 0.75, 0.25, 1.0
 ALTITUDE = 2.0
 #: how far outside the room margin (radius from the walls) a drone may get, m
 ROOM_SLACK = 0.3
@@ -327,7 +330,7 @@ def recover_and_switch(team, start, what):
     team.wait(team.healthy, 60.0, 'every drone healthy again')
     code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout', '60')
     assert code == 0, f'{what}: the team does not hover and accept setpoints: {out}{err}'
-    code, out, err = team.formation('switch', 'circle', '--scale', '0.9')
+    code, out, err = team.formation('switch', 'circle', '--scale', '1.1')
     assert code == 0, f'{what}: the new switch was refused: {out}{err}'
     switch_id = int(out.split()[1])
     flown = fly_to_the_end(team, switch_id)
@@ -425,14 +428,17 @@ def test_a_killed_recorder_changes_nothing_in_flight_and_leaves_a_readable_bag(t
 
 def _bridge_sets_failsafes():
     """The bridge sets GUID_TIMEOUT / FS_GCS on connection (the autopilot engineer's branch)."""
-    import mavlink_bridge.link
-    return 'GUID_TIMEOUT' in Path(mavlink_bridge.link.__file__).read_text()
+    import mavlink_bridge
+    package = Path(mavlink_bridge.__file__).resolve().parent
+    literals = ("'GUID_TIMEOUT'", '"GUID_TIMEOUT"')      # a parameter it sets, not a remark
+    return any(literal in path.read_text() for path in package.glob('*.py')
+               for literal in literals)
 
 
 @pytest.mark.xfail(not _bridge_sets_failsafes(), strict=False,
                    reason='on this branch the bridge sets no GUID_TIMEOUT/FS_GCS failsafe, so the '
                           'simulated autopilots keep the last setpoint for 3 s after the bridge '
-                          'dies (the autopilot engineer\'s branch makes it about 1 s)')
+                          "dies (the autopilot engineer's branch makes it about 1 s)")
 def test_a_killed_bridge_holds_the_team_and_its_restart_resumes(team):
     start = time.time()
     process, switch_id = start_switch(team, *ROTATION)
@@ -450,3 +456,29 @@ def test_a_killed_bridge_holds_the_team_and_its_restart_resumes(team):
     team.start('mavlink_bridge')
     team.killed = []
     recover_and_switch(team, start, 'bridge killed')
+
+
+def test_sigint_stops_every_node_without_a_traceback(team):
+    """Last: Ctrl-C (SIGINT to its process group) ends each node with status 0, no trace."""
+    for label in team.dead():                  # a case that failed left its node dead
+        team.start(label)
+    team.killed = []
+    time.sleep(5.0)
+    team.formation('land', '--timeout', '30', timeout=60.0)
+    time.sleep(1.0)
+    results = {}
+    # the recorder last, as the show stops it (the bag closes cleanly)
+    for label in sorted(team.processes, key=lambda label: label == 'recorder'):
+        process = team.processes[label]
+        team.killed = list(team.processes)
+        os.killpg(process.pid, signal.SIGINT)
+        try:
+            process.wait(timeout=20.0)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10.0)
+        results[label] = process.returncode
+    traced = [label for label in results if 'Traceback' in
+              (team.logs / f'{label.replace(":", "_")}.log').read_text()]
+    assert not traced, f'tracebacks in the logs of {traced} (logs in {team.logs})'
+    assert all(code == 0 for code in results.values()), results

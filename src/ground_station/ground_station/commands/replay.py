@@ -53,7 +53,7 @@ def add_arguments(parser):
                              'any drone is armed')
     parser.add_argument('--discovery', type=float, default=2.0,
                         help='with --live and no supervisor on this machine: how long to listen '
-                             'for the drones\' VehicleState (s, default %(default)g)')
+                             "for the drones' VehicleState (s, default %(default)g)")
 
 
 def replay_domain(args, live):
