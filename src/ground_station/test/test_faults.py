@@ -166,7 +166,11 @@ class FaultTeam:
             'drones': [{'name': n, 'mavlink_url': f'udpout:127.0.0.1:{p}', 'home': h}
                        for n, p, h in zip(NAMES, ports, HOMES)],
             'vehicle': {'radius': RADIUS, 'half_height': HALF_HEIGHT, 'safety_margin': MARGIN},
-            'parameters': {'rpt_controller': {'pose_timeout': 0.5}},
+            # link_timeout 1 s, not 0.5: under the load of four test runs on 2 cores the
+            # bridge's 10 Hz telemetry paused past 0.5 s for all drones at once, a false (safe)
+            # team hold that cut the very switch a case wanted to see flown
+            'parameters': {'rpt_controller': {'pose_timeout': 0.5},
+                           'supervisor': {'link_timeout': 1.0}},
         }))
         self.group = ProcessGroup()
         self.processes = {}
