@@ -184,6 +184,7 @@ def main():
             {'name': n, 'mavlink_url': f'udpout:127.0.0.1:{p}'}
             for n, p in zip(NAMES, free_udp_ports(len(NAMES)))]}))
         params = Path(tmp) / 'params'
+        params.mkdir()
         team = FakeTeam()
         try:
             runs = {socket: bench(team, config, params, socket, options.repeat)

@@ -166,11 +166,12 @@ class FaultTeam:
             'drones': [{'name': n, 'mavlink_url': f'udpout:127.0.0.1:{p}', 'home': h}
                        for n, p, h in zip(NAMES, ports, HOMES)],
             'vehicle': {'radius': RADIUS, 'half_height': HALF_HEIGHT, 'safety_margin': MARGIN},
-            # link_timeout 1 s, not 0.5: under the load of four test runs on 2 cores the
-            # bridge's 10 Hz telemetry paused past 0.5 s for all drones at once, a false (safe)
-            # team hold that cut the very switch a case wanted to see flown
+            # link_timeout 1 s and controller_timeout 0.5 s, not 0.5 and 0.3: under the load
+            # of four test runs on 2 cores the bridge's 10 Hz telemetry paused past 0.5 s for
+            # all drones at once, and a controller's 50 Hz status past 0.3 s: false (safe)
+            # team holds that cut the very switch a case wanted to see flown
             'parameters': {'rpt_controller': {'pose_timeout': 0.5},
-                           'supervisor': {'link_timeout': 1.0}},
+                           'supervisor': {'link_timeout': 1.0, 'controller_timeout': 0.5}},
         }))
         self.group = ProcessGroup()
         self.processes = {}
