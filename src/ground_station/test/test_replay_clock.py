@@ -9,7 +9,7 @@ trajectory long over. With ``/clock`` published from the bag time and the contro
 import sys
 import time
 
-from formation_msgs.msg import TrackingStatus, TrajectorySet
+from formation_msgs.msg import TrackingStatus, TrajectorySet, VehicleState
 from geometry_msgs.msg import AccelStamped, PoseStamped
 import numpy as np
 import pytest
@@ -57,7 +57,17 @@ def write_flight(path, t0):
         pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in p)
         pose.pose.orientation.w = 1.0
         rows.append((t, topics.uwb_pose(DRONE), pose))
+    # the autopilot's state, as a flight records it: the vehicle acts on the setpoints (a
+    # controller that never heard one does not take the vehicle to act)
+    for t in t0 + np.arange(0.0, LEAD + DURATION + TAIL, 0.5):
+        state = VehicleState(drone=DRONE, connected=True, armed=True, mode='GUIDED',
+                             setpoint_mode=True, accepting_setpoints=True, ready=True,
+                             landed_state=VehicleState.LANDED_STATE_IN_AIR)
+        state.header.stamp = seconds_stamp(t)
+        rows.append((t, topics.mavlink_state(DRONE), state))
     writer = BagWriter(path, formation_typestore())
+    writer.add_topic(topics.mavlink_state(DRONE), 'formation_msgs/msg/VehicleState',
+                     QOS_PROFILES['reliable'])
     writer.add_topic(topics.TRAJECTORIES, 'formation_msgs/msg/TrajectorySet',
                      QOS_PROFILES['latched'])
     writer.add_topic(topics.uwb_pose(DRONE), 'geometry_msgs/msg/PoseStamped',
