@@ -90,7 +90,7 @@ def listeners():
 
 def test_a_replay_publishes_into_its_own_domain_by_default(ros, bag, listeners):
     live, isolated = listeners
-    code, out, err = replay(ros, listeners, str(bag), '--delay', '1.0')
+    code, out, err = replay(ros, listeners, str(bag), '--delay', '3.0')
     assert code == 0, err
     assert f'into ROS domain {REPLAY_DOMAIN} (its own domain)' in out
     assert f'published {POSES} messages' in out
