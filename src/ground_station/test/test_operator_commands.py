@@ -130,7 +130,7 @@ def test_status_shows_link_tracking_and_pattern(ros):
                                               landed_state=VehicleState.LANDED_STATE_IN_AIR))
             tracking[name].publish(TrackingStatus(drone=name, state=TrackingStatus.STATE_HOLD,
                                                   position_error_norm=0.05 * (i + 1),
-                                                  s_dot=1.0))
+                                                  s_dot=1.0, acting=True))
 
     ros.helper.create_timer(0.1, publish)
     current = TrajectorySet(switch_id=99, pattern='octagon', duration=5.0)
@@ -139,10 +139,12 @@ def test_status_shows_link_tracking_and_pattern(ros):
     code, out, err = _formation(ros, 'status', '--wait', '15')
     assert code == 0, err
     rows = {line.split()[0]: line.split() for line in out.splitlines()
-            if line.startswith('drone_')}
+            if line.split()[0] in NAMES}          # not the problem lines ('drone_2: ...')
     assert set(rows) == set(NAMES)
-    assert rows['drone_0'][1:4] == ['up', 'yes', 'GUIDED'] and rows['drone_2'][1] == 'LOST'
-    assert rows['drone_1'][6] == '0.100'
+    # ... link armed mode landed tracking error s_dot: the last seven columns
+    assert rows['drone_0'][-7:-3] == ['up', 'yes', 'GUIDED', 'air']
+    assert rows['drone_2'][-7] == 'LOST' and 'drone_2: link lost' in out
+    assert rows['drone_1'][-2:] == ['0.100', '1.00']
     assert 'pattern: octagon (switch 99, done; planned minimum separation 1.90 m)' in out
 
 
