@@ -11,6 +11,9 @@ leaves one):
 - the planner killed while a switch is being planned (frozen with SIGSTOP before the switch
   is asked for, SIGKILLed once its goals are out): nothing flies meanwhile; the planner
   restarted by its run script plans the waiting switch, which is flown from where the team is;
+- the smoother killed the same way (frozen before the switch, SIGKILLed once the planner's
+  nominal plan is out): nothing flies; the restarted smoother smooths the latched nominal
+  plan, which is flown;
 - the recorder killed mid-rotation: the flight goes on untouched (no hold); the bag it left is
   readable; a new recorder records the next switch;
 - the bridge killed mid-rotation: the supervisor holds the team and status says "link lost";
@@ -45,7 +48,8 @@ from formation_core import topics
 from formation_core.conversions import points_array, stamp_seconds
 from formation_core.model import Room
 from formation_core.separation import conflicts
-from formation_msgs.msg import FormationGoals, TeamHealth, TeamHold, TrajectorySet
+from formation_msgs.msg import (FormationGoals, NominalPlan, TeamHealth, TeamHold,
+                                TrajectorySet)
 from formation_testing.harness import latched_qos
 from formation_testing.isolation import free_udp_ports
 from formation_testing.processes import ProcessGroup
@@ -82,6 +86,7 @@ class GroundTruth:
         self.lock = threading.Lock()
         self.samples = {name: [] for name in names}
         self.holds, self.health, self.goals, self.trajectories = [], [], [], []
+        self.nominal = []
         for name in names:
             self.node.create_subscription(Odometry, topics.ground_truth(name),
                                           lambda m, d=name: self._truth(d, m),
@@ -89,6 +94,7 @@ class GroundTruth:
         for msg_type, topic, store in ((TeamHold, topics.TEAM_HOLD, self.holds),
                                        (TeamHealth, topics.HEALTH, self.health),
                                        (FormationGoals, topics.GOALS, self.goals),
+                                       (NominalPlan, topics.NOMINAL, self.nominal),
                                        (TrajectorySet, topics.TRAJECTORIES, self.trajectories)):
             self.node.create_subscription(msg_type, topic,
                                           lambda m, s=store: self._keep(s, m), latched_qos())
@@ -404,6 +410,31 @@ def test_a_killed_planner_leaves_the_team_hovering_and_its_restart_plans_the_swi
     report('planner', kill_to_planned=stamp_seconds(flown.header.stamp) - killed)
     judge(team, start, 'planner killed')
     recover_and_switch(team, start, 'planner killed')
+
+
+def test_a_killed_smoother_leaves_the_team_hovering_and_its_restart_smooths_the_switch(team):
+    start = time.time()
+    before = len(team.truth.nominal)
+    # frozen before the switch is asked for, killed once the planner's nominal plan is out
+    team.killed = ['spline_smoother']
+    os.killpg(team.processes['spline_smoother'].pid, signal.SIGSTOP)
+    process, switch_id = start_switch(team, *ROTATION)
+    team.wait(lambda: len(team.truth.nominal) > before, 60.0, 'the nominal plan of the switch')
+    time.sleep(0.5)
+    killed = team.kill('spline_smoother')
+    time.sleep(3.0)
+    assert latest_switch(team).switch_id < switch_id, 'the killed smoother still published'
+    assert np.all(team.truth.speeds() < 0.3), 'the team moved without a plan'
+    assert team.healthy()
+    team.start('spline_smoother')
+    team.killed = []
+    flown = fly_to_the_end(team, switch_id)
+    assert flown.switch_id == switch_id
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 0, out + err
+    report('smoother', kill_to_smoothed=stamp_seconds(flown.header.stamp) - killed)
+    judge(team, start, 'smoother killed')
+    recover_and_switch(team, start, 'smoother killed')
 
 
 def test_a_killed_recorder_changes_nothing_in_flight_and_leaves_a_readable_bag(team):
