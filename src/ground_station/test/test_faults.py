@@ -462,19 +462,6 @@ def test_a_killed_recorder_changes_nothing_in_flight_and_leaves_a_readable_bag(t
     del flown
 
 
-def _bridge_sets_failsafes():
-    """The bridge sets GUID_TIMEOUT / FS_GCS on connection (the autopilot engineer's branch)."""
-    import mavlink_bridge
-    package = Path(mavlink_bridge.__file__).resolve().parent
-    literals = ("'GUID_TIMEOUT'", '"GUID_TIMEOUT"')      # a parameter it sets, not a remark
-    return any(literal in path.read_text() for path in package.glob('*.py')
-               for literal in literals)
-
-
-@pytest.mark.xfail(not _bridge_sets_failsafes(), strict=False,
-                   reason='on this branch the bridge sets no GUID_TIMEOUT/FS_GCS failsafe, so the '
-                          'simulated autopilots keep the last setpoint for 3 s after the bridge '
-                          "dies (the autopilot engineer's branch makes it about 1 s)")
 def test_a_killed_bridge_holds_the_team_and_its_restart_resumes(team):
     start = time.time()
     process, switch_id = start_switch(team, *ROTATION)
