@@ -4,47 +4,229 @@
    ``ground_station.recording.BagWriter`` (MCAP and sqlite3, flushed every 1000 messages),
    against the peer in the same run: the ``mcap`` library's own writer (chunked, no
    compression) writing the same payloads. Prints messages/s and the ratio.
-2. Recorder: the ``recorder`` executable recording a team of 6 and of 50 drones for a few
-   seconds while this script publishes at the show rates (per drone: UWB pose, ground truth,
-   setpoint and tracking at 50 Hz, MAVLink odometry at 10 Hz, MAVLink state at 1 Hz; the
-   payloads pre-serialized). Prints the offered load, the fraction recorded, and the
-   recorder's CPU (percent of one core, microseconds per message).
+2. Recorder: the ``recorder`` executable recording a team of N drones (default 6, 50 and 100)
+   for ``--seconds`` while ``--publishers`` separate processes publish at the show rates (per
+   drone: UWB pose, ground truth, setpoint and tracking at 50 Hz, MAVLink odometry at 10 Hz,
+   MAVLink state at 1 Hz: 211 messages per drone-second; payloads pre-serialized, each
+   stamped with its publication time). For every recorder configuration (``--configs``, run
+   side by side, one after the other for each team size) it prints:
 
-Usage: tools/with_env python bench/recorder_throughput.py [--seconds S] [--drones 6 50]
+   * the load offered and what the bag holds: the share recorded of every kind of topic (the
+     best-effort ones over DDS may drop samples; a complete recording is 100 %), and whether
+     the bag closed complete (``metadata.yaml``, MCAP summary);
+   * the delivery latency: from a message's stamp (its publication) to its DDS reception
+     time, the bag timestamp (p50, p95, max over the 50 Hz topics), ms. A recorder that falls
+     behind shows here first, as its DDS threads queue;
+   * the recorder's CPU: share of one core, split into its Python thread (taking and writing)
+     and the middleware's threads (receiving), and microseconds per recorded message.
+
+   With ``--profile`` the first configuration of the largest team also runs under cProfile
+   and the top functions of its Python thread are printed.
+
+Usage: tools/with_env python bench/recorder_throughput.py [--seconds S] [--drones 6 50 100]
+       [--configs drain:0.01 drain:0.05 events] [--publishers 2] [--profile]
 """
 
 import argparse
+import json
 import os
+import pstats
 import shutil
+import signal
+import struct
+import subprocess
+import sys
 import tempfile
 import time
 
-from mcap.writer import CompressionType, Writer as McapLibraryWriter
-from rclpy.serialization import serialize_message
-
-from formation_core import topics
-from formation_testing.harness import RosHarness
-from formation_testing.isolation import isolate
-from formation_testing.processes import executable, ProcessGroup
-from ground_station.bag import formation_typestore, open_bag
-from ground_station.recording import BagWriter, default_topics, QOS_PROFILES
-from ground_station.rosio import message_class, to_rclpy
+import numpy as np
 
 RATES = {'uwb_pose': 50, 'ground_truth': 50, 'setpoint_accel': 50, 'tracking': 50,
          'mavlink_odom': 10, 'mavlink_state': 1}
+TICK = 50.0
 
 
-def odometry_payload():
+# the publisher processes ----------------------------------------------------------------
+def publish(drones, seconds):
+    """Publisher process: wait for the recorder, say ``ready``, wait for ``go``, publish."""
+    import rclpy
+    from rclpy.serialization import serialize_message
+    from formation_core import topics
+    from ground_station.bag import formation_typestore
+    from ground_station.recording import default_topics
+    from ground_station.rosio import message_class, to_rclpy
+
+    rclpy.init()
+    node = rclpy.create_node(f'bench_publisher_{os.getpid()}')
+    store = formation_typestore()
+    wanted = {getattr(topics, kind)(d): rate for d in drones for kind, rate in RATES.items()}
+    publishers, payloads, stamped, every = {}, {}, {}, {}
+    for spec in default_topics(drones):
+        if spec.name not in wanted:
+            continue
+        cls = message_class(spec.msgtype)
+        publishers[spec.name] = node.create_publisher(cls, spec.name, to_rclpy(spec.profile))
+        payloads[spec.name] = bytearray(serialize_message(cls()))
+        stamped[spec.name] = store.fielddefs[spec.msgtype][1][0][0] == 'header'
+        every[spec.name] = int(round(TICK / wanted[spec.name]))
+    deadline = time.monotonic() + 120
+    while not all(p.get_subscription_count() for p in publishers.values()):
+        if time.monotonic() > deadline:
+            raise SystemExit('publisher: the recorder did not subscribe within 120 s')
+        time.sleep(0.1)
+    print('ready', flush=True)
+    sys.stdin.readline()
+    names = list(publishers)
+    sent = dict.fromkeys(names, 0)
+    began = time.monotonic()
+    tick = 0
+    pack = struct.Struct('<iI').pack_into
+    while time.monotonic() - began < seconds:
+        for name in names:
+            if tick % every[name] == 0:
+                data = payloads[name]
+                if stamped[name]:  # header.stamp: the first 8 bytes after the CDR header
+                    now = time.time_ns()
+                    pack(data, 4, now // 1_000_000_000, now % 1_000_000_000)
+                publishers[name].publish(bytes(data))
+                sent[name] += 1
+        tick += 1
+        pause = began + tick / TICK - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+    elapsed = time.monotonic() - began
+    print(json.dumps({'sent': sent, 'elapsed': elapsed}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+# measuring the recorder ----------------------------------------------------------------
+def thread_cpu(pid):
+    """CPU seconds of each thread of ``pid``: {(tid, name): seconds}."""
+    out = {}
+    tick = os.sysconf('SC_CLK_TCK')
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        try:
+            with open(f'/proc/{pid}/task/{tid}/stat') as stream:
+                text = stream.read()
+        except OSError:
+            continue
+        name = text[text.index('(') + 1:text.rindex(')')]
+        fields = text.rsplit(')', 1)[1].split()
+        out[(int(tid), name)] = (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def split_cpu(pid, before, after):
+    """(total, Python main thread, other threads) CPU seconds between two samples."""
+    total = main = 0.0
+    for key, seconds in after.items():
+        used = seconds - before.get(key, 0.0)
+        total += used
+        if key[0] == pid:
+            main += used
+    return total, main, total - main
+
+
+def kind_of(name):
+    for kind in RATES:
+        if name.endswith({'uwb_pose': '/uwb/pose', 'ground_truth': '/ground_truth/odom',
+                          'setpoint_accel': '/setpoint/accel', 'tracking': '/tracking',
+                          'mavlink_odom': '/mavlink/odom',
+                          'mavlink_state': '/mavlink/state'}[kind]):
+            return kind
+    return None
+
+
+def recorder_args(output, names, config):
+    from formation_testing.processes import executable
+    args = [executable('ground_station', 'recorder'), '--ros-args', '-p', f'output:={output}',
+            '-p', f'drones:=[{", ".join(names)}]']
+    if config != 'default':
+        mode, _, period = config.partition(':')
+        args += ['-p', f'executor:={mode}']
+        if period:
+            args += ['-p', f'drain_period:={float(period)}']
+    return args
+
+
+def run_case(drones, config, seconds, publishers, profile=None):
+    from formation_testing.processes import ProcessGroup
+    from ground_station.bag import open_bag
+    names = [f'drone_{i}' for i in range(drones)]
+    directory = tempfile.mkdtemp(prefix='bench_recorder_')
+    output = os.path.join(directory, 'bag')
+    group = ProcessGroup()
+    try:
+        args = recorder_args(output, names, config)
+        if profile:
+            args = [sys.executable, '-m', 'cProfile', '-o', profile] + args
+        recorder = group.start(args, log=os.path.join(directory, 'recorder.log'))
+        shares = [names[i::publishers] for i in range(publishers)]
+        children = [subprocess.Popen([sys.executable, __file__, '--publish', str(seconds),
+                                      *share], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     text=True) for share in shares if share]
+        for child in children:
+            if child.stdout.readline().strip() != 'ready':
+                raise SystemExit('recorder_throughput: a publisher failed to start')
+        time.sleep(0.5)
+        cpu0, wall0 = thread_cpu(recorder.pid), time.monotonic()
+        for child in children:
+            child.stdin.write('go\n')
+            child.stdin.flush()
+        results = [json.loads(child.stdout.readline()) for child in children]
+        for child in children:
+            child.wait(timeout=60)
+        time.sleep(1.0)  # the last samples in flight
+        cpu1, wall1 = thread_cpu(recorder.pid), time.monotonic()
+        os.killpg(recorder.pid, signal.SIGINT)
+        recorder.wait(timeout=120)
+        total, main, middleware = split_cpu(recorder.pid, cpu0, cpu1)
+        elapsed = max(r['elapsed'] for r in results)
+        wall = wall1 - wall0
+        sent = {}
+        for r in results:
+            sent.update(r['sent'])
+        with open_bag(output) as bag:
+            complete = bag.complete and os.path.exists(os.path.join(output, 'metadata.yaml'))
+            counts = {name: bag.topics[name].count for name in sent if name in bag.topics}
+            lags = []
+            fast = [n for n in sent if RATES[kind_of(n)] == 50]
+            for _, received, data in bag.messages(fast):
+                sec, nsec = struct.unpack_from('<iI', data, 4)
+                lags.append(received - (sec * 1_000_000_000 + nsec))
+        by_kind = {}
+        for name, count in sent.items():
+            kind = kind_of(name)
+            got, offered = by_kind.get(kind, (0, 0))
+            by_kind[kind] = (got + counts.get(name, 0), offered + count)
+        recorded, offered = sum(counts.values()), sum(sent.values())
+        lags = np.array(lags) * 1e-6
+        return {
+            'offered_rate': offered / elapsed, 'recorded': recorded / offered,
+            'by_kind': {k: got / max(n, 1) for k, (got, n) in by_kind.items()},
+            'complete': complete, 'cpu': total / wall, 'cpu_main': main / wall,
+            'cpu_middleware': middleware / wall, 'us_per_message': 1e6 * total / max(recorded, 1),
+            'latency': (np.percentile(lags, 50), np.percentile(lags, 95), lags.max())
+            if len(lags) else (np.nan,) * 3,
+            'elapsed': elapsed,
+        }
+    finally:
+        group.stop_all()
+        shutil.rmtree(directory, ignore_errors=True)
+
+
+def bench_writer(count):
+    from mcap.writer import CompressionType, Writer as McapLibraryWriter
     from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+    from ground_station.bag import formation_typestore
+    from ground_station.recording import BagWriter, QOS_PROFILES
     msg = Odometry(child_frame_id='drone_0/base_link')
     msg.header.frame_id = 'world'
     msg.pose.pose.position.x = 1.0
     msg.pose.pose.orientation.w = 1.0
-    return serialize_message(msg)
-
-
-def bench_writer(count):
-    payload = odometry_payload()
+    payload = serialize_message(msg)
     store = formation_typestore()
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -76,74 +258,51 @@ def bench_writer(count):
         print(f'  {name:22s} {rate:10.0f} msg/s   ({rate / peer:.2f} x peer)')
 
 
-def cpu_seconds(pid):
-    with open(f'/proc/{pid}/stat') as stream:
-        fields = stream.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
-def bench_recorder(drones, seconds):
-    names = [f'drone_{i}' for i in range(drones)]
-    specs = default_topics(names)
-    directory = tempfile.mkdtemp(prefix='bench_recorder_')
-    output = os.path.join(directory, 'bag')
-    group, harness = ProcessGroup(), RosHarness()
-    try:
-        recorder = group.start([executable('ground_station', 'recorder'), '--ros-args', '-p',
-                                f'output:={output}', '-p',
-                                f'drones:=[{", ".join(names)}]'])
-        node = harness.node('bench_publisher')
-        periods = {getattr(topics, kind)(drone): 1.0 / rate
-                   for drone in names for kind, rate in RATES.items()}
-        publishers, payloads = {}, {}
-        for spec in specs:
-            cls = message_class(spec.msgtype)
-            publishers[spec.name] = node.create_publisher(cls, spec.name, to_rclpy(spec.profile))
-            payloads[spec.name] = serialize_message(cls())
-        harness.wait_for(lambda: all(p.get_subscription_count() for p in publishers.values()),
-                         120, 'the recorder to subscribe')
-        sent = {name: 0 for name in publishers}
-        per_drone = list(periods)
-        cpu0, began = cpu_seconds(recorder.pid), time.monotonic()
-        tick = 0
-        while time.monotonic() - began < seconds:
-            for name in per_drone:
-                every = int(round(periods[name] * 50))
-                if tick % every == 0:
-                    publishers[name].publish(payloads[name])
-                    sent[name] += 1
-            tick += 1
-            next_tick = began + tick / 50.0
-            harness.spin_until(lambda: time.monotonic() >= next_tick,
-                               max(0.0, next_tick - time.monotonic()))
-        elapsed = time.monotonic() - began
-        harness.spin_for(1.0)
-        cpu = cpu_seconds(recorder.pid) - cpu0
-        group.stop(recorder, timeout=60)
-        with open_bag(output) as bag:
-            recorded = sum(bag.topics[n].count for n in per_drone)
-        total = sum(sent.values())
-        print(f'recorder, {drones} drones: offered {total / elapsed:7.0f} msg/s for '
-              f'{elapsed:.1f} s, recorded {recorded / total:6.1%}, recorder CPU '
-              f'{100 * cpu / elapsed:5.1f} % of a core, {1e6 * cpu / max(recorded, 1):5.1f} us '
-              'per message')
-    finally:
-        harness.close()
-        group.stop_all()
-        shutil.rmtree(directory, ignore_errors=True)
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seconds', type=float, default=5.0)
-    parser.add_argument('--drones', type=int, nargs='+', default=[6, 50])
+    parser.add_argument('--seconds', type=float, default=10.0)
+    parser.add_argument('--drones', type=int, nargs='+', default=[6, 50, 100])
+    parser.add_argument('--configs', nargs='+', default=['default'],
+                        help="recorder settings to compare: 'default', or EXECUTOR[:PERIOD] "
+                             "(executor:=..., drain_period:=...)")
+    parser.add_argument('--publishers', type=int, default=2)
     parser.add_argument('--writes', type=int, default=50_000)
+    parser.add_argument('--profile', action='store_true')
+    parser.add_argument('--publish', nargs='+', help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.publish:
+        publish(args.publish[1:], float(args.publish[0]))
+        return 0
+    from formation_testing.isolation import isolate
     isolate()  # a private ROS domain on localhost, as the tests get
-    bench_writer(args.writes)
+    if args.writes:
+        bench_writer(args.writes)
+    print(f'recorder, {args.seconds:g} s per run, {args.publishers} publisher processes; '
+          'latency = stamp to DDS reception (bag time), 50 Hz topics')
+    print(f'{"drones":>6s} {"config":>12s} {"offered":>9s} {"recorded":>8s} {"complete":>8s} '
+          f'{"p50 ms":>7s} {"p95 ms":>7s} {"max ms":>7s} {"CPU":>6s} {"python":>6s} '
+          f'{"DDS":>6s} {"us/msg":>6s}  worst kind')
     for drones in args.drones:
-        bench_recorder(drones, args.seconds)
+        for config in args.configs:
+            r = run_case(drones, config, args.seconds, args.publishers)
+            worst = min(r['by_kind'].items(), key=lambda item: item[1])
+            print(f'{drones:6d} {config:>12s} {r["offered_rate"]:7.0f}/s {r["recorded"]:8.2%} '
+                  f'{"yes" if r["complete"] else "NO":>8s} {r["latency"][0]:7.2f} '
+                  f'{r["latency"][1]:7.2f} {r["latency"][2]:7.1f} {r["cpu"]:6.1%} '
+                  f'{r["cpu_main"]:6.1%} {r["cpu_middleware"]:6.1%} '
+                  f'{r["us_per_message"]:6.1f}  {worst[0]} {worst[1]:.2%}', flush=True)
+    if args.profile:
+        drones, config = max(args.drones), args.configs[0]
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, 'recorder.prof')
+            r = run_case(drones, config, args.seconds, args.publishers, profile=path)
+            print(f'profile of the recorder ({drones} drones, {config}; recorded '
+                  f'{r["recorded"]:.2%}, CPU {r["cpu"]:.1%} under cProfile):')
+            stats = pstats.Stats(path)
+            stats.sort_stats('cumulative').print_stats('recorder_node|recording|rosbag2|'
+                                                       'executors', 25)
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

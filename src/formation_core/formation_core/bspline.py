@@ -9,6 +9,9 @@ Outside ``[t[p], t[-p-1]]`` the curve is held: the position is the end value and
 derivative is zero, which is what a drone hovering before the start or after the end does.
 """
 
+import bisect
+import math
+
 import numpy as np
 
 
@@ -79,24 +82,51 @@ def derivative_control_points(knots, control_points, degree):
     return knots[1:-1], scale[:, None] * np.diff(control_points, axis=0), degree - 1
 
 
-def _de_boor(knots, control_points, degree, t):
-    """Evaluate at times ``t`` (1-D, already inside the domain); returns (len(t), d)."""
-    m = len(control_points)
-    # span index k with t[k] <= x < t[k+1], the last non-empty span for x at the right end
-    k = np.searchsorted(knots, t, side='right') - 1
-    k = np.clip(k, degree, m - 1)
-    # d[j] = P[k - p + j], j = 0..p, for every time
-    offsets = np.arange(degree + 1)
-    d = control_points[(k[:, None] - degree + offsets[None, :])]
-    for r in range(1, degree + 1):
-        for j in range(degree, r - 1, -1):
-            left = knots[k + j - degree]
-            right = knots[k + j + 1 - r]
-            denominator = right - left
-            alpha = np.divide(t - left, denominator, out=np.zeros_like(t),
-                              where=denominator > 0)
-            d[:, j] = (1.0 - alpha)[:, None] * d[:, j - 1] + alpha[:, None] * d[:, j]
-    return d[:, degree]
+def _last_span(knots, m):
+    """Index of the last non-empty knot span ``t[k] < t[k+1]`` with ``p <= k <= m - 1``."""
+    k = m - 1
+    while knots[k] >= knots[k + 1]:
+        k -= 1
+    return k
+
+
+def _basis(knots, degree, k, x, lowest):
+    """The non-zero B-spline basis functions at ``x`` in span ``k``, degrees ``lowest..p``.
+
+    The Cox-de Boor triangle (Piegl and Tiller, *The NURBS Book*, A2.2), kept level by level:
+    the degree-q level holds ``N_{k-q, q}(x) .. N_{k, q}(x)``, which are also the basis
+    functions of the derivative spline of order ``p - q`` (knots ``t[p-q : len(t)-p+q]``).
+    One span lookup thus gives position and every derivative.
+
+    The same arithmetic serves both paths: ``knots`` a list, ``k`` an int and ``x`` a float
+    (the scalar path, plain Python floats), or ``knots`` an array, ``k`` an int array and
+    ``x`` a float array (the vectorised path, numpy arrays). Every denominator is a knot
+    difference that spans the non-empty span ``[t[k], t[k+1]]``, so it is positive.
+
+    Returns
+    -------
+    dict
+        degree q -> list of ``q + 1`` basis values (floats or arrays).
+    """
+    levels = {}
+    level = [1.0 if isinstance(x, float) else np.ones_like(x)]
+    if lowest == 0:
+        levels[0] = level
+    left, right = [None], [None]
+    for j in range(1, degree + 1):
+        left.append(x - knots[k + 1 - j])
+        right.append(knots[k + j] - x)
+        saved = 0.0
+        nxt = []
+        for r in range(j):
+            temp = level[r] / (right[r + 1] + left[j - r])
+            nxt.append(saved + right[r + 1] * temp)
+            saved = left[j - r] * temp
+        nxt.append(saved)
+        level = nxt
+        if j >= lowest:
+            levels[j] = level
+    return levels
 
 
 class BSplineCurve:
@@ -110,6 +140,14 @@ class BSplineCurve:
         Control points, m (d = 3 for a trajectory in world ENU).
     degree : int
         Spline degree p (3 for the cubic CNUBS).
+
+    Notes
+    -----
+    Evaluation looks the knot span up once per time and builds from it the basis functions
+    of every degree it needs (:func:`_basis`): the derivative of order r is the degree-(p - r)
+    basis against the derivative control points. :meth:`state` gives position, velocity,
+    acceleration, ... from that one lookup. A scalar time takes a plain-Python path (no numpy
+    call but the final weighted sum); an array of times runs the same arithmetic on arrays.
     """
 
     def __init__(self, knots, control_points, degree=3):
@@ -117,16 +155,23 @@ class BSplineCurve:
         self._splines = [(self.knots, self.control_points, self.degree)]
         while self._splines[-1][2] > 0:
             self._splines.append(derivative_control_points(*self._splines[-1]))
+        # what evaluation reads: the control points of each derivative, the knots as floats
+        self._points = [points for _, points, _ in self._splines]
+        self._knot_list = self.knots.tolist()
+        m = len(self.control_points)
+        self._span_end = _last_span(self._knot_list, m)
+        self._start = float(self.knots[self.degree])
+        self._end = float(self.knots[m])
 
     @property
     def start(self):
         """First time of the domain, s."""
-        return float(self.knots[self.degree])
+        return self._start
 
     @property
     def end(self):
         """Last time of the domain, s."""
-        return float(self.knots[len(self.control_points)])
+        return self._end
 
     @property
     def duration(self):
@@ -158,31 +203,80 @@ class BSplineCurve:
         -------
         numpy.ndarray, shape (d,) for scalar ``t`` or (len(t), d)
         """
-        if isinstance(derivative, bool) or int(derivative) != derivative or derivative < 0:
-            raise ValueError(f'derivative must be a non-negative integer, got {derivative!r}')
-        scalar = np.ndim(t) == 0
-        times = np.atleast_1d(np.asarray(t, dtype=float))
-        if times.ndim != 1:
-            raise ValueError('t must be a scalar or a 1-D array')
-        if not np.all(np.isfinite(times)):
-            raise ValueError('t must be finite')
-        if derivative > self.degree:
-            values = np.zeros((len(times), self.dimension))
-        else:
-            knots, points, degree = self._splines[derivative]
-            inside = np.clip(times, self.start, self.end)
-            values = _de_boor(knots, points, degree, inside)
-            if derivative > 0:
-                values[(times < self.start) | (times > self.end)] = 0.0
-        return values[0] if scalar else values
+        return self._orders(t, (_order(derivative, 'derivative'),))[0]
 
     def state(self, t, order=3):
-        """Position and derivatives up to ``order`` at ``t``: a list of ``order + 1`` arrays."""
-        return [self.evaluate(t, k) for k in range(order + 1)]
+        """Position and its derivatives up to ``order`` at ``t``, from one span lookup.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times, s from the trajectory start.
+        order : int
+            Highest derivative (2: position, velocity and acceleration).
+
+        Returns
+        -------
+        list of ``order + 1`` numpy.ndarray
+            ``evaluate(t, 0), ..., evaluate(t, order)``, each of shape (d,) for scalar ``t``
+            or (len(t), d).
+        """
+        return self._orders(t, tuple(range(_order(order, 'order') + 1)))
 
     def __call__(self, t):
         """Position at ``t``; same as ``evaluate(t)``."""
         return self.evaluate(t)
+
+    # evaluation ----------------------------------------------------------------------------
+    def _orders(self, t, orders):
+        """``[evaluate(t, r) for r in orders]`` from one span lookup (``orders`` ascending)."""
+        if type(t) is float or np.ndim(t) == 0:
+            return self._scalar(float(t), orders)
+        times = np.asarray(t, dtype=float)
+        if times.ndim != 1:
+            raise ValueError('t must be a scalar or a 1-D array')
+        if not np.all(np.isfinite(times)):
+            raise ValueError('t must be finite')
+        p, n, d = self.degree, len(times), self.dimension
+        inside = np.clip(times, self._start, self._end)
+        k = np.searchsorted(self.knots, inside, side='right') - 1
+        np.minimum(k, self._span_end, out=k)
+        needed = [r for r in orders if r <= p]
+        levels = _basis(self.knots, p, k, inside, p - needed[-1]) if needed else {}
+        outside = (times < self._start) | (times > self._end)
+        out = []
+        for r in orders:
+            if r > p:
+                out.append(np.zeros((n, d)))
+                continue
+            points, first = self._points[r], k - p
+            weights = levels[p - r]
+            values = weights[0][:, None] * np.take(points, first, axis=0)
+            for j in range(1, len(weights)):
+                values += weights[j][:, None] * np.take(points, first + j, axis=0)
+            if r > 0:
+                values[outside] = 0.0
+            out.append(values)
+        return out
+
+    def _scalar(self, x, orders):
+        """:meth:`_orders` at one time: the same basis, in plain floats."""
+        if not math.isfinite(x):
+            raise ValueError('t must be finite')
+        p = self.degree
+        held = x < self._start or x > self._end  # outside the domain: derivatives are zero
+        x = min(max(x, self._start), self._end)
+        k = min(bisect.bisect_right(self._knot_list, x) - 1, self._span_end)
+        needed = [r for r in orders if r <= p and not (r > 0 and held)]
+        levels = _basis(self._knot_list, p, k, x, p - needed[-1]) if needed else {}
+        return [np.dot(levels[p - r], self._points[r][k - p:k - r + 1]) if r in needed
+                else np.zeros(self.dimension) for r in orders]
+
+
+def _order(value, name):
+    if isinstance(value, bool) or int(value) != value or value < 0:
+        raise ValueError(f'{name} must be a non-negative integer, got {value!r}')
+    return int(value)
 
 
 def clamped_uniform_knots(segments, duration, degree=3, start=0.0):

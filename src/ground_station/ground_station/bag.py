@@ -26,9 +26,10 @@ import sqlite3
 import tempfile
 
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError
+import numpy as np
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
-from rosbags.interfaces import MessageDefinitionFormat
+from rosbags.interfaces import MessageDefinitionFormat, Nodetype
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import get_typestore, get_types_from_idl, get_types_from_msg, Stores
@@ -224,6 +225,137 @@ def _recover_sqlite(path, workdir):
     finally:
         connection.close()
     return copy
+
+
+# many messages at once -----------------------------------------------------------------------
+#: Sizes of the CDR primitive types :func:`cdr_columns` reads, bytes.
+PRIMITIVES = {'bool': 1, 'byte': 1, 'char': 1, 'int8': 1, 'uint8': 1, 'int16': 2, 'uint16': 2,
+              'int32': 4, 'uint32': 4, 'float32': 4, 'int64': 8, 'uint64': 8, 'float64': 8}
+_DTYPES = {'bool': '?', 'byte': 'u1', 'char': 'u1', 'int8': 'i1', 'uint8': 'u1', 'int16': '<i2',
+           'uint16': '<u2', 'int32': '<i4', 'uint32': '<u4', 'float32': '<f4', 'int64': '<i8',
+           'uint64': '<u8', 'float64': '<f8'}
+
+
+class NotColumnar(ValueError):
+    """The messages cannot be read as columns (a sequence field, big-endian CDR, a short
+    payload...): decode them one by one instead."""
+
+
+def _strings(buffer, begin, length):
+    """The strings at ``begin`` (``length`` bytes each) as a list; each distinct one decoded
+    once (a topic's frame ids are nearly always the same)."""
+    if not len(begin):
+        return []
+    width = max(1, int(length.max()))
+    index = begin[:, None] + np.arange(width)
+    inside = np.arange(width) < length[:, None]
+    raw = np.where(inside, buffer[np.minimum(index, len(buffer) - 1)], 0).astype(np.uint8)
+    distinct, inverse = np.unique(raw.view(f'S{width}')[:, 0], return_inverse=True)
+    try:
+        text = np.array([d.decode() for d in distinct], dtype=object)
+    except UnicodeDecodeError:
+        raise NotColumnar('a string is not UTF-8') from None
+    return text[inverse.ravel()].tolist()
+
+
+def cdr_columns(payloads, msgtype, typestore, fields):
+    """Read fields of many CDR payloads of one type at once, as numpy columns.
+
+    The payloads are laid side by side in one buffer and walked field by field with one
+    offset per message (numpy), following the type's definition in ``typestore`` and the CDR
+    rules (XCDR1, little-endian, each primitive aligned to its size, at most 8, from the end of
+    the 4-byte encapsulation header): strings may differ in length from message to message.
+    What :meth:`Bag.decode` (rosbags) gives one message at a time, for the numeric fields of
+    thousands of messages in a few numpy operations.
+
+    Parameters
+    ----------
+    payloads : sequence of bytes
+        CDR payloads, all of type ``msgtype``.
+    msgtype : str
+        ``pkg/msg/Type``.
+    typestore : rosbags typestore
+        Knows ``msgtype`` (e.g. :attr:`Bag.typestore`).
+    fields : iterable of str
+        Dotted field paths (``header.stamp.sec``, ``pose.pose.position.x``): primitives, fixed
+        arrays of primitives (one row per message), or strings (a list of ``str``).
+
+    Returns
+    -------
+    dict
+        Field path -> numpy array of shape (n,) (or (n, length) for an array), or list of str.
+
+    Raises
+    ------
+    NotColumnar
+        When the type has a field this reader does not walk (sequences, wstrings), a payload
+        is not little-endian CDR or is shorter than its fields, or a field is unknown.
+    """
+    wanted = set(fields)
+    count = len(payloads)
+    lengths = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=count)
+    buffer = np.frombuffer(b''.join(payloads), dtype=np.uint8)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64) if count \
+        else np.zeros(0, dtype=np.int64)
+    if np.any(lengths < 4):
+        raise NotColumnar('a payload is shorter than the CDR encapsulation header')
+    if count and (np.any(buffer[starts] != 0) or np.any(buffer[starts + 1] != 1)):
+        raise NotColumnar('not little-endian CDR')
+    origin, limit = starts + 4, lengths - 4
+    offset = np.zeros(count, dtype=np.int64)
+    out = {}
+
+    def align(size):
+        nonlocal offset
+        step = min(size, 8)
+        offset = (offset + step - 1) // step * step
+
+    def read(kind, shape=1):
+        nonlocal offset
+        size = PRIMITIVES[kind]
+        align(size)
+        if np.any(offset + size * shape > limit):
+            raise NotColumnar('a payload ends before its fields')
+        index = (origin + offset)[:, None] + np.arange(size * shape)
+        values = buffer[index].view(_DTYPES[kind]) if count else np.zeros((0, shape),
+                                                                          _DTYPES[kind])
+        offset = offset + size * shape
+        return values.reshape(count, shape)
+
+    def walk(typename, prefix):
+        try:
+            definition = typestore.fielddefs[typename][1]
+        except KeyError:
+            raise NotColumnar(f'unknown type {typename}') from None
+        nonlocal offset
+        for name, (nodetype, detail) in definition:
+            path = prefix + name
+            if nodetype == Nodetype.NAME:
+                walk(detail, path + '.')
+            elif nodetype == Nodetype.BASE and detail[0] == 'string':
+                size = read('uint32')[:, 0].astype(np.int64)
+                if np.any(size < 1) or np.any(offset + size > limit):
+                    raise NotColumnar(f'bad string length in {path}')
+                if path in wanted:
+                    out[path] = _strings(buffer, origin + offset, size - 1)
+                offset = offset + size
+            elif nodetype == Nodetype.BASE and detail[0] in PRIMITIVES:
+                values = read(detail[0])
+                if path in wanted:
+                    out[path] = values[:, 0].copy()
+            elif nodetype == Nodetype.ARRAY and detail[0][0] == Nodetype.BASE \
+                    and detail[0][1][0] in PRIMITIVES:
+                values = read(detail[0][1][0], detail[1])
+                if path in wanted:
+                    out[path] = values.copy()
+            else:
+                raise NotColumnar(f'{path} of {typename}: a {nodetype.name} field')
+
+    walk(msgtype, '')
+    missing = wanted - set(out)
+    if missing:
+        raise NotColumnar(f'{msgtype} has no field {", ".join(sorted(missing))}')
+    return out
 
 
 # the bag -------------------------------------------------------------------------------------

@@ -124,34 +124,98 @@ def _natural(name):
     return [int(p) if p.isdigit() else p for p in re.split(r'(\d+)', name)]
 
 
-def _time(header, received, origin):
-    stamp = stamp_seconds(header.stamp)
-    return (stamp if stamp > 0 else received * 1e-9) - origin
+#: What the report reads of each per-drone type: the stamp, then the values it keeps.
+_STAMP = ('header.stamp.sec', 'header.stamp.nanosec')
+_FIELDS = {
+    'nav_msgs/msg/Odometry': _STAMP + tuple(f'pose.pose.position.{a}' for a in 'xyz') + tuple(
+        f'pose.pose.orientation.{a}' for a in 'xyzw') + tuple(
+        f'twist.twist.linear.{a}' for a in 'xyz') + ('header.frame_id', 'child_frame_id'),
+    'geometry_msgs/msg/PoseStamped': _STAMP + tuple(f'pose.position.{a}' for a in 'xyz'),
+    'geometry_msgs/msg/AccelStamped': _STAMP + tuple(f'accel.linear.{a}' for a in 'xyz'),
+    'formation_msgs/msg/TrackingStatus': _STAMP + ('position_error_norm',),
+}
 
 
-def _vector(v):
-    return (v.x, v.y, v.z)
+def _message_columns(msg, fields):
+    """The :data:`_FIELDS` of one decoded message (the per-message fallback)."""
+    row = {}
+    for path in fields:
+        value = msg
+        for part in path.split('.'):
+            value = getattr(value, part)
+        row[path] = value
+    return row
 
 
-def _world_velocity(msg):
-    velocity = np.array(_vector(msg.twist.twist.linear))
-    child = msg.child_frame_id.strip('/')
-    if child and child != msg.header.frame_id.strip('/'):
-        q = msg.pose.pose.orientation
-        quaternion = np.array([q.x, q.y, q.z, q.w])
-        if np.linalg.norm(quaternion) > 0:
-            velocity = Rotation.from_quat(quaternion).apply(velocity)
+def _columns(bag, msgtype, rows):
+    """The :data:`_FIELDS` of ``msgtype`` for ``rows`` of (receive time ns, CDR bytes).
+
+    Read as numpy columns in one go (:func:`ground_station.bag.cdr_columns`); a type or a
+    payload that reader does not walk is decoded message by message (rosbags) instead.
+    """
+    from ground_station.bag import cdr_columns, NotColumnar
+    fields = _FIELDS[msgtype]
+    try:
+        return cdr_columns([data for _, data in rows], msgtype, bag.typestore, fields)
+    except NotColumnar:
+        decoded = [_message_columns(bag.decode(data, msgtype), fields) for _, data in rows]
+        return {f: ([row[f] for row in decoded] if isinstance(decoded[0][f], str) else
+                    np.array([row[f] for row in decoded], dtype=float)) if decoded else
+                np.zeros(0) for f in fields}
+
+
+def _times(columns, rows, origin):
+    """Header stamps (receive time where a stamp is zero) in s since the bag start."""
+    stamps = columns['header.stamp.sec'].astype(float) \
+        + 1e-9 * columns['header.stamp.nanosec'].astype(float)
+    received = np.array([r for r, _ in rows], dtype=float) * 1e-9
+    return np.where(stamps > 0, stamps, received) - origin
+
+
+def _stack(columns, prefix):
+    return np.stack([np.asarray(columns[prefix + a], dtype=float) for a in 'xyz'], axis=1)
+
+
+def _world_velocities(columns):
+    """Odometry twists in the world frame, from :data:`_FIELDS` columns.
+
+    A twist is in ``child_frame_id`` (the nav_msgs convention): it is rotated by the pose
+    orientation into the header frame, unless ``child_frame_id`` is empty, equals the header
+    frame, or the orientation is the zero quaternion.
+    """
+    velocity = _stack(columns, 'twist.twist.linear.')
+    quaternion = np.stack([np.asarray(columns[f'pose.pose.orientation.{a}'], dtype=float)
+                           for a in 'xyzw'], axis=1)
+    child = [c.strip('/') for c in columns['child_frame_id']]
+    rotate = np.array([bool(c) and c != f.strip('/')
+                       for c, f in zip(child, columns['header.frame_id'])], dtype=bool)
+    rotate &= np.linalg.norm(quaternion, axis=1) > 0
+    if np.any(rotate):
+        velocity[rotate] = Rotation.from_quat(quaternion[rotate]).apply(velocity[rotate])
     return velocity
 
 
-def _decoded(bag, name):
-    info = bag.topics[name]
-    for _, received, data in bag.messages([name]):
-        yield received, bag.decode(data, info.msgtype)
+def _world_velocity(msg):
+    """The twist of one Odometry message in the world frame (:func:`_world_velocities`)."""
+    fields = [f for f in _FIELDS['nav_msgs/msg/Odometry']
+              if f.startswith(('twist.', 'pose.pose.orientation.')) or 'frame_id' in f]
+    row = _message_columns(msg, fields)
+    columns = {f: [v] if isinstance(v, str) else np.array([v], dtype=float)
+               for f, v in row.items()}
+    return _world_velocities(columns)[0]
+
+
+def _decoded(rows, bag, msgtype):
+    for received, data in rows:
+        yield received, bag.decode(data, msgtype)
 
 
 def load_flight(bag, drones=None):
     """Read what the report needs from an open bag.
+
+    One pass over the bag reads only the topics the report uses: the plans, and per drone its
+    best actual-motion source, its setpoints and its tracking status; the per-drone messages
+    are read as numpy columns (:func:`ground_station.bag.cdr_columns`), not one by one.
 
     Parameters
     ----------
@@ -166,10 +230,34 @@ def load_flight(bag, drones=None):
     origin = bag.start * 1e-9
     flight = Flight(str(bag.path), bag.start, bag.duration, bag.complete, list(bag.warnings),
                     {name: info.count for name, info in bag.topics.items()})
+    present = drones_in(bag.topics)
+    plan_topics = [t for t in (topics.TRAJECTORIES, topics.NOMINAL, topics.GOALS)
+                   if t in bag.topics]
+    candidates = list(drones) if drones is not None else sorted(present)
+    needed = {}  # topic -> (drone, role, msgtype, label)
+
+    def has(topic):
+        return topic in bag.topics and bag.topics[topic].count
+
+    for name in candidates:
+        for function, msgtype, label in ACTUAL_SOURCES:
+            if has(function(name)):
+                needed[function(name)] = (name, 'actual', msgtype, label)
+                break
+        if has(topics.setpoint_accel(name)):
+            needed[topics.setpoint_accel(name)] = (name, 'setpoint',
+                                                   'geometry_msgs/msg/AccelStamped', '')
+        if has(topics.tracking(name)):
+            needed[topics.tracking(name)] = (name, 'tracking',
+                                             'formation_msgs/msg/TrackingStatus', '')
+    rows = {name: [] for name in plan_topics + list(needed)}
+    for topic, received, data in bag.messages(list(rows)):
+        rows[topic].append((received, data))
 
     order = []
-    if topics.TRAJECTORIES in bag.topics:
-        for received, msg in _decoded(bag, topics.TRAJECTORIES):
+    if topics.TRAJECTORIES in rows:
+        for received, msg in _decoded(rows[topics.TRAJECTORIES], bag,
+                                      bag.topics[topics.TRAJECTORIES].msgtype):
             curves = {}
             for trajectory in msg.trajectories:
                 try:
@@ -181,51 +269,34 @@ def load_flight(bag, drones=None):
             flight.trajectories.append(TrajectoryRecord(
                 received * 1e-9 - origin, stamp_seconds(msg.header.stamp) - origin, curves,
                 float(msg.duration), int(msg.switch_id), msg.pattern, msg.check))
-    if topics.NOMINAL in bag.topics:
-        for _, msg in _decoded(bag, topics.NOMINAL):
+    if topics.NOMINAL in rows:
+        for _, msg in _decoded(rows[topics.NOMINAL], bag, bag.topics[topics.NOMINAL].msgtype):
             flight.plans.append((float(msg.radius), float(msg.half_height), int(msg.switch_id)))
             order += [p.drone for p in msg.paths if p.drone not in order]
-    if topics.GOALS in bag.topics:
-        for _, msg in _decoded(bag, topics.GOALS):
+    if topics.GOALS in rows:
+        for _, msg in _decoded(rows[topics.GOALS], bag, bag.topics[topics.GOALS].msgtype):
             order += [name for name in msg.drone_names if name not in order]
 
-    present = drones_in(bag.topics)
     wanted = list(drones) if drones is not None else \
         [n for n in order if n in present] + sorted(present - set(order), key=_natural)
     for name in wanted:
-        flight.drones[name] = _load_drone(bag, name, origin)
+        flight.drones[name] = DroneFlight(name)
+    for topic, (name, role, msgtype, label) in needed.items():
+        drone, got = flight.drones[name], rows[topic]
+        columns = _columns(bag, msgtype, got)
+        times = _times(columns, got, origin)
+        if role == 'actual':
+            odometry = msgtype.endswith('Odometry')
+            drone.source = label
+            drone.position = Series.build(times, _stack(
+                columns, 'pose.pose.position.' if odometry else 'pose.position.'), 3)
+            if odometry and len(got):
+                drone.velocity = Series.build(times, _world_velocities(columns), 3)
+            elif len(drone.position) > 1:
+                drone.velocity = Series(drone.position.t, np.gradient(
+                    drone.position.values, drone.position.t, axis=0))
+        elif role == 'setpoint':
+            drone.setpoint = Series.build(times, _stack(columns, 'accel.linear.'), 3)
+        else:
+            drone.tracking_error = Series.build(times, columns['position_error_norm'], 1)
     return flight
-
-
-def _load_drone(bag, name, origin):
-    drone = DroneFlight(name)
-    for function, msgtype, label in ACTUAL_SOURCES:
-        topic = function(name)
-        if topic not in bag.topics or not bag.topics[topic].count:
-            continue
-        times, positions, velocities = [], [], []
-        for received, msg in _decoded(bag, topic):
-            times.append(_time(msg.header, received, origin))
-            pose = msg.pose.pose if msgtype.endswith('Odometry') else msg.pose
-            positions.append(_vector(pose.position))
-            if msgtype.endswith('Odometry'):
-                velocities.append(_world_velocity(msg))
-        drone.source = label
-        drone.position = Series.build(times, positions, 3)
-        if velocities:
-            drone.velocity = Series.build(times, velocities, 3)
-        elif len(drone.position) > 1:
-            drone.velocity = Series(drone.position.t, np.gradient(
-                drone.position.values, drone.position.t, axis=0))
-        break
-    topic = topics.setpoint_accel(name)
-    if topic in bag.topics and bag.topics[topic].count:
-        rows = [(_time(m.header, r, origin), _vector(m.accel.linear))
-                for r, m in _decoded(bag, topic)]
-        drone.setpoint = Series.build([r[0] for r in rows], [r[1] for r in rows], 3)
-    topic = topics.tracking(name)
-    if topic in bag.topics and bag.topics[topic].count:
-        rows = [(_time(m.header, r, origin), m.position_error_norm)
-                for r, m in _decoded(bag, topic)]
-        drone.tracking_error = Series.build([r[0] for r in rows], [r[1] for r in rows], 1)
-    return drone

@@ -113,6 +113,9 @@ class RecorderNode(Node):
         self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, fixed)
         self.declare_parameter('flush_period', 1.0)
         self.declare_parameter('queue_depth', 100, fixed)
+        self.declare_parameter('executor', 'drain', fixed)
+        self.declare_parameter('drain_period', DRAIN_PERIOD, fixed)
+        self.executor_kind = self.get_parameter('executor').value
 
         specs = default_topics(self.get_parameter('drones').value or []) \
             if self.get_parameter('default_topics').value else []
@@ -136,7 +139,10 @@ class RecorderNode(Node):
                 self.pending.append(spec)
             else:
                 self.subscribe(spec.name, spec.msgtype, spec.profile)
-        self.drain_timer = self.create_timer(DRAIN_PERIOD, self.drain)
+        self.drain_timer = None
+        if self.executor_kind == 'drain':
+            self.drain_timer = self.create_timer(self.get_parameter('drain_period').value,
+                                                 self.drain)
         self.flush_timer = self.create_timer(self.get_parameter('flush_period').value,
                                              self.on_flush)
         self.get_logger().info(
@@ -165,7 +171,11 @@ class RecorderNode(Node):
     def on_message(self, name, data):
         # only if someone spins the reader node; the drain timer normally takes everything
         if self.bag.is_open:
-            self.bag.write(name, self.get_clock().now().nanoseconds, data)
+            self.bag.write(name, time.time_ns(), data)
+
+    def on_message_info(self, name, data, info):
+        if self.bag.is_open:
+            self.bag.write(name, info['received_timestamp'], data)
 
     def drain(self):
         """Write every message waiting on the subscriptions."""
@@ -255,14 +265,20 @@ def main(args=None):
         print(f'recorder: error: {" ".join(str(error).split())}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 1
-    executor = SingleThreadedExecutor()
+    if node.executor_kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor()
+        executor.add_node(node.reader)
+    else:
+        executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         spin_until_stopped(executor)
     except ExternalShutdownException:
         pass
     finally:
-        executor.remove_node(node)
+        for spun in executor.get_nodes():
+            executor.remove_node(spun)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from formation_core.model import Limits, Vehicle
-from formation_core.separation import conflicts, min_horizontal_separation
+from formation_core.separation import conflicts, in_conflict, min_horizontal_separation, \
+    pair_distances, pair_indices
 
 #: Relative slack for the reference against its limits (QP solver tolerance).
 REFERENCE_SLACK = 1e-3
@@ -41,6 +42,10 @@ REFERENCE_SLACK = 1e-3
 GRID_STEP = 0.02
 #: Moving-average window of the differentiated acceleration, s.
 ACCEL_WINDOW = 0.1
+#: Pair-instants per block of the separation analysis (bounds its memory, about 50 MB).
+PAIR_BLOCK = 1 << 20
+#: Most samples a plotted line keeps (:func:`_thin`): 2000 runs, about two per pixel column.
+PLOT_POINTS = 4000
 
 
 @dataclass
@@ -243,12 +248,22 @@ def _separation(flight, analysis):
         return
     grid, positions = grid_positions(flight, names)
     analysis.grid = grid
-    curve = np.full(len(grid), np.inf)
     airborne = positions[:, :, 2] > analysis.airborne_height
-    for k in range(len(grid)):
-        flying = np.flatnonzero(airborne[k])
-        if len(flying) >= 2:
-            curve[k] = min_horizontal_separation(positions[k, flying], analysis.half_height)
+    # every pair at every instant, a block of instants at a time (bounded memory): the
+    # minimum horizontal distance of the airborne pairs that overlap vertically, and which
+    # pairs ever break the cylinder rule
+    first, second = pair_indices(len(names))
+    curve = np.full(len(grid), np.inf)
+    broken = np.zeros(len(first), dtype=bool)
+    block = max(1, PAIR_BLOCK // len(first))
+    for begin in range(0, len(grid), block):
+        window = slice(begin, begin + block)
+        horizontal, vertical = pair_distances(positions[window], (first, second))
+        flying = airborne[window][:, first] & airborne[window][:, second]
+        overlapping = flying & (vertical < 2.0 * analysis.half_height)
+        curve[window] = np.min(np.where(overlapping, horizontal, np.inf), axis=1)
+        broken |= np.any(flying & in_conflict(horizontal, vertical, 2.0 * analysis.radius,
+                                              2.0 * analysis.half_height), axis=0)
     analysis.min_separation_curve = curve
     if np.all(np.isinf(curve)):
         return
@@ -263,18 +278,17 @@ def _separation(flight, analysis):
             best = min(best, (d, (names[flying[a]], names[flying[b]])), key=lambda x: x[0])
     analysis.min_pair = best[1]
 
-    # the cylinder rule over the whole flight, one pair at a time (bounded memory)
-    for a in range(len(names)):
-        for b in range(a + 1, len(names)):
-            conflict, _, _ = conflicts(positions, analysis.radius, analysis.half_height,
-                                       pairs=([a], [b]))
-            bad = conflict[:, 0] & airborne[:, a] & airborne[:, b]
-            if not np.any(bad):
-                continue
-            distance = np.hypot(*(positions[:, a, :2] - positions[:, b, :2]).T)
-            distance = np.where(bad, distance, np.nan)
-            analysis.conflicts += episodes(grid, distance, np.inf, 'horizontal distance',
-                                           f'{names[a]}-{names[b]}', 'separation', below=True)
+    # the episodes of the pairs that broke the rule, one pair at a time
+    for a, b in zip(first[broken].tolist(), second[broken].tolist()):
+        conflict, _, _ = conflicts(positions, analysis.radius, analysis.half_height,
+                                   pairs=([a], [b]))
+        bad = conflict[:, 0] & airborne[:, a] & airborne[:, b]
+        if not np.any(bad):
+            continue
+        distance = np.hypot(*(positions[:, a, :2] - positions[:, b, :2]).T)
+        distance = np.where(bad, distance, np.nan)
+        analysis.conflicts += episodes(grid, distance, np.inf, 'horizontal distance',
+                                       f'{names[a]}-{names[b]}', 'separation', below=True)
     for episode in analysis.conflicts:
         episode.limit = analysis.safety_distance
 
@@ -538,6 +552,34 @@ def _colors(n):
     return [cmap(i % 10 if n <= 10 else i / max(1, n - 1)) for i in range(n)]
 
 
+def _thin(t, values):
+    """A long series cut to at most :data:`PLOT_POINTS` samples for drawing, every extreme kept.
+
+    The samples are split into ``PLOT_POINTS / 2`` runs of consecutive samples (at least one
+    per pixel column of the widest figure); each run keeps its smallest and largest value (and
+    one NaN, so a gap stays a gap), in time order. A plotted line then looks the same at the
+    figure's resolution, and drawing it (and placing the legend) costs a fixed amount however
+    long the flight. Only the figures are thinned, never what the summary is computed from.
+    """
+    t, values = np.asarray(t), np.asarray(values, dtype=float)
+    if len(t) <= PLOT_POINTS:
+        return t, values
+    runs = PLOT_POINTS // 2
+    size = -(-len(t) // runs)
+    padded = np.full(runs * size, np.nan)
+    padded[:len(values)] = values
+    blocks = padded.reshape(runs, size)
+    missing = np.isnan(blocks)
+    offsets = np.arange(runs) * size
+    keep = [offsets + np.argmin(np.where(missing, np.inf, blocks), axis=1),
+            offsets + np.argmax(np.where(missing, -np.inf, blocks), axis=1)]
+    gaps = np.any(missing, axis=1)
+    keep.append((offsets + np.argmax(missing, axis=1))[gaps])
+    index = np.unique(np.concatenate(keep))
+    index = index[index < len(t)]
+    return t[index], values[index]
+
+
 def _plot_trajectories(flight, directory):
     figure = _figure(8, 7)
     ax = figure.add_subplot(projection='3d')
@@ -546,7 +588,8 @@ def _plot_trajectories(flight, directory):
         if drone.position is None:
             continue
         p = drone.position.values
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=color, label=name)
+        shown = np.concatenate([p[::max(1, len(p) // PLOT_POINTS)], p[-1:]])
+        ax.plot(shown[:, 0], shown[:, 1], shown[:, 2], color=color, label=name)
         ax.scatter(*p[0], color=color, marker='o')
         ax.scatter(*p[-1], color=color, marker='*', s=60)
         for record in flight.trajectories:
@@ -577,7 +620,7 @@ def _plot_separation(analysis, directory):
     if analysis.grid is not None:
         curve = np.where(np.isinf(analysis.min_separation_curve), np.nan,
                          analysis.min_separation_curve)
-        ax.plot(analysis.grid, curve, label='minimum horizontal distance')
+        ax.plot(*_thin(analysis.grid, curve), label='minimum horizontal distance')
     ax.axhline(analysis.safety_distance, color='r', linestyle='--',
                label=f'safety distance 2r = {analysis.safety_distance:.2f} m')
     if analysis.min_pair:
@@ -600,23 +643,25 @@ def _plot_tracking(flight, analysis, name, directory):
     reference, error = analysis.references[name], analysis.errors[name]
     for axis, label in enumerate(('x', 'y', 'z (height)')):
         ax = figure.add_subplot(grid[axis, 0])
-        ax.plot(t, reference[:, axis], 'k--', label='reference')
-        ax.plot(t, drone.position.values[:, axis], label=f'actual ({drone.source})')
+        ax.plot(*_thin(t, reference[:, axis]), 'k--', label='reference')
+        ax.plot(*_thin(t, drone.position.values[:, axis]), label=f'actual ({drone.source})')
         ax.set_ylabel(f'{label} (m)')
         ax.grid(True, alpha=0.3)
         if axis == 0:
             ax.legend(loc='best', fontsize='small')
             ax.set_title(f'{name}: reference and actual position')
         ax = figure.add_subplot(grid[axis, 1])
-        ax.plot(t, error[:, axis], color='tab:red')
+        ax.plot(*_thin(t, error[:, axis]), color='tab:red')
         ax.set_ylabel(f'{label} error (m)')
         ax.grid(True, alpha=0.3)
         if axis == 0:
             ax.set_title('tracking error (reference - actual)')
     ax = figure.add_subplot(grid[3, :])
-    ax.plot(t, np.linalg.norm(error, axis=1), color='tab:red', label='|reference - actual|')
+    ax.plot(*_thin(t, np.linalg.norm(error, axis=1)), color='tab:red',
+            label='|reference - actual|')
     if drone.tracking_error is not None:
-        ax.plot(drone.tracking_error.t, drone.tracking_error.values[:, 0], color='tab:gray',
+        ax.plot(*_thin(drone.tracking_error.t, drone.tracking_error.values[:, 0]),
+                color='tab:gray',
                 linewidth=0.8, label='controller-reported |p_e|')
     ax.set_xlabel('t (s)')
     ax.set_ylabel('error norm (m)')
@@ -640,7 +685,7 @@ def _plot_motion(flight, analysis, name, directory):
         ax = figure.add_subplot(2, 2, index + 1)
         for source, (t, values) in motion.items():
             if order in values:
-                ax.plot(t, measure(values[order]), label=source, **styles[source])
+                ax.plot(*_thin(t, measure(values[order])), label=source, **styles[source])
         ax.axhline(limit, color='r', linestyle=':', label=f'limit {limit:g}')
         if signed:
             ax.axhline(-limit, color='r', linestyle=':')

@@ -203,3 +203,115 @@ def test_writer_refuses_to_overwrite_and_unknown_types(tmp_path, typestore):
     with pytest.raises(ValueError, match='unknown message type foo_msgs/msg/Bar'):
         writer.add_topic('/bar', 'foo_msgs/msg/Bar')
     writer.close()
+
+
+# many messages at once: cdr_columns against rosbags, message by message -------------------
+def _random_messages(rng, count):
+    """Odometry, PoseStamped, AccelStamped and TrackingStatus with random values and frame ids
+    of every length (empty included), serialized by rclpy as DDS would."""
+    from formation_msgs.msg import TrackingStatus
+    from geometry_msgs.msg import AccelStamped
+    from nav_msgs.msg import Odometry
+    names = ['', 'w', 'world', 'drone_12/base_link', 'a' * 37, 'ünïcode']
+    out = {'nav_msgs/msg/Odometry': [], 'geometry_msgs/msg/PoseStamped': [],
+           'geometry_msgs/msg/AccelStamped': [], 'formation_msgs/msg/TrackingStatus': []}
+    for _ in range(count):
+        stamp_sec, stamp_ns = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
+        odom = Odometry(child_frame_id=str(rng.choice(names)))
+        pose_msg, accel, tracking = PoseStamped(), AccelStamped(), TrackingStatus(
+            drone=str(rng.choice(names)), state=int(rng.integers(0, 4)),
+            switch_id=int(rng.integers(0, 2**32)), saturated=bool(rng.integers(0, 2)))
+        for msg in (odom, pose_msg, accel, tracking):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_sec, stamp_ns
+            msg.header.frame_id = str(rng.choice(names))
+        v = rng.normal(size=20)
+        odom.pose.pose.position.x, odom.pose.pose.position.y, odom.pose.pose.position.z = v[:3]
+        (odom.pose.pose.orientation.x, odom.pose.pose.orientation.y,
+         odom.pose.pose.orientation.z, odom.pose.pose.orientation.w) = v[3:7]
+        odom.pose.covariance = rng.normal(size=36)
+        odom.twist.twist.linear.x, odom.twist.twist.linear.y, odom.twist.twist.linear.z = \
+            v[7:10]
+        pose_msg.pose.position.x, pose_msg.pose.position.y, pose_msg.pose.position.z = \
+            v[10:13]
+        accel.accel.linear.x, accel.accel.linear.y, accel.accel.linear.z = v[13:16]
+        tracking.position_error_norm, tracking.virtual_time, tracking.s_dot = v[16:19]
+        for msg, kind in ((odom, 'nav_msgs/msg/Odometry'),
+                          (pose_msg, 'geometry_msgs/msg/PoseStamped'),
+                          (accel, 'geometry_msgs/msg/AccelStamped'),
+                          (tracking, 'formation_msgs/msg/TrackingStatus')):
+            out[kind].append(serialize_message(msg))
+    return out
+
+
+def _field(msg, path):
+    for part in path.split('.'):
+        msg = getattr(msg, part)
+    return msg
+
+
+def test_columns_equal_rosbags_message_by_message(typestore):
+    from ground_station.bag import cdr_columns
+    from ground_station.flight import _FIELDS
+    messages = _random_messages(np.random.default_rng(3), 300)
+    extra = {'nav_msgs/msg/Odometry': ['pose.covariance', 'twist.covariance'],
+             'formation_msgs/msg/TrackingStatus': ['drone', 'state', 'switch_id', 'saturated',
+                                                   'stale_pose', 's_dot', 'virtual_time',
+                                                   'position_error.y']}
+    for msgtype, payloads in messages.items():
+        fields = list(_FIELDS[msgtype]) + extra.get(msgtype, [])
+        columns = cdr_columns(payloads, msgtype, typestore, fields)
+        decoded = [typestore.deserialize_cdr(p, msgtype) for p in payloads]
+        for path in fields:
+            expected = [_field(m, path) for m in decoded]
+            if isinstance(expected[0], str):
+                assert columns[path] == expected, path
+            else:
+                np.testing.assert_array_equal(columns[path], np.array(expected), path)
+    assert cdr_columns([], 'geometry_msgs/msg/PoseStamped', typestore,
+                       ['pose.position.x'])['pose.position.x'].shape == (0,)
+
+
+def test_columns_refuse_what_they_do_not_walk(typestore):
+    from ground_station.bag import cdr_columns, NotColumnar
+    good = pose(1)
+    with pytest.raises(NotColumnar, match='SEQUENCE'):
+        cdr_columns([serialize_message(TrajectorySet())], 'formation_msgs/msg/TrajectorySet',
+                    typestore, ['duration'])
+    with pytest.raises(NotColumnar, match='ends before'):
+        cdr_columns([good, good[:30]], 'geometry_msgs/msg/PoseStamped', typestore,
+                    ['pose.position.x'])
+    big_endian = bytes(typestore.serialize_cdr(typestore.deserialize_cdr(
+        good, 'geometry_msgs/msg/PoseStamped'), 'geometry_msgs/msg/PoseStamped',
+        little_endian=False))
+    with pytest.raises(NotColumnar, match='little-endian'):
+        cdr_columns([good, big_endian], 'geometry_msgs/msg/PoseStamped', typestore,
+                    ['pose.position.x'])
+    with pytest.raises(NotColumnar, match='no field'):
+        cdr_columns([good], 'geometry_msgs/msg/PoseStamped', typestore, ['pose.position.w'])
+
+
+def test_flight_loads_the_same_from_columns_and_message_by_message(tmp_path, monkeypatch):
+    """The report's loader reads columns; forced onto rosbags message by message (what it
+    falls back to) it loads the very same flight."""
+    from ground_station import bag as bag_module
+    from ground_station.flight import load_flight
+    from ground_station.synthetic import write_bag
+    path = tmp_path / 'flight'
+    write_bag(path, count=2, seconds=6.0, period=3.0, duration=2.0)
+    with open_bag(path) as bag:
+        fast = load_flight(bag)
+
+    def refuse(*args, **kwargs):
+        raise bag_module.NotColumnar('forced')
+
+    monkeypatch.setattr(bag_module, 'cdr_columns', refuse)
+    with open_bag(path) as bag:
+        slow = load_flight(bag)
+    assert fast.names == slow.names == ['drone_0', 'drone_1']
+    assert [r.switch_id for r in fast.trajectories] == [1, 2]
+    for name in fast.names:
+        for part in ('position', 'velocity', 'setpoint', 'tracking_error'):
+            a, b = getattr(fast.drones[name], part), getattr(slow.drones[name], part)
+            np.testing.assert_array_equal(a.t, b.t)
+            np.testing.assert_array_equal(a.values, b.values)
+        assert len(fast.drones[name].position) == 300

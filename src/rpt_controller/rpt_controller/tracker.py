@@ -266,14 +266,14 @@ class Tracker:
         """Reference at the plan's virtual time; ``(p_r, v_r, a_r, s_dot, finished)``."""
         curve = plan.curve
         s = min(max(plan.s, curve.start), curve.end)
-        p_r = curve.evaluate(s)
+        p_r, v_r, a_r = curve.state(s, 2)
         if plan.s >= curve.end:
             return p_r, np.zeros(3), np.zeros(3), 1.0, True
         s_dot = 1.0
         if self.config.k_s > 0.0 and error_position is not None:
             s_dot = math.exp(-self.config.k_s * float(np.linalg.norm(p_r - error_position)))
-        v_r = s_dot * curve.evaluate(s, 1)
-        a_r = s_dot * s_dot * curve.evaluate(s, 2)
+        v_r = s_dot * v_r
+        a_r = s_dot * s_dot * a_r
         return p_r, v_r, a_r, s_dot, False
 
     def _take_over(self, now, position, velocity):
