@@ -11,7 +11,8 @@ shows as a constant last column.
 
 With ``--before REV`` the same command of revision REV (``src/ground_station`` and
 ``src/formation_core`` from git, run from a temporary copy) runs on the longest bag of
-``--drones`` too, in the same run: its time, the ratio, and whether ``summary.json`` is the same (the bag path aside).
+``--drones`` too, in the same run: its time, the ratio, and whether ``summary.json`` is the
+same (the bag path aside).
 
 Usage: ``tools/with_env python bench/report_speed.py [--lengths 100 200 400] [--drones 3]
 [--teams 3 6 12 24 --team-length 100] [--before 7fa4002] [--cache DIR]``.

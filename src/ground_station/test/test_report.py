@@ -216,3 +216,63 @@ def test_tracking_is_judged_during_formation_flight_only():
     assert analysis.window == (0.0, 2.0)
     assert analysis.worst_error == pytest.approx(0.0, abs=1e-9)
     assert 'formation flight: t = 0.00 .. 2.00 s' in summary_text(flight, analysis)
+
+
+def test_plotted_series_are_thinned_with_every_extreme_and_gap_kept():
+    from ground_station.report import _thin, PLOT_POINTS
+    t = np.arange(10)
+    same_t, same = _thin(t, np.arange(10.0))
+    np.testing.assert_array_equal(same_t, t)
+    rng = np.random.default_rng(5)
+    t = np.arange(100_003) * 0.02
+    values = rng.normal(size=len(t))
+    values[5000:5003] = np.nan
+    values[777], values[99_999] = 50.0, -50.0
+    shown_t, shown = _thin(t, values)
+    assert len(shown) <= PLOT_POINTS + PLOT_POINTS // 2
+    assert np.all(np.diff(shown_t) > 0)
+    np.testing.assert_array_equal(shown, values[np.searchsorted(t, shown_t)])
+    assert np.nanmax(shown) == 50.0 and np.nanmin(shown) == -50.0
+    assert np.any(np.isnan(shown[(shown_t >= t[5000]) & (shown_t <= t[5002])]))
+    # every run of samples keeps its extremes: the thinned envelope is the full one
+    size = -(-len(t) // (PLOT_POINTS // 2))
+    for run in (0, 100, (len(t) - 1) // size):  # the last one is short
+        part = values[run * size:(run + 1) * size]
+        kept = shown[(shown_t >= t[run * size]) & (shown_t <= t[min(len(t), (run + 1) * size)
+                                                                - 1])]
+        assert np.nanmax(kept) == np.nanmax(part) and np.nanmin(kept) == np.nanmin(part)
+
+
+def test_separation_in_blocks_equals_instant_by_instant(monkeypatch):
+    """The vectorised separation (a block of instants at a time) gives the curve and the
+    conflicts of the per-instant minimum over the airborne drones."""
+    from formation_core.separation import conflicts, min_horizontal_separation, pair_indices
+    from ground_station import report
+    rng = np.random.default_rng(11)
+    centres = rng.uniform(0.0, 6.0, (6, 3))
+
+    def wander(i):
+        return lambda t: centres[i] + np.stack([np.sin(t * (1 + 0.3 * i)),
+                                                np.cos(t * (0.7 + 0.2 * i)),
+                                                0.8 * np.sin(0.5 * t + i)], axis=1)
+    flight = make_flight({f'd{i}': wander(i) for i in range(6)}, duration=20.0)
+    whole = analyze(flight)
+    monkeypatch.setattr(report, 'PAIR_BLOCK', 37)  # many blocks, a ragged last one
+    blocks = analyze(flight)
+    np.testing.assert_array_equal(blocks.min_separation_curve, whole.min_separation_curve)
+    assert [(c.who, c.start, c.end) for c in blocks.conflicts] == \
+        [(c.who, c.start, c.end) for c in whole.conflicts]
+    grid, positions = report.grid_positions(flight, flight.names)
+    airborne = positions[:, :, 2] > whole.airborne_height
+    conflict, _, _ = conflicts(positions, whole.radius, whole.half_height)
+    first, second = pair_indices(6)
+    bad = conflict & airborne[:, first] & airborne[:, second]
+    expected_pairs = {f'd{a}-d{b}' for a, b, hit in zip(first, second, np.any(bad, axis=0))
+                      if hit}
+    assert expected_pairs  # the drones wander through each other
+    assert {c.who for c in whole.conflicts} == expected_pairs
+    for k in range(0, len(grid), 13):
+        flying = np.flatnonzero(airborne[k])
+        expected = min_horizontal_separation(positions[k, flying], whole.half_height) \
+            if len(flying) >= 2 else np.inf
+        assert whole.min_separation_curve[k] == pytest.approx(expected, abs=1e-12)
