@@ -263,8 +263,8 @@ def main():
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--drones', type=int, nargs='+', default=[6, 50, 100])
     parser.add_argument('--configs', nargs='+', default=['default'],
-                        help="recorder settings to compare: 'default', or EXECUTOR[:PERIOD] "
-                             "(executor:=..., drain_period:=...)")
+                        help='recorder settings to compare: default, or EXECUTOR[:PERIOD] '
+                             '(executor:=..., drain_period:=...)')
     parser.add_argument('--publishers', type=int, default=2)
     parser.add_argument('--writes', type=int, default=50_000)
     parser.add_argument('--profile', action='store_true')

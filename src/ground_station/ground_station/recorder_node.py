@@ -58,6 +58,9 @@ RCLError = _rclpy.RCLError
 
 #: Seconds between drains of the subscriptions.
 DRAIN_PERIOD = 0.01
+#: How messages are taken: ``drain`` (a timer takes everything waiting, see the module
+#: docstring) or ``events`` (rclpy's EventsExecutor calls back once per message).
+EXECUTORS = ('drain', 'events')
 
 _NAME_CHARS = set('abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_')
 
@@ -69,6 +72,11 @@ def _check(name, value):
     if name == 'flush_period' and not (isinstance(value, float) and math.isfinite(value)
                                        and value > 0.0):
         return f'flush_period must be a positive number of seconds, got {value!r}'
+    if name == 'executor' and value not in EXECUTORS:
+        return f'executor must be one of {", ".join(EXECUTORS)}, got {value!r}'
+    if name == 'drain_period' and not (isinstance(value, float) and math.isfinite(value)
+                                       and 0.0 < value <= 1.0):
+        return f'drain_period must be in (0, 1] s, got {value!r}'
     if name == 'queue_depth' and not (isinstance(value, int) and value >= 1):
         return f'queue_depth must be a positive integer, got {value!r}'
     if name == 'drones':
@@ -169,21 +177,18 @@ class RecorderNode(Node):
             to_rclpy(qos, depth=max(self.depth, qos.depth)), raw=True)
 
     def on_message(self, name, data):
-        # only if someone spins the reader node; the drain timer normally takes everything
+        # only when an executor spins the reader node (executor:=events, whose callbacks get
+        # no message info: stamped with the time of the callback); the drain timer otherwise
+        # takes everything, stamped with the middleware's reception time
         if self.bag.is_open:
             self.bag.write(name, time.time_ns(), data)
-
-    def on_message_info(self, name, data, info):
-        if self.bag.is_open:
-            self.bag.write(name, info['received_timestamp'], data)
 
     def drain(self):
         """Write every message waiting on the subscriptions."""
         if not self.bag.is_open:
             return
         for name, subscription in self.subscriptions_by_topic.items():
-            for data, received in _take_all(subscription):
-                self.bag.write(name, received, data)
+            self.bag.write_many(name, _take_all(subscription))
 
     def adopt_pending(self):
         """Subscribe to ``auto`` topics whose first publisher has appeared."""

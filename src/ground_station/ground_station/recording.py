@@ -10,10 +10,11 @@ last flush.
 from dataclasses import dataclass
 from pathlib import Path
 import re
+import struct
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, \
     QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 
@@ -165,8 +166,9 @@ def merge_topics(specs):
 def _flush_storage(storage):
     """Push what rosbags keeps in memory into the storage file.
 
-    This is the one place that relies on rosbags internals (pinned rosbags 0.11.9, see
-    ``rosbags/rosbag2/storage_mcap.py`` and ``storage_sqlite3.py``): ``McapWriter`` collects
+    This and :func:`_write_mcap` are the places that rely on rosbags internals (pinned
+    rosbags 0.11.9, see ``rosbags/rosbag2/storage_mcap.py`` and ``storage_sqlite3.py``);
+    :func:`_check_flushable` checks they are there when a bag is opened. ``McapWriter`` collects
     messages in an in-memory chunk (``chunk``, written by ``close_chunk()`` only when it
     passes 1 MiB or at close) to a buffered file (``bio``); ``Sqlite3Writer`` inserts through
     ``conn`` and commits only at close.
@@ -181,8 +183,61 @@ def _flush_storage(storage):
         raise TypeError(f'cannot flush storage {type(storage).__name__}')
 
 
+#: An MCAP Message record's opcode, length, channel id, sequence, log and publish times.
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
+#: Bytes of an MCAP Message record's body before the payload.
+_MCAP_MESSAGE_HEAD = _MCAP_MESSAGE.size - 9
+#: rosbags' in-memory chunk is written out past this size (``McapWriter.write``).
+_MCAP_CHUNK_SIZE = 2**20
+
+
+def _write_mcap(writer, connection, rows):
+    """``writer.write(connection, t, data)`` for every ``(data, t)`` of ``rows``, in one go.
+
+    What rosbags 0.11.9 ``Writer.write`` and ``McapWriter.write`` do for each message (the
+    counts and time bounds, the chunk's message index, the Message record, the chunk closed
+    past 1 MiB), with one ``struct`` pack per message instead of a dozen calls: the bag's
+    bytes are the same (tested). Not for per-message compression (the recorder uses none).
+    """
+    storage = writer.storage
+    chunk, cid = storage.chunk, connection.id
+    index, bio, pack = chunk.msgs[cid], chunk.bio, _MCAP_MESSAGE.pack
+    low = high = None
+    for count, (data, timestamp) in enumerate(rows, 1):
+        if low is None:
+            low = high = timestamp
+        elif timestamp < low:
+            low = timestamp
+        elif timestamp > high:
+            high = timestamp
+        index.append((timestamp, bio.tell()))
+        bio.write(pack(0x05, _MCAP_MESSAGE_HEAD + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() > _MCAP_CHUNK_SIZE:
+            _bounds(writer, storage, chunk, low, high, cid, count)
+            storage.close_chunk()
+            rows = rows[count:]
+            if rows:
+                _write_mcap(writer, connection, rows)
+            return
+    if low is not None:
+        _bounds(writer, storage, chunk, low, high, cid, len(rows))
+
+
+def _bounds(writer, storage, chunk, low, high, cid, count):
+    writer.counts[cid] += count
+    writer.min_timestamp = min(writer.min_timestamp, low)
+    writer.max_timestamp = max(writer.max_timestamp, high)
+    storage.channel_stats[cid] += count
+    storage.message_start_time = min(storage.message_start_time, low)
+    storage.message_end_time = max(storage.message_end_time, high)
+    chunk.message_start_time = min(chunk.message_start_time, low)
+    chunk.message_end_time = max(chunk.message_end_time, high)
+
+
 def _check_flushable(storage):
-    needs = {McapWriter: ('chunk', 'close_chunk', 'bio'), Sqlite3Writer: ('conn',)}
+    needs = {McapWriter: ('chunk', 'close_chunk', 'bio', 'channel_stats', 'message_start_time',
+                          'message_end_time'), Sqlite3Writer: ('conn',)}
     for cls, attributes in needs.items():
         if isinstance(storage, cls):
             missing = [a for a in attributes if not hasattr(storage, a)]
@@ -216,6 +271,7 @@ class BagWriter:
         self.typestore = typestore
         self.connections = {}
         self.counts = {}
+        self.definitions = {}  # msgtype -> (definition, RIHS01 hash), generated once
         self.writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
         try:
             self.writer.open()
@@ -240,14 +296,39 @@ class BagWriter:
             raise ValueError(f'unknown message type {msgtype} for {name}: not a ROS 2 Jazzy '
                              'interface nor formation_msgs')
         profiles = [qos] if qos is not None else []
+        if msgtype not in self.definitions:  # what rosbags would generate for every topic
+            self.definitions[msgtype] = (
+                self.typestore.generate_msgdef(msgtype, ros_version=2)[0],
+                self.typestore.hash_rihs01(msgtype))
+        msgdef, rihs01 = self.definitions[msgtype]
         self.connections[name] = self.writer.add_connection(
-            name, msgtype, typestore=self.typestore, offered_qos_profiles=profiles)
+            name, msgtype, msgdef=msgdef, rihs01=rihs01, offered_qos_profiles=profiles)
         self.counts[name] = 0
 
     def write(self, name, timestamp, data):
         """Write one CDR payload received on ``name`` at ``timestamp`` (ns)."""
         self.writer.write(self.connections[name], int(timestamp), data)
         self.counts[name] += 1
+
+    def write_many(self, name, rows):
+        """Write ``(CDR bytes, receive time ns)`` rows received on ``name``, in order.
+
+        The same bag as :meth:`write` for each row; for MCAP (uncompressed) in one go
+        (:func:`_write_mcap`), several times cheaper per message: the recorder's drain writes
+        everything a subscription holds with one call.
+        """
+        if not rows:
+            return
+        if not self.is_open:
+            raise WriterError('Bag was not opened.')
+        connection = self.connections[name]
+        if isinstance(self.writer.storage, McapWriter) and \
+                self.writer.compression_mode != CompressionMode.MESSAGE:
+            _write_mcap(self.writer, connection, [(d, int(t)) for d, t in rows])
+        else:
+            for data, timestamp in rows:
+                self.writer.write(connection, int(timestamp), data)
+        self.counts[name] += len(rows)
 
     @property
     def message_count(self):

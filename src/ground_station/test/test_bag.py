@@ -315,3 +315,42 @@ def test_flight_loads_the_same_from_columns_and_message_by_message(tmp_path, mon
             np.testing.assert_array_equal(a.t, b.t)
             np.testing.assert_array_equal(a.values, b.values)
         assert len(fast.drones[name].position) == 300
+
+
+# the recorder's batch write: the same bag as one write per message -------------------------
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_write_many_gives_the_bag_write_gives(tmp_path, typestore, storage):
+    rng = np.random.default_rng(4)
+    names = ['/drone_0/uwb/pose', '/drone_1/uwb/pose', topics.TRAJECTORIES]
+    batches = []  # (topic, rows): 0-29 rows of 100 B-6 kB (5 MB: chunks close mid-batch)
+    for k in range(120):
+        rows = [(bytes(rng.integers(0, 256, int(rng.integers(100, 6000)), dtype=np.uint8)),
+                 T0 + int(rng.integers(-10**9, 10**10))) for _ in range(int(rng.integers(0, 30)))]
+        batches.append((names[k % 3], rows))
+    bags = {}
+    for way in ('one', 'many'):
+        path = tmp_path / way / 'bag'
+        path.parent.mkdir()
+        writer = BagWriter(path, typestore, storage)
+        for name in names:
+            writer.add_topic(name, 'geometry_msgs/msg/PoseStamped' if 'pose' in name else
+                             'formation_msgs/msg/TrajectorySet', QOS_PROFILES['sensor'])
+        for name, rows in batches:
+            if way == 'one':
+                for data, t in rows:
+                    writer.write(name, t, data)
+            else:
+                writer.write_many(name, rows)
+        assert writer.message_count == sum(len(rows) for _, rows in batches)
+        counts = dict(writer.counts)
+        writer.close()
+        bags[way] = path, counts
+    assert bags['one'][1] == bags['many'][1]
+    if storage == 'mcap':  # byte for byte: records, chunk boundaries, indexes, statistics
+        assert (bags['one'][0] / 'bag.mcap').read_bytes() == \
+            (bags['many'][0] / 'bag.mcap').read_bytes()
+    assert (bags['one'][0] / 'metadata.yaml').read_text() == \
+        (bags['many'][0] / 'metadata.yaml').read_text()
+    with open_bag(bags['one'][0]) as one, open_bag(bags['many'][0]) as many:
+        assert list(one.messages()) == list(many.messages())
+        assert len(list(many.messages())) == sum(len(rows) for _, rows in batches)

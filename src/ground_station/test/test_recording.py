@@ -379,6 +379,8 @@ def test_recorder_node_parameters_and_subscription_qos(ros, tmp_path):
 
 @pytest.mark.parametrize('parameters, words', [
     (['storage:=tape'], 'storage must be one of mcap, sqlite3'),
+    (['executor:=threads'], 'executor must be one of drain, events'),
+    (['drain_period:=0.0'], 'drain_period must be in (0, 1] s'),
     (["topics:=['/x:NotAType']"], 'bad message type'),
     (["topics:=['/x:nope_msgs/Thing']"], 'nope_msgs/msg/Thing is not installed'),
 ])
@@ -407,3 +409,20 @@ def test_formation_record_command(ros, processes, tmp_path):
     assert Path(out / 'cli_bag.mcap').exists()
     assert subprocess.run(['formation', 'record', '--help'], capture_output=True,
                           timeout=60).returncode == 0
+
+
+def test_recorder_with_the_events_executor(ros, processes, tmp_path):
+    """``executor:=events`` (the alternative the bench compares): one callback per message,
+    stamped with the callback's time; the same bag otherwise."""
+    out = tmp_path / 'events'
+    recorder = processes.start(recorder_command(out, 'executor:=events',
+                                                'drones:=[drone_0, drone_1, drone_2]'))
+    flight = SyntheticFlight(ros.node('synthetic_events'), STARTS, GOALS, duration=2.0,
+                             delay=0.5, offset=OFFSET)
+    fly(ros, flight)
+    ros.spin_for(1.0)
+    _, err = processes.stop(recorder, timeout=30)
+    assert recorder.returncode == 0, err
+    with open_bag(out) as bag:
+        assert bag.complete
+        assert_recorded(payloads(bag), flight.sent)
