@@ -18,7 +18,9 @@
      time, the bag timestamp (p50, p95, max over the 50 Hz topics), ms. A recorder that falls
      behind shows here first, as its DDS threads queue;
    * the recorder's CPU: share of one core, split into its Python thread (taking and writing)
-     and the middleware's threads (receiving), and microseconds per recorded message.
+     and the middleware's threads (receiving), and microseconds per recorded message;
+   * how the losses fall in time (:func:`burstiness`): the share of the lost 50 Hz messages in
+     the worst 5 % of 0.1 s windows (0.05-0.1: spread evenly; near 1: in bursts).
 
    With ``--profile`` the first configuration of the largest team also runs under cProfile
    and the top functions of its Python thread are printed.
@@ -128,6 +130,30 @@ def split_cpu(pid, before, after):
     return total, main, total - main
 
 
+def burstiness(stamps, window=0.1):
+    """Share of the lost 50 Hz messages that fall in the worst 5 % of ``window``-s windows.
+
+    A message is lost where two consecutive stamps of a topic are more than 1.5 periods apart
+    (the missing ones spread over the gap). About 0.05-0.1 means losses spread evenly (a recorder
+    short of CPU all along); near 1, they come in bursts (the middleware's threads stalled).
+    """
+    lost = []
+    for times in stamps.values():
+        times = np.sort(np.asarray(times))
+        gaps = np.diff(times)
+        for begin, gap in zip(times[:-1][gaps > 1.5 / TICK], gaps[gaps > 1.5 / TICK]):
+            missing = int(round(gap * TICK)) - 1
+            lost += list(begin + np.arange(1, missing + 1) / TICK)
+    if not lost:
+        return float('nan')
+    lost = np.asarray(lost)
+    edges = np.arange(lost.min(), lost.max() + window, window)
+    counts = np.sort(np.histogram(lost, bins=max(1, len(edges) - 1))[0])[::-1]
+    span = max(max(t) for t in stamps.values()) - min(min(t) for t in stamps.values())
+    worst = max(1, int(round(0.05 * span / window)))
+    return float(counts[:worst].sum() / len(lost))
+
+
 def kind_of(name):
     for kind in RATES:
         if name.endswith({'uwb_pose': '/uwb/pose', 'ground_truth': '/ground_truth/odom',
@@ -190,11 +216,12 @@ def run_case(drones, config, seconds, publishers, profile=None):
         with open_bag(output) as bag:
             complete = bag.complete and os.path.exists(os.path.join(output, 'metadata.yaml'))
             counts = {name: bag.topics[name].count for name in sent if name in bag.topics}
-            lags = []
+            lags, stamps = [], {}
             fast = [n for n in sent if RATES[kind_of(n)] == 50]
-            for _, received, data in bag.messages(fast):
+            for topic, received, data in bag.messages(fast):
                 sec, nsec = struct.unpack_from('<iI', data, 4)
                 lags.append(received - (sec * 1_000_000_000 + nsec))
+                stamps.setdefault(topic, []).append(sec + 1e-9 * nsec)
         by_kind = {}
         for name, count in sent.items():
             kind = kind_of(name)
@@ -202,6 +229,7 @@ def run_case(drones, config, seconds, publishers, profile=None):
             by_kind[kind] = (got + counts.get(name, 0), offered + count)
         recorded, offered = sum(counts.values()), sum(sent.values())
         lags = np.array(lags) * 1e-6
+        bursts = burstiness(stamps)
         return {
             'offered_rate': offered / elapsed, 'recorded': recorded / offered,
             'by_kind': {k: got / max(n, 1) for k, (got, n) in by_kind.items()},
@@ -209,7 +237,7 @@ def run_case(drones, config, seconds, publishers, profile=None):
             'cpu_middleware': middleware / wall, 'us_per_message': 1e6 * total / max(recorded, 1),
             'latency': (np.percentile(lags, 50), np.percentile(lags, 95), lags.max())
             if len(lags) else (np.nan,) * 3,
-            'elapsed': elapsed,
+            'elapsed': elapsed, 'bursts': bursts,
         }
     finally:
         group.stop_all()
@@ -281,7 +309,7 @@ def main():
           'latency = stamp to DDS reception (bag time), 50 Hz topics')
     print(f'{"drones":>6s} {"config":>12s} {"offered":>9s} {"recorded":>8s} {"complete":>8s} '
           f'{"p50 ms":>7s} {"p95 ms":>7s} {"max ms":>7s} {"CPU":>6s} {"python":>6s} '
-          f'{"DDS":>6s} {"us/msg":>6s}  worst kind')
+          f'{"DDS":>6s} {"us/msg":>6s} {"bursts":>6s}  worst kind')
     for drones in args.drones:
         for config in args.configs:
             r = run_case(drones, config, args.seconds, args.publishers)
@@ -290,7 +318,8 @@ def main():
                   f'{"yes" if r["complete"] else "NO":>8s} {r["latency"][0]:7.2f} '
                   f'{r["latency"][1]:7.2f} {r["latency"][2]:7.1f} {r["cpu"]:6.1%} '
                   f'{r["cpu_main"]:6.1%} {r["cpu_middleware"]:6.1%} '
-                  f'{r["us_per_message"]:6.1f}  {worst[0]} {worst[1]:.2%}', flush=True)
+                  f'{r["us_per_message"]:6.1f} {r["bursts"]:6.2f}  {worst[0]} {worst[1]:.2%}',
+                  flush=True)
     if args.profile:
         drones, config = max(args.drones), args.configs[0]
         with tempfile.TemporaryDirectory() as tmp:

@@ -6,10 +6,13 @@ publishers offer (the DESIGN.md contracts: goals, plans and trajectories transie
 recorder started late still gets the current plan).
 
 The subscriptions belong to a second node, ``<name>_reader``, that no executor spins: a timer
-drains them every ``DRAIN_PERIOD`` s (:func:`_take_all`). One wake-up per period instead of one
-executor pass per message (an executor rebuilds its wait set over every subscription, 300 of
-them at 50 drones, for each message) cuts the recorder's CPU by 2-4x (bench/
-recorder_throughput.py). Every ``flush_period`` seconds the bag is pushed to disk, so a killed
+drains them every ``drain_period`` s (:func:`_take_all`), and writes what each holds with one
+:meth:`ground_station.recording.BagWriter.write_many`. One wake-up per period instead of one
+executor pass per message (an executor rebuilds its wait set over every subscription, 600 of
+them at 100 drones, for each message) cuts the recorder's CPU by 2-4x (bench/
+recorder_throughput.py; rclpy's EventsExecutor, ``executor:=events``,
+measured worse: it falls seconds behind at 100 drones). Every ``flush_period`` seconds the bag
+is pushed to disk, so a killed
 recorder loses at most that much; a clean stop (SIGINT, SIGTERM) finishes the bag with its
 summary and ``metadata.yaml``.
 
@@ -31,6 +34,14 @@ flush_period : float
     Seconds between flushes (default 1.0; may be changed while recording).
 queue_depth : int
     Subscription queue depth (default 100).
+executor : str
+    ``drain`` (default: the drain timer above) or ``events`` (rclpy's experimental
+    EventsExecutor spins the reader node, one callback per message, stamped with the
+    callback's time: its callbacks get no message info). For comparison in the bench.
+drain_period : float
+    Seconds between drains (default 0.02, at most 1). It adds nothing to the recorded times
+    (the middleware's reception times); shorter costs more CPU in polls of empty
+    subscriptions.
 """
 
 from datetime import datetime
@@ -57,7 +68,7 @@ from ground_station.rosio import adapted, message_class, to_rclpy
 RCLError = _rclpy.RCLError
 
 #: Seconds between drains of the subscriptions.
-DRAIN_PERIOD = 0.01
+DRAIN_PERIOD = 0.02
 #: How messages are taken: ``drain`` (a timer takes everything waiting, see the module
 #: docstring) or ``events`` (rclpy's EventsExecutor calls back once per message).
 EXECUTORS = ('drain', 'events')
