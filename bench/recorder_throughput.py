@@ -26,7 +26,7 @@
    and the top functions of its Python thread are printed.
 
 Usage: tools/with_env python bench/recorder_throughput.py [--seconds S] [--drones 6 50 100]
-       [--configs drain:0.01 drain:0.05 events] [--publishers 2] [--profile]
+       [--configs drain:0.01 drain:0.05 events] [--publishers 2] [--profile] [--nice 0 -10]
 """
 
 import argparse
@@ -176,7 +176,7 @@ def recorder_args(output, names, config):
     return args
 
 
-def run_case(drones, config, seconds, publishers, profile=None):
+def run_case(drones, config, seconds, publishers, profile=None, nice=0):
     from formation_testing.processes import ProcessGroup
     from ground_station.bag import open_bag
     names = [f'drone_{i}' for i in range(drones)]
@@ -187,6 +187,8 @@ def run_case(drones, config, seconds, publishers, profile=None):
         args = recorder_args(output, names, config)
         if profile:
             args = [sys.executable, '-m', 'cProfile', '-o', profile] + args
+        if nice:
+            args = ['nice', '-n', str(nice)] + args
         recorder = group.start(args, log=os.path.join(directory, 'recorder.log'))
         shares = [names[i::publishers] for i in range(publishers)]
         children = [subprocess.Popen([sys.executable, __file__, '--publish', str(seconds),
@@ -296,6 +298,8 @@ def main():
     parser.add_argument('--publishers', type=int, default=2)
     parser.add_argument('--writes', type=int, default=50_000)
     parser.add_argument('--profile', action='store_true')
+    parser.add_argument('--nice', type=int, nargs='+', default=[0],
+                        help='run the recorder at these niceness values too (negative: root)')
     parser.add_argument('--publish', nargs='+', help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.publish:
@@ -311,8 +315,9 @@ def main():
           f'{"p50 ms":>7s} {"p95 ms":>7s} {"max ms":>7s} {"CPU":>6s} {"python":>6s} '
           f'{"DDS":>6s} {"us/msg":>6s} {"bursts":>6s}  worst kind')
     for drones in args.drones:
-        for config in args.configs:
-            r = run_case(drones, config, args.seconds, args.publishers)
+        for config, nice in [(c, n) for c in args.configs for n in args.nice]:
+            r = run_case(drones, config, args.seconds, args.publishers, nice=nice)
+            config = f'{config} nice {nice}' if nice else config
             worst = min(r['by_kind'].items(), key=lambda item: item[1])
             print(f'{drones:6d} {config:>12s} {r["offered_rate"]:7.0f}/s {r["recorded"]:8.2%} '
                   f'{"yes" if r["complete"] else "NO":>8s} {r["latency"][0]:7.2f} '
