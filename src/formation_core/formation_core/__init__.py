@@ -4,7 +4,7 @@
 - :mod:`formation_core.separation`: the cylinder separation rule
 - :mod:`formation_core.assignment`: goal assignment (Hungarian on squared distances, labelled)
 - :mod:`formation_core.team`: the team description from one YAML file
-- :mod:`formation_core.bspline`: B-spline evaluation (de Boor)
+- :mod:`formation_core.bspline`: B-spline evaluation (position and derivatives, one span lookup)
 - :mod:`formation_core.planfile`: plan-file read/write
 - :mod:`formation_core.flatness`: thrust and attitude from acceleration, actuator limits
 - :mod:`formation_core.topics`: topic and service names

@@ -1,9 +1,10 @@
-"""B-spline evaluation by de Boor's algorithm: the one evaluator of the project.
+"""B-spline evaluation: the one evaluator of the project.
 
 A trajectory is a clamped B-spline of degree p over knots ``t`` (seconds from the trajectory
 start) with control points ``c`` (m, world ENU): exactly what ``scipy.interpolate.BSpline(t,
 c, p)`` takes. Derivatives are evaluated from the derivative control points, so position,
-velocity, acceleration and jerk come out at any rate with no finite differences.
+velocity, acceleration and jerk come out at any rate with no finite differences, all of them
+from one knot-span lookup per time (:meth:`BSplineCurve.state`).
 
 Outside ``[t[p], t[-p-1]]`` the curve is held: the position is the end value and every
 derivative is zero, which is what a drone hovering before the start or after the end does.
