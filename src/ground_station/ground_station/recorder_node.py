@@ -6,10 +6,13 @@ publishers offer (the DESIGN.md contracts: goals, plans and trajectories transie
 recorder started late still gets the current plan).
 
 The subscriptions belong to a second node, ``<name>_reader``, that no executor spins: a timer
-drains them every ``DRAIN_PERIOD`` s (:func:`_take_all`). One wake-up per period instead of one
-executor pass per message (an executor rebuilds its wait set over every subscription, 300 of
-them at 50 drones, for each message) cuts the recorder's CPU by 2-4x (bench/
-recorder_throughput.py). Every ``flush_period`` seconds the bag is pushed to disk, so a killed
+drains them every ``drain_period`` s (:func:`_take_all`), and writes what each holds with one
+:meth:`ground_station.recording.BagWriter.write_many`. One wake-up per period instead of one
+executor pass per message (an executor rebuilds its wait set over every subscription, 600 of
+them at 100 drones, for each message) cuts the recorder's CPU by 2-4x (bench/
+recorder_throughput.py; rclpy's EventsExecutor, ``executor:=events``,
+measured worse: it falls seconds behind at 100 drones). Every ``flush_period`` seconds the bag
+is pushed to disk, so a killed
 recorder loses at most that much; a clean stop (SIGINT, SIGTERM) finishes the bag with its
 summary and ``metadata.yaml``.
 
@@ -31,6 +34,14 @@ flush_period : float
     Seconds between flushes (default 1.0; may be changed while recording).
 queue_depth : int
     Subscription queue depth (default 100).
+executor : str
+    ``drain`` (default: the drain timer above) or ``events`` (rclpy's experimental
+    EventsExecutor spins the reader node, one callback per message, stamped with the
+    callback's time: its callbacks get no message info). For comparison in the bench.
+drain_period : float
+    Seconds between drains (default 0.02, at most 1). It adds nothing to the recorded times
+    (the middleware's reception times); shorter costs more CPU in polls of empty
+    subscriptions.
 """
 
 from datetime import datetime
@@ -57,7 +68,10 @@ from ground_station.rosio import adapted, message_class, to_rclpy
 RCLError = _rclpy.RCLError
 
 #: Seconds between drains of the subscriptions.
-DRAIN_PERIOD = 0.01
+DRAIN_PERIOD = 0.02
+#: How messages are taken: ``drain`` (a timer takes everything waiting, see the module
+#: docstring) or ``events`` (rclpy's EventsExecutor calls back once per message).
+EXECUTORS = ('drain', 'events')
 
 _NAME_CHARS = set('abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_')
 
@@ -69,6 +83,11 @@ def _check(name, value):
     if name == 'flush_period' and not (isinstance(value, float) and math.isfinite(value)
                                        and value > 0.0):
         return f'flush_period must be a positive number of seconds, got {value!r}'
+    if name == 'executor' and value not in EXECUTORS:
+        return f'executor must be one of {", ".join(EXECUTORS)}, got {value!r}'
+    if name == 'drain_period' and not (isinstance(value, float) and math.isfinite(value)
+                                       and 0.0 < value <= 1.0):
+        return f'drain_period must be in (0, 1] s, got {value!r}'
     if name == 'queue_depth' and not (isinstance(value, int) and value >= 1):
         return f'queue_depth must be a positive integer, got {value!r}'
     if name == 'drones':
@@ -113,6 +132,9 @@ class RecorderNode(Node):
         self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, fixed)
         self.declare_parameter('flush_period', 1.0)
         self.declare_parameter('queue_depth', 100, fixed)
+        self.declare_parameter('executor', 'drain', fixed)
+        self.declare_parameter('drain_period', DRAIN_PERIOD, fixed)
+        self.executor_kind = self.get_parameter('executor').value
 
         specs = default_topics(self.get_parameter('drones').value or []) \
             if self.get_parameter('default_topics').value else []
@@ -136,7 +158,10 @@ class RecorderNode(Node):
                 self.pending.append(spec)
             else:
                 self.subscribe(spec.name, spec.msgtype, spec.profile)
-        self.drain_timer = self.create_timer(DRAIN_PERIOD, self.drain)
+        self.drain_timer = None
+        if self.executor_kind == 'drain':
+            self.drain_timer = self.create_timer(self.get_parameter('drain_period').value,
+                                                 self.drain)
         self.flush_timer = self.create_timer(self.get_parameter('flush_period').value,
                                              self.on_flush)
         self.get_logger().info(
@@ -163,17 +188,18 @@ class RecorderNode(Node):
             to_rclpy(qos, depth=max(self.depth, qos.depth)), raw=True)
 
     def on_message(self, name, data):
-        # only if someone spins the reader node; the drain timer normally takes everything
+        # only when an executor spins the reader node (executor:=events, whose callbacks get
+        # no message info: stamped with the time of the callback); the drain timer otherwise
+        # takes everything, stamped with the middleware's reception time
         if self.bag.is_open:
-            self.bag.write(name, self.get_clock().now().nanoseconds, data)
+            self.bag.write(name, time.time_ns(), data)
 
     def drain(self):
         """Write every message waiting on the subscriptions."""
         if not self.bag.is_open:
             return
         for name, subscription in self.subscriptions_by_topic.items():
-            for data, received in _take_all(subscription):
-                self.bag.write(name, received, data)
+            self.bag.write_many(name, _take_all(subscription))
 
     def adopt_pending(self):
         """Subscribe to ``auto`` topics whose first publisher has appeared."""
@@ -255,14 +281,20 @@ def main(args=None):
         print(f'recorder: error: {" ".join(str(error).split())}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 1
-    executor = SingleThreadedExecutor()
+    if node.executor_kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor()
+        executor.add_node(node.reader)
+    else:
+        executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         spin_until_stopped(executor)
     except ExternalShutdownException:
         pass
     finally:
-        executor.remove_node(node)
+        for spun in executor.get_nodes():
+            executor.remove_node(spun)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

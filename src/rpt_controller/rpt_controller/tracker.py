@@ -420,22 +420,21 @@ class Tracker:
                 p_r = p_hold + v_hold * ramp_distance(tau, stop_time)
                 a_r = -v_hold / stop_time if slowing else np.zeros(3)
                 return p_r, rate * v_hold, a_r, rate, False
-            p_r = curve.evaluate(s)
+            p_r, velocity, a_r = curve.state(s, 2)
             if s >= curve.end:
                 return p_r, np.zeros(3), np.zeros(3), rate, False
-            velocity = curve.evaluate(s, 1)
-            a_r = rate * rate * curve.evaluate(s, 2)
+            a_r = rate * rate * a_r
             if slowing:
                 a_r = a_r - velocity / stop_time
             return p_r, rate * velocity, a_r, rate, False
-        p_r = curve.evaluate(s)
+        p_r, v_r, a_r = curve.state(s, 2)
         if plan.s >= curve.end:
             return p_r, np.zeros(3), np.zeros(3), 1.0, True
         s_dot = 1.0
         if self.config.k_s > 0.0 and error_position is not None:
             s_dot = math.exp(-self.config.k_s * float(np.linalg.norm(p_r - error_position)))
-        v_r = s_dot * curve.evaluate(s, 1)
-        a_r = s_dot * s_dot * curve.evaluate(s, 2)
+        v_r = s_dot * v_r
+        a_r = s_dot * s_dot * a_r
         return p_r, v_r, a_r, s_dot, False
 
     def _take_over(self, now, position, velocity):
