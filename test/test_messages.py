@@ -21,7 +21,9 @@ _INTS = {'int8': 7, 'uint8': 8, 'int16': 15, 'uint16': 16, 'int32': 31, 'uint32'
 def _value(slot, rng, depth):
     if isinstance(slot, definition.BasicType):
         name = slot.typename
-        if name in ('float', 'double'):
+        if name == 'float':                  # float32: a value it holds exactly
+            return rng.randrange(-800, 800) / 8.0 or 0.125
+        if name == 'double':
             return round(rng.uniform(-100.0, 100.0), 3)
         if name == 'boolean':
             return True
