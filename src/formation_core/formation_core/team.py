@@ -7,6 +7,14 @@ Format (every section but ``drones`` is optional and takes the DESIGN.md default
         mavlink_url: udpout:127.0.0.1:14600   # required: the bridge's link to this vehicle
         sysid: 1                  # optional, default index + 1; unique, 1..255
         home: [1.0, 2.0, 0.0]     # optional, m, world ENU: where it sits before takeoff
+        position_source: uwb      # optional: uwb (the bridge forwards the UWB pose to the
+                                  # autopilot) or vehicle (its own: GPS, companion computer);
+                                  # default uwb in a real team, vehicle otherwise
+        uwb_topic: /drone_0/uwb/pose   # optional, default /<name>/uwb/pose: where this
+                                  # drone's UWB pose (geometry_msgs/PoseStamped) is published
+    real: false                   # optional: true = real vehicles (no flight_sim is started)
+    origin: {lat: 48.0, lon: 11.0, alt: 500.0}   # optional: the EKF origin the bridge sets,
+                                  # deg, deg, m AMSL (needed for uwb drones on ArduPilot)
     vehicle: {radius: 0.75, half_height: 1.0, safety_margin: 0.0}   # m
     limits: {v_h: 1.0, a_h: 1.0, v_v: 0.5, a_v: 0.5}    # m/s, m/s^2
     room: {x: [0.0, 7.0], y: [0.0, 16.0], z: [0.0, 6.0]}  # m
@@ -22,6 +30,10 @@ team as a whole is checked at load time (:func:`check_layout`): homes closer tha
 distance (the cylinder rule with the planning vehicle: a team standing there could take off
 but never switch), two drones on one MAVLink endpoint (the same URL, or the same host and port,
 or one serial device), and duplicate sysids are refused with one line.
+
+A real team (``real: true``) is flown by ``formation fly``: every node starts from this file
+but no simulator does; the bridge gets the URLs, sysids, ``origin`` and each drone's position
+source and UWB topic from here (:mod:`ground_station.launch`).
 """
 
 from dataclasses import dataclass, field
@@ -33,7 +45,11 @@ import yaml
 from formation_core.model import Limits, Room, Vehicle
 
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
-_SECTIONS = ('drones', 'vehicle', 'limits', 'room', 'parameters')
+_SECTIONS = ('drones', 'vehicle', 'limits', 'room', 'parameters', 'real', 'origin')
+_DRONE_FIELDS = ('name', 'mavlink_url', 'sysid', 'home', 'position_source', 'uwb_topic')
+#: Where a drone's position comes from (the bridge's ``position_sources`` values).
+POSITION_SOURCES = ('uwb', 'vehicle')
+_TOPIC = re.compile(r'^/[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
 
 
 class TeamConfigError(ValueError):
@@ -72,12 +88,23 @@ class Drone:
         MAVLink system id of the vehicle, 1..255.
     home : tuple of 3 floats or None
         Where it stands before takeoff, m, world ENU.
+    position_source : str
+        ``'uwb'`` (the bridge forwards its UWB pose to the autopilot) or ``'vehicle'`` (it has
+        its own position).
+    uwb_topic : str
+        Absolute topic of its UWB pose (geometry_msgs/PoseStamped).
     """
 
     name: str
     mavlink_url: str
     sysid: int
     home: tuple = None
+    position_source: str = 'vehicle'
+    uwb_topic: str = ''
+
+    def __post_init__(self):
+        if not self.uwb_topic:
+            object.__setattr__(self, 'uwb_topic', f'/{self.name}/uwb/pose')
 
 
 @dataclass(frozen=True)
@@ -90,6 +117,8 @@ class Team:
     room: Room = Room()
     parameters: dict = field(default_factory=dict)
     safety_margin: float = 0.0
+    real: bool = False
+    origin: tuple = None   # (lat deg, lon deg, alt m AMSL) or None
 
     @property
     def planning_vehicle(self):
@@ -155,7 +184,27 @@ def _room(data, where):
         raise TeamConfigError(f'{where}: {error}') from None
 
 
-def _drones(data, where, room):
+def _origin(data, where):
+    """``origin``: ``{lat, lon, alt}`` or ``[lat, lon, alt]`` (deg, deg, m AMSL)."""
+    if isinstance(data, dict):
+        unknown = sorted(set(data) - {'lat', 'lon', 'alt'})
+        missing = [key for key in ('lat', 'lon', 'alt') if key not in data]
+        if unknown or missing:
+            raise TeamConfigError(f'{where}: expected lat, lon, alt (deg, deg, m AMSL), got '
+                                  f'{", ".join(sorted(data)) or "nothing"}')
+        data = [data['lat'], data['lon'], data['alt']]
+    if not isinstance(data, (list, tuple)) or len(data) != 3:
+        raise TeamConfigError(f'{where}: expected {{lat, lon, alt}} or [lat, lon, alt], got '
+                              f'{data!r}')
+    lat, lon, alt = (_number(v, where) for v in data)
+    for what, value, low, high in (('lat', lat, -90.0, 90.0), ('lon', lon, -180.0, 180.0),
+                                   ('alt', alt, -1000.0, 10000.0)):
+        if not low <= value <= high:
+            raise TeamConfigError(f'{where}.{what}: {value:g} is outside [{low:g}, {high:g}]')
+    return (lat, lon, alt)
+
+
+def _drones(data, where, room, real=False):
     if not isinstance(data, list) or not data:
         raise TeamConfigError(f'{where}: expected a non-empty list of drones')
     drones = []
@@ -165,10 +214,10 @@ def _drones(data, where, room):
         for key in ('name', 'mavlink_url'):
             if key not in entry:
                 raise TeamConfigError(f'{here}: missing field {key!r}')
-        unknown = sorted(set(entry) - {'name', 'mavlink_url', 'sysid', 'home'})
+        unknown = sorted(set(entry) - set(_DRONE_FIELDS))
         if unknown:
             raise TeamConfigError(f'{here}: unknown field(s) {", ".join(unknown)} '
-                                  '(known: name, mavlink_url, sysid, home)')
+                                  f'(known: {", ".join(_DRONE_FIELDS)})')
         name = entry['name']
         if not isinstance(name, str) or not _NAME.match(name):
             raise TeamConfigError(f'{here}.name: {name!r} is not a valid drone name '
@@ -187,8 +236,16 @@ def _drones(data, where, room):
             if not room.contains(home):
                 raise TeamConfigError(f'{here}.home: {list(home)} is outside the room '
                                       f'{list(room.bounds)}')
-        drones.append(Drone(name, url.strip(), sysid, home))
-    for key in ('name', 'sysid'):
+        source = entry.get('position_source', 'uwb' if real else 'vehicle')
+        if source not in POSITION_SOURCES:
+            raise TeamConfigError(f'{here}.position_source: expected one of '
+                                  f'{", ".join(POSITION_SOURCES)}, got {source!r}')
+        topic = entry.get('uwb_topic', f'/{name}/uwb/pose')
+        if not isinstance(topic, str) or not _TOPIC.match(topic):
+            raise TeamConfigError(f'{here}.uwb_topic: expected an absolute ROS topic name '
+                                  f'(/a/b), got {topic!r}')
+        drones.append(Drone(name, url.strip(), sysid, home, source, topic))
+    for key in ('name', 'sysid', 'uwb_topic'):
         seen = {}
         for index, drone in enumerate(drones):
             value = getattr(drone, key)
@@ -238,8 +295,13 @@ def parse_team(data, source='team config'):
     parameters = _mapping(parameters, f'{source}: parameters')
     for node, values in parameters.items():
         _mapping(values, f'{source}: parameters.{node}')
-    drones = _drones(data['drones'], f'{source}: drones', room)
-    team = Team(drones, vehicle, limits, room, dict(parameters), margin)
+    real = data.get('real', False)
+    if not isinstance(real, bool):
+        raise TeamConfigError(f'{source}: real: expected true or false, got {real!r}')
+    origin = _origin(data['origin'], f'{source}: origin') if data.get('origin') is not None \
+        else None
+    drones = _drones(data['drones'], f'{source}: drones', room, real)
+    team = Team(drones, vehicle, limits, room, dict(parameters), margin, real, origin)
     check_layout(team, source)
     return team
 

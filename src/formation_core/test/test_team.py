@@ -134,3 +134,47 @@ def test_separate_endpoints_and_homes_far_enough_apart_are_accepted():
         {'name': 'c', 'mavlink_url': 'tcp:127.0.0.1:5760', 'home': [1.0, 2.0, 2.0]},
         vehicle={'radius': 0.75, 'safety_margin': 0.15}))
     assert team.names == ['a', 'b', 'c']
+
+
+def test_a_real_team_takes_origin_sources_and_uwb_topics():
+    team = parse_team({
+        'real': True, 'origin': {'lat': 48.1, 'lon': 11.5, 'alt': 520.0},
+        'drones': [{'name': 'a', 'mavlink_url': 'udpin:0.0.0.0:14550'},
+                   {'name': 'b', 'mavlink_url': 'udpin:0.0.0.0:14551',
+                    'position_source': 'vehicle', 'uwb_topic': '/lab/uwb/tag_7'}]})
+    assert team.real and team.origin == (48.1, 11.5, 520.0)
+    # a real team's drones default to uwb (indoors); the topic defaults to /<name>/uwb/pose
+    assert [d.position_source for d in team.drones] == ['uwb', 'vehicle']
+    assert [d.uwb_topic for d in team.drones] == ['/a/uwb/pose', '/lab/uwb/tag_7']
+    assert parse_team({'origin': [1.0, 2.0, 3.0], 'drones': [
+        {'name': 'a', 'mavlink_url': 'x'}]}).origin == (1.0, 2.0, 3.0)
+
+
+def test_a_simulated_team_defaults_to_the_vehicles_own_position():
+    team = parse_team({'drones': [{'name': 'a', 'mavlink_url': 'x'}]})
+    assert not team.real and team.origin is None
+    assert team.drones[0].position_source == 'vehicle'
+    assert team.drones[0].uwb_topic == '/a/uwb/pose'
+    assert default_team(1).drones[0].uwb_topic == '/drone_0/uwb/pose'
+
+
+ONE = [{'name': 'a', 'mavlink_url': 'x'}]
+
+
+@pytest.mark.parametrize(('data', 'message'), [
+    ({'drones': ONE, 'real': 'yes'}, 'real: expected true or false'),
+    ({'drones': ONE, 'origin': [1.0, 2.0]}, r'origin: expected \{lat, lon, alt\}'),
+    ({'drones': ONE, 'origin': {'lat': 1.0, 'lon': 2.0}}, 'origin: expected lat, lon, alt'),
+    ({'drones': ONE, 'origin': {'lat': 91.0, 'lon': 2.0, 'alt': 0.0}}, r'origin.lat: 91'),
+    ({'drones': ONE, 'origin': [1.0, 'x', 0.0]}, 'origin: expected a finite number'),
+    ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'position_source': 'gps'}]},
+     r'drones\[0\].position_source: expected one of uwb, vehicle'),
+    ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'uwb_topic': 'uwb/a'}]},
+     r'drones\[0\].uwb_topic: expected an absolute ROS topic'),
+    ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'uwb_topic': '/u'},
+                 {'name': 'b', 'mavlink_url': 'y', 'uwb_topic': '/u'}]},
+     r'drones\[1\].uwb_topic: ./u. is also used by'),
+])
+def test_bad_real_team_fields_name_the_field(data, message):
+    with pytest.raises(TeamConfigError, match=message):
+        parse_team(data, 'team.yaml')

@@ -20,6 +20,7 @@ from urllib.parse import urlparse
 
 import yaml
 
+from formation_core import topics
 from formation_core.paths import executable
 from formation_core.team import load_team, TeamConfigError
 
@@ -40,7 +41,8 @@ TEAM_PARAMETERS = {
     'orca_planner': ('radius', 'half_height', 'v_h', 'v_v', 'room'),
     'spline_smoother': ('v_h', 'a_h', 'v_v', 'a_v', 'room'),
     'rpt_controller': ('drone',),
-    'mavlink_bridge': ('drones', 'urls', 'sysids'),
+    'mavlink_bridge': ('drones', 'urls', 'sysids', 'position_sources', 'position_topics',
+                       'origin'),
     'flight_sim': ('drones', 'ports', 'sysids', 'homes'),
     'recorder': ('drones',),
 }
@@ -48,6 +50,10 @@ TEAM_PARAMETERS = {
 # the supervisor (health watchdog, team hold, team commands), in a block of its own
 NODES['supervisor'] = ('ground_station', 'supervisor')
 TEAM_PARAMETERS['supervisor'] = ('drones', 'radius', 'half_height')
+
+#: nodes that subscribe ``topics.uwb_pose(drone)``: a drone's ``uwb_topic`` of the config, when
+#: it is another, is remapped onto it (``-r /<drone>/uwb/pose:=<uwb_topic>``)
+UWB_SUBSCRIBERS = ('rpt_controller', 'supervisor', 'recorder')
 
 
 def sim_port(url):
@@ -62,7 +68,8 @@ def sim_port(url):
 
 
 def team_values(team, drone=None):
-    """Every team-derived parameter value, by parameter name."""
+    """Every team-derived parameter value, by parameter name (None: not given)."""
+    forwarded = any(d.position_source != 'vehicle' for d in team.drones)
     values = {
         'drones': team.names,
         # planners keep the radius plus the safety margin (formation_core.team)
@@ -73,6 +80,11 @@ def team_values(team, drone=None):
         'v_v': team.limits.v_v, 'a_v': team.limits.a_v,
         'urls': [d.mavlink_url for d in team.drones],
         'sysids': [d.sysid for d in team.drones],
+        # None (the bridge's defaults) when every drone has its own position
+        'position_sources': ([d.position_source for d in team.drones] if forwarded else None),
+        'position_topics': [d.uwb_topic for d in team.drones] if forwarded else None,
+        # the team's EKF origin, [lat deg, lon deg, alt m AMSL]; None: the bridge sets none
+        'origin': None if team.origin is None else [float(v) for v in team.origin],
     }
     if drone is not None:
         values['drone'] = team.drone(drone).name
@@ -99,7 +111,7 @@ def node_parameters(node, team, drone=None, extra=None):
             raise ValueError(f'the simulator needs drones[].home for every drone; missing for '
                              f'{", ".join(missing)}')
         values['homes'] = [float(v) for d in team.drones for v in d.home]
-    parameters = {name: values[name] for name in wanted}
+    parameters = {name: values[name] for name in wanted if values[name] is not None}
     parameters.update(team.parameters.get(node, {}))
     parameters.update(extra or {})
     return parameters
@@ -134,7 +146,20 @@ def prepare(node, config, drone=None, output=None, parameters_dir=None, ros_args
     if drone is not None:
         # the controller names itself after its drone before it reads any parameters file
         ros_args = ['-p', f'drone:={drone}', *ros_args]
-    return command(node, path, ros_args)
+    return command(node, path, [*uwb_remaps(node, team, drone), *ros_args])
+
+
+def uwb_remaps(node, team, drone=None):
+    """``-r`` arguments that point ``node``'s UWB subscriptions at the config's ``uwb_topic``
+    (only for drones whose topic is not the default ``/<drone>/uwb/pose``)."""
+    if node not in UWB_SUBSCRIBERS:
+        return []
+    remaps = []
+    for entry in team.drones:
+        default = topics.uwb_pose(entry.name)
+        if (drone is None or entry.name == drone) and entry.uwb_topic != default:
+            remaps += ['-r', f'{default}:={entry.uwb_topic}']
+    return remaps
 
 
 def build_parser():

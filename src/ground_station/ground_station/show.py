@@ -45,6 +45,10 @@ class ShowError(RuntimeError):
     """The show could not go on; the message says where it stopped."""
 
 
+class PreflightError(ShowError):
+    """``formation fly`` refused to take off: the one-line pre-flight summary."""
+
+
 @dataclass
 class StepResult:
     """One switch of the show."""
@@ -67,6 +71,7 @@ class ShowResult:
     steps: list = field(default_factory=list)
     report: str = ''
     error: str = ''
+    refused: bool = False   # the pre-flight check refused the flight: nothing took off
 
 
 def _timestamp():
@@ -92,16 +97,28 @@ class Show:
         Pattern names to switch through.
     say : callable
         Where progress lines go (default: printed and flushed).
+
+    :class:`Fly` is the same run on a real team: no simulator, a pre-flight check.
     """
+
+    #: the prefix of the progress lines
+    name = 'show'
+    #: whether the run starts flight_sim for the team
+    simulated = True
 
     def __init__(self, config, runs_dir='runs', altitude=2.0, sequence=SEQUENCE, say=_say,
                  settle=1.0):
         self.config = str(config)
         self.team = load_team(config)
+        if self.team.real:
+            raise ShowError(f'{config} is a real team (real: true): fly it with formation fly')
         missing = [d.name for d in self.team.drones if d.home is None]
         if missing:
             raise ShowError(f'{config}: drones[].home is needed for the simulator '
                             f'(missing for {", ".join(missing)})')
+        self._init(runs_dir, altitude, sequence, say, settle)
+
+    def _init(self, runs_dir, altitude, sequence, say, settle):
         self.run_dir = Path(runs_dir) / _timestamp()
         self.altitude = float(altitude)
         self.sequence = list(sequence)
@@ -148,8 +165,8 @@ class Show:
         parameters = str(self.run_dir / 'params')
         self.processes = ProcessGroup()
         self.bag = self.run_dir / 'flight'
-        nodes = [('recorder', None), ('flight_sim', None), ('mavlink_bridge', None),
-                 ('supervisor', None)]
+        nodes = [('recorder', None)] + [('flight_sim', None)] * self.simulated
+        nodes += [('mavlink_bridge', None), ('supervisor', None)]
         nodes += [('rpt_controller', name) for name in self.team.names]
         nodes += [('spline_smoother', None), ('orca_planner', None), ('pattern_server', None)]
         self.named = {}
@@ -165,9 +182,9 @@ class Show:
             else:
                 how = (f'no executable {self.script(node)}: the launch layer directly, '
                        f'{command[0]}')
-            self.say(f'show: started {label} (pid {process.pid}) with {how}')
-        self.say(f'show: started {len(nodes)} node processes, {scripted} of them with their '
-                 f'scripts/ run script (logs in {logs})')
+            self.say(f'{self.name}: started {label} (pid {process.pid}) with {how}')
+        self.say(f'{self.name}: started {len(nodes)} node processes, {scripted} of them with '
+                 f'their scripts/ run script (logs in {logs})')
 
     def check_processes(self):
         dead = [label for label, p in self.named.items() if p.poll() is not None]
@@ -198,8 +215,8 @@ class Show:
                     break
                 except KeyboardInterrupt:
                     interrupted = True
-                    self.say('show: still stopping the node processes')
-        self.say('show: every node process stopped')
+                    self.say(f'{self.name}: still stopping the node processes')
+        self.say(f'{self.name}: every node process stopped')
         if interrupted:
             raise KeyboardInterrupt
 
@@ -212,7 +229,7 @@ class Show:
         try:
             ros.close()
         except Exception as error:   # whatever rclpy raises: the nodes are stopped next
-            self.say(f'show: closing the ROS session failed: {error}')
+            self.say(f'{self.name}: closing the ROS session failed: {error}')
 
     # ROS side --------------------------------------------------------------------------
     def connect(self):
@@ -257,17 +274,34 @@ class Show:
 
     def _height(self, name):
         odom = self.truth.get(name)
-        home = self.team.drone(name).home
-        return math.nan if odom is None else odom.pose.pose.position.z - home[2]
+        return math.nan if odom is None else odom.pose.pose.position.z - self.ground[name]
+
+    def _ground(self):
+        """Each drone's ground height, m: its home, else where its autopilot reads it now."""
+        ground = {}
+        for drone in self.team.drones:
+            if drone.home is not None:
+                ground[drone.name] = drone.home[2]
+            elif drone.name in self.truth:
+                ground[drone.name] = self.truth[drone.name].pose.pose.position.z
+            else:
+                raise ShowError(f'{drone.name}: no position from its autopilot '
+                                f'({topics.mavlink_odom(drone.name)}) to take off from')
+        return ground
+
+    def before_takeoff(self):
+        """Wait until the team may take off (the show: connected, the supervisor's health)."""
+        self.wait(lambda: self._all(lambda s, _: s.connected), 90.0,
+                  "every vehicle's MAVLink heartbeat")
+        self.say(f'{self.name}: {len(self.team.names)} vehicles connected')
+        self.wait(lambda: self.health and self.health[-1].healthy, 90.0,
+                  'the supervisor to report every drone healthy')
 
     def take_off(self):
         from formation_msgs.msg import VehicleState
         from formation_msgs.srv import TeamTakeoff
-        self.wait(lambda: self._all(lambda s, _: s.connected), 90.0,
-                  "every vehicle's MAVLink heartbeat")
-        self.say(f'show: {len(self.team.names)} vehicles connected')
-        self.wait(lambda: self.health and self.health[-1].healthy, 90.0,
-                  'the supervisor to report every drone healthy')
+        self.before_takeoff()
+        self.ground = self._ground()
         response = self.call(TeamTakeoff, topics.TAKEOFF,
                              TeamTakeoff.Request(altitude=self.altitude, timeout=120.0), 180.0)
         if not response.success:
@@ -276,7 +310,7 @@ class Show:
             lambda s, n: s.landed_state == VehicleState.LANDED_STATE_IN_AIR
             and s.accepting_setpoints and abs(self._height(n) - self.altitude) < 0.25),
             120.0, f'every drone hovering at {self.altitude:.1f} m')
-        self.say(f'show: team airborne at {self.altitude:.1f} m')
+        self.say(f'{self.name}: team airborne at {self.altitude:.1f} m')
 
     def request(self, step):
         """The SwitchFormation request of a show step ``NAME[:key=value,...]``."""
@@ -303,10 +337,10 @@ class Show:
         step = StepResult(pattern, response.accepted, response.message, response.switch_id,
                           response.duration, response.min_separation)
         if not response.accepted:
-            self.say(f'show: switch to {pattern} REFUSED: {response.message}')
+            self.say(f'{self.name}: switch to {pattern} REFUSED: {response.message}')
             return step
-        self.say(f'show: switch {step.switch_id} to {pattern}: {step.duration:.1f} s, planned '
-                 f'minimum separation {step.min_separation:.2f} m')
+        self.say(f'{self.name}: switch {step.switch_id} to {pattern}: {step.duration:.1f} s, '
+                 f'planned minimum separation {step.min_separation:.2f} m')
         self.wait(lambda: any(t.switch_id == step.switch_id for t in self.trajectories), 30.0,
                   f'the trajectories of switch {step.switch_id}')
         flown = next(t for t in self.trajectories if t.switch_id == step.switch_id)
@@ -330,7 +364,7 @@ class Show:
             'every drone on the ground')
         for name in self.team.names:
             self.call(SetBool, topics.arm_service(name), SetBool.Request(data=False), 30.0)
-        self.say('show: team landed and disarmed')
+        self.say(f'{self.name}: team landed and disarmed')
 
     # the whole show ----------------------------------------------------------------------
     def run(self):
@@ -345,12 +379,15 @@ class Show:
             self.land()
         except ShowError as error:
             result.error = str(error)
-            self.say(f'show: STOPPED: {error}')
+            result.refused = isinstance(error, PreflightError)
+            self.say(f'{self.name}: {"REFUSED" if result.refused else "STOPPED"}: {error}')
         finally:
             try:
                 self.close_ros()
             finally:   # whatever happened above (Ctrl-C included), no node outlives the show
                 self.stop_processes()
+        if result.refused:
+            return result   # nothing flew: no report
         link = self.run_dir / 'flight.mcap'
         if (self.run_dir / 'flight' / 'flight.mcap').exists() and not link.exists():
             os.symlink(Path('flight') / 'flight.mcap', link)
@@ -360,5 +397,96 @@ class Show:
                                   half_height=self.team.vehicle.half_height,
                                   limits=self.team.limits)
         result.report = (self.run_dir / 'report' / 'summary.txt').read_text()
-        self.say(f'show: report in {self.run_dir / "report"} ({len(files)} files)')
+        self.say(f'{self.name}: report in {self.run_dir / "report"} ({len(files)} files)')
         return result
+
+
+class Fly(Show):
+    """Fly the team of real vehicles in ``config`` (``real: true``): what ``formation fly`` runs.
+
+    The show's run without the simulator: the ground-station nodes start from the config (the
+    bridge with its URLs, sysids, origin and each drone's position source and UWB topic),
+    and before the team takeoff the pre-flight check (:mod:`ground_station.preflight`) must
+    pass for every drone within ``preflight_timeout``; else nothing is armed and the run
+    ends with :class:`PreflightError`, one line naming each drone and its reason.
+
+    Parameters
+    ----------
+    config, runs_dir, altitude, sequence, say, settle
+        As for :class:`Show` (homes are optional: a drone's ground height is where its
+        autopilot reads it before takeoff).
+    min_battery : float
+        Lowest charge to take off with, percent.
+    min_voltage : float
+        Lowest pack voltage, V (0: not checked; an unknown charge is then refused).
+    preflight_timeout : float
+        How long the check may wait for every drone to pass (links coming up, the autopilots'
+        prearm checks), s.
+    """
+
+    name = 'fly'
+    simulated = False
+
+    def __init__(self, config, runs_dir='runs', altitude=1.5, sequence=('circle',), say=_say,
+                 settle=1.0, min_battery=None, min_voltage=0.0, preflight_timeout=30.0):
+        from ground_station import preflight
+        self.config = str(config)
+        self.team = load_team(config)
+        if not self.team.real:
+            raise ShowError(f'{config} is not a real team (no real: true): fly the simulation '
+                            'with formation show')
+        self.min_battery = preflight.MIN_BATTERY if min_battery is None else float(min_battery)
+        self.min_voltage = float(min_voltage)
+        if not 0.0 <= self.min_battery <= 100.0:
+            raise ShowError(f'--min-battery must be in [0, 100] %, got {self.min_battery:g}')
+        if not (math.isfinite(self.min_voltage) and self.min_voltage >= 0.0):
+            raise ShowError(f'--min-voltage must be >= 0 V, got {self.min_voltage:g}')
+        self.preflight_timeout = float(preflight_timeout)
+        if not (math.isfinite(self.preflight_timeout) and self.preflight_timeout > 0.0):
+            raise ShowError(f'--preflight-timeout must be > 0 s, got {preflight_timeout}')
+        self._init(runs_dir, altitude, sequence, say, settle)
+
+    def connect(self):
+        from formation_msgs.msg import VehicleState
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.qos import qos_profile_sensor_data
+        super().connect()
+        self.seen, self.poses = {}, {}   # name -> monotonic time of the last state / pose
+        for drone in self.team.drones:
+            name = drone.name
+            self.ros.helper.create_subscription(
+                PoseStamped, drone.uwb_topic,
+                lambda m, d=name: self.poses.__setitem__(
+                    d, ((m.pose.position.x, m.pose.position.y, m.pose.position.z),
+                        time.monotonic())),
+                qos_profile_sensor_data)
+        for name in self.team.names:   # when each state arrived (the show keeps the message)
+            self.ros.helper.create_subscription(
+                VehicleState, topics.mavlink_state(name),
+                lambda m, d=name: self.seen.__setitem__(d, time.monotonic()), 10)
+
+    def problems(self):
+        """The pre-flight problems of the team now (empty: it may take off)."""
+        from ground_station.preflight import check_team
+        now = time.monotonic()
+        return check_team(
+            self.team.names, self.states, {d: p for d, (p, _) in self.poses.items()},
+            self.team.room, self.min_battery, self.min_voltage,
+            state_ages={d: now - t for d, t in self.seen.items()},
+            position_ages={d: now - t for d, (_, t) in self.poses.items()})
+
+    def before_takeoff(self):
+        """The pre-flight check, then the supervisor's health (it gates the takeoff too)."""
+        from ground_station.preflight import summary
+        deadline = time.monotonic() + self.preflight_timeout
+        problems = self.problems()
+        while problems and time.monotonic() < deadline:
+            self.ros.spin_until(lambda: False, timeout=min(0.5, deadline - time.monotonic()))
+            self.check_processes()
+            problems = self.problems()
+        if problems:
+            raise PreflightError(summary(problems))
+        self.say(f'fly: pre-flight check passed for {len(self.team.names)} drones '
+                 f'(connected, ready, in the room, battery >= {self.min_battery:g} %)')
+        self.wait(lambda: self.health and self.health[-1].healthy, 60.0,
+                  'the supervisor to report every drone healthy')

@@ -22,13 +22,19 @@ def run(args):
         show = Show(args.config, args.runs_dir, args.altitude, args.sequence)
     except ShowError as error:
         raise CommandError(str(error)) from None
-    result = show.run()
+    return report_result('show', show, show.run())
+
+
+def report_result(command, show, result):
+    """Print the report and the tally of a run of ``show`` (a Show or a Fly); raise
+    :class:`CommandError` when it stopped early or a switch was refused."""
     print(result.report.rstrip())
     flown = sum(step.flown for step in result.steps)
-    print(f'show: {flown} of {len(show.sequence)} switches flown; bag {result.bag}; run '
+    print(f'{command}: {flown} of {len(show.sequence)} switches flown; bag {result.bag}; run '
           f'{result.run_dir}')
     if result.error:
-        raise CommandError(f'the show stopped early: {result.error}')
+        what = 'show' if command == 'show' else 'flight'
+        raise CommandError(f'the {what} stopped early: {result.error}')
     refused = [step for step in result.steps if not step.accepted]
     if refused:
         raise CommandError('switches refused: ' + '; '.join(

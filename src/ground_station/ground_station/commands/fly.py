@@ -1,0 +1,43 @@
+"""``formation fly``: fly a team of real vehicles (``real: true`` in the team config)."""
+
+from ground_station.cli import CommandError
+from ground_station.commands.show import report_result
+
+HELP = ('fly a real team: pre-flight check, take off, switch through the patterns, land, '
+        'report')
+
+
+def add_arguments(parser):
+    from ground_station.preflight import MIN_BATTERY
+    parser.add_argument('--config', required=True,
+                        help='team config with real: true (see config/real_team.example.yaml)')
+    parser.add_argument('--runs-dir', default='runs', help='where runs/<timestamp>/ goes')
+    parser.add_argument('--altitude', type=float, default=1.5,
+                        help='takeoff height above the ground (m, default %(default)g)')
+    parser.add_argument('--sequence', nargs='+', default=['circle'], metavar='STEP',
+                        help='patterns to switch through, each NAME[:key=value,...] '
+                        '(default: circle)')
+    parser.add_argument('--min-battery', type=float, default=MIN_BATTERY, metavar='PERCENT',
+                        help='refuse to take off with a drone charged below this (percent, '
+                        'default %(default)g)')
+    parser.add_argument('--min-voltage', type=float, default=0.0, metavar='VOLTS',
+                        help='refuse a drone whose pack voltage is below this (V, default 0: '
+                        'not checked); a drone that reports no charge percent is flown only '
+                        'when its voltage passes this')
+    parser.add_argument('--preflight-timeout', type=float, default=30.0, metavar='SECONDS',
+                        help='how long the pre-flight check waits for every drone to pass '
+                        '(s, default %(default)g)')
+
+
+def run(args):
+    from ground_station.show import Fly, ShowError
+    try:
+        fly = Fly(args.config, args.runs_dir, args.altitude, args.sequence,
+                  min_battery=args.min_battery, min_voltage=args.min_voltage,
+                  preflight_timeout=args.preflight_timeout)
+    except ShowError as error:
+        raise CommandError(str(error)) from None
+    result = fly.run()
+    if result.refused:
+        raise CommandError(result.error)
+    return report_result('fly', fly, result)

@@ -1,0 +1,123 @@
+"""``formation fly`` against "real" vehicles: flight_sim started by the test, not by the fly.
+
+CI has no vehicles, so each test starts flight_sim itself (as an indoor ArduPilot team: no
+GPS, it needs the forwarded UWB poses and the EKF origin to become ready) from the same team
+config, separately from the ``formation fly`` process, which starts every ground-station node
+but no simulator. One flight passes the pre-flight check and flies takeoff, one switch and
+landing; one is refused (a drone with a low battery and one that is not connected) with one
+line naming both, exit status 1 and nothing armed.
+"""
+
+import subprocess
+import sys
+
+from formation_core import topics
+from formation_testing.isolation import free_udp_ports
+from formation_testing.processes import ProcessGroup
+from ground_station.launch import prepare
+import pytest
+import yaml
+
+HOMES = [[2.0, 6.0, 0.0], [4.5, 6.0, 0.0]]
+NAMES = ['drone_0', 'drone_1']
+
+
+def _config(path, ports, count=2):
+    path.write_text(yaml.safe_dump({
+        'real': True,
+        'origin': {'lat': 48.137, 'lon': 11.575, 'alt': 520.0},
+        'drones': [{'name': NAMES[i], 'mavlink_url': f'udpout:127.0.0.1:{ports[i]}',
+                    'sysid': i + 1, 'home': HOMES[i]} for i in range(count)],
+        'vehicle': {'radius': 0.75, 'half_height': 1.0, 'safety_margin': 0.15},
+        'room': {'x': [0.0, 7.0], 'y': [0.0, 16.0], 'z': [0.0, 6.0]},
+        'parameters': {'rpt_controller': {'pose_timeout': 0.5}},
+    }))
+    return path
+
+
+def _stand_in(group, config, tmp_path, count, *ros_args):
+    """flight_sim for the config's drones, as GPS-less indoor vehicles."""
+    flags = ','.join(['true'] * count)
+    command = prepare('flight_sim', str(config), parameters_dir=str(tmp_path / 'sim_params'),
+                      ros_args=['-p', f'external_nav:=[{flags}]', *ros_args])
+    return group.start(command, log=tmp_path / 'flight_sim.log')
+
+
+def _fly(config, tmp_path, *options, timeout):
+    return subprocess.run(
+        [sys.executable, '-m', 'ground_station.cli', 'fly', '--config', str(config),
+         '--runs-dir', str(tmp_path / 'runs'), *options],
+        capture_output=True, text=True, timeout=timeout)
+
+
+def _states(run_dir):
+    """Every VehicleState the fly's recorder wrote: (drone, armed) pairs."""
+    from ground_station.bag import open_bag
+    bag = open_bag(run_dir / 'flight')
+    try:
+        wanted = [topics.mavlink_state(name) for name in NAMES if
+                  topics.mavlink_state(name) in bag.topics]
+        return [(m.drone, m.armed) for m in (
+            bag.typestore.deserialize_cdr(data, bag.topics[topic].msgtype)
+            for topic, _, data in bag.messages(wanted))]
+    finally:
+        bag.close()
+
+
+@pytest.mark.timeout(240)
+def test_fly_passes_the_preflight_check_and_flies_takeoff_a_switch_and_landing(tmp_path):
+    config = _config(tmp_path / 'real.yaml', free_udp_ports(2))
+    group = ProcessGroup()
+    try:
+        _stand_in(group, config, tmp_path, 2)
+        done = _fly(config, tmp_path, '--altitude', '1.0', '--sequence', 'circle',
+                    '--preflight-timeout', '60', timeout=220)
+    finally:
+        group.stop_all(10.0)
+    out = done.stdout
+    assert done.returncode == 0, f'{done.stderr}\n{out}'
+    assert 'fly: pre-flight check passed for 2 drones' in out
+    assert 'fly: team airborne at 1.0 m' in out and 'fly: team landed and disarmed' in out
+    assert 'fly: 1 of 1 switches flown' in out
+    # the ground station started everything but a simulator
+    started = [line.split()[2] for line in out.splitlines() if line.startswith('fly: started ')
+               and '(pid' in line]
+    assert 'flight_sim' not in started and 'mavlink_bridge' in started
+    assert sorted(started) == sorted(['recorder', 'mavlink_bridge', 'supervisor',
+                                      'rpt_controller_drone_0', 'rpt_controller_drone_1',
+                                      'spline_smoother', 'orca_planner', 'pattern_server'])
+    # the bridge flew GPS-less vehicles: it forwarded the UWB poses and set the origin
+    params = next((tmp_path / 'runs').iterdir()) / 'params' / 'mavlink_bridge.yaml'
+    bridge = yaml.safe_load(params.read_text())['/**']['ros__parameters']
+    assert bridge['position_sources'] == ['uwb', 'uwb']
+    assert bridge['position_topics'] == ['/drone_0/uwb/pose', '/drone_1/uwb/pose']
+    assert bridge['origin'] == [48.137, 11.575, 520.0]
+    assert 'cylinder-rule conflicts: none' in out
+
+
+@pytest.mark.timeout(120)
+def test_fly_refuses_a_low_battery_and_a_missing_drone_in_one_line_and_arms_nothing(tmp_path):
+    ports = free_udp_ports(2)
+    config = _config(tmp_path / 'real.yaml', ports)
+    # the stand-in flies drone_0 only, its battery at 20 %; drone_1 never answers
+    group = ProcessGroup()
+    try:
+        _stand_in(group, _config(tmp_path / 'sim.yaml', ports, count=1), tmp_path, 1,
+                  '-p', 'battery_start:=20.0')
+        done = _fly(config, tmp_path, '--min-battery', '40', '--preflight-timeout', '8',
+                    timeout=100)
+    finally:
+        group.stop_all(10.0)
+    assert done.returncode == 1, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith('formation fly: error: pre-flight check failed: drone_0: '
+                               'battery 20 % < 40 % (--min-battery); drone_1: not connected ('), \
+        done.stderr
+    assert 'fly: team airborne' not in done.stdout
+    assert 'fly: every node process stopped' in done.stdout
+    # nothing was armed: every vehicle state the fly recorded says disarmed
+    run_dir = next((tmp_path / 'runs').iterdir())
+    states = _states(run_dir)
+    assert any(drone == 'drone_0' for drone, _ in states), states
+    assert not any(armed for _, armed in states)
