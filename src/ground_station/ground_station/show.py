@@ -421,7 +421,7 @@ class Fly(Show):
         Lowest pack voltage, V (0: not checked; an unknown charge is then refused).
     preflight_timeout : float
         How long the check may wait for every drone to pass (links coming up, the autopilots'
-        prearm checks), s.
+        prearm checks), s, from the bridge's first vehicle state (waited for up to 60 s).
     """
 
     name = 'fly'
@@ -478,6 +478,9 @@ class Fly(Show):
     def before_takeoff(self):
         """The pre-flight check, then the supervisor's health (it gates the takeoff too)."""
         from ground_station.preflight import summary
+        # the timeout counts from the bridge's first vehicle state: node start-up is not the
+        # vehicles' time to get ready
+        self.wait(lambda: bool(self.states), 60.0, "mavlink_bridge's first vehicle state")
         deadline = time.monotonic() + self.preflight_timeout
         problems = self.problems()
         while problems and time.monotonic() < deadline:

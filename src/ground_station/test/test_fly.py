@@ -9,7 +9,6 @@ line naming both, exit status 1 and nothing armed.
 """
 
 import subprocess
-import sys
 
 from formation_core import topics
 from formation_testing.isolation import free_udp_ports
@@ -45,7 +44,7 @@ def _stand_in(group, config, tmp_path, count, *ros_args):
 
 def _fly(config, tmp_path, *options, timeout):
     return subprocess.run(
-        [sys.executable, '-m', 'ground_station.cli', 'fly', '--config', str(config),
+        ['formation', 'fly', '--config', str(config),
          '--runs-dir', str(tmp_path / 'runs'), *options],
         capture_output=True, text=True, timeout=timeout)
 

@@ -25,8 +25,8 @@ def add_arguments(parser):
                         'not checked); a drone that reports no charge percent is flown only '
                         'when its voltage passes this')
     parser.add_argument('--preflight-timeout', type=float, default=30.0, metavar='SECONDS',
-                        help='how long the pre-flight check waits for every drone to pass '
-                        '(s, default %(default)g)')
+                        help='how long the pre-flight check waits for every drone to pass, '
+                        "from the bridge's first vehicle state (s, default %(default)g)")
 
 
 def run(args):
