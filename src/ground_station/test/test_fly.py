@@ -13,7 +13,8 @@ import subprocess
 from formation_core import topics
 from formation_testing.isolation import free_udp_ports
 from formation_testing.processes import ProcessGroup
-from ground_station.launch import prepare
+from formation_core.team import load_team, parse_team
+from ground_station.launch import node_parameters, prepare, uwb_remaps
 import pytest
 import yaml
 
@@ -61,6 +62,59 @@ def _states(run_dir):
             for topic, _, data in bag.messages(wanted))]
     finally:
         bag.close()
+
+
+def test_launch_gives_the_bridge_the_real_teams_origin_sources_and_uwb_topics(tmp_path):
+    team = load_team(_config(tmp_path / 'real.yaml', [14700, 14701]))
+    bridge = node_parameters('mavlink_bridge', team)
+    assert bridge['urls'] == ['udpout:127.0.0.1:14700', 'udpout:127.0.0.1:14701']
+    assert bridge['sysids'] == [1, 2]
+    assert bridge['origin'] == [48.137, 11.575, 520.0]
+    assert bridge['position_sources'] == ['uwb', 'uwb']
+    assert bridge['position_topics'] == ['/drone_0/uwb/pose', '/drone_1/uwb/pose']
+    # a simulated team (own positions, no origin) leaves the bridge's defaults alone
+    sim = parse_team({'drones': [{'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14700'}]})
+    assert set(node_parameters('mavlink_bridge', sim)) == {'drones', 'urls', 'sysids'}
+    # the config's parameters.mavlink_bridge still has the last word
+    over = parse_team({'origin': [1.0, 2.0, 3.0], 'parameters': {
+        'mavlink_bridge': {'origin': [4.0, 5.0, 6.0]}}, 'drones': [
+        {'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14700'}]})
+    assert node_parameters('mavlink_bridge', over)['origin'] == [4.0, 5.0, 6.0]
+
+
+def test_a_uwb_topic_of_its_own_remaps_the_nodes_that_read_the_pose():
+    team = parse_team({'real': True, 'drones': [
+        {'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14700', 'uwb_topic': '/lab/tag_1'},
+        {'name': 'b', 'mavlink_url': 'udpout:127.0.0.1:14701'}]})
+    assert uwb_remaps('rpt_controller', team, 'a') == ['-r', '/a/uwb/pose:=/lab/tag_1']
+    assert uwb_remaps('rpt_controller', team, 'b') == []
+    assert uwb_remaps('supervisor', team) == ['-r', '/a/uwb/pose:=/lab/tag_1']
+    assert uwb_remaps('recorder', team) == ['-r', '/a/uwb/pose:=/lab/tag_1']
+    assert uwb_remaps('mavlink_bridge', team) == []   # it takes position_topics
+    assert node_parameters('mavlink_bridge', team)['position_topics'] == [
+        '/lab/tag_1', '/b/uwb/pose']
+
+
+def test_show_and_fly_each_refuse_the_others_team(tmp_path):
+    from ground_station.show import Fly, Show, ShowError
+    real = _config(tmp_path / 'real.yaml', [14700, 14701])
+    with pytest.raises(ShowError, match='is a real team .real: true.: fly it with formation fly'):
+        Show(real, tmp_path / 'runs')
+    sim = tmp_path / 'sim.yaml'
+    sim.write_text(real.read_text().replace('real: true', 'real: false'))
+    with pytest.raises(ShowError, match='is not a real team'):
+        Fly(sim, tmp_path / 'runs')
+    for kwargs, message in (({'min_battery': 120.0}, 'min-battery'),
+                            ({'min_voltage': -1.0}, 'min-voltage'),
+                            ({'preflight_timeout': 0.0}, 'preflight-timeout')):
+        with pytest.raises(ShowError, match=message):
+            Fly(real, tmp_path / 'runs', **kwargs)
+    # the CLI says it in one line, exit status 1, before anything starts
+    done = subprocess.run(['formation', 'fly', '--config', str(sim)], capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 1 and done.stderr.count('\n') == 1, done.stderr
+    assert 'formation fly: error:' in done.stderr and 'is not a real team' in done.stderr
+    assert not (tmp_path / 'runs').exists()
 
 
 @pytest.mark.timeout(240)
