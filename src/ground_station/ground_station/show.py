@@ -482,8 +482,12 @@ class Fly(Show):
         # vehicles' time to get ready
         self.wait(lambda: bool(self.states), 60.0, "mavlink_bridge's first vehicle state")
         deadline = time.monotonic() + self.preflight_timeout
-        problems = self.problems()
+        problems, said = self.problems(), None
         while problems and time.monotonic() < deadline:
+            waiting = '; '.join(str(p) for p in problems)
+            if waiting != said:   # what it waits for, each time that changes
+                self.say(f'fly: pre-flight: waiting for {waiting}')
+                said = waiting
             self.ros.spin_until(lambda: False, timeout=min(0.5, deadline - time.monotonic()))
             self.check_processes()
             problems = self.problems()

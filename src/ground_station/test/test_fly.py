@@ -8,6 +8,7 @@ landing; one is refused (a drone with a low battery and one that is not connecte
 line naming both, exit status 1 and nothing armed.
 """
 
+from pathlib import Path
 import subprocess
 
 from formation_core import topics
@@ -80,6 +81,14 @@ def test_launch_gives_the_bridge_the_real_teams_origin_sources_and_uwb_topics(tm
         'mavlink_bridge': {'origin': [4.0, 5.0, 6.0]}}, 'drones': [
         {'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14700'}]})
     assert node_parameters('mavlink_bridge', over)['origin'] == [4.0, 5.0, 6.0]
+
+
+def test_the_example_real_team_config_loads():
+    example = Path(__file__).resolve().parents[3] / 'config' / 'real_team.example.yaml'
+    team = load_team(example)
+    assert team.real and team.origin is not None
+    assert {d.position_source for d in team.drones} == {'uwb'}
+    assert len(set(node_parameters('mavlink_bridge', team)['urls'])) == len(team.drones)
 
 
 def test_a_uwb_topic_of_its_own_remaps_the_nodes_that_read_the_pose():
@@ -168,6 +177,8 @@ def test_fly_refuses_a_low_battery_and_a_missing_drone_in_one_line_and_arms_noth
                                'battery 20 % < 40 % (--min-battery); drone_1: not connected ('), \
         done.stderr
     assert 'fly: team airborne' not in done.stdout
+    # while it waited, it said for what
+    assert 'fly: pre-flight: waiting for drone_0: ' in done.stdout
     assert 'fly: every node process stopped' in done.stdout
     # nothing was armed: every vehicle state the fly recorded says disarmed
     run_dir = next((tmp_path / 'runs').iterdir())
