@@ -277,17 +277,8 @@ class Show:
         return math.nan if odom is None else odom.pose.pose.position.z - self.ground[name]
 
     def _ground(self):
-        """Each drone's ground height, m: its home, else where its autopilot reads it now."""
-        ground = {}
-        for drone in self.team.drones:
-            if drone.home is not None:
-                ground[drone.name] = drone.home[2]
-            elif drone.name in self.truth:
-                ground[drone.name] = self.truth[drone.name].pose.pose.position.z
-            else:
-                raise ShowError(f'{drone.name}: no position from its autopilot '
-                                f'({topics.mavlink_odom(drone.name)}) to take off from')
-        return ground
+        """Each drone's ground height, m: its home (the simulator starts it there)."""
+        return {drone.name: drone.home[2] for drone in self.team.drones}
 
     def before_takeoff(self):
         """Wait until the team may take off (the show: connected, the supervisor's health)."""
@@ -413,8 +404,8 @@ class Fly(Show):
     Parameters
     ----------
     config, runs_dir, altitude, sequence, say, settle
-        As for :class:`Show` (homes are optional: a drone's ground height is where its
-        autopilot reads it before takeoff).
+        As for :class:`Show` (homes are optional: ``altitude`` is above where each
+        autopilot reads its height before takeoff).
     min_battery : float
         Lowest charge to take off with, percent.
     min_voltage : float
@@ -464,6 +455,15 @@ class Fly(Show):
             self.ros.helper.create_subscription(
                 VehicleState, topics.mavlink_state(name),
                 lambda m, d=name: self.seen.__setitem__(d, time.monotonic()), 10)
+
+    def _ground(self):
+        """Each drone's ground height, m: where its autopilot reads it before takeoff (a real
+        vehicle's local frame need not put its home where the config does)."""
+        missing = [name for name in self.team.names if name not in self.truth]
+        if missing:
+            raise ShowError(f'no position from the autopilot of {", ".join(missing)} '
+                            f'({topics.mavlink_odom(missing[0])}) to take off from')
+        return {name: self.truth[name].pose.pose.position.z for name in self.team.names}
 
     def problems(self):
         """The pre-flight problems of the team now (empty: it may take off)."""
