@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'rpt_controller = rpt_controller.rpt_controller_node:main',
+            'team_controller = rpt_controller.team_controller_node:main',
             'rpt_margins = rpt_controller.margins_report:main',
         ],
     },

@@ -49,6 +49,11 @@ TEAM_PARAMETERS = {
 NODES['supervisor'] = ('ground_station', 'supervisor')
 TEAM_PARAMETERS['supervisor'] = ('drones', 'radius', 'half_height')
 
+# every drone's controller in one process (rpt_controller package); it takes the config's
+# parameters.rpt_controller section (shared by all drones), then parameters.team_controller
+NODES['team_controller'] = ('rpt_controller', 'team_controller')
+TEAM_PARAMETERS['team_controller'] = ('drones',)
+
 
 def sim_port(url):
     """The UDP port of a bridge URL (``udpout:HOST:PORT`` / ``udpin:HOST:PORT``)."""
@@ -100,6 +105,9 @@ def node_parameters(node, team, drone=None, extra=None):
                              f'{", ".join(missing)}')
         values['homes'] = [float(v) for d in team.drones for v in d.home]
     parameters = {name: values[name] for name in wanted}
+    if node == 'team_controller':
+        parameters.update({name: value for name, value in
+                           team.parameters.get('rpt_controller', {}).items() if name != 'drone'})
     parameters.update(team.parameters.get(node, {}))
     parameters.update(extra or {})
     return parameters

@@ -116,6 +116,97 @@ def _drone_from(parameter_overrides, argv):
     return PARAMETERS['drone'][0]
 
 
+def trajectory_for(msg, drone):
+    """The trajectory of ``drone`` in a TrajectorySet: ``(curve, start s, None)``, or
+    ``(None, None, (level, reason))`` when it must be ignored (``level`` 'warning'/'error')."""
+    mine = [trajectory for trajectory in msg.trajectories if trajectory.drone == drone]
+    if not mine:
+        return None, None, ('warning', f'TrajectorySet switch_id={msg.switch_id} has no '
+                                       f'trajectory for {drone}; keeping the current one')
+    if msg.header.frame_id not in ('', topics.WORLD_FRAME):
+        return None, None, ('error', f'TrajectorySet switch_id={msg.switch_id} is in frame '
+                                     f'{msg.header.frame_id!r}, not {topics.WORLD_FRAME!r}; '
+                                     'ignored')
+    if not msg.check.safe:
+        return None, None, ('error', f'TrajectorySet switch_id={msg.switch_id} is not marked '
+                                     'safe by the plan check; ignored')
+    start = stamp_seconds(msg.header.stamp)
+    if start <= 0.0:
+        return None, None, ('error', f'TrajectorySet switch_id={msg.switch_id} has no start '
+                                     'stamp; ignored')
+    try:
+        curve = curve_from_msg(mine[0])
+        if curve.dimension != 3:
+            raise ValueError('control points must be 3-D')
+    except ValueError as error:
+        return None, None, ('error', f'TrajectorySet switch_id={msg.switch_id}: bad trajectory '
+                                     f'for {drone}: {error}; ignored')
+    return curve, start, None
+
+
+def pose_fix(msg, now):
+    """A PoseStamped as a fix for the tracker: ``(stamp s, position (3,), warning)``.
+
+    ``stamp`` is None (and ``warning`` says why) when the pose must be ignored (another
+    frame). A missing stamp, or one more than 0.5 s ahead of ``now`` (s), becomes ``now``
+    (a source clock ahead of ours would hide staleness); ``warning`` then says so.
+    """
+    if msg.header.frame_id not in ('', topics.WORLD_FRAME):
+        return None, None, (f'pose in frame {msg.header.frame_id!r}, not '
+                            f'{topics.WORLD_FRAME!r}; ignored')
+    stamp, warning = stamp_seconds(msg.header.stamp), None
+    if stamp <= 0.0:
+        stamp = now
+    elif stamp > now + 0.5:
+        warning = f'pose stamped {stamp - now:.2f} s in the future; using its arrival time'
+        stamp = now
+    p = msg.pose.position
+    return stamp, np.array([p.x, p.y, p.z]), warning
+
+
+def setpoint_message(stamp, acceleration):
+    """The AccelStamped of a step (``stamp`` a builtin_interfaces Time)."""
+    setpoint = AccelStamped()
+    setpoint.header.stamp = stamp
+    setpoint.header.frame_id = topics.WORLD_FRAME
+    a = acceleration
+    setpoint.accel.linear.x, setpoint.accel.linear.y, setpoint.accel.linear.z = \
+        float(a[0]), float(a[1]), float(a[2])
+    return setpoint
+
+
+def tracking_message(stamp, drone, step, tracker):
+    """The TrackingStatus of a step of ``tracker`` (``drone``'s)."""
+    status = TrackingStatus()
+    status.header.stamp = stamp
+    status.header.frame_id = topics.WORLD_FRAME
+    status.drone = drone
+    status.state = step.state
+    status.switch_id = step.switch_id
+    e = step.position_error
+    status.position_error.x, status.position_error.y, status.position_error.z = \
+        float(e[0]), float(e[1]), float(e[2])
+    status.position_error_norm = float(np.linalg.norm(e))
+    status.virtual_time = float(step.virtual_time)
+    status.s_dot = float(step.s_dot)
+    status.saturated = bool(step.saturated)
+    status.stale_pose = bool(step.stale)
+    status.acting = bool(step.acting)
+    status.hold_id = int(tracker.hold_id)
+    status.refused_switch_id = int(tracker.refused_switch_id)
+    return status
+
+
+def log_events(logger, tracker):
+    """Log and clear the tracker's events."""
+    for level, text in tracker.events:
+        if level == 'warning':        # one call site per severity (rclpy requires it)
+            logger.warning(text)
+        else:
+            logger.info(text)
+    tracker.events.clear()
+
+
 class RptController(Node):
     """One drone's outer loop (see the module docstring).
 
@@ -197,35 +288,12 @@ class RptController(Node):
 
     # inputs --------------------------------------------------------------------------------
     def on_trajectories(self, msg):
-        mine = [trajectory for trajectory in msg.trajectories if trajectory.drone == self.drone]
-        if not mine:
-            self.get_logger().warning(
-                f'TrajectorySet switch_id={msg.switch_id} has no trajectory for {self.drone}; '
-                'keeping the current one')
-            return
-        if msg.header.frame_id not in ('', topics.WORLD_FRAME):
-            self.get_logger().error(
-                f'TrajectorySet switch_id={msg.switch_id} is in frame {msg.header.frame_id!r}, '
-                f'not {topics.WORLD_FRAME!r}; ignored')
-            return
-        if not msg.check.safe:
-            self.get_logger().error(
-                f'TrajectorySet switch_id={msg.switch_id} is not marked safe by the plan '
-                'check; ignored')
-            return
-        start = stamp_seconds(msg.header.stamp)
-        if start <= 0.0:
-            self.get_logger().error(
-                f'TrajectorySet switch_id={msg.switch_id} has no start stamp; ignored')
-            return
-        try:
-            curve = curve_from_msg(mine[0])
-            if curve.dimension != 3:
-                raise ValueError('control points must be 3-D')
-        except ValueError as error:
-            self.get_logger().error(
-                f'TrajectorySet switch_id={msg.switch_id}: bad trajectory for {self.drone}: '
-                f'{error}; ignored')
+        curve, start, problem = trajectory_for(msg, self.drone)
+        if problem is not None:
+            if problem[0] == 'warning':
+                self.get_logger().warning(problem[1])
+            else:
+                self.get_logger().error(problem[1])
             return
         now = self.now()
         if self.tracker.on_trajectory(curve, start, msg.switch_id):
@@ -247,31 +315,15 @@ class RptController(Node):
         self._log_events()
 
     def _log_events(self):
-        logger = self.get_logger()
-        for level, text in self.tracker.events:
-            if level == 'warning':        # one call site per severity (rclpy requires it)
-                logger.warning(text)
-            else:
-                logger.info(text)
-        self.tracker.events.clear()
+        log_events(self.get_logger(), self.tracker)
 
     def on_pose(self, msg):
-        if msg.header.frame_id not in ('', topics.WORLD_FRAME):
-            self.get_logger().warning(
-                f'pose in frame {msg.header.frame_id!r}, not {topics.WORLD_FRAME!r}; ignored',
-                throttle_duration_sec=5.0)
+        stamp, position, warning = pose_fix(msg, self.now())
+        if warning is not None:
+            self.get_logger().warning(warning, throttle_duration_sec=5.0)
+        if stamp is None:
             return
-        stamp, now = stamp_seconds(msg.header.stamp), self.now()
-        if stamp <= 0.0:
-            stamp = now
-        elif stamp > now + 0.5:
-            # a source clock ahead of ours would hide staleness: take the arrival time
-            self.get_logger().warning(
-                f'pose stamped {stamp - now:.2f} s in the future; using its arrival time',
-                throttle_duration_sec=5.0)
-            stamp = now
-        p = msg.pose.position
-        verdict = self.tracker.on_pose(stamp, np.array([p.x, p.y, p.z]))
+        verdict = self.tracker.on_pose(stamp, position)
         if verdict in ('invalid', 'outlier', 'restarted'):
             self.get_logger().warning(f'pose fix {verdict}', throttle_duration_sec=2.0)
 
@@ -288,30 +340,8 @@ class RptController(Node):
         step = self.tracker.step(now)
         self.last_fix_stamp = self.tracker.filter.stamp
         stamp = seconds_stamp(now)
-        setpoint = AccelStamped()
-        setpoint.header.stamp = stamp
-        setpoint.header.frame_id = topics.WORLD_FRAME
-        a = step.acceleration
-        setpoint.accel.linear.x, setpoint.accel.linear.y, setpoint.accel.linear.z = \
-            float(a[0]), float(a[1]), float(a[2])
-        self.setpoint_publisher.publish(setpoint)
-        status = TrackingStatus()
-        status.header.stamp = stamp
-        status.header.frame_id = topics.WORLD_FRAME
-        status.drone = self.drone
-        status.state = step.state
-        status.switch_id = step.switch_id
-        e = step.position_error
-        status.position_error.x, status.position_error.y, status.position_error.z = \
-            float(e[0]), float(e[1]), float(e[2])
-        status.position_error_norm = float(np.linalg.norm(e))
-        status.virtual_time = float(step.virtual_time)
-        status.s_dot = float(step.s_dot)
-        status.saturated = bool(step.saturated)
-        status.stale_pose = bool(step.stale)
-        status.acting = bool(step.acting)
-        status.hold_id = int(self.tracker.hold_id)
-        status.refused_switch_id = int(self.tracker.refused_switch_id)
+        self.setpoint_publisher.publish(setpoint_message(stamp, step.acceleration))
+        status = tracking_message(stamp, self.drone, step, self.tracker)
         self.tracking_publisher.publish(status)
         if self.tracker.events:
             self._log_events()

@@ -223,6 +223,26 @@ class Step:
     acting: bool = False
 
 
+@dataclass
+class LawInput:
+    """One step's control-law input (:meth:`Tracker.begin_step`): ``rpt.step(error,
+    error_rate, feedforward, integrate=acting, dt=dt)``, and what finishing the step needs."""
+
+    now: float
+    elapsed: float
+    dt: float
+    error: np.ndarray
+    error_rate: np.ndarray
+    feedforward: np.ndarray
+    acting: bool
+    state: int
+    s_dot: float
+    finished: bool
+    reference: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+
+
 class Tracker:
     """The outer loop of one drone.
 
@@ -265,6 +285,8 @@ class Tracker:
         self.flown_through = 0
         #: what happened that the node should log: (level, text), drained by the caller
         self.events = []
+        #: (curve, s, (p, v, a)) evaluated for this step by the team controller, or None
+        self.precomputed = None
         self.poses = {'started': 0, 'fused': 0, 'restarted': 0, 'old': 0, 'invalid': 0,
                       'outlier': 0}
 
@@ -407,6 +429,25 @@ class Tracker:
                     f'{self.config.join_tolerance:g} m)')
         return None
 
+    def _curve_state(self, curve, s):
+        """Position, velocity and acceleration of ``curve`` at ``s``: the one the team
+        controller evaluated for this step (:attr:`precomputed`) if it is for this curve and
+        time, else ``curve.state(s, 2)``."""
+        known = self.precomputed
+        if known is not None and known[0] is curve and known[1] == s:
+            return known[2]
+        return curve.state(s, 2)
+
+    def planned_time(self, now):
+        """The curve and the (clamped) virtual time the step at ``now`` will evaluate the
+        active plan at, or None (no active plan). Advancing is idempotent for one ``now``."""
+        plan = self.active
+        if plan is None:
+            return None
+        plan.advance(now)
+        curve = plan.curve
+        return curve, min(max(plan.s, curve.start), curve.end)
+
     def _reference(self, plan, error_position=None, now=None):
         """Reference at the plan's virtual time; ``(p_r, v_r, a_r, s_dot, finished)``."""
         curve = plan.curve
@@ -420,14 +461,14 @@ class Tracker:
                 p_r = p_hold + v_hold * ramp_distance(tau, stop_time)
                 a_r = -v_hold / stop_time if slowing else np.zeros(3)
                 return p_r, rate * v_hold, a_r, rate, False
-            p_r, velocity, a_r = curve.state(s, 2)
+            p_r, velocity, a_r = self._curve_state(curve, s)
             if s >= curve.end:
                 return p_r, np.zeros(3), np.zeros(3), rate, False
             a_r = rate * rate * a_r
             if slowing:
                 a_r = a_r - velocity / stop_time
             return p_r, rate * velocity, a_r, rate, False
-        p_r, v_r, a_r = curve.state(s, 2)
+        p_r, v_r, a_r = self._curve_state(curve, s)
         if plan.s >= curve.end:
             return p_r, np.zeros(3), np.zeros(3), 1.0, True
         s_dot = 1.0
@@ -474,6 +515,22 @@ class Tracker:
         Returns
         -------
         Step
+        """
+        law = self.begin_step(now)
+        if isinstance(law, Step):
+            return law
+        command, saturated = self.rpt.step(law.error, law.error_rate, law.feedforward,
+                                           integrate=law.acting, dt=law.dt)
+        return self.finish_step(law, command, saturated)
+
+    def begin_step(self, now):
+        """The rules of a step at ``now`` (s), up to the control law.
+
+        Returns a :class:`Step` when the step needs no control law (stale pose), else a
+        :class:`LawInput`: what ``self.rpt.step`` is to be called with; then
+        :meth:`finish_step` with its result completes the step. :meth:`step` does exactly
+        that; the team controller runs the law of every drone in one vectorised pass
+        (:mod:`rpt_controller.team`) between the two halves.
         """
         config = self.config
         elapsed = config.dt if self.last_time is None else max(0.0, now - self.last_time)
@@ -524,16 +581,25 @@ class Tracker:
             self.rpt.reset()
         # the exact integral update over the step actually elapsed (bounded: a stalled timer
         # must not turn into a large integral jump)
-        command, saturated = self.rpt.step(error, error_rate, a_r, integrate=acting,
-                                           dt=min(elapsed, 5.0 * config.dt))
-        if self.active is not None and not finished and self.active.stop is None:
-            self.active.lag += (1.0 - s_dot) * elapsed
+        return LawInput(now=now, elapsed=elapsed, dt=min(elapsed, 5.0 * config.dt),
+                        error=error, error_rate=error_rate, feedforward=a_r, acting=acting,
+                        state=state, s_dot=s_dot, finished=finished, reference=p_r,
+                        position=position, velocity=velocity)
+
+    def finish_step(self, law, command, saturated):
+        """Complete the step :meth:`begin_step` started, with the law's limited ``command``
+        (m/s^2) and ``saturated`` flag. Returns the :class:`Step`."""
+        now, acting = law.now, law.acting
+        if self.active is not None and not law.finished and self.active.stop is None:
+            self.active.lag += (1.0 - law.s_dot) * law.elapsed
         self._record(now, command if acting else np.zeros(3))
-        return Step(time=now, acceleration=command, state=state,
+        return Step(time=now, acceleration=command, state=law.state,
                     switch_id=self.active.switch_id if self.active else 0,
-                    position_error=error, virtual_time=self.active.s if self.active else 0.0,
-                    s_dot=s_dot, saturated=saturated, stale=False, reference=np.array(p_r),
-                    position=position, velocity=velocity, acting=acting)
+                    position_error=law.error,
+                    virtual_time=self.active.s if self.active else 0.0,
+                    s_dot=law.s_dot, saturated=saturated, stale=False,
+                    reference=np.array(law.reference), position=law.position,
+                    velocity=law.velocity, acting=acting)
 
     def _record(self, now, applied):
         self.last_command = applied

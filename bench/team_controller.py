@@ -1,0 +1,197 @@
+"""Benchmark: the team controller (one node, N drones) against N rpt_controller nodes.
+
+The same set-up as ``bench/rpt_controller_bench.py`` (its pose publisher runs as a second
+process: 49.75 Hz UWB-like poses with 0.1 m noise for every drone and one TrajectorySet with
+a slow 120 s circle per drone, so every drone is tracking while it is measured). For each team
+size, first one ``team_controller`` node flies all N drones, then N ``rpt_controller`` nodes
+in one process on one single-threaded executor (the peer), and the script prints:
+
+* CPU share of the controller process (CPU seconds per wall second; 1.0 = one core) and CPU
+  per drone (that divided by N), in thousandths of a core;
+* the achieved setpoint rate per drone (50 Hz when the process keeps up);
+* the pose-to-setpoint latency: from a pose's stamp (taken by the publisher right before it
+  publishes) to the publication of the first setpoint computed with it, median and p99, ms
+  (about 10 ms of the median is the wait for the next 50 Hz tick: the timer is not
+  synchronized to the poses);
+* the ratios per-drone nodes / team controller of CPU per drone and of p99 latency;
+* without ROS: one ``TeamTracker.step`` of N tracking drones against N ``Tracker.step``
+  calls, microseconds per drone.
+
+Usage: ``tools/with_env python bench/team_controller.py [--seconds 10] [--sizes 10 50 100]
+[--no-peer]``. Figures depend on the machine and its load; the rpt_controller README records
+one run.
+"""
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+from formation_testing.isolation import isolate
+from rpt_controller.team import TeamTracker
+from rpt_controller.team_controller_node import TeamController
+from rpt_controller.tracker import STATE_TRACKING, Tracker
+
+import rpt_controller_bench as peer
+from rpt_controller_bench import circle, cpu_seconds, drone_names, Instrumented, quantile
+
+
+class InstrumentedTeam(TeamController):
+    """The real team node; records when each drone's new pose first reaches a setpoint."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.latencies = []
+        self.setpoints = 0
+        self.previous = [None] * len(self.drones)
+        self.recording = False
+
+    def on_timer(self):
+        super().on_timer()
+        done = time.time()
+        if not self.recording:
+            return
+        self.setpoints += len(self.drones)
+        for index, fix in enumerate(self.last_fix_stamps):
+            if fix is not None and fix != self.previous[index]:
+                self.latencies.append(done - fix)
+            self.previous[index] = fix
+
+
+def spin_while(executor, seconds, predicate=None):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and (predicate is None or predicate()):
+        executor.spin_once(timeout_sec=0.05)
+
+
+def measure(count, seconds, kind):
+    """Run ``kind`` ('team' or 'nodes') for ``count`` drones; return the figures."""
+    publisher = subprocess.Popen([sys.executable, peer.__file__, '--publisher', str(count)],
+                                 env=os.environ.copy())
+    context = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context)
+    try:
+        executor = SingleThreadedExecutor(context=context)
+        names = drone_names(count)
+        if kind == 'team':
+            nodes = [InstrumentedTeam(context=context, parameter_overrides=[
+                Parameter('drones', value=names)])]
+            trackers = nodes[0].team.trackers
+        else:
+            nodes = [Instrumented(drone=name, context=context) for name in names]
+            trackers = [node.tracker for node in nodes]
+        for node in nodes:
+            executor.add_node(node)
+        # warm up until every drone tracks its trajectory, at most 120 s
+        spin_while(executor, 120.0, lambda: not all(
+            t.active is not None and t.filter.initialized for t in trackers))
+        spin_while(executor, 1.0)
+        for node in nodes:
+            node.recording = True
+        wall0, cpu0 = time.monotonic(), cpu_seconds()
+        spin_while(executor, seconds)
+        wall, cpu = time.monotonic() - wall0, cpu_seconds() - cpu0
+        latencies = np.concatenate([n.latencies for n in nodes] + [[]]) * 1e3
+        setpoints = sum(n.setpoints for n in nodes)
+        tracking = sum(t.active is not None for t in trackers)
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+    finally:
+        rclpy.try_shutdown(context=context)
+        publisher.send_signal(signal.SIGINT)
+        try:
+            publisher.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            publisher.kill()
+            publisher.wait()
+    return {'cpu': cpu / wall, 'rate': setpoints / count / wall,
+            'median': quantile(latencies, 50), 'p99': quantile(latencies, 99),
+            'samples': len(latencies), 'tracking': tracking}
+
+
+def step_costs(count, steps=300):
+    """Microseconds per drone of a tracking step: TeamTracker vs N Trackers (no ROS)."""
+    rng = np.random.default_rng(2)
+    centers = rng.uniform([1, 1, 1], [6, 15, 5], (count, 3))
+    curves = [circle(c) for c in centers]
+    team = TeamTracker(drone_names(count))
+    single = [Tracker() for _ in range(count)]
+    for trackers in (team.trackers, single):
+        for tracker, curve in zip(trackers, curves):
+            tracker.on_trajectory(curve, 0.0, 1)
+    costs = {}
+    for name, trackers, step in (
+            ('team', team.trackers, lambda t: team.step(t)),
+            ('single', single, lambda t: [tracker.step(t) for tracker in single])):
+        elapsed = 0.0
+        for k in range(steps):
+            t = k / peer.RATE
+            for tracker, curve in zip(trackers, curves):
+                tracker.on_pose(t - 0.005, curve.evaluate(t) + 0.1 * rng.standard_normal(3))
+            start = time.perf_counter()
+            step(t)
+            elapsed += time.perf_counter() - start
+        assert all(tracker.step(steps / peer.RATE).state == STATE_TRACKING
+                   for tracker in trackers[:1])
+        costs[name] = elapsed / steps / count * 1e6
+    return costs
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--seconds', type=float, default=10.0, help='measured wall time')
+    parser.add_argument('--sizes', type=int, nargs='+', default=[10, 50, 100])
+    parser.add_argument('--no-peer', action='store_true',
+                        help='only the team controller (no N per-drone nodes)')
+    args = parser.parse_args(argv)
+    domain = isolate()
+    print(f'ROS_DOMAIN_ID={domain}, discovery LOCALHOST')
+    print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}')
+    print('| drones | step without ROS, team / N Trackers (us per drone) | ratio |')
+    print('| --- | --- | --- |')
+    for count in args.sizes:
+        costs = step_costs(count)
+        print(f'| {count} | {costs["team"]:.0f} / {costs["single"]:.0f} | '
+              f'{costs["single"] / costs["team"]:.1f} |', flush=True)
+    print()
+    print('| drones | controller | load avg | CPU share (cores) | CPU per drone (1/1000 core) | '
+          'setpoint rate per drone (Hz) | pose-to-setpoint median / p99 (ms) | samples | '
+          'tracking |')
+    print('| --- | --- | --- | --- | --- | --- | --- | --- | --- |')
+    ratios = []
+    for count in args.sizes:
+        results = {}
+        for kind in ('team',) if args.no_peer else ('team', 'nodes'):
+            load = os.getloadavg()[0]
+            result = results[kind] = measure(count, args.seconds, kind)
+            label = 'team_controller' if kind == 'team' else f'{count} rpt_controller nodes'
+            print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
+                  f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
+                  f'{result["median"]:.1f} / {result["p99"]:.1f} | {result["samples"]} | '
+                  f'{result["tracking"]}/{count} |', flush=True)
+        if 'nodes' in results:
+            team, nodes = results['team'], results['nodes']
+            ratios.append((count, nodes['cpu'] / nodes['rate'] / (team['cpu'] / team['rate']),
+                           nodes['p99'] / team['p99'], team['rate'] / nodes['rate']))
+    if ratios:
+        print()
+        print('| drones | CPU per setpoint, nodes / team | p99 latency, nodes / team | '
+              'setpoint rate, team / nodes |')
+        print('| --- | --- | --- | --- |')
+        for count, cpu, p99, rate in ratios:
+            print(f'| {count} | {cpu:.1f} | {p99:.1f} | {rate:.1f} |')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

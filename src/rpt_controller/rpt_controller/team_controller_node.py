@@ -1,0 +1,270 @@
+"""The team_controller node: every drone's RPT outer loop in one process, one timer.
+
+The same topics and messages as N ``rpt_controller`` nodes (see
+:mod:`rpt_controller.rpt_controller_node`), so the bridge, recorder, supervisor and report
+are unchanged: per drone it subscribes ``topics.uwb_pose(drone)`` (sensor-data QoS) and
+``topics.mavlink_state(drone)`` (reliable, volatile, depth 1), and publishes
+geometry_msgs/AccelStamped on ``topics.setpoint_accel(drone)`` at ``rate`` Hz and
+formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
+``topics.TRAJECTORIES`` and ``topics.TEAM_HOLD`` (reliable + transient-local).
+
+* A pose callback only stores the message (a list per drone); the one ``rate`` Hz timer fuses
+  the stored poses into each drone's filter, in arrival order, and then steps every drone
+  (:class:`rpt_controller.team.TeamTracker`: the per-drone Tracker's rules, the B-spline
+  references and the control law vectorised across drones). A pose without a stamp (or
+  stamped more than 0.5 s ahead) takes the timer's time rather than its arrival time, at most
+  one period later.
+* Tracking status: each drone's at ``status_rate`` Hz (default 10: the supervisor's
+  ``controller_timeout`` is 0.3 s), the drones spread over the ticks, and at once whenever its
+  state, switch id, stale flag, acting flag, hold id or refused switch id changes.
+
+Parameters: ``drones`` (string array, required), ``status_rate`` (Hz) and every parameter of
+``rpt_controller`` but ``drone``, shared by all drones.
+
+Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
+"drones:=[drone_0, drone_1]"`` (the node is named ``team_controller``).
+"""
+
+import math
+import re
+import sys
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+
+from formation_core import topics
+from formation_core.conversions import seconds_stamp, stamp_seconds
+from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
+from geometry_msgs.msg import AccelStamped, PoseStamped
+
+from rpt_controller.rpt_controller_node import (config_from, log_events, PARAMETERS, pose_fix,
+                                                setpoint_message, tracking_message,
+                                                trajectory_for)
+from rpt_controller.team import TeamTracker
+
+_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+
+#: the team node's own parameters; the rest are rpt_controller's but ``drone``
+TEAM_PARAMETERS = {
+    'status_rate': (10.0, 'tracking status rate per drone, Hz (and at once on a change)'),
+}
+SHARED = {name: value for name, value in PARAMETERS.items() if name != 'drone'}
+
+
+def status_key(step, tracker):
+    """What makes a tracking status due at once when it changes."""
+    return (step.state, step.switch_id, step.stale, step.acting, tracker.hold_id,
+            tracker.refused_switch_id)
+
+
+class TeamController(Node):
+    """Every drone's outer loop in one node (see the module docstring).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``, ...).
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__('team_controller', **kwargs)
+        self.declare_parameter('drones', Parameter.Type.STRING_ARRAY,
+                               ParameterDescriptor(description='the drones flown (read-only)'))
+        for name, (default, description) in {**SHARED, **TEAM_PARAMETERS}.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        try:
+            drones = list(self.get_parameter('drones').value or [])
+        except (TypeError, ParameterException):
+            drones = []
+        if not drones:
+            raise ValueError('drones must name at least one drone (-p "drones:=[drone_0]")')
+        bad = [d for d in drones if not isinstance(d, str) or not _NAME.match(d)]
+        if bad:
+            raise ValueError(f'drone names must be letters, digits and underscores starting '
+                             f'with a letter, got {bad}')
+        self.drones = drones
+        self.values = {name: self.get_parameter(name).value for name in SHARED}
+        self.status_rate = self._status_rate(self.get_parameter('status_rate').value)
+        self.team = TeamTracker(drones, config_from(self.values))   # ValueError names it
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             history=HistoryPolicy.KEEP_LAST)
+        state_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE,
+                               history=HistoryPolicy.KEEP_LAST)
+        sensor = qos_profile_sensor_data
+        #: poses stored by the callbacks since the last tick, per drone
+        self.inbox = [[] for _ in drones]
+        self.setpoint_publishers = [
+            self.create_publisher(AccelStamped, topics.setpoint_accel(d), sensor)
+            for d in drones]
+        self.tracking_publishers = [
+            self.create_publisher(TrackingStatus, topics.tracking(d), sensor) for d in drones]
+        for index, drone in enumerate(drones):
+            self.create_subscription(PoseStamped, topics.uwb_pose(drone),
+                                     self.inbox[index].append, sensor)
+            self.create_subscription(
+                VehicleState, topics.mavlink_state(drone),
+                lambda msg, index=index: self.on_vehicle_state(index, msg), state_qos)
+        self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
+                                 latched)
+        self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
+        self.ticks = 0
+        self.last_status = [None] * len(drones)
+        #: stamp (s) of the newest fix each drone's last step used; the benchmark reads it
+        self.last_fix_stamps = [None] * len(drones)
+        self.timer = self.create_timer(1.0 / self.team.config.rate, self.on_timer)
+        self.get_logger().info(
+            f'tracking {len(drones)} drones at {self.team.config.rate:g} Hz, status at '
+            f'{self.status_rate:g} Hz (k_s={self.team.config.k_s:g})')
+
+    # parameters ----------------------------------------------------------------------------
+    @staticmethod
+    def _status_rate(value):
+        if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
+            raise ValueError(f'status_rate must be a finite number > 0 Hz, got {value!r}')
+        return value
+
+    def on_set_parameters(self, parameters):
+        values = dict(self.values)
+        status_rate = self.status_rate
+        try:
+            for parameter in parameters:
+                if parameter.name == 'drones' and list(parameter.value or []) != self.drones:
+                    return SetParametersResult(successful=False,
+                                               reason='drones cannot change at run time')
+                if parameter.name == 'status_rate':
+                    status_rate = self._status_rate(parameter.value)
+                elif parameter.name in values:
+                    values[parameter.name] = parameter.value
+            config = config_from(values)
+        except (ValueError, TypeError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        old_rate = self.team.config.rate
+        self.team.reconfigure(config)
+        self.values, self.status_rate = values, status_rate
+        if config.rate != old_rate:
+            self.timer.cancel()
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(1.0 / config.rate, self.on_timer)
+        return SetParametersResult(successful=True)
+
+    # inputs --------------------------------------------------------------------------------
+    def on_trajectories(self, msg):
+        now = self.now()
+        logger = self.get_logger()
+        for drone, tracker in zip(self.drones, self.team.trackers):
+            curve, start, problem = trajectory_for(msg, drone)
+            if problem is not None:
+                if problem[0] == 'warning':
+                    logger.warning(problem[1])
+                else:
+                    logger.error(problem[1])
+                continue
+            if tracker.on_trajectory(curve, start, msg.switch_id):
+                logger.info(f'{drone}: trajectory switch_id={msg.switch_id} '
+                            f'({curve.duration:.1f} s) starts in {start - now:.2f} s')
+            log_events(logger, tracker)
+
+    def on_team_hold(self, msg):
+        applied = False
+        for tracker in self.team.trackers:
+            try:
+                applied |= tracker.on_hold(stamp_seconds(msg.header.stamp), msg.switch_id,
+                                           msg.mode, msg.stop_time, msg.hold_id)
+            except ValueError as error:
+                self.get_logger().error(f'TeamHold {msg.hold_id} ignored: {error}')
+                return
+            log_events(self.get_logger(), tracker)
+        if applied:
+            self.get_logger().warning(
+                f'team hold {msg.hold_id} (switches up to {msg.switch_id}): {msg.reason}')
+
+    def on_vehicle_state(self, index, msg):
+        landed = msg.landed_state == VehicleState.LANDED_STATE_ON_GROUND
+        self.team.trackers[index].on_vehicle_state(msg.accepting_setpoints, landed=landed,
+                                                   stamp=self.now())
+
+    # the loop ------------------------------------------------------------------------------
+    def now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def fuse_poses(self, now):
+        """Feed every stored pose to its drone's filter, in arrival order."""
+        logger = self.get_logger()
+        for drone, tracker, inbox in zip(self.drones, self.team.trackers, self.inbox):
+            if not inbox:
+                continue
+            messages = inbox[:]
+            del inbox[:len(messages)]
+            for msg in messages:
+                stamp, position, warning = pose_fix(msg, now)
+                if warning is not None:
+                    logger.warning(f'{drone}: {warning}', throttle_duration_sec=5.0)
+                if stamp is None:
+                    continue
+                verdict = tracker.on_pose(stamp, position)
+                if verdict in ('invalid', 'outlier', 'restarted'):
+                    logger.warning(f'{drone}: pose fix {verdict}', throttle_duration_sec=2.0)
+
+    def on_timer(self):
+        now = self.now()
+        self.fuse_poses(now)
+        steps = self.team.step(now)
+        stamp = seconds_stamp(now)
+        every = max(1, round(self.team.config.rate / self.status_rate))
+        tick = self.ticks
+        self.ticks += 1
+        logger = self.get_logger()
+        for index, (drone, tracker, step) in enumerate(zip(self.drones, self.team.trackers,
+                                                           steps)):
+            self.last_fix_stamps[index] = tracker.filter.stamp
+            self.setpoint_publishers[index].publish(setpoint_message(stamp, step.acceleration))
+            key = status_key(step, tracker)
+            if key != self.last_status[index] or (tick + index) % every == 0:
+                self.last_status[index] = key
+                self.tracking_publishers[index].publish(
+                    tracking_message(stamp, drone, step, tracker))
+            if tracker.events:
+                log_events(logger, tracker)
+
+
+def main(args=None):
+    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
+    # context stays valid until the node is destroyed (no publish on a shut-down context)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = TeamController()
+    except (ValueError, ParameterException) as error:
+        print(f'team_controller: bad parameter: {" ".join(str(error).split())}',
+              file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
