@@ -14,9 +14,10 @@ formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
   references and the control law vectorised across drones). A pose without a stamp (or
   stamped more than 0.5 s ahead) takes the timer's time rather than its arrival time, at most
   one period later.
-* Tracking status: each drone's at ``status_rate`` Hz (default 10: the supervisor's
-  ``controller_timeout`` is 0.3 s), the drones spread over the ticks, and at once whenever its
-  state, switch id, stale flag, acting flag, hold id or refused switch id changes.
+* Tracking status: each drone's at ``status_rate`` Hz of its own clock (default 10: the
+  supervisor's ``controller_timeout`` is 0.3 s; a timer slower than that gives one per tick),
+  the drones spread over one status period, and at once whenever its state, switch id, stale
+  flag, acting flag, hold id or refused switch id changes.
 
 Parameters: ``drones`` (string array, required), ``status_rate`` (Hz) and every parameter of
 ``rpt_controller`` but ``drone``, shared by all drones.
@@ -118,8 +119,9 @@ class TeamController(Node):
         self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
                                  latched)
         self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
-        self.ticks = 0
         self.last_status = [None] * len(drones)
+        #: when each drone's next periodic tracking status is due (s), None before the first
+        self.status_due = [None] * len(drones)
         #: stamp (s) of the newest fix each drone's last step used; the benchmark reads it
         self.last_fix_stamps = [None] * len(drones)
         self.timer = self.create_timer(1.0 / self.team.config.rate, self.on_timer)
@@ -221,17 +223,21 @@ class TeamController(Node):
         self.fuse_poses(now)
         steps = self.team.step(now)
         stamp = seconds_stamp(now)
-        every = max(1, round(self.team.config.rate / self.status_rate))
-        tick = self.ticks
-        self.ticks += 1
+        period = 1.0 / self.status_rate
+        due = self.status_due
         logger = self.get_logger()
         for index, (drone, tracker, step) in enumerate(zip(self.drones, self.team.trackers,
                                                            steps)):
             self.last_fix_stamps[index] = tracker.filter.stamp
             self.setpoint_publishers[index].publish(setpoint_message(stamp, step.acceleration))
             key = status_key(step, tracker)
-            if key != self.last_status[index] or (tick + index) % every == 0:
+            if due[index] is None:
+                # spread the drones' statuses over one status period
+                due[index] = now + period * index / len(self.drones)
+            if key != self.last_status[index] or now >= due[index]:
                 self.last_status[index] = key
+                # on time (a slow tick does not make a burst of catch-up statuses)
+                due[index] = max(due[index] + period, now + 0.5 * period)
                 self.tracking_publishers[index].publish(
                     tracking_message(stamp, drone, step, tracker))
             if tracker.events:

@@ -238,3 +238,28 @@ def test_process_without_drones_exits_with_one_line(processes):
     lines = [line for line in err.splitlines() if line.startswith('team_controller:')]
     assert len(lines) == 1 and 'drones' in lines[0], err
     assert 'Traceback' not in err
+
+
+def test_status_is_timed_on_the_clock_and_spread(ros):
+    names = ['s0', 's1', 's2', 's3']
+    team = make_team(ros, names)
+    team.timer.cancel()                       # the test drives the ticks
+    clock = {'now': 500.0}
+    team.now = lambda: clock['now']
+    sent = []
+    for index, publisher in enumerate(team.tracking_publishers):
+        publisher.publish = lambda msg, index=index: sent.append((clock['now'], index))
+    for tick in range(100):                   # 2 s at 50 Hz, no pose: stale all along
+        clock['now'] = 500.0 + 0.02 * tick
+        team.on_timer()
+    counts = [sum(1 for _, i in sent if i == index) for index in range(4)]
+    assert all(19 <= c <= 21 for c in counts), counts      # 10 Hz each
+    # every drone's first status at once, the next ones spread over the period
+    assert sorted(i for t, i in sent if t == 500.0) == [0, 1, 2, 3]
+    second = [min(t for t, i in sent if i == index and t > 500.0) for index in range(4)]
+    assert len(set(second)) >= 3, second
+    sent.clear()
+    for tick in range(5):                     # a process that fell behind: 2.5 Hz ticks
+        clock['now'] = 503.0 + 0.4 * tick
+        team.on_timer()
+    assert len(sent) == 5 * 4                 # one status per drone per tick
