@@ -179,12 +179,6 @@ class PoseFilter:
                 keep = index
         del self.inputs[:keep]
 
-    def _predicted(self, dt):
-        state = self._propagate(self.state, self.stamp, self.stamp + dt)
-        f = np.array([[1.0, dt], [0.0, 1.0]])
-        covariance = f @ self.covariance @ f.T + process_noise(self.accel_noise ** 2, dt)
-        return state, covariance
-
     def update(self, stamp, position):
         """Fuse one position fix.
 
@@ -202,36 +196,7 @@ class PoseFilter:
             ``'old'`` (not newer than the last fix; ignored), ``'invalid'`` (a non-finite
             value; ignored) or ``'outlier'`` (gated; ignored).
         """
-        position = np.asarray(position, dtype=float)
-        if position.shape != (3,):
-            raise ValueError(f'position must have shape (3,), got {position.shape}')
-        if not (math.isfinite(stamp) and np.all(np.isfinite(position))):
-            return 'invalid'
-        if self.stamp is None:
-            self._start(stamp, position)
-            return 'started'
-        dt = float(stamp) - self.stamp
-        if dt <= 0.0:
-            return 'old'
-        if dt > self.restart_after:
-            self._start(stamp, position)
-            return 'restarted'
-        state, covariance = self._predicted(dt)
-        innovation = position - state[:, 0]
-        variance = covariance[:, 0, 0] + self.position_noise ** 2
-        if self.gate > 0.0 and float(np.sum(innovation ** 2 / variance)) > self.gate:
-            self.rejections += 1
-            if self.rejections >= self.max_rejections:
-                self._start(stamp, position)
-                return 'restarted'
-            return 'outlier'
-        gain = covariance[:, :, 0] / variance[:, None]
-        self.state = state + gain * innovation[:, None]
-        self.covariance = covariance - gain[:, :, None] * covariance[:, None, 0, :]
-        self.stamp = float(stamp)
-        self.rejections = 0
-        self._prune()
-        return 'fused'
+        return update_filters([self], [stamp], [position])[0]
 
     def estimate(self, t):
         """Position and velocity predicted to time ``t`` (s), without changing the filter.
@@ -249,3 +214,88 @@ class PoseFilter:
             raise ValueError('the filter has no fix yet')
         state = self._propagate(self.state, self.stamp, max(self.stamp, float(t)))
         return state[:, 0], state[:, 1]
+
+
+def update_filters(filters, stamps, positions):
+    """Fuse one fix into each of several filters: :meth:`PoseFilter.update` of each.
+
+    The rules (invalid, start, old, restart after a gap) run per filter; the prediction of
+    the covariance, the chi-square gate and the Kalman update of every filter that fuses run
+    in one vectorised pass. :meth:`PoseFilter.update` is this with one filter.
+
+    Parameters
+    ----------
+    filters : sequence of PoseFilter
+    stamps : sequence of float
+        Time of each fix, s.
+    positions : sequence of array_like, shape (3,)
+        Each measured position, m, world ENU.
+
+    Returns
+    -------
+    list of str
+        Each filter's verdict (see :meth:`PoseFilter.update`).
+    """
+    verdicts = [None] * len(filters)
+    fusing, gaps, measured = [], [], []
+    for index, (pose_filter, stamp, position) in enumerate(zip(filters, stamps, positions)):
+        position = np.asarray(position, dtype=float)
+        if position.shape != (3,):
+            raise ValueError(f'position must have shape (3,), got {position.shape}')
+        if not (math.isfinite(stamp) and np.all(np.isfinite(position))):
+            verdicts[index] = 'invalid'
+            continue
+        if pose_filter.stamp is None:
+            pose_filter._start(stamp, position)
+            verdicts[index] = 'started'
+            continue
+        dt = float(stamp) - pose_filter.stamp
+        if dt <= 0.0:
+            verdicts[index] = 'old'
+            continue
+        if dt > pose_filter.restart_after:
+            pose_filter._start(stamp, position)
+            verdicts[index] = 'restarted'
+            continue
+        fusing.append(index)
+        gaps.append(dt)
+        measured.append(position)
+    if not fusing:
+        return verdicts
+    chosen = [filters[i] for i in fusing]
+    dt = np.array(gaps)[:, None]                                      # (K, 1)
+    # the mean under the recorded inputs, per filter; the covariance of all in one pass:
+    # F P F^T + Q(dt) with F = [[1, dt], [0, 1]], per axis
+    state = np.stack([f._propagate(f.state, f.stamp, f.stamp + h)
+                      for f, h in zip(chosen, gaps)])                 # (K, 3, 2)
+    covariance = np.stack([f.covariance for f in chosen])             # (K, 3, 2, 2)
+    q = np.stack([f.accel_noise for f in chosen]) ** 2                # (K, 3)
+    p00, p01, p10, p11 = (covariance[..., 0, 0], covariance[..., 0, 1],
+                          covariance[..., 1, 0], covariance[..., 1, 1])
+    predicted = np.empty_like(covariance)
+    predicted[..., 0, 0] = p00 + dt * (p10 + p01) + dt * dt * p11 + q * dt ** 3 / 3.0
+    predicted[..., 0, 1] = p01 + dt * p11 + q * dt ** 2 / 2.0
+    predicted[..., 1, 0] = p10 + dt * p11 + q * dt ** 2 / 2.0
+    predicted[..., 1, 1] = p11 + q * dt
+    innovation = np.stack(measured) - state[..., 0]                   # (K, 3)
+    variance = predicted[..., 0, 0] + np.stack([f.position_noise for f in chosen]) ** 2
+    distance = np.sum(innovation ** 2 / variance, axis=1)
+    gain = predicted[..., :, 0] / variance[..., None]                 # (K, 3, 2)
+    fused_state = state + gain * innovation[..., None]
+    fused_covariance = predicted - gain[..., :, None] * predicted[..., None, 0, :]
+    for row, (index, pose_filter) in enumerate(zip(fusing, chosen)):
+        if pose_filter.gate > 0.0 and float(distance[row]) > pose_filter.gate:
+            pose_filter.rejections += 1
+            if pose_filter.rejections >= pose_filter.max_rejections:
+                pose_filter._start(stamps[index], measured[row])
+                verdicts[index] = 'restarted'
+            else:
+                verdicts[index] = 'outlier'
+            continue
+        pose_filter.state = fused_state[row]
+        pose_filter.covariance = fused_covariance[row]
+        pose_filter.stamp = float(stamps[index])
+        pose_filter.rejections = 0
+        pose_filter._prune()
+        verdicts[index] = 'fused'
+    return verdicts

@@ -13,10 +13,15 @@ arithmetic batched across drones:
   runs the law this step (:func:`rpt_steps`: the arithmetic of
   :meth:`rpt_controller.rpt.AxisRpt.step` on (N, 3) arrays).
 
+* the Kalman filter's pose update (:meth:`TeamTracker.on_poses`): the covariance
+  prediction, the gate and the update of every drone with a new fix in one pass
+  (:func:`rpt_controller.estimator.update_filters`, which ``PoseFilter.update`` also is).
+
 What stays per drone (plain Python on 3-vectors): the rules of
 :meth:`~rpt_controller.tracker.Tracker.begin_step` and
-:meth:`~rpt_controller.tracker.Tracker.finish_step`, the Kalman filter's pose updates and its
-prediction to the step time, and the hover-and-brake of a stale pose.
+:meth:`~rpt_controller.tracker.Tracker.finish_step`, the filter's rules on a fix (start, old,
+gap, outlier count), the mean's propagation under the recorded commands and the prediction to
+the step time, and the hover-and-brake of a stale pose.
 
 The numbers are those of N independent Trackers stepped one by one (the test
 ``test_team.py`` compares them).
@@ -29,6 +34,7 @@ import numpy as np
 from formation_core.bspline import _basis
 from formation_core.flatness import limit_acceleration
 
+from rpt_controller.estimator import update_filters
 from rpt_controller.tracker import Step, Tracker, TrackerConfig
 
 
@@ -192,6 +198,25 @@ class TeamTracker:
         for tracker in self.trackers:
             tracker.reconfigure(config)
         self.config = config
+
+    def on_poses(self, fixes):
+        """Fixes for several drones: ``fixes[i]`` is a list of ``(stamp s, position (3,))``
+        of drone ``i``, in arrival order. Returns the verdicts, per drone.
+
+        The same as :meth:`Tracker.on_pose` of each fix in turn, with the filter update
+        batched across drones (:func:`rpt_controller.estimator.update_filters`): the k-th fix
+        of every drone that has one in one pass.
+        """
+        verdicts = [[] for _ in fixes]
+        depth = max((len(f) for f in fixes), default=0)
+        for k in range(depth):
+            drones = [i for i, f in enumerate(fixes) if len(f) > k]
+            results = update_filters([self.trackers[i].filter for i in drones],
+                                     [fixes[i][k][0] for i in drones],
+                                     [fixes[i][k][1] for i in drones])
+            for i, verdict in zip(drones, results):
+                verdicts[i].append(self.trackers[i].note_fix(verdict))
+        return verdicts
 
     def step(self, now):
         """One control step of every drone at ``now`` (s).

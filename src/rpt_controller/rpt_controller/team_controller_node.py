@@ -201,20 +201,23 @@ class TeamController(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def fuse_poses(self, now):
-        """Feed every stored pose to its drone's filter, in arrival order."""
+        """Feed every stored pose to its drone's filter, in arrival order (batched)."""
         logger = self.get_logger()
-        for drone, tracker, inbox in zip(self.drones, self.team.trackers, self.inbox):
-            if not inbox:
-                continue
-            messages = inbox[:]
-            del inbox[:len(messages)]
-            for msg in messages:
-                stamp, position, warning = pose_fix(msg, now)
-                if warning is not None:
-                    logger.warning(f'{drone}: {warning}', throttle_duration_sec=5.0)
-                if stamp is None:
-                    continue
-                verdict = tracker.on_pose(stamp, position)
+        fixes = []
+        for drone, inbox in zip(self.drones, self.inbox):
+            mine = []
+            if inbox:
+                messages = inbox[:]
+                del inbox[:len(messages)]
+                for msg in messages:
+                    stamp, position, warning = pose_fix(msg, now)
+                    if warning is not None:
+                        logger.warning(f'{drone}: {warning}', throttle_duration_sec=5.0)
+                    if stamp is not None:
+                        mine.append((stamp, position))
+            fixes.append(mine)
+        for drone, verdicts in zip(self.drones, self.team.on_poses(fixes)):
+            for verdict in verdicts:
                 if verdict in ('invalid', 'outlier', 'restarted'):
                     logger.warning(f'{drone}: pose fix {verdict}', throttle_duration_sec=2.0)
 

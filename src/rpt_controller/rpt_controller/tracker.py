@@ -308,7 +308,11 @@ class Tracker:
     # inputs --------------------------------------------------------------------------------
     def on_pose(self, stamp, position):
         """A position fix (m, world ENU) taken at ``stamp`` (s). Returns the filter verdict."""
-        verdict = self.filter.update(stamp, position)
+        return self.note_fix(self.filter.update(stamp, position))
+
+    def note_fix(self, verdict):
+        """Book the filter's ``verdict`` on a fix (:meth:`on_pose`, or the team controller's
+        batched filter update); returns it."""
         self.poses[verdict] += 1
         if verdict == 'invalid':
             self.invalid_pose = True

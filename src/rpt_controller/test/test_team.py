@@ -152,11 +152,19 @@ def test_team_gives_the_numbers_of_per_drone_trackers(k_s):
     saturated = refused = 0
     index = 0
     for now in ticks:
+        fixes = [[] for _ in range(count)]
         while index < len(events) and events[index][0] <= now:
             _, drone, kind, args = events[index]
             feed(single[drone], kind, args)
-            feed(team.trackers[drone], kind, args)
+            if kind == 'pose':              # the team fuses a tick's fixes in one batch
+                fixes[drone].append(args)
+            else:
+                feed(team.trackers[drone], kind, args)
             index += 1
+        if now == ticks[60]:                # two fixes of one drone in one batch
+            fixes[0].append((now - 0.001, fixes[0][-1][1] if fixes[0] else np.ones(3)))
+            single[0].on_pose(*fixes[0][-1])
+        team.on_poses(fixes)
         expected = [tracker.step(now) for tracker in single]
         got = team.step(now)
         for a, b in zip(expected, got):
@@ -178,3 +186,7 @@ def test_team_gives_the_numbers_of_per_drone_trackers(k_s):
     assert saturated > 0
     assert refused[3] == 2 and refused[4] == 0
     assert team.trackers[5].hold_id == 2
+    # the filters saw every verdict: outliers, a restart after the stale gap, fusions
+    assert [t.poses for t in single] == [t.poses for t in team.trackers]
+    assert single[2].poses['restarted'] >= 1 and single[2].poses['fused'] > 300
+    assert sum(t.poses['outlier'] for t in team.trackers) > 0
