@@ -150,27 +150,6 @@ class PoseFilter:
             self.inputs.clear()
         self.inputs.append((float(t), acceleration.copy()))
 
-    def _propagate(self, state, start, end):
-        """Mean of ``state`` (3, 2) carried from ``start`` to ``end`` under the inputs."""
-        state = state.copy()
-        t = start
-        # the input in effect at each sub-interval
-        current = np.zeros(3)
-        for time, acceleration in self.inputs:
-            if time <= start:
-                current = acceleration
-                continue
-            if time >= end:
-                break
-            h = time - t
-            state[:, 0] += h * state[:, 1] + 0.5 * h * h * current
-            state[:, 1] += h * current
-            t, current = time, acceleration
-        h = end - t
-        state[:, 0] += h * state[:, 1] + 0.5 * h * h * current
-        state[:, 1] += h * current
-        return state
-
     def _prune(self):
         # keep the input in effect at the last fix and everything after it
         keep = 0
@@ -210,10 +189,8 @@ class PoseFilter:
         velocity : numpy.ndarray, shape (3,)
             m/s.
         """
-        if self.stamp is None:
-            raise ValueError('the filter has no fix yet')
-        state = self._propagate(self.state, self.stamp, max(self.stamp, float(t)))
-        return state[:, 0], state[:, 1]
+        positions, velocities = estimate_filters([self], [t])
+        return positions[0], velocities[0]
 
 
 def update_filters(filters, stamps, positions):
@@ -266,19 +243,19 @@ def update_filters(filters, stamps, positions):
     dt = np.array(gaps)[:, None]                                      # (K, 1)
     # the mean under the recorded inputs, per filter; the covariance of all in one pass:
     # F P F^T + Q(dt) with F = [[1, dt], [0, 1]], per axis
-    state = np.stack([f._propagate(f.state, f.stamp, f.stamp + h)
-                      for f, h in zip(chosen, gaps)])                 # (K, 3, 2)
-    covariance = np.stack([f.covariance for f in chosen])             # (K, 3, 2, 2)
-    q = np.stack([f.accel_noise for f in chosen]) ** 2                # (K, 3)
+    state = propagate_means(chosen, [f.stamp + h for f, h in zip(chosen, gaps)])  # (K, 3, 2)
+    covariance = np.array([f.covariance for f in chosen])             # (K, 3, 2, 2)
+    q = np.array([f.accel_noise for f in chosen]) ** 2                # (K, 3)
     p00, p01, p10, p11 = (covariance[..., 0, 0], covariance[..., 0, 1],
                           covariance[..., 1, 0], covariance[..., 1, 1])
     predicted = np.empty_like(covariance)
+    cross = q * dt ** 2 / 2.0
     predicted[..., 0, 0] = p00 + dt * (p10 + p01) + dt * dt * p11 + q * dt ** 3 / 3.0
-    predicted[..., 0, 1] = p01 + dt * p11 + q * dt ** 2 / 2.0
-    predicted[..., 1, 0] = p10 + dt * p11 + q * dt ** 2 / 2.0
+    predicted[..., 0, 1] = p01 + dt * p11 + cross
+    predicted[..., 1, 0] = p10 + dt * p11 + cross
     predicted[..., 1, 1] = p11 + q * dt
-    innovation = np.stack(measured) - state[..., 0]                   # (K, 3)
-    variance = predicted[..., 0, 0] + np.stack([f.position_noise for f in chosen]) ** 2
+    innovation = np.array(measured) - state[..., 0]                   # (K, 3)
+    variance = predicted[..., 0, 0] + np.array([f.position_noise for f in chosen]) ** 2
     distance = np.sum(innovation ** 2 / variance, axis=1)
     gain = predicted[..., :, 0] / variance[..., None]                 # (K, 3, 2)
     fused_state = state + gain * innovation[..., None]
@@ -299,3 +276,51 @@ def update_filters(filters, stamps, positions):
         pose_filter._prune()
         verdicts[index] = 'fused'
     return verdicts
+
+
+def propagate_means(filters, ends):
+    """Each filter's mean carried from its last fix to ``ends[i]`` (s) under its recorded
+    inputs, in one vectorised pass over the input steps.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, 3, 2)
+        ``[p, v]`` per axis of each filter (a new array).
+    """
+    zero = np.zeros(3)
+    segments = []
+    for pose_filter, end in zip(filters, ends):
+        start = t = pose_filter.stamp
+        # the input in effect at each sub-interval: (length s, acceleration)
+        current, mine = zero, []
+        for time, acceleration in pose_filter.inputs:
+            if time <= start:
+                current = acceleration
+                continue
+            if time >= end:
+                break
+            mine.append((time - t, current))
+            t, current = time, acceleration
+        mine.append((end - t, current))
+        segments.append(mine)
+    state = np.array([pose_filter.state for pose_filter in filters], dtype=float)
+    for j in range(max(len(mine) for mine in segments)):
+        # filters with fewer steps are padded with zero-length ones (exactly no change)
+        h = np.array([mine[j][0] if j < len(mine) else 0.0 for mine in segments])[:, None]
+        a = np.array([mine[j][1] if j < len(mine) else zero for mine in segments])
+        state[..., 0] += h * state[..., 1] + 0.5 * h * h * a
+        state[..., 1] += h * a
+    return state
+
+
+def estimate_filters(filters, times):
+    """:meth:`PoseFilter.estimate` of several filters, each at its own time, in one pass.
+
+    Returns
+    -------
+    positions, velocities : numpy.ndarray, shape (K, 3)
+    """
+    if any(pose_filter.stamp is None for pose_filter in filters):
+        raise ValueError('the filter has no fix yet')
+    state = propagate_means(filters, [max(f.stamp, float(t)) for f, t in zip(filters, times)])
+    return state[..., 0], state[..., 1]

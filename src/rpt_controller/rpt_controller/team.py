@@ -13,15 +13,18 @@ arithmetic batched across drones:
   runs the law this step (:func:`rpt_steps`: the arithmetic of
   :meth:`rpt_controller.rpt.AxisRpt.step` on (N, 3) arrays).
 
-* the Kalman filter's pose update (:meth:`TeamTracker.on_poses`): the covariance
-  prediction, the gate and the update of every drone with a new fix in one pass
-  (:func:`rpt_controller.estimator.update_filters`, which ``PoseFilter.update`` also is).
+* the Kalman filter (:mod:`rpt_controller.estimator`): the pose update
+  (:meth:`TeamTracker.on_poses`: the mean's propagation under the recorded commands, the
+  covariance prediction, the gate and the update of every drone with a new fix in one pass,
+  :func:`~rpt_controller.estimator.update_filters`, which ``PoseFilter.update`` also is) and
+  the prediction of every fresh drone to the step time
+  (:func:`~rpt_controller.estimator.estimate_filters`, which ``PoseFilter.estimate`` is).
 
 What stays per drone (plain Python on 3-vectors): the rules of
 :meth:`~rpt_controller.tracker.Tracker.begin_step` and
 :meth:`~rpt_controller.tracker.Tracker.finish_step`, the filter's rules on a fix (start, old,
-gap, outlier count), the mean's propagation under the recorded commands and the prediction to
-the step time, and the hover-and-brake of a stale pose.
+gap, outlier count) and the gathering of each filter's recorded commands, and the
+hover-and-brake of a stale pose.
 
 The numbers are those of N independent Trackers stepped one by one (the test
 ``test_team.py`` compares them).
@@ -34,7 +37,7 @@ import numpy as np
 from formation_core.bspline import _basis
 from formation_core.flatness import limit_acceleration
 
-from rpt_controller.estimator import update_filters
+from rpt_controller.estimator import estimate_filters, update_filters
 from rpt_controller.tracker import Step, Tracker, TrackerConfig
 
 
@@ -246,6 +249,13 @@ class TeamTracker:
                 p, v, a = batch.states(times)
                 for row, (i, (curve, s)) in enumerate(planned):
                     trackers[i].precomputed = (curve, s, (p[row], v[row], a[row]))
+        # every filter's estimate at ``now``, in one pass
+        fresh = [i for i, tracker in enumerate(trackers) if not tracker.stale_at(now)]
+        if fresh:
+            positions, velocities = estimate_filters([trackers[i].filter for i in fresh],
+                                                     [now] * len(fresh))
+            for row, i in enumerate(fresh):
+                trackers[i].precomputed_estimate = (now, positions[row], velocities[row])
         # the rules per drone, up to the law
         steps = [tracker.begin_step(now) for tracker in trackers]
         law = [i for i, step in enumerate(steps) if not isinstance(step, Step)]
@@ -260,5 +270,5 @@ class TeamTracker:
                 steps[i] = trackers[i].finish_step(steps[i], command[row],
                                                    bool(saturated[row]))
         for tracker in trackers:
-            tracker.precomputed = None
+            tracker.precomputed = tracker.precomputed_estimate = None
         return steps

@@ -287,6 +287,9 @@ class Tracker:
         self.events = []
         #: (curve, s, (p, v, a)) evaluated for this step by the team controller, or None
         self.precomputed = None
+        #: (now, position, velocity): the filter's estimate the team controller made for this
+        #: step, or None
+        self.precomputed_estimate = None
         self.poses = {'started': 0, 'fused': 0, 'restarted': 0, 'old': 0, 'invalid': 0,
                       'outlier': 0}
 
@@ -553,7 +556,11 @@ class Tracker:
         stale = self.stale_at(now)
         if stale:
             return self._stale_step(now, elapsed, acting)
-        position, velocity = self.filter.estimate(now)
+        known = self.precomputed_estimate
+        if known is not None and known[0] == now:
+            position, velocity = known[1], known[2]
+        else:
+            position, velocity = self.filter.estimate(now)
         recovering = self.was_stale or self.rebase
         self.was_stale = self.rebase = False
         if self.pending is not None and now >= self.pending.start:
