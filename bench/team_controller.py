@@ -14,8 +14,9 @@ in one process on one single-threaded executor (the peer), and the script prints
   (about 10 ms of the median is the wait for the next 50 Hz tick: the timer is not
   synchronized to the poses);
 * the ratios per-drone nodes / team controller of CPU per drone and of p99 latency;
-* without ROS: one ``TeamTracker.step`` of N tracking drones against N ``Tracker.step``
-  calls, microseconds per drone.
+* without ROS: one tick of N tracking drones, each with a new pose fix (``TeamTracker.on_poses``
+  and ``TeamTracker.step`` against N ``Tracker.on_pose`` and ``Tracker.step`` calls),
+  microseconds per drone.
 
 Usage: ``tools/with_env python bench/team_controller.py [--seconds 10] [--sizes 10 50 100]
 [--no-peer]``. Figures depend on the machine and its load; the rpt_controller README records
@@ -72,14 +73,19 @@ def spin_while(executor, seconds, predicate=None):
         executor.spin_once(timeout_sec=0.05)
 
 
-def measure(count, seconds, kind):
-    """Run ``kind`` ('team' or 'nodes') for ``count`` drones; return the figures."""
+def measure(count, seconds, kind, executor_kind='single'):
+    """Run ``kind`` ('team' or 'nodes') for ``count`` drones on a single-threaded or events
+    executor; return the figures."""
     publisher = subprocess.Popen([sys.executable, peer.__file__, '--publisher', str(count)],
                                  env=os.environ.copy())
     context = rclpy.context.Context()
     rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context)
     try:
-        executor = SingleThreadedExecutor(context=context)
+        if executor_kind == 'events':
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor(context=context)
+        else:
+            executor = SingleThreadedExecutor(context=context)
         names = drone_names(count)
         if kind == 'team':
             nodes = [InstrumentedTeam(context=context, parameter_overrides=[
@@ -130,16 +136,25 @@ def step_costs(count, steps=300):
         for tracker, curve in zip(trackers, curves):
             tracker.on_trajectory(curve, 0.0, 1)
     costs = {}
-    for name, trackers, step in (
-            ('team', team.trackers, lambda t: team.step(t)),
-            ('single', single, lambda t: [tracker.step(t) for tracker in single])):
+
+    def team_tick(t, fixes):
+        team.on_poses([[fix] for fix in fixes])
+        team.step(t)
+
+    def single_tick(t, fixes):
+        for tracker, fix in zip(single, fixes):
+            tracker.on_pose(*fix)
+            tracker.step(t)
+
+    for name, trackers, tick in (('team', team.trackers, team_tick),
+                                 ('single', single, single_tick)):
         elapsed = 0.0
         for k in range(steps):
             t = k / peer.RATE
-            for tracker, curve in zip(trackers, curves):
-                tracker.on_pose(t - 0.005, curve.evaluate(t) + 0.1 * rng.standard_normal(3))
+            fixes = [(t - 0.005, curve.evaluate(t) + 0.1 * rng.standard_normal(3))
+                     for curve in curves]
             start = time.perf_counter()
-            step(t)
+            tick(t, fixes)
             elapsed += time.perf_counter() - start
         assert all(tracker.step(steps / peer.RATE).state == STATE_TRACKING
                    for tracker in trackers[:1])
@@ -153,11 +168,14 @@ def main(argv=None):
     parser.add_argument('--sizes', type=int, nargs='+', default=[10, 50, 100])
     parser.add_argument('--no-peer', action='store_true',
                         help='only the team controller (no N per-drone nodes)')
+    parser.add_argument('--executor', choices=['single', 'events'], default='single',
+                        help='the executor of the measured process (both runs)')
     args = parser.parse_args(argv)
     domain = isolate()
     print(f'ROS_DOMAIN_ID={domain}, discovery LOCALHOST')
-    print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}')
-    print('| drones | step without ROS, team / N Trackers (us per drone) | ratio |')
+    print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}, '
+          f'{args.executor} executor')
+    print('| drones | pose fix + step without ROS, team / N Trackers (us per drone) | ratio |')
     print('| --- | --- | --- |')
     for count in args.sizes:
         costs = step_costs(count)
@@ -173,7 +191,7 @@ def main(argv=None):
         results = {}
         for kind in ('team',) if args.no_peer else ('team', 'nodes'):
             load = os.getloadavg()[0]
-            result = results[kind] = measure(count, args.seconds, kind)
+            result = results[kind] = measure(count, args.seconds, kind, args.executor)
             label = 'team_controller' if kind == 'team' else f'{count} rpt_controller nodes'
             print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
                   f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
