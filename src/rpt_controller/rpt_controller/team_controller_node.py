@@ -19,7 +19,8 @@ formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
   the drones spread over one status period, and at once whenever its state, switch id, stale
   flag, acting flag, hold id or refused switch id changes.
 
-Parameters: ``drones`` (string array, required), ``status_rate`` (Hz) and every parameter of
+Parameters: ``drones`` (string array, required), ``status_rate`` (Hz), ``executor``
+(``single`` or ``events``: the executable's executor, read at start) and every parameter of
 ``rpt_controller`` but ``drone``, shared by all drones.
 
 Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
@@ -55,7 +56,10 @@ _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 #: the team node's own parameters; the rest are rpt_controller's but ``drone``
 TEAM_PARAMETERS = {
     'status_rate': (10.0, 'tracking status rate per drone, Hz (and at once on a change)'),
+    'executor': ('single', 'executor of the executable: single (SingleThreadedExecutor) or '
+                           'events (rclpy.experimental.EventsExecutor); read at start'),
 }
+EXECUTORS = ('single', 'events')
 SHARED = {name: value for name, value in PARAMETERS.items() if name != 'drone'}
 
 
@@ -93,6 +97,10 @@ class TeamController(Node):
         self.drones = drones
         self.values = {name: self.get_parameter(name).value for name in SHARED}
         self.status_rate = self._status_rate(self.get_parameter('status_rate').value)
+        self.executor_kind = self.get_parameter('executor').value
+        if self.executor_kind not in EXECUTORS:
+            raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, got '
+                             f'{self.executor_kind!r}')
         self.team = TeamTracker(drones, config_from(self.values))   # ValueError names it
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
@@ -144,6 +152,9 @@ class TeamController(Node):
                 if parameter.name == 'drones' and list(parameter.value or []) != self.drones:
                     return SetParametersResult(successful=False,
                                                reason='drones cannot change at run time')
+                if parameter.name == 'executor' and parameter.value != self.executor_kind:
+                    return SetParametersResult(successful=False,
+                                               reason='executor is read at start only')
                 if parameter.name == 'status_rate':
                     status_rate = self._status_rate(parameter.value)
                 elif parameter.name in values:
@@ -261,7 +272,11 @@ def main(args=None):
     except KeyboardInterrupt:
         rclpy.try_shutdown()
         return 0
-    executor = SingleThreadedExecutor()
+    if node.executor_kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor()
+    else:
+        executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         while rclpy.ok():

@@ -119,6 +119,10 @@ def test_parameters_are_validated_and_applied(ros):
         make_team(ros, ['ok', '9bad'])
     with pytest.raises(ValueError, match='pose_timeout'):
         make_team(ros, ['w0'], pose_timeout=-1.0)
+    with pytest.raises(ValueError, match='executor'):
+        make_team(ros, ['w1'], executor='threads')
+    results = team.set_parameters([Parameter('executor', value='events')])
+    assert not results[0].successful and 'executor' in results[0].reason
 
 
 def pose(t, position):
@@ -219,9 +223,10 @@ def test_launch_maps_the_team_config_to_the_team_controller(tmp_path):
             assert parameters[name] == value
 
 
-def test_runs_as_a_process(ros, processes):
+@pytest.mark.parametrize('executor', ['single', 'events'])
+def test_runs_as_a_process(ros, processes, executor):
     process = processes.start([executable('rpt_controller', 'team_controller'), '--ros-args',
-                               '-p', 'drones:=[p0, p1]'])
+                               '-p', 'drones:=[p0, p1]', '-p', f'executor:={executor}'])
     setpoints = [ros.collect(AccelStamped, topics.setpoint_accel(n), SENSOR)
                  for n in ('p0', 'p1')]
     ros.wait_for(lambda: all(len(s) >= 5 for s in setpoints) or process.poll() is not None,
