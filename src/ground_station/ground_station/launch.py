@@ -51,9 +51,14 @@ TEAM_PARAMETERS = {
 NODES['supervisor'] = ('ground_station', 'supervisor')
 TEAM_PARAMETERS['supervisor'] = ('drones', 'radius', 'half_height')
 
+# every drone's controller in one process (rpt_controller package); it takes the config's
+# parameters.rpt_controller section (shared by all drones), then parameters.team_controller
+NODES['team_controller'] = ('rpt_controller', 'team_controller')
+TEAM_PARAMETERS['team_controller'] = ('drones',)
+
 #: nodes that subscribe ``topics.uwb_pose(drone)``: a drone's ``uwb_topic`` of the config, when
 #: it is another, is remapped onto it (``-r /<drone>/uwb/pose:=<uwb_topic>``)
-UWB_SUBSCRIBERS = ('rpt_controller', 'supervisor', 'recorder')
+UWB_SUBSCRIBERS = ('rpt_controller', 'team_controller', 'supervisor', 'recorder')
 
 
 def sim_port(url):
@@ -112,6 +117,9 @@ def node_parameters(node, team, drone=None, extra=None):
                              f'{", ".join(missing)}')
         values['homes'] = [float(v) for d in team.drones for v in d.home]
     parameters = {name: values[name] for name in wanted if values[name] is not None}
+    if node == 'team_controller':
+        parameters.update({name: value for name, value in
+                           team.parameters.get('rpt_controller', {}).items() if name != 'drone'})
     parameters.update(team.parameters.get(node, {}))
     parameters.update(extra or {})
     return parameters
