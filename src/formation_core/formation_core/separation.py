@@ -189,3 +189,50 @@ def is_safe(points, radius, half_height):
     pairs = candidate_pairs(points, reach)
     conflict, _, _ = conflicts(points, radius, half_height, pairs)
     return not bool(np.any(conflict))
+
+
+def close_starts(points, radius, half_height, start_radius):
+    """Pairs of a start configuration inside the planning distance but outside the physical.
+
+    The start rule of a formation switch (issue 13, as ``start_radius`` is for the walls): a
+    pair closer than ``2 radius`` horizontally while closer than ``2 half_height`` vertically
+    breaks the planning rule, but when it is at least ``2 start_radius`` apart horizontally
+    (the vehicles' physical cylinders do not touch) it may start there. Such a pair must then
+    never come closer horizontally than it started (:func:`start_allowance`) while it overlaps
+    vertically, until it is clear of the planning distance; from then on the normal rule
+    holds. Every planner and checker takes the pairs from here.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 3)
+        Start positions, m.
+    radius, half_height : float
+        Planning cylinder, m.
+    start_radius : float
+        Physical radius, m (at most ``radius``).
+
+    Returns
+    -------
+    i, j : numpy.ndarray of int
+        The pairs, ``i < j``, sorted.
+    horizontal : numpy.ndarray
+        Their horizontal distance at the start, m.
+    """
+    points = np.asarray(points, dtype=float)
+    i, j = candidate_pairs(points, 2.0 * float(radius))
+    horizontal, vertical = pair_distances(points, (i, j))
+    close = (in_conflict(horizontal, vertical, 2.0 * float(radius), 2.0 * float(half_height))
+             & (horizontal >= 2.0 * float(start_radius)))
+    return i[close], j[close], horizontal[close]
+
+
+#: How much closer than it started a close pair (:func:`close_starts`) may come, m (rounding).
+START_TOLERANCE = 1e-9
+
+
+def start_allowance(start_horizontal, slack=0.0):
+    """The horizontal distance a close start pair must keep until it is clear, m.
+
+    Its start distance, less ``slack`` (a checker's tolerance) and :data:`START_TOLERANCE`.
+    """
+    return np.asarray(start_horizontal, dtype=float) - float(slack) - START_TOLERANCE

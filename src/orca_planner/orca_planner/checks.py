@@ -148,7 +148,7 @@ def _deepest(d0, dd, lo, hi, r_sum, h_sum):
     return 0.5 * (a + b)
 
 
-def conflicts(times, positions, radius, half_height):
+def conflicts(times, positions, radius, half_height, start_radius=None):
     """Every pair and time at which a sampled plan breaks the cylinder rule.
 
     Between samples each drone moves on a straight line at constant velocity, so the check is
@@ -168,6 +168,13 @@ def conflicts(times, positions, radius, half_height):
         Cylinder radius r of every drone, m.
     half_height : float
         Cylinder half-height h of every drone, m.
+    start_radius : float, optional
+        Physical radius, m (at most ``radius``; default: no close starts). A pair that starts
+        inside the planning distance but at least ``2 start_radius`` apart horizontally
+        (:func:`formation_core.separation.close_starts`) is held to its start distance
+        instead (:func:`formation_core.separation.start_allowance`) until it first clears the
+        planning distance, to the normal rule afterwards; one that never clears conflicts at
+        the end of the plan.
 
     Returns
     -------
@@ -190,7 +197,44 @@ def conflicts(times, positions, radius, half_height):
     for start in range(0, count - 1, _CHUNK):
         stop = min(start + _CHUNK, count - 1)
         found.extend(_chunk_conflicts(positions, start, stop, r_sum, h_sum))
-    return _merge(found, times, positions, r_sum, h_sum)
+    episodes = _merge(found, times, positions, r_sum, h_sum)
+    if start_radius is None:
+        return _listed(episodes)
+    return _listed(_start_rule(episodes, times, positions, radius, half_height,
+                               min(positive('start_radius', start_radius), radius)))
+
+
+def _listed(episodes):
+    episodes = sorted(episodes, key=lambda e: (e['t'], e['pair']))
+    return [(e['pair'][0], e['pair'][1], float(e['t']), e['dh'], e['dv']) for e in episodes]
+
+
+def _start_rule(episodes, times, positions, radius, half_height, start_radius):
+    """The conflict episodes under the start rule of close start pairs (see conflicts)."""
+    ci, cj, start_h = separation.close_starts(positions[0], radius, half_height, start_radius)
+    close = {(a, b): d for a, b, d in zip(ci.tolist(), cj.tolist(), start_h.tolist())}
+    if not close:
+        return episodes
+    kept = []
+    for episode in episodes:
+        pair = episode['pair']
+        if pair not in close or not episode['from_start']:
+            kept.append(episode)
+            continue
+        if episode['open_end'] and episode['k_end'] == len(times) - 2:
+            # never clear of the planning distance: a conflict at the end
+            dh, dv = separation.pair_distances(positions[-1], ([pair[0]], [pair[1]]))
+            kept.append(dict(pair=pair, t=float(times[-1]), dh=float(dh[0]), dv=float(dv[0])))
+            continue
+        # until it clears (within interval k_end, after which the normal rule is checked by
+        # the other episodes), the pair keeps its start distance: whole intervals 0 .. k_end
+        # are checked, the rule held there being weaker than the normal one
+        last = episode['k_end'] + 2
+        allowed = float(separation.start_allowance(close[pair]))
+        for _, _, t, dh, dv in conflicts(times[:last], positions[:last, list(pair)],
+                                         0.5 * allowed, half_height):
+            kept.append(dict(pair=pair, t=t, dh=dh, dv=dv))
+    return kept
 
 
 def _chunk_pairs(positions, start, stop, reach_h, reach_v):
@@ -243,7 +287,8 @@ def _block_conflicts(i, j, k, d0, dd, r_sum, h_sum):
 
 
 def _merge(found, times, positions, r_sum, h_sum):
-    """One entry per pair and continuous conflict, confirmed with the separation rule."""
+    """One episode (dict) per pair and continuous conflict, confirmed with the separation
+    rule."""
     found.sort(key=lambda item: (item[0], item[1], item[2]))
     episodes = []
     for i, j, k, lo, hi, worst in found:
@@ -261,11 +306,8 @@ def _merge(found, times, positions, r_sum, h_sum):
             last.update(k_end=k, open_end=hi >= 1.0)
             continue
         episodes.append(dict(pair=(i, j), k_end=k, open_end=hi >= 1.0, t=t, dh=dh, dv=dv,
-                             depth=depth))
-    confirmed = [e for e in episodes
-                 if bool(separation.in_conflict(e['dh'], e['dv'], r_sum, h_sum))]
-    confirmed.sort(key=lambda e: (e['t'], e['pair']))
-    return [(e['pair'][0], e['pair'][1], float(e['t']), e['dh'], e['dv']) for e in confirmed]
+                             depth=depth, from_start=k == 0 and lo <= 0.0))
+    return [e for e in episodes if bool(separation.in_conflict(e['dh'], e['dv'], r_sum, h_sum))]
 
 
 def point_conflicts(points, radius, half_height):
@@ -350,7 +392,7 @@ def min_horizontal_separation(times, positions, half_height, reach):
     return best
 
 
-def check_endpoints(starts, goals, radius, half_height, names=None):
+def check_endpoints(starts, goals, radius, half_height, names=None, start_radius=None):
     """Validate the starts and goals of a formation switch; return them as (n, 3) arrays.
 
     Parameters
@@ -362,6 +404,11 @@ def check_endpoints(starts, goals, radius, half_height, names=None):
         Vehicle cylinder, m.
     names : sequence of str, optional
         Drone names for the messages (default ``drone <i>``).
+    start_radius : float, optional
+        Physical radius, m (at most ``radius``): starts need only ``2 start_radius``
+        horizontally or ``2 half_height`` vertically (a pair inside the planning distance
+        but outside that is a close start pair, :func:`conflicts`). Goals always need the
+        full cylinder. Default: ``radius``.
 
     Raises
     ------
@@ -394,13 +441,15 @@ def check_endpoints(starts, goals, radius, half_height, names=None):
             x, y, z = starts[i]
             raise ValueError(f'{names[i]} and {names[j]} start at the same point '
                              f'({x:.3f}, {y:.3f}, {z:.3f})')
-    for label, points in (('starts', starts), ('goals', goals)):
-        found = point_conflicts(points, radius, half_height)
+    keep = radius if start_radius is None else min(positive('start_radius', start_radius),
+                                                   radius)
+    for label, points, r in (('starts', starts, keep), ('goals', goals, radius)):
+        found = point_conflicts(points, r, half_height)
         if found:
             i, j, dh, dv = found[0]
             raise ValueError(
                 f'{label} of {names[i]} and {names[j]} are closer than the vehicles allow: '
-                f'{dh:.3f} m apart horizontally (needs {2 * radius:.3f} m) while '
+                f'{dh:.3f} m apart horizontally (needs {2 * r:.3f} m) while '
                 f'{dv:.3f} m apart vertically (needs {2 * half_height:.3f} m)'
                 + (f'; {len(found) - 1} more pairs' if len(found) > 1 else ''))
     return starts, goals

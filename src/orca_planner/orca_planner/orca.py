@@ -155,6 +155,7 @@ class _Settings:
     v_v: float = math.inf
     guard: float = 0.0
     vertical: bool = True    # plan the vertical motion (False: Algorithm 2's profile alone)
+    start_radius: float = None   # physical radius of close start pairs (checks.conflicts)
     steps: int = 0           # counters over every run made with these settings
     fallback_steps: int = 0
 
@@ -215,15 +216,20 @@ def minimum_times(starts, goals, v_h, v_v):
     return np.maximum(np.hypot(delta[:, 0], delta[:, 1]) / v_h, np.abs(delta[:, 2]) / v_v)
 
 
-def endpoint_slack(points, radius, half_height, reach):
+def endpoint_slack(points, radius, half_height, reach, exclude=None):
     """Largest planning margin a configuration allows, m (``inf`` when no pair is near).
 
     The planner keeps ``2 r + margin`` horizontally or ``2 h + margin`` vertically between
     drones; at their starts and goals they cannot be farther apart than they are, so the
     margin may not exceed ``max(d_h - 2 r, d_v - 2 h)`` of any pair there. Pairs more than
-    ``2 r + reach`` apart horizontally are not examined.
+    ``2 r + reach`` apart horizontally, and the pairs ``exclude = (i, j)`` (close start
+    pairs), are not examined.
     """
     i, j = separation.candidate_pairs(points, 2.0 * radius + reach)
+    if exclude is not None and len(exclude[0]):
+        n = len(points)
+        keep = ~np.isin(i * n + j, np.asarray(exclude[0]) * n + np.asarray(exclude[1]))
+        i, j = i[keep], j[keep]
     if len(i) == 0:
         return math.inf
     dh, dv = separation.pair_distances(points, (i, j))
@@ -396,7 +402,8 @@ def _synchronized(starts, goals, target, cfg, radius, half_height, margin):
         vertical_end = max(steps_v, last_change)
         # ORCA is collision-free while every drone's half-planes have a common point; the
         # least-penetration fallback can cut into the margin: never keep an unsafe run
-        found = checks.conflicts(cfg.dt * np.arange(end + 1), positions, radius, half_height)
+        found = checks.conflicts(cfg.dt * np.arange(end + 1), positions, radius, half_height,
+                                 cfg.start_radius)
         if found:
             failure = _unsafe(found, cfg.names, margin)
         elif best is None or _better(end, vertical_end, best[1], best[2]):
@@ -483,11 +490,12 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
         raise ValueError(f'pref_speed {pref_speed} exceeds the horizontal limit v_h {v_h}')
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f'seed must be a non-negative integer, got {seed!r}')
-    starts, goals = checks.check_endpoints(starts, goals, radius, half_height, names)
-    n = len(starts)
-    names = [f'drone {i}' for i in range(n)] if names is None else list(names)
     start_radius = radius if start_radius is None else min(
         checks.positive('start_radius', start_radius), radius)
+    starts, goals = checks.check_endpoints(starts, goals, radius, half_height, names,
+                                           start_radius)
+    n = len(starts)
+    names = [f'drone {i}' for i in range(n)] if names is None else list(names)
     walls = _walls(room, radius, starts, goals, names, start_radius)
     dist_h = np.hypot(*(goals[:, :2] - starts[:, :2]).T)
     fastest = minimum_times(starts, goals, pref_speed, v_v)
@@ -502,11 +510,14 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
             f'{"its goal" if len(late) == 1 else "their goals"} within the time limit of '
             f'{time_limit:g} s (needs {target:.2f} s at the speed limits)', late)
     widest = margin + max(attempt[1] for attempt in ATTEMPTS) * radius
-    slack = max(0.0, min(endpoint_slack(starts, radius, half_height, widest),
+    # close start pairs (inside the planning distance) leave no margin at the start; they
+    # separate first, so they do not limit the margin kept once they are clear
+    close = separation.close_starts(starts, radius, half_height, start_radius)[:2]
+    slack = max(0.0, min(endpoint_slack(starts, radius, half_height, widest, close),
                          endpoint_slack(goals, radius, half_height, widest)))
     shared = (starts, goals, radius, half_height, v_h, v_v, dt, tau, seed, time_limit,
               arrival_time, pref_speed, margin, perturbation, bias, goal_tolerance, names,
-              walls, target, dist_h, slack)
+              walls, target, dist_h, slack, start_radius)
     try:
         result, failure = _attempts(*shared, True), None
     except PlanningError as error:
@@ -531,7 +542,7 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
 
 def _attempts(starts, goals, radius, half_height, v_h, v_v, dt, tau, seed, time_limit,
               arrival_time, pref_speed, margin, perturbation, bias, goal_tolerance, names,
-              walls, target, dist_h, slack, vertical):
+              walls, target, dist_h, slack, start_radius, vertical):
     """The attempts of :func:`plan_detailed`, with the vertical motion planned or not."""
     n = len(starts)
     total_steps = total_fallback = 0
@@ -548,7 +559,7 @@ def _attempts(starts, goals, radius, half_height, v_h, v_v, dt, tau, seed, time_
         cfg = _Settings(dt, max(dt, tau * tau_factor), 2.0 * radius + used,
                         2.0 * half_height + used, np.full(n, v_h), speeds, bias * bias_factor,
                         perturbation, goal_tolerance, int(seed), time_limit, names, walls, v_v,
-                        STACK_GUARD * radius, vertical)
+                        STACK_GUARD * radius, vertical, start_radius)
         try:
             positions, end, steps_v, arrivals, rounds, held = _synchronized(
                 starts, goals, attempt_target, cfg, radius, half_height, used)

@@ -26,6 +26,9 @@ bias               0.25       right-hand deadlock bias near neighbours, fraction
 check_room         true       keep drones inside the room (walls in the LP), refuse plans
                               that still leave it
 room               Room()     [x0, x1, y0, y1, z0, z1], m
+start_radius       0.75       m, physical radius: a start this close to a wall, or a pair
+                              this close (2 start_radius horizontally), is accepted and
+                              flies apart first (never closer than it started)
 =================  =========  =================================================================
 """
 
@@ -171,7 +174,10 @@ class OrcaPlannerNode(Node):
         if references is not None:
             times, positions = reference.append_references(times, positions, references, dt,
                                                            names)
-        found = checks.conflicts(times, positions, radius, half_height)
+        # a pair that starts inside the planning distance (not the physical one) must keep
+        # its start distance until it is clear of it (checks.conflicts)
+        found = checks.conflicts(times, positions, radius, half_height,
+                                 min(self.value('start_radius'), radius))
         if found:
             i, j, t, dh, dv = found[0]
             part = 'transition' if t <= result.transition_duration else 'dynamic reference'

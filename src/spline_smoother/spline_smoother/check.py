@@ -30,7 +30,8 @@ from formation_core import flatness
 from formation_core.bspline import BSplineCurve
 from formation_core.model import Limits, Room
 from formation_core.planfile import curve_from_dict
-from formation_core.separation import in_conflict, pair_distances
+from formation_core.separation import (close_starts, in_conflict, pair_distances,
+                                       start_allowance)
 
 #: Sampling step of the separation check before bisection, s (the smoothed-trajectory rate).
 CHECK_DT = 0.05
@@ -355,11 +356,18 @@ def _candidates(positions, reach_h, reach_z):
 
 
 def _separation(curves, times, positions, local_h, local_v, r_sum, h_sum, reach, tolerance,
-                sharpen=True):
-    """Branch and bound over (pair, time interval); see the module docstring."""
+                sharpen=True, exclude=()):
+    """Branch and bound over (pair, time interval); see the module docstring.
+
+    Pairs ``(i, j)`` in ``exclude`` are not examined.
+    """
     step = np.max(np.diff(times))
     items = _candidates(positions, reach + 2 * np.max(local_h) * step,
                         h_sum + 2 * np.max(local_v) * step)
+    if len(exclude) and len(items):
+        n = positions.shape[1]
+        codes = np.array([a * n + b for a, b in exclude])
+        items = items[~np.isin(items[:, 1] * n + items[:, 2], codes)]
     best = {'value': math.inf, 'pair': None, 'time': math.nan, 'vertical': math.nan}
     conflicts = {}
     undecided = []
@@ -460,7 +468,7 @@ def _endpoints(curves, names, targets, when, label, failures):
 
 def check_plan(trajectories, radius, half_height, limits, room=None, names=None, starts=None,
                goals=None, actuator=None, dt=CHECK_DT, tolerance=TOLERANCE,
-               require_hover=False):
+               require_hover=False, start_radius=None):
     """Check a team's trajectories over continuous time.
 
     Parameters
@@ -493,6 +501,9 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
         Also require every trajectory to start and end hovering (zero velocity and
         acceleration), as the trajectories flown between formations must. Off by default:
         ``hover_ends`` is always reported, but counts toward ``safe`` only when required.
+    start_radius : float, optional
+        Physical radius, m (default none): the start rule of close start pairs
+        (:func:`separation`).
 
     Returns
     -------
@@ -577,7 +588,8 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
                                 f'{np.round(e["upper"], 2)} m with radius {radius:g} m)')
 
     # separation -----------------------------------------------------------------------
-    sep = separation(curves, radius, half_height, names, dt, tolerance, extremes)
+    sep = separation(curves, radius, half_height, names, dt, tolerance, extremes,
+                     start_radius=start_radius)
     if not sep['separation_ok']:
         failures.insert(0, sep['message'])
 
@@ -617,8 +629,86 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
     return result
 
 
+def _grid(begin, end, dt):
+    return np.linspace(begin, end, max(1, int(math.ceil((end - begin) / dt))) + 1)
+
+
+def _clear_time(curves, times, positions, r_sum, h_sum):
+    """When a close start pair first clears the planning distance, s (None: never).
+
+    The first sample at which the pair is clear, and the sample before it (in conflict), are
+    bisected to 1e-12 s: the time returned is a clear instant.
+    """
+    dh, dz = _pair_dist(positions[:, 0], positions[:, 1])
+    clear = np.flatnonzero(~in_conflict(dh, dz, r_sum, h_sum))
+    if len(clear) == 0:
+        return None
+    k = int(clear[0])
+    if k == 0:
+        return float(times[0])
+    low, high = float(times[k - 1]), float(times[k])
+    for _ in range(60):
+        if high - low <= 1e-12:
+            break
+        middle = 0.5 * (low + high)
+        a, b = curves[0](middle), curves[1](middle)
+        dh_m, dz_m = _pair_dist(a[None], b[None])
+        if in_conflict(dh_m, dz_m, r_sum, h_sum)[0]:
+            low = middle
+        else:
+            high = middle
+    return high
+
+
+def _close_pair(curves, extremes, pair, start_h, r_sum, h_sum, begin, end, dt, tolerance,
+                sharpen, slack):
+    """The start rule of one close start pair: its parts before and after it clears.
+
+    Returns ``(best, conflicts, undecided, bound, ok, message)`` with ``best`` and the
+    conflicts in the team's indices.
+    """
+    a, b = pair
+    two, ends = [curves[a], curves[b]], [extremes[a], extremes[b]]
+    times = _grid(begin, end, dt)
+    clear = _clear_time(two, times, _sample(two, times), r_sum, h_sum)
+    allowed = float(start_allowance(start_h, slack))
+    parts = [] if clear is None else [(begin, clear, allowed), (clear, end, r_sum)]
+    best = {'value': math.inf, 'pair': None, 'time': math.nan, 'vertical': math.nan}
+    conflicts, undecided, bound, message = {}, [], math.inf, ''
+    if clear is None:
+        conflicts[pair] = [begin, end]
+        message = (f'start inside the planning distance ({start_h:.3f} m apart horizontally) '
+                   'and never clear it')
+    for first, last, need in parts:
+        if last - first <= 0.0:
+            continue
+        grid = _grid(first, last, dt)
+        local_h, local_v = _local_speeds(ends, grid)
+        part_best, part_conflicts, part_undecided, part_bound = _separation(
+            two, grid, _sample(two, grid), local_h, local_v, need, h_sum, need + 1.0,
+            tolerance, sharpen)
+        if part_best['value'] < best['value']:
+            best = dict(part_best, pair=pair)
+        for (t0, t1) in part_conflicts.values():
+            window = conflicts.setdefault(pair, [t0, t1])
+            window[0], window[1] = min(window[0], t0), max(window[1], t1)
+        undecided += [(a, b, t0, t1, low) for _, _, t0, t1, low in part_undecided]
+        bound = min(bound, part_bound)
+        if not message and (part_conflicts or part_undecided or part_bound < need - EPS):
+            if part_best['value'] < need:
+                message = (f'{part_best["value"]:.3f} m apart horizontally (need '
+                           + (f'{start_h:.3f} m, their start distance, until clear of '
+                              f'{r_sum + slack:g} m' if need == allowed else f'{r_sum + slack:g} m')
+                           + f') with {part_best["vertical"]:.3f} m vertically at t = '
+                           f'{part_best["time"]:.3f} s')
+            else:
+                message = ('separation could not be proven (within '
+                           f'{EPS:g} m of the boundary)')
+    return best, conflicts, undecided, bound, not message, message
+
+
 def separation(trajectories, radius, half_height, names=None, dt=CHECK_DT, tolerance=TOLERANCE,
-               extremes=None, slack=0.0, sharpen=True):
+               extremes=None, slack=0.0, sharpen=True, start_radius=None):
     """The cylinder-rule part of :func:`check_plan`, over continuous time.
 
     Parameters
@@ -638,6 +728,13 @@ def separation(trajectories, radius, half_height, names=None, dt=CHECK_DT, toler
     sharpen : bool
         Compute the minimum separation to ``tolerance``; when False only safety is proven
         and the reported minimum is the smallest one seen (an upper bound).
+    start_radius : float, optional
+        Physical radius, m (at most ``radius``; default none). A pair that starts inside the
+        planning distance but at least ``2 start_radius`` apart horizontally
+        (:func:`formation_core.separation.close_starts`) must keep its start distance
+        (:func:`formation_core.separation.start_allowance`) while it overlaps vertically,
+        until it first clears the planning distance, and the normal rule after that; one
+        that never clears fails.
 
     Returns
     -------
@@ -663,14 +760,33 @@ def separation(trajectories, radius, half_height, names=None, dt=CHECK_DT, toler
     reach = r_sum + 1.0
     best, conflicts, undecided, bound = {'value': math.inf, 'pair': None, 'time': math.nan,
                                          'vertical': math.nan}, {}, [], math.inf
+    close = {}
+    if start_radius is not None and n > 1:
+        ci, cj, start_h = close_starts(positions[0], radius, half_height,
+                                       min(float(start_radius), float(radius)))
+        close = {(a, b): d for a, b, d in zip(ci.tolist(), cj.tolist(), start_h.tolist())}
     if n > 1:
         while True:
             best, conflicts, undecided, bound = _separation(
                 curves, times, positions, local_h, local_v, r_sum, h_sum, reach, tolerance,
-                sharpen)
+                sharpen, tuple(close))
             if best['value'] <= reach or reach > spread or not sharpen:
                 break
             reach *= 2.0
+    ok = not conflicts and not undecided and bound >= r_sum - EPS
+    main_best, close_message = dict(best), ''
+    for pair, start_h in close.items():
+        pair_best, pair_conflicts, pair_undecided, pair_bound, pair_ok, pair_message = \
+            _close_pair(curves, extremes, pair, start_h, r_sum, h_sum, begin, end, dt,
+                        tolerance, sharpen, slack)
+        if pair_best['value'] < best['value']:
+            best = pair_best
+        conflicts.update(pair_conflicts)
+        undecided += pair_undecided
+        bound = min(bound, pair_bound)
+        if not pair_ok and ok:
+            close_message = f'{names[pair[0]]} and {names[pair[1]]} {pair_message}'
+        ok = ok and pair_ok
     conflict_list = []
     for (a, b), (t0, t1) in sorted(conflicts.items(), key=lambda item: item[1][0]):
         conflict_list.append({'pair': [names[a], names[b]], 'pair_index': [a, b],
@@ -679,14 +795,13 @@ def separation(trajectories, radius, half_height, names=None, dt=CHECK_DT, toler
         if (a, b) not in conflicts:
             conflict_list.append({'pair': [names[a], names[b]], 'pair_index': [a, b],
                                   'start': t0, 'end': t1, 'undecided': True})
-    ok = not conflict_list and bound >= r_sum - EPS
-    message = ''
-    if not ok:
-        if best['pair'] is not None and best['value'] < r_sum:
-            a, b = best['pair']
-            message = (f'{names[a]} and {names[b]} are {best["value"]:.3f} m apart '
-                       f'horizontally (need {need:g} m) with {best["vertical"]:.3f} m '
-                       f'vertically at t = {best["time"]:.3f} s')
+    message = close_message
+    if not ok and not message:
+        if main_best['pair'] is not None and main_best['value'] < r_sum:
+            a, b = main_best['pair']
+            message = (f'{names[a]} and {names[b]} are {main_best["value"]:.3f} m apart '
+                       f'horizontally (need {need:g} m) with {main_best["vertical"]:.3f} m '
+                       f'vertically at t = {main_best["time"]:.3f} s')
         else:
             message = ('separation could not be proven (a pair stays within '
                        f'{EPS:g} m of the cylinder boundary)')
@@ -712,7 +827,7 @@ def nominal_curves(times, positions):
 
 
 def check_nominal(times, positions, radius, half_height, room=None, names=None,
-                  tolerance=0.01):
+                  tolerance=0.01, start_radius=None):
     """Is a nominal plan (linear between samples) safe, up to ``tolerance`` metres?
 
     A planner that keeps pairs exactly at ``2 radius`` may end a hair inside it; such a plan
@@ -728,7 +843,8 @@ def check_nominal(times, positions, radius, half_height, room=None, names=None,
     n = len(curves)
     names = [f'drone_{index}' for index in range(n)] if names is None else list(names)
     result = separation(curves, radius, half_height, names,
-                        tolerance=min(TOLERANCE, tolerance / 2), slack=tolerance, sharpen=False)
+                        tolerance=min(TOLERANCE, tolerance / 2), slack=tolerance, sharpen=False,
+                        start_radius=start_radius)
     result['safe'] = result['separation_ok']
     if not result['safe']:
         result['message'] = 'the nominal plan itself conflicts: ' + result['message']

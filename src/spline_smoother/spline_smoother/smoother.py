@@ -474,7 +474,7 @@ def actuator_implied(limits, actuator, gravity=GRAVITY):
 
 def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
                 actuator=ActuatorLimits(), room=None, names=None, options=SmootherOptions(),
-                progress=None):
+                progress=None, start_radius=None):
     """Smooth, check and refine a team's nominal plan.
 
     Parameters
@@ -496,6 +496,10 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
     options : SmootherOptions
     progress : callable, optional
         ``progress(stage, done, total)``, for a progress bar.
+    start_radius : float, optional
+        Physical radius, m: a pair starting inside the planning distance but at least
+        ``2 start_radius`` apart horizontally must keep its start distance until it is clear
+        of the planning distance (:func:`spline_smoother.check.separation`); default none.
 
     Returns
     -------
@@ -519,7 +523,7 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
     if room is not None and not isinstance(room, Room):
         room = Room.from_bounds(room)
     nominal = checker.check_nominal(times, positions, radius, half_height, room, names,
-                                    options.nominal_tolerance)
+                                    options.nominal_tolerance, start_radius)
     if not nominal['safe']:
         raise SmoothingError(f'plan refused: {nominal["message"]}', nominal)
     team = _Team(times, positions, limits, options, progress)
@@ -527,7 +531,8 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
     def check():
         return checker.check_plan(team.curves, radius, half_height, limits, room, names,
                                   positions[0], positions[-1], actuator, options.check_dt,
-                                  options.tolerance, require_hover=True)
+                                  options.tolerance, require_hover=True,
+                                  start_radius=start_radius)
 
     def fit_feasible():
         """Fit everyone, slowing the whole plan while the QP is infeasible."""

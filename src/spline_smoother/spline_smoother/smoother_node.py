@@ -48,6 +48,9 @@ PARAMETERS = {
                'vehicle radius, m, used when the NominalPlan does not carry one'),
     'half_height': (Vehicle().half_height,
                     'vehicle half-height, m, used when the NominalPlan does not carry one'),
+    'start_radius': (Vehicle().radius,
+                     'physical radius, m: a pair starting 2 start_radius apart horizontally '
+                     '(inside the planning distance) must keep its start distance until clear'),
     'check_actuator': (True, 'check thrust and tilt (fixed yaw) and slow maneuvers down'),
     'max_tilt_deg': (math.degrees(_ACTUATOR.max_tilt), 'largest tilt, degrees'),
     'thrust_min': (_ACTUATOR.thrust_min, 'smallest specific thrust, m/s^2'),
@@ -70,7 +73,7 @@ PARAMETERS = {
 }
 
 _POSITIVE = ('v_h', 'a_h', 'v_v', 'a_v', 'radius', 'half_height', 'thrust_max', 'sample_dt',
-             'fit_weight', 'knot_interval', 'refine_gain')
+             'fit_weight', 'knot_interval', 'refine_gain', 'start_radius')
 
 
 def _validate(name, value):
@@ -212,7 +215,8 @@ class SplineSmoother(Node):
                 else float(self._value('half_height'))
             limits, actuator, room, options = self.settings()
             result = smooth_plan(times, positions, limits, radius, half_height, actuator,
-                                 room, names, options)
+                                 room, names, options,
+                                 start_radius=min(float(self._value('start_radius')), radius))
         except (ValueError, SmoothingError) as error:
             reason = ' '.join(str(error).split())
             self.get_logger().error(f'switch {msg.switch_id}: refused: {reason}')
