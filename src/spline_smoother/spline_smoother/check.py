@@ -696,9 +696,10 @@ def _close_pair(curves, extremes, pair, start_h, r_sum, h_sum, begin, end, dt, t
         bound = min(bound, part_bound)
         if not message and (part_conflicts or part_undecided or part_bound < need - EPS):
             if part_best['value'] < need:
+                planning = f'{r_sum + slack:g} m'
                 message = (f'{part_best["value"]:.3f} m apart horizontally (need '
                            + (f'{start_h:.3f} m, their start distance, until clear of '
-                              f'{r_sum + slack:g} m' if need == allowed else f'{r_sum + slack:g} m')
+                              f'{planning}' if need == allowed else planning)
                            + f') with {part_best["vertical"]:.3f} m vertically at t = '
                            f'{part_best["time"]:.3f} s')
             else:
@@ -829,6 +830,9 @@ def nominal_curves(times, positions):
 def check_nominal(times, positions, radius, half_height, room=None, names=None,
                   tolerance=0.01, start_radius=None):
     """Is a nominal plan (linear between samples) safe, up to ``tolerance`` metres?
+
+    ``start_radius`` (m, optional) applies the start rule of close start pairs
+    (:func:`separation`).
 
     A planner that keeps pairs exactly at ``2 radius`` may end a hair inside it; such a plan
     is accepted here (smoothing refinement restores the full distance), a deeper conflict or
