@@ -227,6 +227,25 @@ def test_starts_near_a_wall_and_columns_are_planned(ros):
     assert 'drone_0' in status.message and 'physical radius' in status.message
 
 
+def test_a_close_start_pair_plans_apart_and_inside_the_physical_distance_is_refused(ros):
+    # planning radius 1.0 m (0.75 m physical, start_radius); the fault test's pair stopped
+    # 1.788 m apart horizontally, 0.254 m vertically: planned apart first
+    link = Link(ros, radius=1.0)
+    starts = np.array([[3.0, 3.0, 1.5], [4.788, 3.0, 1.754], [3.0, 6.0, 1.5]])
+    goals = np.array([[3.0, 8.0, 1.5], [6.0, 3.0, 1.5], [6.0, 7.0, 1.5]])
+    status = link.send(goals_msg(40, starts, goals))
+    assert status.ok, status.message
+    times, positions = plan_arrays(link.plan(40))
+    assert checks.conflicts(times, positions, 1.0, 1.0, 0.75) == []
+    dh = np.hypot(*(positions[:, 0, :2] - positions[:, 1, :2]).T)
+    assert np.all(dh >= 1.788 - 1e-9) and dh[-1] >= 2.0
+    starts[1, 0] = 4.4
+    status = link.send(goals_msg(41, starts, goals))
+    assert not status.ok
+    assert ('starts of drone_0 and drone_1 are closer than the vehicles allow: 1.400 m apart '
+            'horizontally (needs 1.500 m)') in status.message
+
+
 def test_parameters_are_validated(ros):
     link = Link(ros)
     node = link.node

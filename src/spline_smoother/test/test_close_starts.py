@@ -72,7 +72,6 @@ def test_the_checker_holds_a_close_pair_to_its_start_distance_until_clear():
 
 def test_a_smoothed_plan_that_brings_a_close_pair_closer_is_refused():
     curves = pair_curves(1.8, 1.75, 2.5, 3.0)
-    report = check.check_plan(curves, RADIUS, HALF_HEIGHT, Limits(v_h=10, a_h=100, v_v=10,
-                                                                 a_v=100),
-                              start_radius=START_RADIUS)
+    fast = Limits(v_h=10.0, a_h=100.0, v_v=10.0, a_v=100.0)
+    report = check.check_plan(curves, RADIUS, HALF_HEIGHT, fast, start_radius=START_RADIUS)
     assert not report['safe'] and 'start distance' in report['message']
