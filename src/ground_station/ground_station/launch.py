@@ -38,8 +38,8 @@ NODES = {
 #: which team-derived parameters each node declares
 TEAM_PARAMETERS = {
     'pattern_server': ('drones', 'radius', 'half_height', 'room', 'v_h', 'a_h', 'v_v', 'a_v'),
-    'orca_planner': ('radius', 'half_height', 'v_h', 'v_v', 'room'),
-    'spline_smoother': ('v_h', 'a_h', 'v_v', 'a_v', 'room'),
+    'orca_planner': ('radius', 'half_height', 'v_h', 'v_v', 'room', 'start_radius'),
+    'spline_smoother': ('v_h', 'a_h', 'v_v', 'a_v', 'room', 'start_radius'),
     'rpt_controller': ('drone',),
     'mavlink_bridge': ('drones', 'urls', 'sysids', 'position_sources', 'position_topics',
                        'origin'),
@@ -80,6 +80,9 @@ def team_values(team, drone=None):
         # planners keep the radius plus the safety margin (formation_core.team)
         'radius': team.planning_vehicle.radius,
         'half_height': team.planning_vehicle.half_height,
+        # the physical radius: how close a start may be to a wall or to another drone's start
+        # (after a fault) and still be planned away from it
+        'start_radius': team.vehicle.radius,
         'room': [float(v) for v in team.room.bounds],
         'v_h': team.limits.v_h, 'a_h': team.limits.a_h,
         'v_v': team.limits.v_v, 'a_v': team.limits.a_v,

@@ -31,7 +31,6 @@ in the ground_station README.
 
 import math
 import os
-import re
 from pathlib import Path
 import signal
 import subprocess
@@ -177,8 +176,11 @@ class FaultTeam:
             # of four test runs on 2 cores the bridge's 10 Hz telemetry paused past 0.5 s for
             # all drones at once, and a controller's 50 Hz status past 0.3 s: false (safe)
             # team holds that cut the very switch a case wanted to see flown
+            # fs_gcs_timeout 20 s, not 10: a bridge restarted under that load can take longer
+            # than 10 s to reconnect, and the GCS failsafe then lands the team (by design)
             'parameters': {'rpt_controller': {'pose_timeout': 0.5},
-                           'supervisor': {'link_timeout': 1.0, 'controller_timeout': 0.5}},
+                           'supervisor': {'link_timeout': 1.0, 'controller_timeout': 0.5},
+                           'mavlink_bridge': {'fs_gcs_timeout': 20.0}},
         }))
         self.group = ProcessGroup()
         self.processes = {}
@@ -475,23 +477,13 @@ def test_a_killed_bridge_holds_the_team_and_its_restart_resumes(team):
     assert 'link lost' in out and 'LOST' in out, out
     rest = at_rest_after(team, killed, timeout=15.0)
     report('bridge', kill_to_hold=stamp_seconds(hold.header.stamp) - killed, kill_to_rest=rest)
+    team.start('mavlink_bridge')         # at once: the GCS failsafe lands a team left alone
+    team.killed = []
     process.communicate(timeout=30)
     judge(team, start, 'bridge killed')
-    team.start('mavlink_bridge')
-    team.killed = []
-    try:
-        recover_and_switch(team, start, 'bridge killed')
-    except AssertionError as error:
-        # Known gap (issue 13, left open): the vehicles' own brake after GUID_TIMEOUT can leave
-        # a pair closer than the planning distance (radius + safety_margin) though never inside
-        # the physical cylinders; the planner then refuses every switch from those starts. Only
-        # that refusal is tolerated here, and the team must still be safe and hovering.
-        if 'closer than the vehicles allow' not in str(error):
-            raise
-        distances = re.findall(r'([0-9.]+) m apart horizontally', str(error))
-        assert distances and float(distances[0]) >= 2 * RADIUS, error
-        assert np.all(team.truth.speeds() < 0.3), 'the team moved after the refusal'
-        judge(team, start, 'bridge killed, switch refused')
+    # the vehicles' own brake may leave a pair inside the planning distance (never inside
+    # the physical cylinders): the planner moves it apart first (start_radius)
+    recover_and_switch(team, start, 'bridge killed')
 
 
 def test_sigint_stops_every_node_without_a_traceback(team):
