@@ -108,14 +108,14 @@ def test_the_live_domain_takes_live_and_is_refused_while_a_drone_is_armed(ros, b
     ros.helper.create_timer(0.1, lambda: state.publish(VehicleState(
         drone=DRONE, connected=True, armed=armed['value'])))
     ros.spin_for(0.5)
-    code, _, err = replay(ros, listeners, str(bag), '--live', '--delay', '0.5')
-    assert code == 1 and len(err.strip().splitlines()) == 1, err
+    code, out, err = replay(ros, listeners, str(bag), '--live', '--delay', '0.5')
+    assert code == 1 and len(err.strip().splitlines()) == 1, out + err
     assert '--live refused: drones armed in the live ROS domain' in err
     assert f'{DRONE} (armed)' in err
     assert not live.heard
     armed['value'] = False
     ros.spin_for(0.3)
-    code, out, err = replay(ros, listeners, str(bag), '--live', '--delay', '1.0')
+    code, out, err = replay(ros, listeners, str(bag), '--live', '--delay', '3.0')
     assert code == 0, err
     assert f'into ROS domain {domain_id()} (the LIVE domain)' in out
     assert live.heard, 'the --live replay was not heard in the live domain'

@@ -51,7 +51,7 @@ def add_arguments(parser):
     parser.add_argument('--live', action='store_true',
                         help='publish into the live ROS domain (ROS_DOMAIN_ID); refused while '
                              'any drone is armed')
-    parser.add_argument('--discovery', type=float, default=2.0,
+    parser.add_argument('--discovery', type=float, default=5.0,
                         help='with --live and no supervisor on this machine: how long to listen '
                              "for the drones' VehicleState (s, default %(default)g)")
 
