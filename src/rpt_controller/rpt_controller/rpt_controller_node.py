@@ -361,7 +361,11 @@ def main(args=None):
     except KeyboardInterrupt:
         rclpy.try_shutdown()
         return 0
-    executor = SingleThreadedExecutor()
+    return spin(node, SingleThreadedExecutor())
+
+
+def spin(node, executor):
+    """Spin ``node`` until Ctrl-C or shutdown, then destroy it and shut down; exit status 0."""
     executor.add_node(node)
     try:
         # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even

@@ -33,7 +33,7 @@ import sys
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -47,7 +47,7 @@ from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleS
 from geometry_msgs.msg import AccelStamped, PoseStamped
 
 from rpt_controller.rpt_controller_node import (config_from, log_events, PARAMETERS, pose_fix,
-                                                setpoint_message, tracking_message,
+                                                setpoint_message, spin, tracking_message,
                                                 trajectory_for)
 from rpt_controller.team import TeamTracker
 
@@ -277,17 +277,7 @@ def main(args=None):
         executor = EventsExecutor()
     else:
         executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin(node, executor)
 
 
 if __name__ == '__main__':
