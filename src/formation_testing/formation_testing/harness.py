@@ -6,6 +6,7 @@ handed to :meth:`RosHarness.add`) spin only when the test asks, and every wait h
 so a missing message fails the test instead of hanging it.
 """
 
+import gc
 import time
 
 import rclpy
@@ -106,7 +107,13 @@ class RosHarness:
 
     # teardown --------------------------------------------------------------------------
     def close(self):
-        """Destroy every node, shut the executor and the context down."""
+        """Destroy every node, shut the executor and the context down.
+
+        A node whose constructor raised (a refused parameter) was never added, but its rcl
+        handles live until it is collected; collecting now destroys it while its context is
+        still valid, instead of inside some later test, after the context has gone.
+        """
+        gc.collect()
         for node in reversed(self.nodes):
             self.executor.remove_node(node)
             node.destroy_node()

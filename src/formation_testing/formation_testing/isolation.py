@@ -4,12 +4,19 @@
 ``ROS_DOMAIN_ID`` of its own: the first id in 1..100 whose lock file no other process holds
 (starting from one derived from the pid), held until the process exits. Call it before the
 first ``rclpy.init``; subprocesses inherit the environment.
+
+It also removes Fast DDS's zombie shared-memory files (:func:`clean_zombie_shm`): processes
+killed with SIGKILL, as the fault tests and an interrupted run do, leave their ports and
+segments in ``/dev/shm``, and a later participant that reuses such a port can block for ever
+inside Fast DDS, where no Python signal (pytest-timeout) reaches it.
 """
 
 import fcntl
 import os
+import re
 import socket
 import tempfile
+import time
 
 _held = {}
 
@@ -34,8 +41,82 @@ def claim_domain_id(first=1, last=100):
     raise RuntimeError(f'every ROS domain id in {first}..{last} is in use by another test run')
 
 
+#: Fast DDS's shared-memory lock files: a segment's or a port's ``_el``/``_sl`` file is
+#: locked (flock) for as long as its owner lives
+_SHM_LOCK = re.compile(r'^fastrtps_(port\d{1,5}|[0-9a-z]{16})_(el|sl)$')
+
+
+def clean_zombie_shm(directory='/dev/shm', min_age=60.0, now=None):
+    """Remove Fast DDS shared-memory files whose owner process is gone.
+
+    The rule of Fast DDS's own ``fastdds shm clean``: a segment or port is a zombie when its
+    lock file is not locked; then the lock file, the segment or port file and (for a port) its
+    ``sem.<port>_mutex`` semaphore go. Lock files younger than ``min_age`` seconds are left
+    alone, so a participant that is being created right now is never touched.
+
+    Parameters
+    ----------
+    directory : str
+        Where the files live (``/dev/shm`` on Linux).
+    min_age : float
+        s; only lock files last modified at least this long ago are checked.
+    now : float, optional
+        The current time (``time.time()`` when not given), s since the epoch.
+
+    Returns
+    -------
+    int
+        How many zombie segments and ports were removed.
+    """
+    now = time.time() if now is None else now
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return 0
+    removed = 0
+    for name in names:
+        match = _SHM_LOCK.match(name)
+        if not match:
+            continue
+        lock = os.path.join(directory, name)
+        try:
+            if now - os.stat(lock).st_mtime < min_age or _locked(lock):
+                continue
+        except OSError:                 # gone meanwhile
+            continue
+        base = f'fastrtps_{match.group(1)}'
+        doomed = [lock, os.path.join(directory, base)]
+        if base.startswith('fastrtps_port'):
+            doomed.append(os.path.join(directory, f'sem.{base}_mutex'))
+        for path in doomed:
+            try:
+                os.remove(path)
+            except OSError:
+                pass
+        removed += 1
+    return removed
+
+
+def _locked(path):
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return True                     # cannot tell: leave it
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)                    # closing drops the probe's own lock
+    return False
+
+
 def isolate():
-    """Set the discovery range and a private domain id in ``os.environ``; return the id."""
+    """Set the discovery range and a private domain id in ``os.environ``; return the id.
+
+    Zombie Fast DDS shared-memory files are removed first (:func:`clean_zombie_shm`).
+    """
+    clean_zombie_shm()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_STATIC_PEERS', None)
     os.environ.pop('ROS_LOCALHOST_ONLY', None)

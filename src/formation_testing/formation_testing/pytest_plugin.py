@@ -14,7 +14,14 @@ processes
     at teardown.
 udp_port
     A free UDP port on 127.0.0.1.
+
+Backstop: a test that outlives its pytest-timeout by ``timeout_backstop`` seconds (ini option,
+default 120) ends the run with status 1 after faulthandler prints every thread's stack; the
+signal that pytest-timeout sends cannot reach a thread stuck inside C code.
 """
+
+import faulthandler
+import os
 
 import pytest
 
@@ -26,6 +33,51 @@ from formation_testing.processes import ProcessGroup
 def pytest_configure(config):
     domain = isolate()
     config.stash[_DOMAIN_KEY] = domain
+    # the terminal's stderr, kept before output capturing takes fd 2 over
+    config.stash[_STDERR_KEY] = os.fdopen(os.dup(2), 'w')
+
+
+def pytest_unconfigure(config):
+    stderr = config.stash.get(_STDERR_KEY, None)
+    if stderr is not None:
+        stderr.close()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """A backstop behind pytest-timeout: end the run when one test outlives it by far.
+
+    pytest-timeout's signal method fails a test whose Python code overruns, but a thread stuck
+    inside C code (a DDS call that never returns) never gets back to Python to see the signal,
+    and then the run would hang until CI kills it. ``BACKSTOP`` seconds after the test's own
+    timeout, faulthandler prints every thread's stack to the terminal and exits with status 1.
+    ``BACKSTOP`` is the ini option ``timeout_backstop`` (default 120 s).
+    """
+    marker = item.get_closest_marker('timeout')
+    if marker and marker.args:
+        timeout = float(marker.args[0])
+    else:
+        timeout = _ini_float(item.config, 'timeout')
+    if timeout > 0:
+        backstop = _ini_float(item.config, 'timeout_backstop')
+        faulthandler.dump_traceback_later(timeout + backstop, exit=True,
+                                          file=item.config.stash[_STDERR_KEY])
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
+
+
+def pytest_addoption(parser):
+    parser.addini('timeout_backstop', "s beyond a test's timeout before the run is ended "
+                  "with every thread's stack printed (a hang inside C code)", default='120')
+
+
+def _ini_float(config, name):
+    try:
+        return float(config.getini(name) or 0.0)
+    except (ValueError, KeyError):
+        return 0.0
 
 
 def pytest_report_header(config):
@@ -33,6 +85,7 @@ def pytest_report_header(config):
 
 
 _DOMAIN_KEY = pytest.StashKey[int]()
+_STDERR_KEY = pytest.StashKey[object]()
 
 
 @pytest.fixture
