@@ -41,25 +41,28 @@ def claim_domain_id(first=1, last=100):
     raise RuntimeError(f'every ROS domain id in {first}..{last} is in use by another test run')
 
 
-#: Fast DDS's shared-memory lock files: a segment's or a port's ``_el``/``_sl`` file is
-#: locked (flock) for as long as its owner lives
-_SHM_LOCK = re.compile(r'^fastrtps_(port\d{1,5}|[0-9a-z]{16})_(el|sl)$')
+#: Fast DDS's shared-memory files: a segment or a port, and the ``_el``/``_sl`` lock file that
+#: its owner holds (flock) for as long as it lives
+_SHM_FILE = re.compile(r'^fastrtps_(port\d{1,5}|[0-9a-z]{16})(_el|_sl)?$')
 
 
 def clean_zombie_shm(directory='/dev/shm', min_age=60.0, now=None):
     """Remove Fast DDS shared-memory files whose owner process is gone.
 
-    The rule of Fast DDS's own ``fastdds shm clean``: a segment or port is a zombie when its
-    lock file is not locked; then the lock file, the segment or port file and (for a port) its
-    ``sem.<port>_mutex`` semaphore go. Lock files younger than ``min_age`` seconds are left
-    alone, so a participant that is being created right now is never touched.
+    A segment or port is a zombie when no live process holds its lock file: the rule of Fast
+    DDS's own ``fastdds shm clean``, which looks only at lock files that are still there. A
+    port or segment whose lock file is gone too (its owner closed it while others still had
+    it open, or died) has no owner either and is removed as well. A zombie's files go: the
+    lock files, the segment or port file and, for a port, its ``sem.<port>_mutex`` semaphore.
+    Files younger than ``min_age`` seconds are left alone, so a participant that is being
+    created right now is never touched; a live process keeps its mapping of a removed file.
 
     Parameters
     ----------
     directory : str
         Where the files live (``/dev/shm`` on Linux).
     min_age : float
-        s; only lock files last modified at least this long ago are checked.
+        s; only files last modified at least this long ago are removed.
     now : float, optional
         The current time (``time.time()`` when not given), s since the epoch.
 
@@ -70,25 +73,25 @@ def clean_zombie_shm(directory='/dev/shm', min_age=60.0, now=None):
     """
     now = time.time() if now is None else now
     try:
-        names = os.listdir(directory)
+        names = set(os.listdir(directory))
     except OSError:
         return 0
+    bases = {m.group(1) for m in map(_SHM_FILE.match, names) if m}
     removed = 0
-    for name in names:
-        match = _SHM_LOCK.match(name)
-        if not match:
-            continue
-        lock = os.path.join(directory, name)
+    for base in sorted(bases):
+        stem = f'fastrtps_{base}'
+        files = [os.path.join(directory, n) for n in (stem, f'{stem}_el', f'{stem}_sl')
+                 if n in names]
         try:
-            if now - os.stat(lock).st_mtime < min_age or _locked(lock):
+            if any(now - os.stat(f).st_mtime < min_age for f in files):
                 continue
         except OSError:                 # gone meanwhile
             continue
-        base = f'fastrtps_{match.group(1)}'
-        doomed = [lock, os.path.join(directory, base)]
-        if base.startswith('fastrtps_port'):
-            doomed.append(os.path.join(directory, f'sem.{base}_mutex'))
-        for path in doomed:
+        if any(_locked(f) for f in files if not f.endswith(stem)):
+            continue
+        if base.startswith('port'):
+            files.append(os.path.join(directory, f'sem.{stem}_mutex'))
+        for path in files:
             try:
                 os.remove(path)
             except OSError:

@@ -11,9 +11,9 @@ from formation_testing.isolation import clean_zombie_shm
 import pytest
 
 
-def _port(directory, number, age):
-    names = [f'fastrtps_port{number}', f'fastrtps_port{number}_el',
-             f'sem.fastrtps_port{number}_mutex']
+def _port(directory, number, age, lock=True):
+    names = [f'fastrtps_port{number}', f'sem.fastrtps_port{number}_mutex']
+    names += [f'fastrtps_port{number}_el'] if lock else []
     for name in names:
         path = directory / name
         path.write_bytes(b'')
@@ -31,13 +31,14 @@ def test_only_old_unlocked_files_are_removed(tmp_path):
         os.utime(path, (time.time() - 600.0, time.time() - 600.0))
     other = tmp_path / 'lttng-ust-wait-6'
     other.write_bytes(b'')
-    holder = os.open(alive[1], os.O_RDONLY)      # a live owner holds the port's lock
+    orphan = _port(tmp_path, 31921, age=600.0, lock=False)     # its lock file gone too
+    holder = os.open(alive[2], os.O_RDONLY)      # a live owner holds the port's lock
     fcntl.flock(holder, fcntl.LOCK_EX)
     try:
-        assert clean_zombie_shm(str(tmp_path)) == 2
+        assert clean_zombie_shm(str(tmp_path)) == 3
     finally:
         os.close(holder)
-    assert not any(p.exists() for p in zombie + segment)
+    assert not any(p.exists() for p in zombie + segment + orphan)
     assert all(p.exists() for p in young + alive + [other])
 
 
