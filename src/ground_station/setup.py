@@ -22,6 +22,7 @@ setup(
             'formation = ground_station.cli:main',
             'recorder = ground_station.recorder_node:main',
             'supervisor = ground_station.supervisor_node:main',
+            'markers = ground_station.markers_node:main',
         ],
     },
 )

@@ -17,6 +17,7 @@ name                           type                                  publisher
 ``LAND`` (service)             formation_msgs/TeamCommand            supervisor
 ``HOLD`` (service)             formation_msgs/TeamCommand            supervisor
 ``EMERGENCY_LAND`` (service)   formation_msgs/TeamCommand            supervisor
+``MARKERS`` (volatile, 1)      visualization_msgs/MarkerArray        markers (ground_station)
 =============================  ====================================  ========================
 
 The supervisor also listens on a UNIX-domain socket per ROS domain
@@ -60,6 +61,9 @@ TAKEOFF = '/formation/takeoff'
 LAND = '/formation/land'
 HOLD = '/formation/hold'
 EMERGENCY_LAND = '/formation/emergency_land'
+
+# the live view for RViz2 and Foxglove (ground_station markers node), frame WORLD_FRAME
+MARKERS = '/formation/markers'
 
 
 def supervisor_socket(domain_id, uid=None):

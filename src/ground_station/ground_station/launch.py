@@ -56,9 +56,14 @@ TEAM_PARAMETERS['supervisor'] = ('drones', 'radius', 'half_height')
 NODES['team_controller'] = ('rpt_controller', 'team_controller')
 TEAM_PARAMETERS['team_controller'] = ('drones',)
 
+# the live view (visualization_msgs/MarkerArray for RViz2 and Foxglove); its radius is the
+# vehicles' own (node_parameters), not the planning radius
+NODES['markers'] = ('ground_station', 'markers')
+TEAM_PARAMETERS['markers'] = ('drones', 'radius', 'half_height', 'room')
+
 #: nodes that subscribe ``topics.uwb_pose(drone)``: a drone's ``uwb_topic`` of the config, when
 #: it is another, is remapped onto it (``-r /<drone>/uwb/pose:=<uwb_topic>``)
-UWB_SUBSCRIBERS = ('rpt_controller', 'team_controller', 'supervisor', 'recorder')
+UWB_SUBSCRIBERS = ('rpt_controller', 'team_controller', 'supervisor', 'recorder', 'markers')
 
 
 def sim_port(url):
@@ -110,6 +115,10 @@ def node_parameters(node, team, drone=None, extra=None):
     if node == 'rpt_controller' and drone is None:
         raise ValueError('rpt_controller needs --drone NAME (one controller per drone)')
     values = team_values(team, drone)
+    if node == 'markers':
+        # the drones are drawn as they are: their own cylinder, and the red segment marks a
+        # pair inside the safety distance of the vehicles themselves (DESIGN.md: 1.5 m)
+        values['radius'] = team.vehicle.radius
     wanted = TEAM_PARAMETERS[node]
     if 'ports' in wanted:
         values['ports'] = [sim_port(d.mavlink_url) for d in team.drones]

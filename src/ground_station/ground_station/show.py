@@ -2,9 +2,10 @@
 
 What ``formation show`` (and ``make demo``) runs:
 
-1. starts the recorder, flight_sim, mavlink_bridge, the supervisor, one rpt_controller per
-   drone, spline_smoother, orca_planner and pattern_server, each through its run script's
-   launch layer (:mod:`ground_station.launch`) with parameters from the team config, logs in
+1. starts the recorder, flight_sim, mavlink_bridge, the supervisor, the markers node (the
+   live view for RViz2 / Foxglove), one rpt_controller per drone, spline_smoother,
+   orca_planner and pattern_server, each through its run script's launch layer
+   (:mod:`ground_station.launch`) with parameters from the team config, logs in
    ``runs/<timestamp>/logs/``;
 2. waits for every vehicle's MAVLink link and the supervisor's word that every drone is
    healthy, then takes the team off with the supervisor's ``/formation/takeoff`` (setpoint
@@ -36,6 +37,8 @@ from formation_core.team import load_team
 #: drones keep 1.8 m (radius 0.75 m + 0.15 m safety margin, both sides) through the rotation.
 SEQUENCE = ('circle', 'heart:scale=1.2,yaw=90', 'rectangle:scale=1.2,tilt=30', 'rotation',
             'figure_eight', 'circle')
+#: Node processes that only show the team: the show goes on when one of them exits.
+VIEWERS = ('markers',)
 #: Keys of a show step: where and how big (x, y, z is the centre), and the dynamic patterns'
 #: angle and duration.
 STEP_KEYS = ('scale', 'tilt', 'yaw', 'x', 'y', 'z', 'angle', 'duration', 'arrival_time')
@@ -128,6 +131,7 @@ class Show:
         self.settle = float(settle)
         self.processes = None
         self.ros = None
+        self.viewers_gone = set()
 
     # processes -------------------------------------------------------------------------
     @staticmethod
@@ -166,7 +170,7 @@ class Show:
         self.processes = ProcessGroup()
         self.bag = self.run_dir / 'flight'
         nodes = [('recorder', None)] + [('flight_sim', None)] * self.simulated
-        nodes += [('mavlink_bridge', None), ('supervisor', None)]
+        nodes += [('mavlink_bridge', None), ('supervisor', None), ('markers', None)]
         nodes += [('rpt_controller', name) for name in self.team.names]
         nodes += [('spline_smoother', None), ('orca_planner', None), ('pattern_server', None)]
         self.named = {}
@@ -188,6 +192,13 @@ class Show:
 
     def check_processes(self):
         dead = [label for label, p in self.named.items() if p.poll() is not None]
+        for label in [label for label in dead if label in VIEWERS]:
+            # a view of the team only: its end must not end a flight (said once)
+            dead.remove(label)
+            if label not in self.viewers_gone:
+                self.viewers_gone.add(label)
+                self.say(f'{self.name}: warning: {label} exited (the flight goes on without '
+                         f'it); see {self.run_dir / "logs" / (label + ".log")}')
         if dead:
             raise ShowError(f'node process(es) {", ".join(dead)} exited; see '
                             f'{self.run_dir / "logs"}')

@@ -4,8 +4,9 @@
 nominal plan, a checked TrajectorySet (latched), the stages' PlanStatus, and per drone the
 ground truth following that trajectory (plus a fixed ``offset``: a known tracking error), UWB
 poses, acceleration setpoints (the reference acceleration), tracking status, MAVLink state and
-odometry, at the given rate. Every message goes out as CDR bytes it keeps in ``sent``, so a
-test can compare what was recorded or replayed byte for byte.
+odometry, at the given rate, and the markers node's MarkerArray at 10 Hz. Every message goes
+out as CDR bytes it keeps in ``sent``, so a test can compare what was recorded or replayed
+byte for byte.
 """
 
 import numpy as np
@@ -19,7 +20,8 @@ from rclpy.serialization import serialize_message
 from formation_core import topics
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.conversions import curve_to_msg, point_msgs, seconds_stamp
-from formation_core.model import NOMINAL_DT, Vehicle
+from formation_core.model import NOMINAL_DT, Room, Vehicle
+from ground_station.markers import marker_array, team_markers
 from ground_station.recording import default_topics
 from ground_station.rosio import message_class, to_rclpy
 
@@ -106,6 +108,10 @@ class SyntheticFlight:
 
     def tick(self):
         t = self.now()
+        if self.ticks % max(1, int(round(self.rate / 10.0))) == 0:   # the markers at 10 Hz
+            self.publish(topics.MARKERS, marker_message(
+                self.drones, {d: self.curves[d](t - self.start) + self.offset
+                              for d in self.drones}, self.curves, self.goals, t))
         for drone in self.drones:
             tau = t - self.start
             for name, msg in drone_messages(drone, self.drones.index(drone) + 1, t, tau,
@@ -161,6 +167,15 @@ def plan_messages(switch_id, drones, starts, goals, curves, duration, now, start
         status.header.stamp = stamp
         out.append((topics.PLAN_STATUS, status))
     return out
+
+
+def marker_message(drones, positions, curves, goals, t):
+    """The markers node's MarkerArray of a healthy team at ``positions`` (m), flying
+    ``curves`` to ``goals``, stamped ``t`` (s)."""
+    vehicle = Vehicle()
+    specs = team_markers(drones, positions, {d: 'ok' for d in drones}, vehicle.radius,
+                         vehicle.half_height, curves, goals, Room())
+    return marker_array(specs, seconds_stamp(t))
 
 
 def drone_messages(drone, sysid, t, tau, curve, duration, offset, noise, tick, rate,

@@ -50,11 +50,13 @@ def snapshot(bag_dir, to):
 def test_default_topics_cover_the_team_with_the_contract_types():
     specs = default_topics(['drone_0', 'drone_1'])
     names = {s.name: s for s in specs}
-    assert len(names) == len(specs) == 4 + 2 * 6
+    assert len(names) == len(specs) == 5 + 2 * 6
     assert names[topics.TRAJECTORIES].msgtype == 'formation_msgs/msg/TrajectorySet'
     assert names[topics.TRAJECTORIES].qos == 'latched'
     assert names[topics.GOALS].qos == names[topics.NOMINAL].qos == 'latched'
     assert names[topics.PLAN_STATUS].qos == 'status'
+    assert names[topics.MARKERS].msgtype == 'visualization_msgs/msg/MarkerArray'
+    assert names[topics.MARKERS].qos == 'state'     # reliable, volatile, depth 1
     for drone in ('drone_0', 'drone_1'):
         assert names[topics.uwb_pose(drone)].msgtype == 'geometry_msgs/msg/PoseStamped'
         assert names[topics.ground_truth(drone)].msgtype == 'nav_msgs/msg/Odometry'

@@ -383,5 +383,5 @@ def test_the_show_says_which_processes_did_not_start_through_their_run_script(
     assert any(line.startswith('show: started pattern_server (pid ')
                and f'no executable {root / "scripts" / "pattern_server"}: the launch layer '
                f'directly, {fallback}' in line for line in lines), lines
-    assert f'{7 + len(NAMES)} node processes, 1 of them with their scripts/ run script' \
+    assert f'{8 + len(NAMES)} node processes, 1 of them with their scripts/ run script' \
         in lines[-1]

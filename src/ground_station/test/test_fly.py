@@ -145,7 +145,7 @@ def test_fly_passes_the_preflight_check_and_flies_takeoff_a_switch_and_landing(t
     started = [line.split()[2] for line in out.splitlines() if line.startswith('fly: started ')
                and '(pid' in line]
     assert 'flight_sim' not in started and 'mavlink_bridge' in started
-    assert sorted(started) == sorted(['recorder', 'mavlink_bridge', 'supervisor',
+    assert sorted(started) == sorted(['recorder', 'mavlink_bridge', 'supervisor', 'markers',
                                       'rpt_controller_drone_0', 'rpt_controller_drone_1',
                                       'spline_smoother', 'orca_planner', 'pattern_server'])
     # the bridge flew GPS-less vehicles: it forwarded the UWB poses and set the origin

@@ -180,7 +180,7 @@ def test_launch_turns_the_team_config_into_node_parameters(tmp_path):
 
 @pytest.mark.parametrize(('script', 'extra'), [
     ('pattern_server', []), ('orca_planner', []), ('spline_smoother', []),
-    ('mavlink_bridge', []), ('flight_sim', []), ('rpt_controller', ['drone_0']),
+    ('mavlink_bridge', []), ('flight_sim', []), ('markers', []), ('rpt_controller', ['drone_0']),
     ('recorder', ['bag'])])
 def test_every_run_script_starts_its_node(tmp_path, script, extra):
     result = subprocess.run([os.path.join(ROOT, 'scripts', script), _config(tmp_path, GOOD),

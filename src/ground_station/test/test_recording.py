@@ -401,7 +401,7 @@ def test_formation_record_command(ros, processes, tmp_path):
     fly(ros, flight, 'formation record')
     stdout, stderr = command.communicate(timeout=60)
     assert command.returncode == 0, stderr
-    assert 'recording 10 topics' in stdout and f'wrote {out}' in stdout
+    assert 'recording 11 topics' in stdout and f'wrote {out}' in stdout
     with open_bag(out) as bag:
         assert bag.complete
         assert bag.topics[topics.TRAJECTORIES].count == 1

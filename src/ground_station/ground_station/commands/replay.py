@@ -7,7 +7,9 @@ spline_smoother and flown by the live controllers. Nodes that should hear the re
 that ``ROS_DOMAIN_ID``. Publishing into the live domain takes ``--live``, and is refused while
 any drone there is armed (asked of the supervisor's socket, else heard from every
 formation_msgs/VehicleState topic with a publisher in the domain for ``--discovery`` s; a state
-topic that stays silent counts as armed: unknown is not safe).
+topic that stays silent counts as armed: unknown is not safe). There the recorded
+``/formation/markers`` are left out unless ``--topics`` names them: the live markers node
+draws the live team with the same markers.
 """
 
 import math
@@ -132,6 +134,7 @@ def run(args):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    from formation_core import topics
     from ground_station.bag import open_bag
     from ground_station.cli import CommandError
     from ground_station.operator import domain_id
@@ -154,7 +157,14 @@ def run(args):
         replayer = None
         try:
             node = rclpy.create_node('formation_replay', context=context)
-            replayer = Replayer(node, bag, rate=args.rate, topics=args.topics, loop=args.loop,
+            chosen = args.topics
+            if args.live and chosen is None and topics.MARKERS in bag.topics:
+                # the live markers node draws the live team with the same markers: a replayed
+                # past flight would be drawn over it, drones where none are
+                chosen = [name for name in sorted(bag.topics) if name != topics.MARKERS]
+                print(f'formation replay: leaving out {topics.MARKERS} in the live domain '
+                      '(name it in --topics to replay it)', file=sys.stderr, flush=True)
+            replayer = Replayer(node, bag, rate=args.rate, topics=chosen, loop=args.loop,
                                 start=args.start, duration=args.duration, clock=args.clock)
             replayer.prepare()
             count = sum(bag.topics[name].count for name in replayer.topics)

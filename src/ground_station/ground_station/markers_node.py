@@ -1,0 +1,221 @@
+"""The markers node: the team as ``visualization_msgs/MarkerArray`` for RViz2 and Foxglove.
+
+Listens to the team state: per drone ``/<d>/uwb/pose`` (where it is), and team-wide the
+supervisor's ``formation_msgs/TeamHealth`` and ``TeamHold``, the current ``TrajectorySet`` and
+``FormationGoals`` (all latched). A timer at ``rate`` Hz draws them
+(:func:`ground_station.markers.team_markers`) and publishes one MarkerArray on
+``topics.MARKERS`` in frame ``world`` (reliable, volatile, depth 1: what RViz2's marker
+display asks for by default), every marker with a ``lifetime``, so the markers of a dead
+publisher fade; keys drawn before and gone now are DELETEd, and when a new subscriber has
+matched the array starts with a DELETEALL (a viewer that showed this node's predecessor starts
+clean).
+
+Health (:func:`ground_station.markers.drone_health`): ``unknown`` without a TeamHealth
+younger than ``health_timeout``; ``lost`` when the supervisor calls the drone unhealthy;
+``holding`` when the last TeamHold stopped the current plan; ``ok`` otherwise.
+
+Parameters (typed defaults; every one checked at start, the live ones also when set):
+``drones``, ``radius`` and ``half_height`` (the vehicles' own cylinder, m, not the planning
+radius), ``room`` (x0, x1, y0, y1, z0, z1, m), ``rate`` (Hz), ``lifetime`` (s),
+``path_dt`` (s), ``health_timeout`` (s).
+"""
+
+from functools import partial
+import math
+import sys
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from visualization_msgs.msg import MarkerArray
+
+from formation_core import topics
+from formation_core.conversions import curve_from_msg, points_array, stamp_seconds
+from formation_core.model import Room
+from formation_core.team import check_drone_names
+from formation_msgs.msg import FormationGoals, TeamHealth, TeamHold, TrajectorySet
+from geometry_msgs.msg import PoseStamped
+
+from ground_station.markers import drone_health, keys, marker_array, plan_held, team_markers
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The QoS of the marker topic: reliable, volatile, depth 1 (RViz2's marker display default
+#: is reliable + volatile; a new array every 1 / rate s, so no late-joiner history is needed).
+MARKERS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+
+# parameter name -> (default, description)
+PARAMETERS = {
+    'drones': (['drone_0'], 'the team, in order (read-only)'),
+    'radius': (0.75, "the vehicles' own radius, m (the team config's vehicle.radius)"),
+    'half_height': (1.0, "the vehicles' own half-height, m"),
+    'room': ([float(v) for v in Room().bounds], 'flight volume x0, x1, y0, y1, z0, z1, m'),
+    'rate': (10.0, 'marker publication rate, Hz (read-only)'),
+    'lifetime': (1.0, 'seconds a marker lives unless refreshed (> 1 / rate)'),
+    'path_dt': (0.2, 'sampling step of the drawn trajectories, s'),
+    'health_timeout': (1.0, 'a TeamHealth older than this makes the health unknown, s'),
+}
+_LIVE = ('radius', 'half_height', 'room', 'lifetime', 'path_dt', 'health_timeout')
+
+
+def _check(name, value, rate):
+    """Why ``value`` is not acceptable for parameter ``name``, or None."""
+    if name == 'drones':
+        try:
+            check_drone_names(value)
+        except ValueError as error:
+            return f'drones: {error}'
+    elif name == 'room':
+        try:
+            Room.from_bounds(value)
+        except (ValueError, TypeError) as error:
+            return f'room: {error}'
+    elif name == 'lifetime':
+        if not (math.isfinite(value) and value * rate > 1.0):
+            return (f'lifetime must be longer than one period (1 / rate = {1.0 / rate:g} s), '
+                    f'got {value!r}')
+    elif name == 'rate':
+        if not (math.isfinite(value) and 0.0 < value <= 100.0):
+            return f'rate must be in (0, 100] Hz, got {value!r}'
+    elif not (math.isfinite(value) and value > 0.0):
+        return f'{name} must be a finite number > 0, got {value!r}'
+    return None
+
+
+class MarkersNode(Node):
+    """The team as markers (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('markers', **kwargs)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, read_only=name not in _LIVE))
+        self.names = list(self.get_parameter('drones').value)
+        self.positions = {}
+        self.health = None          # (receipt time s, {drone: healthy})
+        self.hold = None            # TeamHold
+        self.plan = None            # (switch_id, start s, duration s, {drone: BSplineCurve})
+        self.goals = {}
+        self.drawn = set()
+        self.subscribers = 0
+        self.publisher = self.create_publisher(MarkerArray, topics.MARKERS, MARKERS_QOS)
+        for name in self.names:
+            self.create_subscription(PoseStamped, topics.uwb_pose(name),
+                                     partial(self.on_pose, name), qos_profile_sensor_data)
+        self.create_subscription(TeamHealth, topics.HEALTH, self.on_health, LATCHED)
+        self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_hold, LATCHED)
+        self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
+                                 LATCHED)
+        self.create_subscription(FormationGoals, topics.GOALS, self.on_goals, LATCHED)
+        self.timer = self.create_timer(1.0 / self.value('rate'), self.on_timer)
+        self.get_logger().info(
+            f'markers of {len(self.names)} drones on {topics.MARKERS} (frame '
+            f'{topics.WORLD_FRAME}) at {self.value("rate"):g} Hz')
+
+    # parameters ----------------------------------------------------------------------------
+    def value(self, name):
+        return self.get_parameter(name).value
+
+    def on_set_parameters(self, parameters):
+        rate = next((p.value for p in parameters if p.name == 'rate'), None)
+        if rate is None:
+            rate = self.value('rate') if self.has_parameter('rate') else PARAMETERS['rate'][0]
+        for parameter in parameters:
+            reason = _check(parameter.name, parameter.value, rate)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # inputs --------------------------------------------------------------------------------
+    def on_pose(self, name, msg):
+        p = msg.pose.position
+        self.positions[name] = (p.x, p.y, p.z)
+
+    def on_health(self, msg):
+        self.health = (self.now(), {d.drone: bool(d.healthy) for d in msg.drones})
+
+    def on_hold(self, msg):
+        self.hold = msg
+
+    def on_trajectories(self, msg):
+        if not msg.check.safe:
+            return
+        curves = {}
+        for trajectory in msg.trajectories:
+            try:
+                curves[trajectory.drone] = curve_from_msg(trajectory)
+            except ValueError as error:
+                self.get_logger().warning(f'switch {msg.switch_id}: trajectory of '
+                                          f'{trajectory.drone} not drawn: {error}')
+        self.plan = (msg.switch_id, stamp_seconds(msg.header.stamp), msg.duration, curves)
+
+    def on_goals(self, msg):
+        goals = points_array(msg.goals)
+        self.goals = {name: goals[i] for i, name in enumerate(msg.drone_names)
+                      if i < len(goals)}
+
+    # output --------------------------------------------------------------------------------
+    def team_health(self, now):
+        """Drone -> its health state now."""
+        fresh = self.health is not None and now - self.health[0] <= self.value('health_timeout')
+        held = False
+        if self.hold is not None and self.plan is not None:
+            switch_id, start, duration, _ = self.plan
+            held = plan_held(self.hold.switch_id, stamp_seconds(self.hold.header.stamp),
+                             switch_id, start, duration)
+        return {name: drone_health(self.health[1].get(name) if fresh else None, held)
+                for name in self.names}
+
+    def on_timer(self):
+        now = self.now()
+        specs = team_markers(
+            self.names, self.positions, self.team_health(now), self.value('radius'),
+            self.value('half_height'), None if self.plan is None else self.plan[3],
+            self.goals, self.value('room'), self.value('path_dt'))
+        # a new viewer (or one that saw this node's predecessor) first clears what it drew
+        subscribers = self.publisher.get_subscription_count()
+        array = marker_array(specs, self.get_clock().now().to_msg(), self.value('lifetime'),
+                             self.drawn, delete_all=subscribers > self.subscribers)
+        self.subscribers = subscribers
+        self.publisher.publish(array)
+        self.drawn = keys(specs)
+
+
+def main(args=None):
+    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in spin
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = MarkersNode()
+    except (ValueError, ParameterException) as error:
+        print(f'markers: error: {" ".join(str(error).split())}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 1
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        # bounded waits, so that SIGINT (a KeyboardInterrupt) is seen while nothing arrives
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
