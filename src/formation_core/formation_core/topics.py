@@ -17,7 +17,7 @@ name                           type                                  publisher
 ``LAND`` (service)             formation_msgs/TeamCommand            supervisor
 ``HOLD`` (service)             formation_msgs/TeamCommand            supervisor
 ``EMERGENCY_LAND`` (service)   formation_msgs/TeamCommand            supervisor
-``MARKERS`` (volatile, 1)      visualization_msgs/MarkerArray        markers (ground_station)
+``MARKERS`` (volatile, 10)     visualization_msgs/MarkerArray        markers (ground_station)
 =============================  ====================================  ========================
 
 The supervisor also listens on a UNIX-domain socket per ROS domain

@@ -63,6 +63,9 @@ GOAL_DIAMETER = 0.25
 MAX_PATH_POINTS = 1000
 
 KINDS = ('cylinder', 'text', 'line_strip', 'line_list', 'sphere')
+#: Namespaces that change only with a new plan, goals or room (most of the points): a
+#: publisher may send them less often than the drones, with a longer lifetime.
+STATIC_NAMESPACES = ('paths', 'goals', 'room')
 
 
 @dataclass(frozen=True)
@@ -145,11 +148,27 @@ def plan_held(hold_switch_id, hold_stamp, plan_switch_id, plan_start, plan_durat
     return plan_switch_id <= hold_switch_id and hold_stamp < plan_start + plan_duration
 
 
-def _curve(trajectory):
-    if isinstance(trajectory, BSplineCurve):
-        return trajectory
-    knots, control_points, degree = trajectory
-    return BSplineCurve(knots, control_points, degree)
+def path_points(trajectory, dt):
+    """A trajectory as the points of its drawn path, sampled at :func:`path_times`.
+
+    Parameters
+    ----------
+    trajectory : formation_core.bspline.BSplineCurve or (knots, control_points, degree)
+        Seconds from the plan's start, m (3-D).
+    dt : float
+        Sampling step, s.
+
+    Returns
+    -------
+    numpy.ndarray, shape (k, 3)
+        Positions, m; the first is the trajectory's start, the last its end.
+    """
+    if not isinstance(trajectory, BSplineCurve):
+        knots, control_points, degree = trajectory
+        trajectory = BSplineCurve(knots, control_points, degree)
+    if trajectory.dimension != 3:
+        raise ValueError('a trajectory must be 3-D')
+    return trajectory.evaluate(path_times(trajectory, dt))
 
 
 def path_times(curve, dt):
@@ -216,8 +235,10 @@ def team_markers(names, positions, health=None, radius=0.75, half_height=1.0,
         m: one value for the team, or one per drone in ``names`` order.
     trajectories : dict, optional
         Drone name -> its planned trajectory: a ``formation_core.bspline.BSplineCurve`` or
-        ``(knots, control_points, degree)`` (seconds from the plan's start, m). Drawn whole,
-        sampled every ``path_dt`` s and at its end.
+        ``(knots, control_points, degree)`` (seconds from the plan's start, m), drawn whole,
+        sampled every ``path_dt`` s and at its end (:func:`path_points`); or those points
+        already sampled, a numpy array of shape (k, 3) (a caller that draws one plan many
+        times samples it once).
     goals : dict, optional
         Drone name -> its current goal, array_like of shape (3,), m.
     room : formation_core.model.Room or sequence of 6 float, optional
@@ -266,10 +287,16 @@ def team_markers(names, positions, health=None, radius=0.75, half_height=1.0,
                                     drone=name))
         trajectory = trajectories.get(name)
         if trajectory is not None:
-            curve = _curve(trajectory)
-            if curve.dimension != 3:
-                raise ValueError(f'the trajectory of {name} must be 3-D')
-            points = curve.evaluate(path_times(curve, path_dt))
+            if isinstance(trajectory, np.ndarray) and trajectory.ndim == 2:
+                if trajectory.shape[1] != 3 or len(trajectory) < 2:
+                    raise ValueError(f'the path of {name} must be (k >= 2, 3) points, got '
+                                     f'shape {trajectory.shape}')
+                points = trajectory
+            else:
+                try:
+                    points = path_points(trajectory, path_dt)
+                except ValueError as error:
+                    raise ValueError(f'the trajectory of {name}: {error}') from None
             specs.append(MarkerSpec('paths', index, 'line_strip', scale=(PATH_WIDTH, 0.0, 0.0),
                                     colour=PATH_COLOUR, points=points, drone=name))
         goal = _point(goals.get(name), f'goal of {name}')
@@ -321,7 +348,7 @@ def keys(specs):
 
 # visualization_msgs -------------------------------------------------------------------------
 def marker_array(specs, stamp, lifetime=1.0, previous=(), frame_id=WORLD_FRAME,
-                 delete_all=False):
+                 delete_all=False, cache=None):
     """``specs`` as a ``visualization_msgs/MarkerArray`` (message classes only, no rclpy).
 
     Parameters
@@ -338,6 +365,12 @@ def marker_array(specs, stamp, lifetime=1.0, previous=(), frame_id=WORLD_FRAME,
         Frame of every marker (``world``).
     delete_all : bool
         Start with a DELETEALL (clears what an earlier publisher left).
+    cache : dict, optional
+        Kept by a caller that converts again and again (a node at 10 Hz): the Marker of each
+        key is reused and updated in place, and its points are converted again only when they
+        changed (building geometry_msgs/Point objects is most of the cost). Markers of keys no
+        longer drawn leave it. The array returned then shares those Marker objects: publish
+        (serialize) it before the next call.
 
     Returns
     -------
@@ -356,6 +389,7 @@ def marker_array(specs, stamp, lifetime=1.0, previous=(), frame_id=WORLD_FRAME,
              'sphere': Marker.SPHERE}
     sec = int(lifetime)
     life = Duration(sec=sec, nanosec=int(round((lifetime - sec) * 1e9)))
+    cache = {} if cache is None else cache
     array = MarkerArray()
     if delete_all:
         marker = Marker(action=Marker.DELETEALL)
@@ -363,20 +397,32 @@ def marker_array(specs, stamp, lifetime=1.0, previous=(), frame_id=WORLD_FRAME,
         array.markers.append(marker)
     current = set()
     for spec in specs:
-        current.add(spec.key)
-        marker = Marker(ns=spec.ns, id=int(spec.id), type=types[spec.kind], action=Marker.ADD,
-                        lifetime=life, frame_locked=False, text=spec.text)
+        key = spec.key
+        current.add(key)
+        marker, points = cache.get(key, (None, None))
+        if marker is None or marker.type != types[spec.kind]:
+            marker, points = Marker(ns=spec.ns, id=int(spec.id), type=types[spec.kind],
+                                    action=Marker.ADD, frame_locked=False), None
+            marker.pose.orientation.w = 1.0
         marker.header.stamp, marker.header.frame_id = stamp, frame_id
-        x, y, z = (float(v) for v in spec.position)
-        marker.pose.position.x, marker.pose.position.y, marker.pose.position.z = x, y, z
-        marker.pose.orientation.w = 1.0
+        marker.lifetime, marker.text = life, spec.text
+        position = marker.pose.position
+        position.x, position.y, position.z = (float(v) for v in spec.position)
         marker.scale.x, marker.scale.y, marker.scale.z = (float(v) for v in spec.scale)
         marker.color = ColorRGBA(r=float(spec.colour[0]), g=float(spec.colour[1]),
                                  b=float(spec.colour[2]), a=float(spec.colour[3]))
-        if spec.points is not None:
-            marker.points = [Point(x=float(px), y=float(py), z=float(pz))
-                             for px, py, pz in np.asarray(spec.points, dtype=float)]
+        if spec.points is None:
+            points = None
+            marker.points = []
+        else:
+            new = np.asarray(spec.points, dtype=float)
+            if points is None or points.shape != new.shape or not np.array_equal(points, new):
+                points = new.copy()
+                marker.points = [Point(x=px, y=py, z=pz) for px, py, pz in points.tolist()]
+        cache[key] = (marker, points)
         array.markers.append(marker)
+    for key in set(cache) - current:
+        del cache[key]
     for ns, marker_id in sorted(set(previous) - current):
         marker = Marker(ns=ns, id=int(marker_id), action=Marker.DELETE)
         marker.header.stamp, marker.header.frame_id = stamp, frame_id

@@ -4,11 +4,14 @@ Listens to the team state: per drone ``/<d>/uwb/pose`` (where it is), and team-w
 supervisor's ``formation_msgs/TeamHealth`` and ``TeamHold``, the current ``TrajectorySet`` and
 ``FormationGoals`` (all latched). A timer at ``rate`` Hz draws them
 (:func:`ground_station.markers.team_markers`) and publishes one MarkerArray on
-``topics.MARKERS`` in frame ``world`` (reliable, volatile, depth 1: what RViz2's marker
+``topics.MARKERS`` in frame ``world`` (reliable, volatile, depth 10: what RViz2's marker
 display asks for by default), every marker with a ``lifetime``, so the markers of a dead
 publisher fade; keys drawn before and gone now are DELETEd, and when a new subscriber has
 matched the array starts with a DELETEALL (a viewer that showed this node's predecessor starts
-clean).
+clean). What changes only with a new plan, goals or room (the paths, goals and room,
+``markers.STATIC_NAMESPACES``: most of the points) goes out at once when it changes and
+otherwise once a ``plan_period``, living ``lifetime + plan_period``: converting and serializing
+a thousand path points at 10 Hz would cost far more than the rest of the node.
 
 Health (:func:`ground_station.markers.drone_health`): ``unknown`` without a TeamHealth
 younger than ``health_timeout``; ``lost`` when the supervisor calls the drone unhealthy;
@@ -17,7 +20,7 @@ younger than ``health_timeout``; ``lost`` when the supervisor calls the drone un
 Parameters (typed defaults; every one checked at start, the live ones also when set):
 ``drones``, ``radius`` and ``half_height`` (the vehicles' own cylinder, m, not the planning
 radius), ``room`` (x0, x1, y0, y1, z0, z1, m), ``rate`` (Hz), ``lifetime`` (s),
-``path_dt`` (s), ``health_timeout`` (s).
+``path_dt`` (s), ``plan_period`` (s), ``health_timeout`` (s).
 """
 
 from functools import partial
@@ -40,13 +43,16 @@ from formation_core.team import check_drone_names
 from formation_msgs.msg import FormationGoals, TeamHealth, TeamHold, TrajectorySet
 from geometry_msgs.msg import PoseStamped
 
-from ground_station.markers import drone_health, keys, marker_array, plan_held, team_markers
+from ground_station.markers import drone_health, keys, marker_array, path_points, plan_held, \
+    STATIC_NAMESPACES, team_markers
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: The QoS of the marker topic: reliable, volatile, depth 1 (RViz2's marker display default
-#: is reliable + volatile; a new array every 1 / rate s, so no late-joiner history is needed).
-MARKERS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+#: The QoS of the marker topic: reliable, volatile (RViz2's marker display default; a new
+#: array every 1 / rate s, so no late-joiner history is needed), depth 10: a second of arrays
+#: kept for a subscriber that is slow to acknowledge (a recorder just matched, under load),
+#: where depth 1 would overwrite them unsent.
+MARKERS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 
 # parameter name -> (default, description)
@@ -58,9 +64,12 @@ PARAMETERS = {
     'rate': (10.0, 'marker publication rate, Hz (read-only)'),
     'lifetime': (1.0, 'seconds a marker lives unless refreshed (> 1 / rate)'),
     'path_dt': (0.2, 'sampling step of the drawn trajectories, s'),
+    'plan_period': (1.0, 'the paths, goals and room are sent again this often, s (and at once '
+                         'when they change; they live lifetime + plan_period)'),
     'health_timeout': (1.0, 'a TeamHealth older than this makes the health unknown, s'),
 }
-_LIVE = ('radius', 'half_height', 'room', 'lifetime', 'path_dt', 'health_timeout')
+_LIVE = ('radius', 'half_height', 'room', 'lifetime', 'path_dt', 'plan_period',
+         'health_timeout')
 
 
 def _check(name, value, rate):
@@ -102,8 +111,15 @@ class MarkersNode(Node):
         self.hold = None            # TeamHold
         self.plan = None            # (switch_id, start s, duration s, {drone: BSplineCurve})
         self.goals = {}
+        self.version = 0            # counts the plans and goals received (what to redraw)
         self.drawn = set()
         self.subscribers = 0
+        self.paths = (None, {})     # ((plan, path_dt), {drone: sampled points}): sampled once
+        self.cache = {}             # markers.marker_array's reused Markers (drones, conflicts)
+        self.static_cache = {}      # the same for the paths, goals and room
+        self.static_drawn = set()
+        self.static_signature = None
+        self.static_due = -math.inf
         self.publisher = self.create_publisher(MarkerArray, topics.MARKERS, MARKERS_QOS)
         for name in self.names:
             self.create_subscription(PoseStamped, topics.uwb_pose(name),
@@ -157,11 +173,13 @@ class MarkersNode(Node):
                 self.get_logger().warning(f'switch {msg.switch_id}: trajectory of '
                                           f'{trajectory.drone} not drawn: {error}')
         self.plan = (msg.switch_id, stamp_seconds(msg.header.stamp), msg.duration, curves)
+        self.version += 1
 
     def on_goals(self, msg):
         goals = points_array(msg.goals)
         self.goals = {name: goals[i] for i, name in enumerate(msg.drone_names)
                       if i < len(goals)}
+        self.version += 1
 
     # output --------------------------------------------------------------------------------
     def team_health(self, now):
@@ -175,19 +193,39 @@ class MarkersNode(Node):
         return {name: drone_health(self.health[1].get(name) if fresh else None, held)
                 for name in self.names}
 
+    def sampled_paths(self):
+        """The current plan's paths, sampled once per plan and ``path_dt``."""
+        key = (self.version, self.value('path_dt'))
+        if self.paths[0] != key:
+            curves = {} if self.plan is None else self.plan[3]
+            self.paths = (key, {name: path_points(curve, key[1])
+                                for name, curve in curves.items()})
+        return self.paths[1]
+
     def on_timer(self):
         now = self.now()
         specs = team_markers(
             self.names, self.positions, self.team_health(now), self.value('radius'),
-            self.value('half_height'), None if self.plan is None else self.plan[3],
-            self.goals, self.value('room'), self.value('path_dt'))
+            self.value('half_height'), self.sampled_paths(), self.goals, self.value('room'))
+        stamp = self.get_clock().now().to_msg()
         # a new viewer (or one that saw this node's predecessor) first clears what it drew
         subscribers = self.publisher.get_subscription_count()
-        array = marker_array(specs, self.get_clock().now().to_msg(), self.value('lifetime'),
-                             self.drawn, delete_all=subscribers > self.subscribers)
+        fresh = subscribers > self.subscribers
         self.subscribers = subscribers
+        moving = [spec for spec in specs if spec.ns not in STATIC_NAMESPACES]
+        array = marker_array(moving, stamp, self.value('lifetime'), self.drawn,
+                             delete_all=fresh, cache=self.cache)
+        self.drawn = keys(moving)
+        # the paths, goals and room: again once a plan_period, and at once when they change
+        period = self.value('plan_period')
+        signature = (self.version, tuple(self.value('room')), self.value('path_dt'))
+        if fresh or signature != self.static_signature or now >= self.static_due:
+            still = [spec for spec in specs if spec.ns in STATIC_NAMESPACES]
+            array.markers += marker_array(still, stamp, self.value('lifetime') + period,
+                                          self.static_drawn, cache=self.static_cache).markers
+            self.static_drawn = keys(still)
+            self.static_signature, self.static_due = signature, now + period
         self.publisher.publish(array)
-        self.drawn = keys(specs)
 
 
 def main(args=None):

@@ -88,9 +88,8 @@ def default_topics(drones=DEFAULT_DRONES):
         TopicSpec(topics.NOMINAL, 'formation_msgs/msg/NominalPlan', 'latched'),
         TopicSpec(topics.TRAJECTORIES, 'formation_msgs/msg/TrajectorySet', 'latched'),
         TopicSpec(topics.PLAN_STATUS, 'formation_msgs/msg/PlanStatus', 'status'),
-        # the live view (markers node; reliable, volatile, depth 1 like a vehicle state):
-        # Foxglove and RViz2 draw a replayed flight from it
-        TopicSpec(topics.MARKERS, 'visualization_msgs/msg/MarkerArray', 'state'),
+        # the live view (markers node): Foxglove and RViz2 draw a replayed flight from it
+        TopicSpec(topics.MARKERS, 'visualization_msgs/msg/MarkerArray', 'reliable'),
     ]
     for drone in drones:
         specs += [

@@ -21,7 +21,7 @@ from formation_core import topics
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.conversions import curve_to_msg, point_msgs, seconds_stamp
 from formation_core.model import NOMINAL_DT, Room, Vehicle
-from ground_station.markers import marker_array, team_markers
+from ground_station.markers import marker_array, path_points, team_markers
 from ground_station.recording import default_topics
 from ground_station.rosio import message_class, to_rclpy
 
@@ -75,6 +75,8 @@ class SyntheticFlight:
             self.publishers[spec.name] = node.create_publisher(
                 message_class(spec.msgtype), spec.name, to_rclpy(spec.profile))
         self.sent = {name: [] for name in self.publishers}
+        self.paths = {d: path_points(c, 0.2) for d, c in self.curves.items()}
+        self.cache = {}
         self.start = None
         self.ticks = 0
         self.timer = None
@@ -111,7 +113,7 @@ class SyntheticFlight:
         if self.ticks % max(1, int(round(self.rate / 10.0))) == 0:   # the markers at 10 Hz
             self.publish(topics.MARKERS, marker_message(
                 self.drones, {d: self.curves[d](t - self.start) + self.offset
-                              for d in self.drones}, self.curves, self.goals, t))
+                              for d in self.drones}, self.paths, self.goals, t, self.cache))
         for drone in self.drones:
             tau = t - self.start
             for name, msg in drone_messages(drone, self.drones.index(drone) + 1, t, tau,
@@ -169,13 +171,13 @@ def plan_messages(switch_id, drones, starts, goals, curves, duration, now, start
     return out
 
 
-def marker_message(drones, positions, curves, goals, t):
+def marker_message(drones, positions, paths, goals, t, cache=None):
     """The markers node's MarkerArray of a healthy team at ``positions`` (m), flying
-    ``curves`` to ``goals``, stamped ``t`` (s)."""
+    ``paths`` (trajectories or their sampled points) to ``goals``, stamped ``t`` (s)."""
     vehicle = Vehicle()
     specs = team_markers(drones, positions, {d: 'ok' for d in drones}, vehicle.radius,
-                         vehicle.half_height, curves, goals, Room())
-    return marker_array(specs, seconds_stamp(t))
+                         vehicle.half_height, paths, goals, Room())
+    return marker_array(specs, seconds_stamp(t), cache=cache)
 
 
 def drone_messages(drone, sysid, t, tau, curve, duration, offset, noise, tick, rate,

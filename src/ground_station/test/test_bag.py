@@ -56,7 +56,7 @@ def test_default_topics_cover_the_team_with_the_contract_types():
     assert names[topics.GOALS].qos == names[topics.NOMINAL].qos == 'latched'
     assert names[topics.PLAN_STATUS].qos == 'status'
     assert names[topics.MARKERS].msgtype == 'visualization_msgs/msg/MarkerArray'
-    assert names[topics.MARKERS].qos == 'state'     # reliable, volatile, depth 1
+    assert names[topics.MARKERS].qos == 'reliable'     # reliable, volatile, depth 10
     for drone in ('drone_0', 'drone_1'):
         assert names[topics.uwb_pose(drone)].msgtype == 'geometry_msgs/msg/PoseStamped'
         assert names[topics.ground_truth(drone)].msgtype == 'nav_msgs/msg/Odometry'

@@ -12,8 +12,8 @@ from formation_core.model import Room
 from visualization_msgs.msg import Marker
 
 from ground_station.markers import (CONFLICT_COLOUR, drone_health, HEALTH_COLOURS, keys,
-                                    marker_array, MAX_PATH_POINTS, path_times, plan_held,
-                                    room_edges, team_markers)
+                                    marker_array, MAX_PATH_POINTS, path_points, path_times,
+                                    plan_held, room_edges, team_markers)
 
 NAMES = ['a', 'b', 'c', 'd', 'e', 'f', 'g']
 # radius 0.75, half-height 1: a pair conflicts when < 1.5 m apart horizontally while < 2 m
@@ -216,3 +216,32 @@ def test_bad_input_is_refused_with_a_reason(kwargs, words):
 def test_duplicate_names_are_refused():
     with pytest.raises(ValueError, match='unique'):
         team_markers(['a', 'a'], {})
+
+
+def test_a_cache_gives_the_same_arrays_and_reuses_unchanged_points():
+    trajectory, other = curve((1.0, 2.0, 2.0)), curve((3.0, 2.0, 2.0))
+    cache = {}
+    states = [({'a': (1, 1, 2), 'b': (1.5, 1, 2)}, {'a': trajectory}),
+              ({'a': (1, 1, 3), 'b': (5, 5, 2)}, {'a': trajectory}),     # moved, same path
+              ({'a': (1, 1, 3), 'b': (5, 5, 2)}, {'a': other, 'b': trajectory})]
+    previous_points = None
+    for positions, paths in states:
+        specs = team_markers(['a', 'b'], positions, {'a': 'ok'}, 0.75, 1.0,
+                             {n: path_points(c, 0.2) for n, c in paths.items()}, room=Room())
+        plain = marker_array(specs, Time(sec=1), cache=None)
+        cached = marker_array(specs, Time(sec=1), cache=cache)
+        assert cached == plain                                  # message equality, every field
+        assert set(cache) == keys(specs)
+        path = next(m for m in cached.markers if (m.ns, m.id) == ('paths', 0))
+        if previous_points is not None:
+            assert (path.points is previous_points) == (paths['a'] is trajectory)
+        previous_points = path.points
+    assert ('conflicts', 0) not in cache                        # gone with its marker
+
+
+def test_sampled_paths_are_drawn_as_given():
+    points = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.5]])
+    specs = team_markers(['a'], {}, {}, trajectories={'a': points})
+    np.testing.assert_array_equal(by_key(specs)[('paths', 0)].points, points)
+    with pytest.raises(ValueError, match=r'the path of a must be \(k >= 2, 3\) points'):
+        team_markers(['a'], {}, {}, trajectories={'a': points[:, :2]})

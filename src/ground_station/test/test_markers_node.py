@@ -103,8 +103,18 @@ def node(ros):
 
 
 def latest(arrays):
-    """The markers that are drawn now: the ADDs of the last array."""
-    return {(m.ns, m.id): m for m in arrays[-1].markers if m.action == Marker.ADD}
+    """What a viewer draws after ``arrays``: each ADD replaces its key, DELETE removes it,
+    DELETEALL clears (lifetimes aside: the arrays come well within them)."""
+    drawn = {}
+    for array in arrays:
+        for m in array.markers:
+            if m.action == Marker.DELETEALL:
+                drawn.clear()
+            elif m.action == Marker.DELETE:
+                drawn.pop((m.ns, m.id), None)
+            else:
+                drawn[(m.ns, m.id)] = m
+    return drawn
 
 
 def wait_for_markers(ros, arrays, predicate, what, timeout=8.0):
@@ -131,9 +141,19 @@ def test_the_markers_follow_the_team_state(ros, node):
     # the first array a new subscriber gets clears what a predecessor left
     assert arrays[0].markers[0].action == Marker.DELETEALL
     assert all(m.action != Marker.DELETEALL for array in arrays[1:] for m in array.markers)
-    for marker in drawn.values():
+    for (ns, _), marker in drawn.items():
         assert marker.header.frame_id == 'world'
-        assert (marker.lifetime.sec, marker.lifetime.nanosec) == (1, 0)
+        # the drones 1 s (lifetime); the paths, goals and room, sent once a plan_period
+        # (1 s), 2 s
+        life = 2 if ns in ('paths', 'goals', 'room') else 1
+        assert (marker.lifetime.sec, marker.lifetime.nanosec) == (life, 0), ns
+    # the drones in every array, the paths, goals and room about once a second
+    count = len(arrays)
+    ros.spin_for(0.7)
+    recent = arrays[count:]
+    assert len(recent) >= 3
+    assert all(any(m.ns == 'drones' for m in array.markers) for array in recent)
+    assert sum(any(m.ns == 'paths' for m in array.markers) for array in recent) <= 2
     for index, name in enumerate(NAMES):
         cylinder = drawn[('drones', index)]
         assert cylinder.type == Marker.CYLINDER

@@ -374,7 +374,7 @@ def test_recorder_node_parameters_and_subscription_qos(ros, tmp_path):
     assert info[topics.TRAJECTORIES].reliability == ReliabilityPolicy.RELIABLE
     assert info[topics.ground_truth('drone_0')].reliability == ReliabilityPolicy.BEST_EFFORT
     assert info[topics.mavlink_state('drone_0')].reliability == ReliabilityPolicy.RELIABLE
-    assert len(node.specs) == 4 + 6
+    assert len(node.specs) == 5 + 6
 
 
 @pytest.mark.parametrize('parameters, words', [
