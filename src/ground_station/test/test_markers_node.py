@@ -251,3 +251,22 @@ def test_the_run_script_draws_the_vehicles_own_cylinder(ros, processes, tmp_path
     assert colour(cylinder) == pytest.approx(HEALTH_COLOURS['unknown'])
     assert ('drones', 0) not in drawn                      # a has no pose
     assert ('room', 0) in drawn
+
+
+def test_the_show_flies_on_when_the_markers_node_exits(tmp_path):
+    from types import SimpleNamespace
+    from ground_station.show import Show, ShowError
+    config = tmp_path / 'team.yaml'
+    config.write_text(yaml.safe_dump({'drones': [
+        {'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14710', 'home': [1.0, 1.0, 0.0]}]}))
+    lines = []
+    show = Show(config, tmp_path / 'runs', 1.0, ['circle'], say=lines.append)
+    alive, dead = SimpleNamespace(poll=lambda: None), SimpleNamespace(poll=lambda: 1)
+    show.named = {'supervisor': alive, 'markers': dead}
+    show.check_processes()
+    show.check_processes()
+    warnings = [line for line in lines if 'markers exited' in line]
+    assert len(warnings) == 1 and 'the flight goes on without it' in warnings[0]
+    show.named['supervisor'] = dead
+    with pytest.raises(ShowError, match=r'node process\(es\) supervisor exited'):
+        show.check_processes()

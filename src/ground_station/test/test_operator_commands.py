@@ -164,6 +164,9 @@ def test_launch_turns_the_team_config_into_node_parameters(tmp_path):
     from formation_core.team import load_team
     team = load_team(_config(tmp_path, GOOD))
     assert node_parameters('orca_planner', team)['radius'] == pytest.approx(0.9)
+    # the markers draw the vehicles as they are: their own radius, not the planning one
+    assert node_parameters('markers', team)['radius'] == pytest.approx(0.75)
+    assert node_parameters('markers', team)['room'] == [0.0, 7.0, 0.0, 16.0, 0.0, 6.0]
     assert node_parameters('flight_sim', team)['ports'] == [14610]
     assert node_parameters('flight_sim', team)['homes'] == [1.0, 6.0, 0.0]
     expected = {'drone': 'drone_0', 'k_s': 50.0}
