@@ -22,10 +22,12 @@ from formation_core.conversions import seconds_stamp
 from ground_station.bag import formation_typestore
 from ground_station.commands.replay import REPLAY_DOMAIN
 from ground_station.operator import domain_id
+from ground_station.markers import marker_array, team_markers
 from ground_station.recording import BagWriter, QOS_PROFILES
 
 DRONE = 'drone_0'
 POSES = 40
+MARKER_ARRAYS = 3
 
 
 @pytest.fixture
@@ -40,6 +42,13 @@ def bag(tmp_path):
         pose.header.stamp, pose.header.frame_id = seconds_stamp(t), topics.WORLD_FRAME
         pose.pose.position.x, pose.pose.orientation.w = 1.0 + 0.01 * k, 1.0
         writer.write(topics.uwb_pose(DRONE), int(round(t * 1e9)), serialize_message(pose))
+    # the markers node's view of that flight
+    writer.add_topic(topics.MARKERS, 'visualization_msgs/msg/MarkerArray',
+                     QOS_PROFILES['reliable'])
+    for k in range(MARKER_ARRAYS):
+        specs = team_markers([DRONE], {DRONE: (1.0 + 0.01 * k, 0.0, 0.0)}, {DRONE: 'ok'})
+        writer.write(topics.MARKERS, int(round((t0 + 0.3 * k) * 1e9)),
+                     serialize_message(marker_array(specs, seconds_stamp(t0 + 0.3 * k))))
     writer.close()
     return path
 
@@ -93,7 +102,7 @@ def test_a_replay_publishes_into_its_own_domain_by_default(ros, bag, listeners):
     code, out, err = replay(ros, listeners, str(bag), '--delay', '3.0')
     assert code == 0, err
     assert f'into ROS domain {REPLAY_DOMAIN} (its own domain)' in out
-    assert f'published {POSES} messages' in out
+    assert f'published {POSES + MARKER_ARRAYS} messages' in out    # the markers too
     assert not live.heard, f'{len(live.heard)} replayed poses reached the live domain'
     assert isolated.heard, 'nothing heard in the replay domain'
 
@@ -119,3 +128,6 @@ def test_the_live_domain_takes_live_and_is_refused_while_a_drone_is_armed(ros, b
     assert code == 0, err
     assert f'into ROS domain {domain_id()} (the LIVE domain)' in out
     assert live.heard, 'the --live replay was not heard in the live domain'
+    # the recorded markers would be drawn over the live team's: left out, and said so
+    assert f'leaving out {topics.MARKERS} in the live domain' in err
+    assert f'published {POSES} messages' in out
