@@ -165,9 +165,14 @@ def test_rosbags_reader_reads_the_bag_with_the_publishers_type_hashes(recorded):
                      for _, _, data in reader.messages([gt])]
         status = [reader.deserialize(d, 'formation_msgs/msg/TrackingStatus')
                   for _, _, d in reader.messages([by_topic[topics.tracking('drone_0')]])]
+        markers = [reader.deserialize(d, 'visualization_msgs/msg/MarkerArray')
+                   for _, _, d in reader.messages([by_topic[topics.MARKERS]])]
     assert (positions[0].x, positions[0].y) == pytest.approx(STARTS['drone_1'][:2])
     assert (positions[-1].x, positions[-1].y) == pytest.approx(GOALS['drone_1'][:2])
     assert status[0].drone == 'drone_0'
+    # the markers of the flight (Foxglove draws them from the bag): a cylinder per drone
+    assert len(markers) >= 30 and all(m.header.frame_id == 'world' for m in markers[-1].markers)
+    assert sorted(m.id for m in markers[-1].markers if m.ns == 'drones') == [0, 1, 2]
     assert status[0].position_error_norm == pytest.approx(0.05)
 
 
