@@ -204,9 +204,14 @@ class MarkersNode(Node):
 
     def on_timer(self):
         now = self.now()
-        specs = team_markers(
-            self.names, self.positions, self.team_health(now), self.value('radius'),
-            self.value('half_height'), self.sampled_paths(), self.goals, self.value('room'))
+        try:
+            specs = team_markers(
+                self.names, self.positions, self.team_health(now), self.value('radius'),
+                self.value('half_height'), self.sampled_paths(), self.goals,
+                self.value('room'))
+        except ValueError as error:   # the inputs are checked on receipt: not expected
+            self.get_logger().error(f'markers not drawn: {error}', throttle_duration_sec=5.0)
+            return
         stamp = self.get_clock().now().to_msg()
         # a new viewer (or one that saw this node's predecessor) first clears what it drew
         subscribers = self.publisher.get_subscription_count()
