@@ -202,7 +202,7 @@ def test_the_same_switch_with_node_processes_started_by_the_run_scripts(tmp_path
     # every process was started through its run script, $FORMATION_ROOT/scripts/<node>, and
     # is gone now
     scripts = Path(os.environ['FORMATION_ROOT']).resolve() / 'scripts'
-    assert len(show.named) == 7 + len(NAMES)
+    assert len(show.named) == 8 + len(NAMES)      # with the markers node
     for label, process in show.named.items():
         command = Path(process.args[0])
         assert command.parent.resolve() == scripts and label.startswith(command.name), \
@@ -289,7 +289,7 @@ def test_ctrl_c_stops_every_process_of_the_show(tmp_path):
         children = _descendants(show.pid)
         started = [line for line in text.splitlines() if line.startswith('show: started ')
                    and '(pid ' in line]
-        assert len(started) == 7 + len(names), text
+        assert len(started) == 8 + len(names), text     # with the markers node
         pids = {int(line.split('(pid ')[1].split(')')[0]) for line in started}
         assert pids <= set(children), (pids, children)
         time.sleep(2.0)     # into the takeoff, and the recorder has heard every drone
