@@ -4,8 +4,9 @@
 nominal plan, a checked TrajectorySet (latched), the stages' PlanStatus, and per drone the
 ground truth following that trajectory (plus a fixed ``offset``: a known tracking error), UWB
 poses, acceleration setpoints (the reference acceleration), tracking status, MAVLink state and
-odometry, at the given rate. Every message goes out as CDR bytes it keeps in ``sent``, so a
-test can compare what was recorded or replayed byte for byte.
+odometry, at the given rate, and the markers node's MarkerArray at 10 Hz. Every message goes
+out as CDR bytes it keeps in ``sent``, so a test can compare what was recorded or replayed
+byte for byte.
 """
 
 import numpy as np
@@ -19,7 +20,8 @@ from rclpy.serialization import serialize_message
 from formation_core import topics
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.conversions import curve_to_msg, point_msgs, seconds_stamp
-from formation_core.model import NOMINAL_DT, Vehicle
+from formation_core.model import NOMINAL_DT, Room, Vehicle
+from ground_station.markers import marker_array, path_points, team_markers
 from ground_station.recording import default_topics
 from ground_station.rosio import message_class, to_rclpy
 
@@ -73,6 +75,8 @@ class SyntheticFlight:
             self.publishers[spec.name] = node.create_publisher(
                 message_class(spec.msgtype), spec.name, to_rclpy(spec.profile))
         self.sent = {name: [] for name in self.publishers}
+        self.paths = {d: path_points(c, 0.2) for d, c in self.curves.items()}
+        self.cache = {}
         self.start = None
         self.ticks = 0
         self.timer = None
@@ -106,6 +110,10 @@ class SyntheticFlight:
 
     def tick(self):
         t = self.now()
+        if self.ticks % max(1, int(round(self.rate / 10.0))) == 0:   # the markers at 10 Hz
+            self.publish(topics.MARKERS, marker_message(
+                self.drones, {d: self.curves[d](t - self.start) + self.offset
+                              for d in self.drones}, self.paths, self.goals, t, self.cache))
         for drone in self.drones:
             tau = t - self.start
             for name, msg in drone_messages(drone, self.drones.index(drone) + 1, t, tau,
@@ -161,6 +169,15 @@ def plan_messages(switch_id, drones, starts, goals, curves, duration, now, start
         status.header.stamp = stamp
         out.append((topics.PLAN_STATUS, status))
     return out
+
+
+def marker_message(drones, positions, paths, goals, t, cache=None):
+    """The markers node's MarkerArray of a healthy team at ``positions`` (m), flying
+    ``paths`` (trajectories or their sampled points) to ``goals``, stamped ``t`` (s)."""
+    vehicle = Vehicle()
+    specs = team_markers(drones, positions, {d: 'ok' for d in drones}, vehicle.radius,
+                         vehicle.half_height, paths, goals, Room())
+    return marker_array(specs, seconds_stamp(t), cache=cache)
 
 
 def drone_messages(drone, sysid, t, tau, curve, duration, offset, noise, tick, rate,
