@@ -25,6 +25,7 @@ top_level=(
   pymavlink mavproxy rosbags mcap mcap-ros2-support
   jt-pyrvo23d pyrvo
   pytest pytest-timeout flake8 flake8-quotes pyyaml
+  aiohttp selenium
 )
 
 tmp=$(mktemp -d)

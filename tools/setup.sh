@@ -90,6 +90,26 @@ fi
   fail "$step" 'could not rewrite the ROS wheels'"'"' CMake include paths (tools/fix_cmake_paths.py)' \
     "remove $VENV_DIR and run make setup again"
 }
+# The operator console's browser tests drive Debian's chromium through its chromedriver
+# (selenium, pinned above, never downloads a browser). Installed with apt-get when running as
+# root and missing; skipped quietly otherwise (or with FORMATION_NO_APT=1): those tests then
+# skip, naming what is missing. A failed install is a warning, not a failed setup.
+browser_packages() {
+  local missing=()
+  [ -x /usr/bin/chromium ] || missing+=(chromium)
+  [ -x /usr/bin/chromedriver ] || missing+=(chromium-driver)
+  [ ${#missing[@]} -eq 0 ] && return 0
+  [ "${FORMATION_NO_APT:-}" = 1 ] && return 0
+  [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 || return 0
+  say "packages: installing ${missing[*]} with apt-get (the console's browser tests)"
+  mkdir -p "$LOG_DIR"
+  local apt_log=$LOG_DIR/apt-get.log
+  if ! { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y \
+      --no-install-recommends "${missing[@]}"; } >"$apt_log" 2>&1; then
+    say "warning: apt-get install ${missing[*]} failed (log: $apt_log): the console's browser tests will be skipped"
+  fi
+}
+browser_packages
 
 # ---- 4/4 build ----------------------------------------------------------------------------
 step='4/4 (build)'

@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'ground_station'
@@ -9,6 +11,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml', 'README.md']),
+        # the operator console's page (formation console serves it from here)
+        ('share/' + package_name + '/console', sorted(glob('console/*.*'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

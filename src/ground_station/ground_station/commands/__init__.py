@@ -4,5 +4,5 @@ A module is imported only when its subcommand runs (or for ``formation --help``)
 operator's in-flight commands start fast; keep their top-level imports light.
 """
 
-COMMANDS = ['takeoff', 'switch', 'hold', 'land', 'emergency', 'status', 'patterns', 'show', 'fly',
-            'plan', 'check', 'record', 'replay', 'report']
+COMMANDS = ['takeoff', 'switch', 'hold', 'land', 'emergency', 'status', 'console', 'patterns',
+            'show', 'fly', 'plan', 'check', 'record', 'replay', 'report']

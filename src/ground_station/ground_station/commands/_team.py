@@ -74,8 +74,13 @@ def _by_bridge(op, args):
             'failed': failed}
 
 
-def run_team_command(op, args, **fields):
-    """Run ``op`` through the supervisor; print the answer; return the exit status."""
+def team_answer(op, args, **fields):
+    """Run ``op`` through the supervisor; return its answer (``ok``, ``message``, ``failed``).
+
+    The way ``formation OP`` goes (its socket, else its ROS service, else for land and
+    emergency with ``--config`` the bridge); the operator console calls the same. Raises
+    :class:`CommandError` when no supervisor answers at all or in time.
+    """
     try:
         answer = request(op, wait=args.timeout + 5.0, **fields)
     except NoSupervisor:
@@ -90,6 +95,12 @@ def run_team_command(op, args, **fields):
                                    f'scripts/supervisor CONFIG){hint}')
     except TimeoutError as error:
         raise CommandError(str(error)) from None
+    return answer
+
+
+def run_team_command(op, args, **fields):
+    """Run ``op`` through the supervisor; print the answer; return the exit status."""
+    answer = team_answer(op, args, **fields)
     if not answer.get('ok'):
         failed = answer.get('failed') or []
         who = f' ({", ".join(failed)} did not comply)' if failed else ''

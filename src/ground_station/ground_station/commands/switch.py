@@ -100,16 +100,25 @@ def _by_ros(args):
             'min_separation': response.min_separation}
 
 
-def run(args):
+def switch_answer(args):
+    """Ask for the switch of parsed ``args``; return the answer (``ok``, ``message``, ...).
+
+    Through the supervisor's socket, else ``/formation/switch`` through ROS; the operator
+    console calls the same. ``CommandError`` on a bad option or no answer in time.
+    """
     from ground_station.operator import NoSupervisor, request
     fields = request_fields(args)
     try:
-        answer = request('switch', wait=args.timeout + 10.0, fields=fields,
-                         timeout=args.timeout)
+        return request('switch', wait=args.timeout + 10.0, fields=fields,
+                       timeout=args.timeout)
     except NoSupervisor:
-        answer = _by_ros(args)
+        return _by_ros(args)
     except TimeoutError as error:
         raise CommandError(str(error)) from None
+
+
+def run(args):
+    answer = switch_answer(args)
     if not answer['ok']:
         raise CommandError(f'refused: {answer["message"]}')
     print(f'switch {answer["switch_id"]} to {args.pattern} accepted: {answer["message"]}')

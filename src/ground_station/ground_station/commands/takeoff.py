@@ -14,12 +14,16 @@ def add_arguments(parser):
     add_common(parser, 120.0)
 
 
-def run(args):
+def fields(args):
+    """The takeoff request fields of parsed ``args`` (``CommandError`` on a bad value)."""
     from ground_station.cli import CommandError
-    from ground_station.commands._team import run_team_command
     if not (math.isfinite(args.height) and args.height > 0):
         raise CommandError(f'--height must be a finite height > 0 m, got {args.height}')
     if not (math.isfinite(args.stagger) and args.stagger >= 0):
         raise CommandError(f'--stagger must be a finite number >= 0 s, got {args.stagger}')
-    return run_team_command('takeoff', args, altitude=args.height, stagger=args.stagger,
-                            timeout=args.timeout)
+    return dict(altitude=args.height, stagger=args.stagger, timeout=args.timeout)
+
+
+def run(args):
+    from ground_station.commands._team import run_team_command
+    return run_team_command('takeoff', args, **fields(args))
