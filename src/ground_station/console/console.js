@@ -71,7 +71,7 @@ let roomKey = '';
 function droneColour(row, held) {
   if (!row || row.healthy === null || row.healthy === undefined) return '#9e9e9e';
   if (!row.healthy) return '#d32f2f';
-  if (held || row.tracking === 'hold') return '#fb8c00';
+  if (held) return '#fb8c00';
   return '#43a047';
 }
 

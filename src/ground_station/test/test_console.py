@@ -51,7 +51,8 @@ def write_config(path, ports):
                    for n, p, h in zip(NAMES, ports, HOMES)],
         'vehicle': {'radius': 0.75, 'half_height': 1.0, 'safety_margin': 0.25},
         # the load-tolerant timeouts of test_faults (a loaded 2-core machine)
-        'parameters': {'supervisor': {'link_timeout': 1.0, 'controller_timeout': 0.5}},
+        'parameters': {'rpt_controller': {'pose_timeout': 0.5},
+                       'supervisor': {'link_timeout': 1.0, 'controller_timeout': 0.5}},
     }))
     return path
 
@@ -205,7 +206,7 @@ def _answers(team):
 # page helpers -------------------------------------------------------------------------------
 def page_rows(team):
     """The drone table as {drone: {column class: text}} and the positions shown."""
-    return team.driver.execute_script('''
+    return team.driver.execute_script("""
         const rows = {};
         for (const tr of document.querySelectorAll('#drones tbody tr')) {
           const row = {};
@@ -215,7 +216,15 @@ def page_rows(team):
           row.xyz = p && p.dataset.position ? JSON.parse(p.dataset.position) : null;
           rows[tr.dataset.drone] = row;
         }
-        return rows;''')
+        return rows;""")
+
+
+def history_rows(team):
+    """The switch history table, newest first: list of {switch_id, cells}."""
+    return team.driver.execute_script("""
+        return Array.from(document.querySelectorAll('#history tbody tr')).map(tr => ({
+          switch_id: tr.dataset.switchId,
+          cells: Array.from(tr.children).map(td => td.textContent)}));""")
 
 
 def button(team, op):
@@ -288,7 +297,8 @@ def test_takeoff_from_the_page(team):
     assert '3 of 3 drones hovering' in text
     wait(lambda: enabled(team, 'switch'), 20.0, 'the switch button enabled once airborne')
     assert not enabled(team, 'takeoff')
-    assert 'in the air' in button(team, 'takeoff').get_attribute('title')
+    wait(lambda: 'in the air' in button(team, 'takeoff').get_attribute('title'), 10.0,
+         'the takeoff button saying the team is in the air')
     assert enabled(team, 'hold') and enabled(team, 'land')
 
 
@@ -317,13 +327,13 @@ def test_a_switch_picked_in_the_page_flies_and_the_drones_move(team):
     # it flew: every drone at its goal, the history row says so
     wait(lambda: all(math.dist(r['xyz'], goals[n]) < GOAL_TOLERANCE
                      for n, r in page_rows(team).items()), 20.0, 'every drone at its goal')
-    history = team.driver.find_element('css selector', '#history tbody tr')
-    assert history.get_attribute('data-switch-id') == str(plan['switch_id'])
-    cells = history.find_elements('tag name', 'td')
-    assert cells[1].text == 'circle'
-    assert float(cells[3].text) == pytest.approx(plan['duration'], abs=0.01)
-    assert float(cells[4].text) == pytest.approx(plan['min_separation'], abs=0.01)
-    assert cells[5].text == 'done'
+    newest = history_rows(team)[0]
+    assert newest['switch_id'] == str(plan['switch_id'])
+    cells = newest['cells']
+    assert cells[1] == 'circle'
+    assert float(cells[3]) == pytest.approx(plan['duration'], abs=0.01)
+    assert float(cells[4]) == pytest.approx(plan['min_separation'], abs=0.01)
+    assert cells[5] == 'done'
 
 
 def test_a_refused_switch_shows_the_services_reason(team):
@@ -348,9 +358,9 @@ def test_a_second_tab_sees_the_same_state(team):
     try:
         driver.get(team.url)
         wait(lambda: set(page_rows(team)) == set(NAMES), 20.0, 'the rows in the second tab')
-        wait(lambda: driver.find_elements('css selector', '#events tbody tr'), 10.0,
-             'the command log in the second tab')
-        log = driver.find_element('css selector', '#events tbody tr').text
+        log = wait(lambda: driver.execute_script(
+            "const tr = document.querySelector('#events tbody tr');"
+            'return tr ? tr.textContent : null;'), 10.0, 'the command log in the second tab')
         assert 'switch circle' in log and 'REFUSED' in log, log
         assert enabled(team, 'switch') and not enabled(team, 'takeoff')
     finally:
@@ -375,8 +385,7 @@ def test_hold_stops_a_switch_mid_flight(team):
     held = wait(lambda: (lambda s: s['pattern'] and s['pattern']['held'] and s)(
         team.api_state()['status']), 5.0, 'the plan held')
     assert held['pattern']['switch_id'] == plan['switch_id']
-    row = team.driver.find_element('css selector', '#history tbody tr')
-    wait(lambda: row.find_elements('tag name', 'td')[5].text == 'held', 5.0, 'history: held')
+    wait(lambda: history_rows(team)[0]['cells'][5] == 'held', 5.0, 'history: held')
     # held, the team stays up and a new switch is offered again
     wait(lambda: enabled(team, 'switch'), 10.0, 'the switch button enabled after the hold')
     assert len(airborne_rows(team)) == len(NAMES)
