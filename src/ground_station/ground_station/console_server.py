@@ -222,7 +222,7 @@ class Console:
             except asyncio.TimeoutError:
                 pass
 
-    async def serve(self, host, port, ros_args=None, ready=None):
+    async def serve(self, host, port, ros_args=None):
         """Serve until SIGINT or SIGTERM; ``OSError`` when the address cannot be bound."""
         runner = web.AppRunner(self.app, handle_signals=False, access_log=None)
         await runner.setup()
@@ -243,8 +243,6 @@ class Console:
         print(f'console: serving http://{bound[0]}:{bound[1]}/ for {len(self.team.names)} '
               f'drones ({", ".join(self.team.names)}); Ctrl-C stops it (the team flies on)',
               flush=True)
-        if ready is not None:
-            ready(bound)
         try:
             await self.ticker(stop)
         finally:

@@ -337,13 +337,14 @@ def test_a_switch_picked_in_the_page_flies_and_the_drones_move(team):
 
 
 def test_a_refused_switch_shows_the_services_reason(team):
-    pick_switch(team, 'circle', scale=20)
+    pick_switch(team, 'circle', scale=-1)      # pattern_server refuses a negative scale
     ok, text = answered(team, 'switch', 60.0)
     assert not ok
     message = team.api_state()['events'][-1]['message']
     assert text == f'switch: REFUSED: {message}'
     # word for word what formation switch says (the same service, the same reason)
-    cli = subprocess.run(['formation', 'switch', 'circle', '--scale', '20'],
+    assert 'scale must not be negative' in message, message
+    cli = subprocess.run(['formation', 'switch', 'circle', '--scale=-1'],
                          capture_output=True, text=True, timeout=60)
     assert cli.returncode == 1
     assert cli.stderr.strip() == f'formation switch: error: refused: {message}'
@@ -371,24 +372,36 @@ def test_a_second_tab_sees_the_same_state(team):
 
 
 def test_hold_stops_a_switch_mid_flight(team):
-    pick_switch(team, 'rectangle', scale=1.2, tilt=30)
+    pick_switch(team, 'rotation')
     ok, text = answered(team, 'switch', 90.0)
     assert ok, text
     plan = team.api_state()['plan']
-    wait(lambda: time.time() > plan['start'] + 0.3 * plan['duration'], plan['duration'] + 10,
+    end = plan['start'] + plan['duration']
+    wait(lambda: time.time() > plan['start'] + 0.25 * plan['duration'], plan['duration'] + 10,
          'the switch under way')
     assert enabled(team, 'hold')
     button(team, 'hold').click()
     ok, text = answered(team, 'hold', 20.0)
     assert ok, text
     assert text.startswith('hold: ok: team hold ')
+    hold = team.api_state()['status']['hold']
+    assert hold['stamp'] < end, f'the hold came {hold["stamp"] - end:.1f} s after the switch ended'
     held = wait(lambda: (lambda s: s['pattern'] and s['pattern']['held'] and s)(
         team.api_state()['status']), 5.0, 'the plan held')
     assert held['pattern']['switch_id'] == plan['switch_id']
     wait(lambda: history_rows(team)[0]['cells'][5] == 'held', 5.0, 'history: held')
-    # held, the team stays up and a new switch is offered again
+    # held, the team stays up, stops short of its goals, and a new switch is offered again
     wait(lambda: enabled(team, 'switch'), 10.0, 'the switch button enabled after the hold')
     assert len(airborne_rows(team)) == len(NAMES)
+    if time.time() < end:
+        goals = team.api_state()['goals']['goals']
+        time.sleep(min(2.0, end - time.time()))
+        first = page_rows(team)
+        time.sleep(1.0)
+        last = page_rows(team)
+        assert all(math.dist(first[n]['xyz'], last[n]['xyz']) < 0.2 for n in NAMES), \
+            (first, last)
+        assert max(math.dist(last[n]['xyz'], goals[n]) for n in NAMES) > 0.3, last
     team.screenshot('4_held')
 
 
