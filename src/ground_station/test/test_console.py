@@ -248,19 +248,21 @@ def answered(team, op, timeout):
     return wait(done, timeout, f'the answer to {op} on the page')
 
 
-def set_field(team, element_id, value):
-    field = team.driver.find_element('id', element_id)
-    field.clear()
-    field.send_keys(str(value))
+def set_fields(team, **values):
+    """Type into the page's inputs and pick in its select (one browser round trip)."""
+    team.driver.execute_script("""
+        for (const [id, value] of Object.entries(arguments[0])) {
+          const field = document.getElementById(id);
+          field.value = String(value);
+          field.dispatchEvent(new Event('change'));
+        }""", values)
 
 
 def pick_switch(team, pattern, scale=1.0, tilt=0.0, yaw=0.0):
-    from selenium.webdriver.support.select import Select
-    wait(lambda: pattern in [o.text for o in Select(
-        team.driver.find_element('id', 'pattern')).options], 30.0, f'{pattern} in the picker')
-    Select(team.driver.find_element('id', 'pattern')).select_by_visible_text(pattern)
-    for name, value in (('scale', scale), ('tilt', tilt), ('yaw', yaw)):
-        set_field(team, name, value)
+    wait(lambda: team.driver.execute_script(
+        "return Array.from(document.getElementById('pattern').options).map(o => o.value)"
+        '.includes(arguments[0]);', pattern), 30.0, f'{pattern} in the picker')
+    set_fields(team, pattern=pattern, scale=scale, tilt=tilt, yaw=yaw)
     wait(lambda: enabled(team, 'switch'), 30.0, 'the switch button enabled')
     button(team, 'switch').click()
 
@@ -290,7 +292,7 @@ def test_page_loads_and_lists_the_drones(team):
 
 
 def test_takeoff_from_the_page(team):
-    set_field(team, 'height', 2)
+    set_fields(team, height=2)
     button(team, 'takeoff').click()
     ok, text = answered(team, 'takeoff', 120.0)
     assert ok, text

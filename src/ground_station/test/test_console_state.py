@@ -111,3 +111,30 @@ def test_snapshot_keeps_a_history_and_is_json():
     event = state.end('hold', {}, {'ok': False, 'message': 'refused: because', 'failed': ['x']})
     assert event['message'] == 'refused: because' and not event['ok']
     assert state.snapshot()['events'][-1]['id'] == event['id'] and not state.snapshot()['pending']
+
+
+def test_the_page_is_installed_and_found_through_the_ament_index():
+    from ground_station.console_server import static_directory
+    directory = static_directory()
+    assert '/install/ground_station/share/ground_station/console' in directory
+    with open(f'{directory}/index.html') as page:
+        html = page.read()
+    for name in ('console.js', 'console.css'):
+        assert f'/static/{name}' in html
+        with open(f'{directory}/{name}') as asset:
+            assert asset.read().strip()
+    assert 'http://' not in html and 'https://' not in html     # nothing from outside
+
+
+def test_bad_fields_are_refused_with_the_commands_own_messages():
+    from ground_station.cli import CommandError
+    from ground_station.console_server import run_command
+    with pytest.raises(ValueError, match="scale must be a number, got 'abc'"):
+        run_command('switch', {'pattern': 'circle', 'scale': 'abc'}, 'team.yaml')
+    with pytest.raises(ValueError, match='pick a pattern'):
+        run_command('switch', {'pattern': ' '}, 'team.yaml')
+    # the takeoff command's own check, before anything is sent
+    with pytest.raises(CommandError, match='--height must be a finite height > 0 m'):
+        run_command('takeoff', {'height': -1}, 'team.yaml')
+    with pytest.raises(ValueError, match='unknown command'):
+        run_command('launch', {}, 'team.yaml')
