@@ -128,6 +128,19 @@ def _finite(value):
     return None if value is None or not math.isfinite(value) else float(value)
 
 
+def json_safe(value):
+    """``value`` with every non-finite float replaced by None (JSON has no inf or NaN, and a
+    browser's ``JSON.parse`` refuses Python's ``Infinity``: a plan with no overlapping pair
+    has an infinite minimum separation)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
 class ConsoleState:
     """What every tab of the console shows; thread-safe (ROS thread, web loop, workers).
 
@@ -215,7 +228,7 @@ class ConsoleState:
                                  and hold['stamp'] < entry['start'] + entry['duration'])
             entry['flying'] = entry['start'] <= now < entry['start'] + entry['duration'] \
                 and not entry['held']
-        return {
+        return json_safe({
             'now': now,
             'team': {'drones': team.names, 'radius': team.vehicle.radius,
                      'half_height': team.vehicle.half_height,
@@ -224,4 +237,4 @@ class ConsoleState:
             'plan': plan, 'goals': goals, 'history': history, 'events': events,
             'pending': sorted(pending), 'patterns': patterns,
             'controls': controls(status, pending, now),
-        }
+        })

@@ -25,7 +25,7 @@ import signal
 from aiohttp import web, WSMsgType
 
 from ground_station.cli import CommandError
-from ground_station.console import COMMANDS, ConsoleState
+from ground_station.console import COMMANDS, ConsoleState, json_safe
 from ground_station.operator import NoSupervisor, request
 
 #: the state is broadcast at this rate, Hz (the issue asks 5 to 10)
@@ -122,6 +122,7 @@ class Console:
         self.team, self.config, self.static = team, str(config), static
         self.state = state or ConsoleState(team)
         self.sockets = set()
+        self.sending = None     # an asyncio.Lock, made in the loop: one broadcast at a time
         self.commands = ThreadPoolExecutor(max_workers=len(COMMANDS) + 2,
                                            thread_name_prefix='console-command')
         self.poller = ThreadPoolExecutor(max_workers=1, thread_name_prefix='console-status')
@@ -174,14 +175,14 @@ class Console:
         fields = {k: v for k, v in body.items() if k != 'op'}
         event = self.state.end(op, fields, answer)
         await self.broadcast()
-        return web.json_response(event)
+        return web.json_response(json_safe(event))
 
     async def websocket(self, http_request):
         ws = web.WebSocketResponse(heartbeat=10.0)
         await ws.prepare(http_request)
         self.sockets.add(ws)
         try:
-            await ws.send_str(json.dumps(self.state.snapshot()))
+            await ws.send_str(json.dumps(self.state.snapshot(), allow_nan=False))
             async for message in ws:   # the page sends nothing; this waits for the close
                 if message.type == WSMsgType.ERROR:
                     break
@@ -193,13 +194,16 @@ class Console:
     async def broadcast(self):
         if not self.sockets:
             return
-        text = json.dumps(self.state.snapshot())
-        for ws in list(self.sockets):
-            try:
-                await asyncio.wait_for(ws.send_str(text), SEND_TIMEOUT)
-            except (asyncio.TimeoutError, ConnectionError, RuntimeError):
-                self.sockets.discard(ws)
-                await ws.close()
+        if self.sending is None:
+            self.sending = asyncio.Lock()
+        async with self.sending:
+            text = json.dumps(self.state.snapshot(), allow_nan=False)
+            for ws in list(self.sockets):
+                try:
+                    await asyncio.wait_for(ws.send_str(text), SEND_TIMEOUT)
+                except (asyncio.TimeoutError, ConnectionError, RuntimeError):
+                    self.sockets.discard(ws)
+                    await ws.close()
 
     def poll_status(self):
         """The supervisor's status (its socket, as ``formation status``); in a worker."""

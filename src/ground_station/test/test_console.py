@@ -168,10 +168,16 @@ class Team:
             except Exception:   # a browser already gone must not keep the nodes running
                 pass
         try:
-            subprocess.run(['formation', 'land', '--timeout', '15'], capture_output=True,
-                           timeout=40)
-        except subprocess.TimeoutExpired:
-            pass
+            status = self.api_state()['status']
+            up = status is None or any(r.get('landed') != 'ground' for r in status['drones'])
+        except (urllib.error.URLError, OSError, KeyError, TypeError):
+            up = True
+        if up:    # a test failed with the team in the air: land it before stopping the nodes
+            try:
+                subprocess.run(['formation', 'land', '--timeout', '15'], capture_output=True,
+                               timeout=40)
+            except subprocess.TimeoutExpired:
+                pass
         console = self.processes.pop('console', None)
         if console is not None:
             self.group.stop(console, timeout=10.0)

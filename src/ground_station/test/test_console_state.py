@@ -93,7 +93,10 @@ def test_snapshot_keeps_a_history_and_is_json():
     team = default_team(2)
     state = ConsoleState(team)
     curves = {'drone_0': line([1, 1, 2], [2, 3, 2]), 'drone_1': line([4, 1, 2], [5, 3, 2])}
-    state.set_status(status([row('drone_0'), row('drone_1')]))
+    hovering = status([row('drone_0'), row('drone_1')])
+    hovering['pattern'] = {'switch_id': 2, 'pattern': 'heart', 'start': NOW - 1.0,
+                           'duration': 6.0, 'min_separation': float('inf'), 'held': False}
+    state.set_status(hovering)
     state.set_plan(1, 'circle', NOW - 10.0, 5.0, 2.1, True, curves)
     state.set_plan(2, 'heart', NOW - 1.0, 6.0, float('inf'), True, curves)
     state.set_goals(2, 'heart', {'drone_0': (2, 3, 2), 'drone_1': (5, 3, 2)})
@@ -107,6 +110,7 @@ def test_snapshot_keeps_a_history_and_is_json():
         {'drone_0', 'drone_1'}
     assert snapshot['goals']['goals']['drone_1'] == [5, 3, 2]
     assert snapshot['pending'] == ['hold']
+    assert snapshot['status']['pattern']['min_separation'] is None     # inf is not JSON
     assert snapshot['team']['room'] == [0.0, 7.0, 0.0, 16.0, 0.0, 6.0]
     event = state.end('hold', {}, {'ok': False, 'message': 'refused: because', 'failed': ['x']})
     assert event['message'] == 'refused: because' and not event['ok']
