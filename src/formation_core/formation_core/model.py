@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from formation_core.validate import positive
+
 #: Horizontal safety radius flown in the room (1.5 m horizontal safety distance), m.
 FLIGHT_RADIUS = 0.75
 #: Virtual radius of the paper's simulation studies (Section 7), m.
@@ -20,12 +22,6 @@ NOMINAL_DT = 0.25
 SMOOTH_DT = 0.05
 #: Outer-loop rate, Hz.
 CONTROL_RATE = 50.0
-
-
-def _check_positive(name, value):
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) \
-            or value <= 0.0:
-        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
 
 
 @dataclass(frozen=True)
@@ -44,8 +40,8 @@ class Vehicle:
     half_height: float = HALF_HEIGHT
 
     def __post_init__(self):
-        _check_positive('radius', self.radius)
-        _check_positive('half_height', self.half_height)
+        positive('radius', self.radius)
+        positive('half_height', self.half_height)
 
 
 @dataclass(frozen=True)
@@ -67,7 +63,7 @@ class Limits:
 
     def __post_init__(self):
         for name in ('v_h', 'a_h', 'v_v', 'a_v'):
-            _check_positive(name, getattr(self, name))
+            positive(name, getattr(self, name))
 
 
 @dataclass(frozen=True)

@@ -42,9 +42,9 @@ import re
 
 import yaml
 
+from formation_core import validate
 from formation_core.model import Limits, Room, Vehicle
 
-_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _SECTIONS = ('drones', 'vehicle', 'limits', 'room', 'parameters', 'real', 'origin')
 _DRONE_FIELDS = ('name', 'mavlink_url', 'sysid', 'home', 'position_source', 'uwb_topic')
 #: Where a drone's position comes from (the bridge's ``position_sources`` values).
@@ -61,17 +61,14 @@ def check_drone_names(names):
 
     A drone name is a letter, then letters, digits or underscores: it becomes the
     ``/<drone>/`` namespace of the drone's topics (the rule of the team config, for nodes that
-    take the names as a parameter).
+    take the names as a parameter; :func:`formation_core.validate.drone_names`).
+
+    Parameters
+    ----------
+    names : iterable of str
+        The drone names, in order.
     """
-    names = list(names or ())
-    if not names:
-        raise ValueError('needs at least one drone name')
-    for name in names:
-        if not isinstance(name, str) or not _NAME.match(name):
-            raise ValueError(f'{name!r} is not a drone name (a letter, then letters, digits or '
-                             'underscores)')
-    if len(set(names)) != len(names):
-        raise ValueError(f'drone names must be unique, got {names}')
+    validate.drone_names('drones', names)
 
 
 @dataclass(frozen=True)
@@ -219,7 +216,7 @@ def _drones(data, where, room, real=False):
             raise TeamConfigError(f'{here}: unknown field(s) {", ".join(unknown)} '
                                   f'(known: {", ".join(_DRONE_FIELDS)})')
         name = entry['name']
-        if not isinstance(name, str) or not _NAME.match(name):
+        if not isinstance(name, str) or not validate.DRONE_NAME.match(name):
             raise TeamConfigError(f'{here}.name: {name!r} is not a valid drone name '
                                   '(a letter, then letters, digits or underscores)')
         url = entry['mavlink_url']

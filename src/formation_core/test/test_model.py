@@ -16,7 +16,7 @@ def test_design_defaults():
 @pytest.mark.parametrize('kwargs', [{'radius': 0.0}, {'radius': -1.0}, {'half_height': math.nan},
                                     {'radius': math.inf}, {'radius': True}])
 def test_vehicle_rejects_bad_sizes(kwargs):
-    with pytest.raises(ValueError, match='must be a positive finite number'):
+    with pytest.raises(ValueError, match='must be positive and finite'):
         Vehicle(**kwargs)
 
 

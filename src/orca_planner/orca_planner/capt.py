@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from formation_core.assignment import assign
+from formation_core.validate import positive
 from orca_planner import checks, orca
 
 
@@ -70,7 +71,7 @@ def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25):
     positions : numpy.ndarray, shape (T, n, 3)
         m.
     """
-    v_h, v_v, dt = (checks.positive(name, value)
+    v_h, v_v, dt = (positive(name, value)
                     for name, value in (('v_h', v_h), ('v_v', v_v), ('dt', dt)))
     starts, goals = checks.check_endpoints(starts, goals, radius, half_height)
     delta = goals - starts

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from formation_core import separation
+from formation_core.validate import positive
 
 #: Intervals examined together for one k-d tree query in :func:`conflicts`.
 _CHUNK = 8
@@ -24,17 +25,6 @@ _CHUNK = 8
 _BLOCK = 200_000
 #: Golden-section iterations to locate the deepest point of a conflict (relative error 1e-13).
 _SEARCH_ITERATIONS = 64
-
-
-def positive(name, value):
-    """``value`` as a float; ``ValueError`` naming ``name`` unless it is positive and finite."""
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {value!r}') from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f'{name} must be positive and finite, got {value!r}')
-    return value
 
 
 def check_plan_arrays(times, positions):

@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 
 from formation_core import separation
 from formation_core.model import Room
+from formation_core.validate import non_negative, positive
 from orca_planner import checks, core
 
 #: Default time horizon of the velocity obstacles, s.
@@ -164,13 +165,6 @@ def _drone_list(names, indices):
     shown = [names[i] for i in indices[:10]]
     more = f' and {len(indices) - 10} more' if len(indices) > 10 else ''
     return ', '.join(shown) + more
-
-
-def _non_negative(name, value):
-    value = float(value)
-    if not math.isfinite(value) or value < 0.0:
-        raise ValueError(f'{name} must be non-negative and finite, got {value!r}')
-    return value
 
 
 def _trapezoid(distance, v_max, a_max):
@@ -471,27 +465,27 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
     Parameters are those of :func:`plan`; ``names`` (one string per drone) only changes how
     drones are named in error messages (default ``drone <i>``).
     """
-    radius = checks.positive('radius', radius)
-    half_height = checks.positive('half_height', half_height)
-    v_h = checks.positive('v_h', v_h)
-    v_v = checks.positive('v_v', v_v)
-    dt = checks.positive('dt', dt)
-    tau = checks.positive('tau', tau)
+    radius = positive('radius', radius)
+    half_height = positive('half_height', half_height)
+    v_h = positive('v_h', v_h)
+    v_v = positive('v_v', v_v)
+    dt = positive('dt', dt)
+    tau = positive('tau', tau)
     if tau < dt:
         raise ValueError(f'tau ({tau} s) must be at least dt ({dt} s): the velocity obstacles '
                          'must cover a whole step')
-    margin = _non_negative('margin', margin)
-    perturbation = _non_negative('perturbation', perturbation)
-    bias = _non_negative('bias', bias)
-    goal_tolerance = checks.positive('goal_tolerance', goal_tolerance)
-    arrival_time = _non_negative('arrival_time', arrival_time)
-    pref_speed = v_h if pref_speed is None else checks.positive('pref_speed', pref_speed)
+    margin = non_negative('margin', margin)
+    perturbation = non_negative('perturbation', perturbation)
+    bias = non_negative('bias', bias)
+    goal_tolerance = positive('goal_tolerance', goal_tolerance)
+    arrival_time = non_negative('arrival_time', arrival_time)
+    pref_speed = v_h if pref_speed is None else positive('pref_speed', pref_speed)
     if pref_speed > v_h:
         raise ValueError(f'pref_speed {pref_speed} exceeds the horizontal limit v_h {v_h}')
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f'seed must be a non-negative integer, got {seed!r}')
     start_radius = radius if start_radius is None else min(
-        checks.positive('start_radius', start_radius), radius)
+        positive('start_radius', start_radius), radius)
     starts, goals = checks.check_endpoints(starts, goals, radius, half_height, names,
                                            start_radius)
     n = len(starts)
@@ -502,7 +496,7 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
     target = max(float(fastest.max()), arrival_time)
     if time_limit is None:
         time_limit = 3.0 * target + 30.0
-    time_limit = checks.positive('time_limit', time_limit)
+    time_limit = positive('time_limit', time_limit)
     if target > time_limit:
         late = np.flatnonzero(np.maximum(fastest, arrival_time) > time_limit)
         raise PlanningError(

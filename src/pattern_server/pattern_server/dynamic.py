@@ -25,20 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_core.model import Limits, SMOOTH_DT
-
-
-def _positive(value, name):
-    value = float(value)
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f'{name} must be a positive finite number, got {value}')
-    return value
-
-
-def _finite(value, name):
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f'{name} must be finite, got {value}')
-    return value
+from formation_core.validate import number, positive
 
 
 @dataclass(frozen=True)
@@ -142,10 +129,10 @@ def rest_to_rest(distance, v_max, a_max, j_max, duration=None):
     -------
     RestToRest
     """
-    distance = _finite(distance, 'distance')
-    v_max = _positive(v_max, 'v_max')
-    a_max = _positive(a_max, 'a_max')
-    j_max = _positive(j_max, 'j_max')
+    distance = number('distance', distance)
+    v_max = positive('v_max', v_max)
+    a_max = positive('a_max', a_max)
+    j_max = positive('j_max', j_max)
     span = abs(distance)
     if v_max * j_max >= a_max ** 2:
         t_j = a_max / j_max
@@ -164,7 +151,7 @@ def rest_to_rest(distance, v_max, a_max, j_max, duration=None):
             t_a = 2.0 * t_j
     profile = RestToRest(distance, v_max, a_max, j_max, t_j, t_a, t_v)
     if duration is not None:
-        duration = _finite(duration, 'duration')
+        duration = number('duration', duration)
         fastest = profile.duration
         if duration < fastest - 1e-9:
             raise ValueError(f'the motion needs at least {fastest:.2f} s within the limits, '
@@ -177,7 +164,7 @@ def rest_to_rest(distance, v_max, a_max, j_max, duration=None):
 
 def sample_times(duration, dt=SMOOTH_DT):
     """Sample times ``k * dt`` from 0 to the first multiple of dt at or after ``duration``."""
-    dt = _positive(dt, 'dt')
+    dt = positive('dt', dt)
     count = max(0, math.ceil(duration / dt - 1e-9))
     return dt * np.arange(count + 1)
 
@@ -207,9 +194,9 @@ def rotation_profile(angle, w_max=0.4, a_max=1.0, j_max=1.0, dt=0.05):
         Angle (rad), angular velocity (rad/s), angular acceleration (rad/s^2). They start and
         end at rest, ``theta[-1] == angle``, and never exceed the limits.
     """
-    _finite(angle, 'angle')
+    number('angle', angle)
     for value, name in ((w_max, 'w_max'), (a_max, 'a_max'), (j_max, 'j_max'), (dt, 'dt')):
-        _positive(value, name)
+        positive(name, value)
     profile = rest_to_rest(angle, w_max, a_max, j_max)
     t = sample_times(profile.duration, dt)
     theta, omega, alpha, _ = profile.evaluate(t)
@@ -322,8 +309,8 @@ def rotation_limits(radius, limits=Limits(), w_max=0.4, a_max=1.0, j_max=1.0):
     radius = float(radius)
     if not math.isfinite(radius) or radius < 0:
         raise ValueError(f'radius must be finite and >= 0, got {radius}')
-    w_max, a_max, j_max = (_positive(w_max, 'w_max'), _positive(a_max, 'a_max'),
-                           _positive(j_max, 'j_max'))
+    w_max, a_max, j_max = (positive('w_max', w_max), positive('a_max', a_max),
+                           positive('j_max', j_max))
     if radius == 0.0:
         return w_max, a_max, j_max
     w = min(w_max, limits.v_h / radius, math.sqrt(limits.a_h / (math.sqrt(2.0) * radius)))
@@ -391,7 +378,7 @@ def _path_reference(path, limits, dt, duration, rise_time):
     magnitude), v = p' s_dot and a = p'' s_dot^2 + p' s_ddot, so |v| <= v_lim and |a| <= a_lim
     when ``s_dot <= min(v_lim / L1, sqrt(a_lim / (2 L2)))`` and ``s_ddot <= a_lim / (2 L1)``.
     """
-    rise_time = _positive(rise_time, 'rise_time')
+    rise_time = positive('rise_time', rise_time)
     grid = np.linspace(0.0, 1.0, 4097)
     _, first, second = path(grid)
     margin = 1.01  # the grid maximum of smooth trigonometric paths is within 0.1 %
@@ -452,11 +439,11 @@ def figure_eight_reference(points, half_length, half_width, yaw=0.0, limits=Limi
     Reference
     """
     points = _points(points)
-    half_length = _positive(half_length, 'half_length')
-    half_width = _finite(half_width, 'half_width')
+    half_length = positive('half_length', half_length)
+    half_width = number('half_width', half_width)
     if half_width < 0:
         raise ValueError(f'half_width must be >= 0, got {half_width}')
-    yaw = _finite(yaw, 'yaw')
+    yaw = number('yaw', yaw)
     cos, sin = math.cos(yaw), math.sin(yaw)
 
     def world(u, v):
@@ -509,9 +496,9 @@ def spiral_reference(points, angle=2.0 * np.pi, climb=1.0, expansion=1.0, center
     Reference
     """
     points = _points(points)
-    angle = _finite(angle, 'angle')
-    climb = _finite(climb, 'climb')
-    expansion = _positive(expansion, 'expansion')
+    angle = number('angle', angle)
+    climb = number('climb', climb)
+    expansion = positive('expansion', expansion)
     axis = _axis(points, center)
     offsets = points[:, :2] - axis
     growth = expansion - 1.0

@@ -24,7 +24,8 @@ import shapely
 import shapely.affinity
 
 from formation_core import separation
-from formation_core.model import HALF_HEIGHT, FLIGHT_RADIUS
+from formation_core.model import HALF_HEIGHT, FLIGHT_RADIUS, Room
+from formation_core.validate import finite_vector, number, positive
 
 #: Outer radius of every built-in outline at scale 1, m: with it the six-drone show of the
 #: paper (radius 0.75 m, 1.5 m horizontal safety distance) fits every built-in shape and the
@@ -82,6 +83,10 @@ class InfeasiblePattern(ValueError):
         self.max_scale = max_scale
 
 
+#: Where a pattern is placed by default: the centre of the default room, m.
+ROOM_CENTER = tuple(float(c) for c in Room().center)
+
+
 @dataclass(frozen=True)
 class LloydResult:
     """Outcome of :func:`lloyd`.
@@ -109,27 +114,6 @@ class LloydResult:
     tol: float
     converged: bool
     projected: int
-
-
-def _finite_vector(value, length, name):
-    array = np.asarray(value, dtype=float)
-    if array.shape != (length,):
-        raise ValueError(f'{name} must have {length} numbers, got shape {array.shape}')
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f'{name} must be finite, got {array.tolist()}')
-    return array
-
-
-def _finite_number(value, name, positive=False):
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, got {value!r}') from None
-    if not math.isfinite(number):
-        raise ValueError(f'{name} must be finite, got {number}')
-    if positive and number <= 0.0:
-        raise ValueError(f'{name} must be positive, got {number}')
-    return number
 
 
 def _count(n):
@@ -247,7 +231,7 @@ def outline(shape, scale=1.0):
     numpy.ndarray, shape (m, 2)
         Vertices, m, with the area centroid at the origin.
     """
-    scale = _finite_number(scale, 'scale', positive=True)
+    scale = positive('scale', scale)
     if isinstance(shape, str):
         return _unit_outline(shape) * BASE_RADIUS * scale
     return _centred(check_polygon(shape)) * scale
@@ -339,7 +323,7 @@ def lloyd(vertices, n, tol=None, max_iter=2000):
     polygon = shapely.Polygon(check_polygon(vertices))
     shapely.prepare(polygon)
     spacing = math.sqrt(polygon.area / n)
-    tol = RELATIVE_TOLERANCE * spacing if tol is None else _finite_number(tol, 'tol', True)
+    tol = RELATIVE_TOLERANCE * spacing if tol is None else positive('tol', tol)
     if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
         raise ValueError(f'max_iter must be a positive integer, got {max_iter!r}')
     inset = polygon.buffer(-1e-6 * spacing)
@@ -423,8 +407,8 @@ def spread(vertices, points, spacing, stretch=1.0, max_steps=SPREAD_STEPS):
         when the repulsion did not get there.
     """
     polygon = shapely.Polygon(check_polygon(vertices))
-    spacing = _finite_number(spacing, 'spacing', positive=True)
-    stretch = _finite_number(stretch, 'stretch', positive=True)
+    spacing = positive('spacing', spacing)
+    stretch = positive('stretch', stretch)
     if stretch < MIN_STRETCH:
         return None
     inset = _inside(polygon, spacing)
@@ -483,8 +467,8 @@ def lattice_packing(vertices, spacing, stretch=1.0, n=None):
         an empty array when it holds fewer than n).
     """
     polygon = shapely.Polygon(check_polygon(vertices))
-    spacing = _finite_number(spacing, 'spacing', positive=True)
-    stretch = _finite_number(stretch, 'stretch', positive=True)
+    spacing = positive('spacing', spacing)
+    stretch = positive('stretch', stretch)
     if stretch < MIN_STRETCH:
         return np.zeros((0, 2))
     stretch = min(stretch, 1.0)
@@ -520,7 +504,7 @@ def lattice_packing(vertices, spacing, stretch=1.0, n=None):
     return points[np.sort(np.argsort(-depth, kind='stable')[:n])]
 
 
-def place(points, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0):
+def place(points, center=ROOM_CENTER, yaw=0.0, tilt=0.0):
     """Put pattern-frame points into the world.
 
     Parameters
@@ -540,9 +524,9 @@ def place(points, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0):
         ``center + Rz(yaw) @ (u, v cos(tilt), v sin(tilt))``, m.
     """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
-    center = _finite_vector(center, 3, 'center')
-    yaw = _finite_number(yaw, 'yaw')
-    tilt = _finite_number(tilt, 'tilt')
+    center = finite_vector('center', center, 3)
+    yaw = number('yaw', yaw)
+    tilt = number('tilt', tilt)
     u, v = points[:, 0], points[:, 1] * math.cos(tilt)
     z = points[:, 1] * math.sin(tilt)
     cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
@@ -599,7 +583,7 @@ def min_safe_scale(points, yaw=0.0, tilt=0.0, radius=FLIGHT_RADIUS, half_height=
     return _bisect_scale(safe, low, high, grow=True)
 
 
-def max_room_scale(points, room, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0,
+def max_room_scale(points, room, center=ROOM_CENTER, yaw=0.0, tilt=0.0,
                    radius=FLIGHT_RADIUS):
     """Largest scale whose placed points keep the vehicle inside the room (``Room.fits``).
 
@@ -675,7 +659,7 @@ def _describe(shape):
     return f'shape {shape!r}' if isinstance(shape, str) else 'the polygon'
 
 
-def static_goals(shape, n, scale=1.0, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0, radius=0.75,
+def static_goals(shape, n, scale=1.0, center=ROOM_CENTER, yaw=0.0, tilt=0.0, radius=0.75,
                  half_height=1.0, room=None, **options):
     """Goals of a static, shape-based formation (paper Section 3.1).
 
@@ -719,16 +703,16 @@ def static_goals(shape, n, scale=1.0, center=(3.5, 8.0, 3.0), yaw=0.0, tilt=0.0,
         option.
     """
     n = _count(n)
-    scale = _finite_number(scale, 'scale', positive=True)
-    center = _finite_vector(center, 3, 'center')
-    yaw = _finite_number(yaw, 'yaw')
-    tilt = _finite_number(tilt, 'tilt')
-    radius = _finite_number(radius, 'radius', positive=True)
-    half_height = _finite_number(half_height, 'half_height', positive=True)
+    scale = positive('scale', scale)
+    center = finite_vector('center', center, 3)
+    yaw = number('yaw', yaw)
+    tilt = number('tilt', tilt)
+    radius = positive('radius', radius)
+    half_height = positive('half_height', half_height)
     tol, max_iter, search = _options(options)
     unit = outline(shape, 1.0)
     # Lloyd commutes with scaling: compute at scale 1, scale the result
-    unit_tol = None if tol is None else _finite_number(tol, 'tol', True) / scale
+    unit_tol = None if tol is None else positive('tol', tol) / scale
     points = _pattern_points(unit, n, unit_tol, max_iter)
     goals = place(scale * points, center, yaw, tilt)
     safe = separation.is_safe(goals, radius, half_height)

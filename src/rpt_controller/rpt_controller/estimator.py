@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from rpt_controller.checks import non_negative, positive
+from formation_core.validate import non_negative, positive
 
 
 def process_noise(q, dt):

@@ -42,7 +42,7 @@ import numpy as np
 import scipy.linalg
 
 from formation_core.flatness import ActuatorLimits, feasible, limit_acceleration
-from rpt_controller.checks import non_negative, positive
+from formation_core.validate import non_negative, positive
 
 
 # ---------------------------------------------------------------------------------------------

@@ -57,7 +57,7 @@ import math
 import numpy as np
 
 from formation_core.hold import MODE_BRAKE, MODE_PLAN, ramp_distance, ramp_rate
-from rpt_controller.checks import non_negative, positive
+from formation_core.validate import non_negative, positive
 from rpt_controller.estimator import PoseFilter
 from rpt_controller.rpt import AxisRpt, CommandLimits, HORIZONTAL, RptGains, VERTICAL
 

@@ -34,6 +34,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots, derivative_control_points
+from formation_core.validate import positive
 
 DEGREE = 3
 #: Default weight of the jerk energy against the squared fit error (s^5 per unit weight).
@@ -155,13 +156,6 @@ def _check_times_points(times, points):
     return times, points
 
 
-def _positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
-    return float(value)
-
-
 class CnubsProblem:
     """The QP of one time grid and knot vector, reusable for every drone flying that grid.
 
@@ -202,7 +196,7 @@ class CnubsProblem:
                  halfplanes=None, accel_caps=None):
         self.times = np.asarray(times, dtype=float)
         self.knots = np.asarray(knots, dtype=float)
-        self.limits = tuple(_positive(name, value) for name, value in
+        self.limits = tuple(positive(name, value) for name, value in
                             (('v_h', v_h), ('a_h', a_h), ('v_v', v_v), ('a_v', a_v)))
         if not math.isfinite(jerk_weight) or jerk_weight < 0:
             raise ValueError(f'jerk_weight must be finite and >= 0, got {jerk_weight!r}')
