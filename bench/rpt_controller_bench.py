@@ -38,13 +38,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.conversions import curve_to_msg, seconds_stamp
 from formation_msgs.msg import TrajectorySet
 from formation_testing.isolation import isolate
 from geometry_msgs.msg import PoseStamped
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rpt_controller.rpt_controller_node import RptController
 from rpt_controller.tracker import STATE_TRACKING, Tracker
 
@@ -79,8 +78,7 @@ class Publisher(Node):
                             for name in drone_names(count)]
         self.positions = self.rng.uniform([1, 1, 1], [6, 15, 5], (count, 3))
         self.curves = [circle(p) for p in self.positions]
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = ros.LATCHED
         self.start = self.get_clock().now().nanoseconds * 1e-9 + 3.0
         plan = TrajectorySet(switch_id=1, pattern='bench', duration=120.0)
         plan.header.stamp = seconds_stamp(self.start)
@@ -161,6 +159,25 @@ def cpu_seconds():
     return usage.ru_utime + usage.ru_stime
 
 
+def remove_nodes(executor, nodes):
+    """Remove and destroy ``nodes``, then shut ``executor`` down."""
+    for node in nodes:
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown(timeout_sec=1.0)
+
+
+def stop_publisher(context, publisher):
+    """Shut the benchmark's context down and stop the pose publisher process."""
+    rclpy.try_shutdown(context=context)
+    publisher.send_signal(signal.SIGINT)
+    try:
+        publisher.wait(timeout=10.0)
+    except subprocess.TimeoutExpired:
+        publisher.kill()
+        publisher.wait()
+
+
 def measure(count, seconds, executor_kind):
     publisher = subprocess.Popen([sys.executable, __file__, '--publisher', str(count)],
                                  env=os.environ.copy())
@@ -195,18 +212,9 @@ def measure(count, seconds, executor_kind):
         setpoints = sum(n.setpoints for n in nodes)
         rate = setpoints / count / wall
         tracking = sum(n.tracker.active is not None for n in nodes)
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown(timeout_sec=1.0)
+        remove_nodes(executor, nodes)
     finally:
-        rclpy.try_shutdown(context=context)
-        publisher.send_signal(signal.SIGINT)
-        try:
-            publisher.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            publisher.kill()
-            publisher.wait()
+        stop_publisher(context, publisher)
     return {
         'cpu': cpu / wall, 'rate': rate,
         'cpu_per_step': cpu / max(setpoints, 1) * 1e6,

@@ -25,7 +25,6 @@ one run.
 
 import argparse
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -42,7 +41,8 @@ from rpt_controller.team_controller_node import TeamController
 from rpt_controller.tracker import STATE_TRACKING, Tracker
 
 import rpt_controller_bench as peer
-from rpt_controller_bench import circle, cpu_seconds, drone_names, Instrumented, quantile
+from rpt_controller_bench import circle, cpu_seconds, drone_names, Instrumented, quantile, \
+    remove_nodes, stop_publisher
 
 
 class InstrumentedTeam(TeamController):
@@ -108,18 +108,9 @@ def measure(count, seconds, kind, executor_kind='single'):
         latencies = np.concatenate([n.latencies for n in nodes] + [[]]) * 1e3
         setpoints = sum(n.setpoints for n in nodes)
         tracking = sum(t.active is not None for t in trackers)
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown(timeout_sec=1.0)
+        remove_nodes(executor, nodes)
     finally:
-        rclpy.try_shutdown(context=context)
-        publisher.send_signal(signal.SIGINT)
-        try:
-            publisher.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            publisher.kill()
-            publisher.wait()
+        stop_publisher(context, publisher)
     return {'cpu': cpu / wall, 'rate': setpoints / count / wall,
             'median': quantile(latencies, 50), 'p99': quantile(latencies, 99),
             'samples': len(latencies), 'tracking': tracking}

@@ -11,22 +11,19 @@ velocity and body rates in the FLU body frame ``child_frame_id``, as nav_msgs re
 """
 
 import math
-import sys
 import time
 
 from formation_core import mavlink as mav
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.flatness import ActuatorLimits, GRAVITY
 from formation_core.ned import quaternion_from_euler, rotation_from_euler
 from formation_core.team import check_drone_names
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-import rclpy
 from rclpy.exceptions import (NameValidationException, ParameterException,
                               ParameterUninitializedException)
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
@@ -286,22 +283,9 @@ class FlightSim(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    status = 0
-    try:
-        node = FlightSim()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, OSError, ParameterException, NameValidationException) as error:
-        print(f'flight_sim: {error}', file=sys.stderr, flush=True)
-        status = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    errors = (ValueError, OSError, ParameterException, NameValidationException)
+    return ros.run_node('flight_sim', FlightSim, args, errors=errors, rclpy_signals=True,
+                        spin_errors=errors)
 
 
 if __name__ == '__main__':

@@ -11,7 +11,8 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from formation_core import ros
 
 
 class RosHarness:
@@ -124,5 +125,4 @@ class RosHarness:
 
 def latched_qos(depth=1):
     """Reliable + transient-local: the QoS of goals, plans and trajectories."""
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return ros.latched(depth)

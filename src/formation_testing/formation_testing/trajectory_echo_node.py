@@ -11,8 +11,8 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from formation_core import ros
 from formation_msgs.msg import TrajectorySet
 
 
@@ -25,8 +25,7 @@ class TrajectoryEcho(Node):
         self.declare_parameter('count', 1)
         self.declare_parameter('linger', 2.0)
         self.declare_parameter('timeout', 30.0)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = ros.LATCHED
         self.received = 0
         self.publisher = self.create_publisher(
             TrajectorySet, self.get_parameter('output').value, latched)

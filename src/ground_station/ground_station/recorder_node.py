@@ -51,15 +51,14 @@ import signal
 import sys
 import time
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidHandle, NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 
+from formation_core import ros, validate
 from ground_station.bag import formation_typestore
 from ground_station.recording import BagWriter, DEFAULT_DRONES, default_topics, merge_topics, \
     parse_topic_entry, STORAGES
@@ -72,8 +71,6 @@ DRAIN_PERIOD = 0.02
 #: How messages are taken: ``drain`` (a timer takes everything waiting, see the module
 #: docstring) or ``events`` (rclpy's EventsExecutor calls back once per message).
 EXECUTORS = ('drain', 'events')
-
-_NAME_CHARS = set('abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_')
 
 
 def _check(name, value):
@@ -90,10 +87,11 @@ def _check(name, value):
         return f'drain_period must be in (0, 1] s, got {value!r}'
     if name == 'queue_depth' and not (isinstance(value, int) and value >= 1):
         return f'queue_depth must be a positive integer, got {value!r}'
-    if name == 'drones':
-        for drone in value or []:
-            if not drone or not set(drone) <= _NAME_CHARS or drone[0].isdigit():
-                return f'bad drone name {drone!r}: letters, digits and underscores'
+    if name == 'drones' and value:
+        try:
+            validate.drone_names('drones', value)     # the team config's rule
+        except ValueError as error:
+            return str(error)
     if name == 'topics':
         for entry in value or []:
             try:
@@ -272,32 +270,20 @@ def spin_until_stopped(executor, deadline=None):
     return bool(stop)
 
 
-def main(args=None):
-    # rclpy's own signal handlers would raise KeyboardInterrupt anywhere, even in a bag write
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = RecorderNode()
-    except (ValueError, OSError, ParameterException, NameValidationException) as error:
-        print(f'recorder: error: {" ".join(str(error).split())}', file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 1
+def _executor(node):
     if node.executor_kind == 'events':
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor()
         executor.add_node(node.reader)
-    else:
-        executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        spin_until_stopped(executor)
-    except ExternalShutdownException:
-        pass
-    finally:
-        for spun in executor.get_nodes():
-            executor.remove_node(spun)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        return executor
+    return SingleThreadedExecutor()
+
+
+def main(args=None):
+    # rclpy's own signal handlers would raise KeyboardInterrupt anywhere, even in a bag write
+    return ros.run_node('recorder', RecorderNode, args, prefix='error: ',
+                        errors=(ValueError, OSError, ParameterException, NameValidationException),
+                        make_executor=_executor, spin=spin_until_stopped)
 
 
 if __name__ == '__main__':

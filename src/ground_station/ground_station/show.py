@@ -236,8 +236,8 @@ class Show:
         from formation_msgs.msg import TeamHealth, TrajectorySet, VehicleState
         from formation_testing.harness import RosHarness
         from nav_msgs.msg import Odometry
-        from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
-                               ReliabilityPolicy)
+        from formation_core import ros
+        from rclpy.qos import qos_profile_sensor_data
         self.ros = RosHarness()
         self.states, self.truth = {}, {}
         for name in self.team.names:
@@ -249,8 +249,7 @@ class Show:
             self.ros.helper.create_subscription(
                 Odometry, topics.mavlink_odom(name),
                 lambda m, d=name: self.truth.__setitem__(d, m), qos_profile_sensor_data)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = ros.LATCHED
         self.trajectories = self.ros.collect(TrajectorySet, topics.TRAJECTORIES, latched)
         self.health = self.ros.collect(TeamHealth, topics.HEALTH, latched)
 

@@ -27,17 +27,14 @@ import sys
 import threading
 import time
 
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import seconds_stamp, stamp_seconds
 from formation_core.team import check_drone_names
 from formation_msgs.msg import (DroneHealth, FormationGoals, PlanStatus, TeamHealth, TeamHold,
@@ -51,12 +48,9 @@ from ground_station.operator import domain_id
 from ground_station.supervisor import (stacked_pairs, TrackingReport, VehicleReport, Watchdog,
                                        WatchdogConfig)
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-STATUS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+LATCHED = ros.LATCHED
+STATE_QOS = ros.STATUS      # depth 10: every drone's state, none dropped
+STATUS_QOS = ros.STATUS
 HOLD_MODES = {'plan': TeamHold.MODE_PLAN, 'brake': TeamHold.MODE_BRAKE}
 #: After the supervisor's own timer stalled, s to wait before judging again (the queue drains).
 STALL_SETTLE = 0.25
@@ -682,33 +676,8 @@ class SocketServer:
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in spin, the context stays
-    # valid until the node is destroyed (no callback publishes on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = Supervisor()
-    except (ValueError, RuntimeError, ParameterException) as error:
-        print(f'supervisor: error: {" ".join(str(error).split())}', file=sys.stderr,
-              flush=True)
-        rclpy.try_shutdown()
-        return 1
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
-        # while nothing arrives
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return ros.run_node('supervisor', Supervisor, args, prefix='error: ',
+                        errors=(ValueError, RuntimeError, ParameterException))
 
 
 if __name__ == '__main__':

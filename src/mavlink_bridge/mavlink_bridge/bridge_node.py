@@ -34,7 +34,7 @@ import sys
 import time
 
 from formation_core import mavlink as mav
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.mavlink import mavlink
 from formation_core.ned import (euler_from_quaternion, quaternion_from_euler,
                                 rotation_from_euler)
@@ -44,26 +44,21 @@ from formation_msgs.srv import Takeoff
 from geometry_msgs.msg import AccelStamped, PoseStamped
 import numpy as np
 from nav_msgs.msg import Odometry
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import (NameValidationException, ParameterException,
                               ParameterUninitializedException)
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import SetBool, Trigger
 
 from mavlink_bridge.link import (CommandResult, FAILSAFE_MODES, LinkConfig, POSITION_SOURCES,
                                  VehicleLink)
 
-STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+STATE_QOS = ros.STATE
 SETPOINT_QOS = qos_profile_sensor_data
 ODOM_QOS = qos_profile_sensor_data
 POSE_QOS = qos_profile_sensor_data
@@ -86,8 +81,17 @@ FAILSAFES = {
 POSITION_TOPICS = {'uwb': topics.uwb_pose, 'odometry': lambda d: f'/{d}/external_nav/odom'}
 
 
-def _fixed():
-    return ParameterDescriptor(read_only=True)
+#: The upper end of a "finite, >= low" range (rclpy ranges are closed: inf is refused).
+_FINITE = sys.float_info.max
+
+
+def _fixed(**limits):
+    """Read-only after start, with an optional range (``formation_core.ros.descriptor``)."""
+    return ros.descriptor('', read_only=True, **limits)
+
+
+def _live(**limits):
+    return ros.descriptor('', **limits)
 
 
 class MavlinkBridge(Node):
@@ -95,37 +99,40 @@ class MavlinkBridge(Node):
 
     def __init__(self, **kwargs):
         super().__init__('mavlink_bridge', **kwargs)
+        # validate in the on-set callback, apply in the post-set one (ros2/demos)
         self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self.declare_parameter('drones', ['drone_0'], _fixed())
         self.declare_parameter('urls', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('sysids', Parameter.Type.INTEGER_ARRAY, _fixed())
         self.declare_parameter('compids', Parameter.Type.INTEGER_ARRAY, _fixed())
         self.declare_parameter('yaws', Parameter.Type.DOUBLE_ARRAY, _fixed())
-        self.declare_parameter('system_id', 255, _fixed())
-        self.declare_parameter('component_id', mavlink.MAV_COMP_ID_MISSIONPLANNER, _fixed())
+        self.declare_parameter('system_id', 255, _fixed(low=1, high=255, integer=True))
+        self.declare_parameter('component_id', mavlink.MAV_COMP_ID_MISSIONPLANNER,
+                               _fixed(low=0, high=255, integer=True))
         self.declare_parameter('signing_key_file', '', _fixed())
         self.declare_parameter('link_timeout', 3.0)
         self.declare_parameter('command_timeout', 3.0)
-        self.declare_parameter('command_retries', 2)
+        self.declare_parameter('command_retries', 2, _live(low=0, high=10, integer=True))
         self.declare_parameter('setpoint_timeout', 0.5)
         self.declare_parameter('min_setpoint_rate', 4.0)
-        self.declare_parameter('telemetry_rate', 10.0, _fixed())
-        self.declare_parameter('state_rate', 2.0, _fixed())
-        self.declare_parameter('readiness_grace', 2.0)
+        self.declare_parameter('telemetry_rate', 10.0, _fixed(low=0.0, high=_FINITE))
+        self.declare_parameter('state_rate', 2.0, _fixed(low=0.0, high=_FINITE))
+        self.declare_parameter('readiness_grace', 2.0, _live(low=0.0, high=_FINITE))
         self.declare_parameter('reconnect_delay', 2.0, _fixed())
         self.declare_parameter('px4_prestream', 1.0)
         self.declare_parameter('io_rate', 50.0, _fixed())
         self.declare_parameter('state_publish_rate', 1.0, _fixed())
         self.declare_parameter('takeoff_settle_speed', 0.1)
-        self.declare_parameter('takeoff_settle_time', 0.5)
-        self.declare_parameter('setpoint_max_age', 0.5)
+        self.declare_parameter('takeoff_settle_time', 0.5, _live(low=0.0, high=_FINITE))
+        self.declare_parameter('setpoint_max_age', 0.5, _live(low=0.0, high=_FINITE))
         self.declare_parameter('position_sources', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('position_topics', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('origin', Parameter.Type.DOUBLE_ARRAY, _fixed())
         self.declare_parameter('origin_retry', 1.0, _fixed())
         self.declare_parameter('external_nav_rate', 50.0, _fixed())
         self.declare_parameter('external_nav_max_age', 0.3)
-        self.declare_parameter('external_nav_noise', 0.0, _fixed())
+        self.declare_parameter('external_nav_noise', 0.0, _fixed(low=0.0, high=_FINITE))
         self.declare_parameter('external_nav_attitude', 'vehicle', _fixed())
         self.declare_parameter('set_failsafes', True, _fixed())
         self.declare_parameter('require_failsafes', True, _fixed())
@@ -298,15 +305,9 @@ class MavlinkBridge(Node):
             elif name == 'min_setpoint_rate':
                 if not (isinstance(value, float) and math.isfinite(value) and value >= 2.0):
                     problem = 'must be a float >= 2.0 (Hz): PX4 leaves OFFBOARD below 2 Hz'
-            elif name in ('telemetry_rate', 'state_rate'):
-                if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
-                    problem = 'must be a float >= 0 (Hz, 0 = do not ask)'
-            elif name in ('readiness_grace', 'takeoff_settle_time', 'setpoint_max_age',
-                          'external_nav_noise'):
-                if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
-                    problem = 'must be a float >= 0' + (' (m)' if 'noise' in name else
-                                                        ' (s, 0 = no check)'
-                                                        if 'age' in name else ' (s)')
+            # telemetry_rate, state_rate, readiness_grace, takeoff_settle_time,
+            # setpoint_max_age, external_nav_noise (>= 0), command_retries (0..10), system_id
+            # (1..255), component_id (0..255): ranges in their descriptors
             elif name in ('takeoff_settle_speed', 'external_nav_max_age', 'restore_timeout',
                           'origin_retry'):
                 if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
@@ -345,15 +346,6 @@ class MavlinkBridge(Node):
             elif name in ('io_rate', 'state_publish_rate'):
                 if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
                     problem = 'must be a float > 0 (Hz)'
-            elif name == 'command_retries':
-                if not (isinstance(value, int) and 0 <= value <= 10):
-                    problem = 'must be an integer in 0..10'
-            elif name == 'system_id':
-                if not (isinstance(value, int) and 1 <= value <= 255):
-                    problem = 'must be an integer in 1..255'
-            elif name == 'component_id':
-                if not (isinstance(value, int) and 0 <= value <= 255):
-                    problem = 'must be an integer in 0..255'
             elif name in ('sysids', 'compids') and value is not None:
                 low = 1 if name == 'sysids' else 0
                 if any(not low <= v <= 255 for v in value):
@@ -371,16 +363,23 @@ class MavlinkBridge(Node):
             if problem is not None:
                 return SetParametersResult(successful=False, reason=f'{name}: {problem}')
         if hasattr(self, 'links'):
-            updated = {p.name: p.value for p in parameters}
             try:
-                config = LinkConfig(**{**self.config.__dict__, **{
-                    k: v for k, v in updated.items() if k in _LIVE}})
+                self._live_config(parameters)
             except ValueError as error:
                 return SetParametersResult(successful=False, reason=str(error))
-            self.config = config
-            for link in self.links:
-                link.configure(config)
         return SetParametersResult(successful=True)
+
+    def _live_config(self, parameters):
+        """The ``LinkConfig`` with the live ``parameters`` applied (``ValueError`` if bad)."""
+        updated = {p.name: p.value for p in parameters if p.name in _LIVE}
+        return LinkConfig(**{**self.config.__dict__, **updated})
+
+    def _apply_parameters(self, parameters):
+        """Post-set: reconfigure every link with the change :meth:`_check_parameters` passed."""
+        if hasattr(self, 'links'):
+            self.config = self._live_config(parameters)
+            for link in self.links:
+                link.configure(self.config)
 
     # --- the I/O loop ---------------------------------------------------------------------
     def _io(self):
@@ -820,33 +819,18 @@ class MavlinkBridge(Node):
         return super().destroy_node()
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    status = 0
+def _leave(node):
     try:
-        node = MavlinkBridge()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        for line in node.leave_vehicles():
+            print(f'mavlink_bridge: {line}', file=sys.stderr, flush=True)
+    except KeyboardInterrupt:       # a second Ctrl-C: leave now
         pass
-    except RCLError:
-        # SIGINT shuts the context down while a callback still publishes: that is the
-        # shutdown, not an error (anything else is)
-        if rclpy.ok():
-            raise
-    except (ValueError, ParameterException, NameValidationException) as error:
-        print(f'mavlink_bridge: {error}', file=sys.stderr, flush=True)
-        status = 1
-    finally:
-        if node is not None:
-            try:
-                for line in node.leave_vehicles():
-                    print(f'mavlink_bridge: {line}', file=sys.stderr, flush=True)
-            except KeyboardInterrupt:       # a second Ctrl-C: leave now
-                pass
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+
+
+def main(args=None):
+    errors = (ValueError, ParameterException, NameValidationException)
+    return ros.run_node('mavlink_bridge', MavlinkBridge, args, errors=errors, rclpy_signals=True,
+                        spin_errors=errors, finish=_leave)
 
 
 if __name__ == '__main__':

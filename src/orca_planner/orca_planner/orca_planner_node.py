@@ -37,14 +37,10 @@ import time
 import traceback
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import plan_status, point_msgs, points_array
 from formation_core.model import Limits, Room, Vehicle
 from formation_msgs.msg import FormationGoals, NominalPath, NominalPlan, PlanStatus
@@ -108,10 +104,7 @@ class OrcaPlannerNode(Node):
         # a start may be this close to a wall (the vehicle's physical radius; the drone then
         # flies away from the wall first); goals and the rest of the plan keep ``radius``
         self.declare_parameter('start_radius', vehicle.radius)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        status_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.VOLATILE)
+        latched, status_qos = ros.LATCHED, ros.STATUS
         self.plan_publisher = self.create_publisher(NominalPlan, topics.NOMINAL, latched)
         self.status_publisher = self.create_publisher(PlanStatus, topics.PLAN_STATUS,
                                                       status_qos)
@@ -265,28 +258,8 @@ def check_room(room, times, positions, radius, names, start_radius=None):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
-    # context stays valid until the node is destroyed (no publish on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = OrcaPlannerNode()
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
-        # while nothing arrives
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # a bad override: one line, exit 1 (formation_core.ros.run_node)
+    return ros.run_node('orca_planner', OrcaPlannerNode, args, prefix='bad parameter: ')
 
 
 if __name__ == '__main__':

@@ -1,6 +1,7 @@
 """The orca_planner node over real DDS: goals in, verified NominalPlan and PlanStatus out."""
 
 import math
+import subprocess
 
 import numpy as np
 import pytest
@@ -262,6 +263,17 @@ def test_parameters_are_validated(ros):
     assert node.get_parameter('tau').value == 3.0
     with pytest.raises(InvalidParameterValueException):
         OrcaPlannerNode(context=ros.context, parameter_overrides=[Parameter('v_h', value=0.0)])
+
+
+@pytest.mark.parametrize('override, name', [('dt:=-0.25', 'dt'), ('v_h:=0.0', 'v_h'),
+                                            ('seed:=1.5', 'seed')])
+def test_the_executable_exits_with_one_line_on_a_bad_override(override, name):
+    result = subprocess.run([executable('orca_planner', 'orca_planner'), '--ros-args',
+                             '-p', override], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('orca_planner: bad parameter: '), lines
+    assert name in lines[0] and 'Traceback' not in result.stderr
 
 
 def test_the_installed_node_plans_across_processes(ros, processes):

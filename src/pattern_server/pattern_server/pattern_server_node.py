@@ -50,13 +50,10 @@ from functools import partial
 
 import numpy as np
 
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -67,7 +64,7 @@ from formation_msgs.msg import (FormationGoals, PlanStatus, SampledReference, Te
                                 TeamHold, TrajectorySet, VehicleState)
 from formation_msgs.srv import ListPatterns, SwitchFormation
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import (curve_from_msg, plan_status, point_msgs, points_array,
                                         seconds_stamp, stamp_seconds, vector_msgs)
 from formation_core.hold import stop_point
@@ -161,12 +158,7 @@ class PatternServer(Node):
         self.declare_parameter('require_health', True)
         self.declare_parameter('health_timeout', 1.0)
 
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        status_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.VOLATILE)
-        vehicle_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.VOLATILE)
+        latched, status_qos, vehicle_qos = ros.LATCHED, ros.STATUS, ros.STATE
 
         self.names = list(self.get_parameter('drones').value)
         self.poses = {}       # name -> (receipt time s, (x, y, z)) of the latest pose
@@ -335,7 +327,8 @@ class PatternServer(Node):
 
     def busy(self, now):
         """Why a new switch must wait, or None."""
-        for switch_id, (_, asked, pattern) in self.waiting.items():
+        if self.waiting:     # the first switch still awaited (at most one is: this rule)
+            switch_id, (_, asked, pattern) = next(iter(self.waiting.items()))
             timeout = self.get_parameter('response_timeout').value
             return (f'switch {switch_id} ({pattern}) is still being planned (asked '
                     f'{now - asked:.1f} s ago; its answer is awaited up to {timeout:g} s); '
@@ -481,32 +474,9 @@ class PatternServer(Node):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
-    # context stays valid until the node is destroyed (no publish on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = PatternServer()
-    except (InvalidParameterValueException, InvalidParameterTypeException, ValueError) as error:
-        print(f'pattern_server: bad parameter: {" ".join(str(error).split())}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
-        # while nothing arrives
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return ros.run_node('pattern_server', PatternServer, args, prefix='bad parameter: ',
+                        errors=(InvalidParameterValueException, InvalidParameterTypeException,
+                                ValueError))
 
 
 if __name__ == '__main__':

@@ -20,16 +20,10 @@ import sys
 
 import numpy as np
 
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import curve_from_msg, seconds_stamp, stamp_seconds
 from formation_core.flatness import ActuatorLimits, GRAVITY
 from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
@@ -235,15 +229,11 @@ class RptController(Node):
                              f'{drone!r}')
         self.values = {name: self.get_parameter(name).value for name in PARAMETERS}
         self.tracker = Tracker(config_from(self.values))     # ValueError names the setting
+        # validate in the on-set callback, apply in the post-set one (ros2/demos)
         self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
 
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             history=HistoryPolicy.KEEP_LAST)
-        state_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.VOLATILE,
-                               history=HistoryPolicy.KEEP_LAST)
-        sensor = qos_profile_sensor_data
+        latched, state_qos, sensor = ros.LATCHED, ros.STATE, ros.SENSOR
 
         self.setpoint_publisher = self.create_publisher(
             AccelStamped, topics.setpoint_accel(self.drone), sensor)
@@ -264,19 +254,28 @@ class RptController(Node):
             f'{self.tracker.config.pose_timeout:g} s)')
 
     # parameters ----------------------------------------------------------------------------
-    def on_set_parameters(self, parameters):
+    def _values_with(self, parameters):
         values = dict(self.values)
+        values.update({p.name: p.value for p in parameters if p.name in values})
+        return values
+
+    def on_set_parameters(self, parameters):
+        """Validate a change: the whole configuration it makes (applied by the post-set)."""
         for parameter in parameters:
             if parameter.name == 'drone' and parameter.value != self.drone:
                 return SetParametersResult(successful=False,
                                            reason='drone cannot change at run time; start a '
                                                   'node for the other drone')
-            if parameter.name in values:
-                values[parameter.name] = parameter.value
         try:
-            config = config_from(values)
+            config_from(self._values_with(parameters))
         except (ValueError, TypeError) as error:
             return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, parameters):
+        """Post-set: reconfigure the tracker and re-time the loop with the accepted change."""
+        values = self._values_with(parameters)
+        config = config_from(values)
         old_rate = self.tracker.config.rate
         self.tracker.reconfigure(config)
         self.values = values
@@ -284,7 +283,6 @@ class RptController(Node):
             self.timer.cancel()
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / config.rate, self.on_timer)
-        return SetParametersResult(successful=True)
 
     # inputs --------------------------------------------------------------------------------
     def on_trajectories(self, msg):
@@ -348,38 +346,13 @@ class RptController(Node):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
-    # context stays valid until the node is destroyed (no publish on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     argv = sys.argv if args is None else args
-    try:
-        node = RptController(drone=_drone_from(None, argv))
-    except (ValueError, ParameterException) as error:
-        print(f'rpt_controller: bad parameter: {" ".join(str(error).split())}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    return spin(node, SingleThreadedExecutor())
+    return ros.run_node('rpt_controller', lambda: RptController(drone=_drone_from(None, argv)),
+                        args, prefix='bad parameter: ')
 
 
-def spin(node, executor):
-    """Spin ``node`` until Ctrl-C or shutdown, then destroy it and shut down; exit status 0."""
-    executor.add_node(node)
-    try:
-        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
-        # while nothing arrives
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+#: Spin a controller node until Ctrl-C or shutdown (the team controller's too).
+spin = ros.spin_node
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -31,23 +31,19 @@ import math
 import re
 import sys
 
-import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import seconds_stamp, stamp_seconds
 from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
 from geometry_msgs.msg import AccelStamped, PoseStamped
 
 from rpt_controller.rpt_controller_node import (config_from, log_events, PARAMETERS, pose_fix,
-                                                setpoint_message, spin, tracking_message,
+                                                setpoint_message, tracking_message,
                                                 trajectory_for)
 from rpt_controller.team import TeamTracker
 
@@ -104,13 +100,7 @@ class TeamController(Node):
         self.team = TeamTracker(drones, config_from(self.values))   # ValueError names it
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             history=HistoryPolicy.KEEP_LAST)
-        state_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.VOLATILE,
-                               history=HistoryPolicy.KEEP_LAST)
-        sensor = qos_profile_sensor_data
+        latched, state_qos, sensor = ros.LATCHED, ros.STATE, ros.SENSOR
         #: poses stored by the callbacks since the last tick, per drone
         self.inbox = [[] for _ in drones]
         self.setpoint_publishers = [
@@ -259,25 +249,15 @@ class TeamController(Node):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
-    # context stays valid until the node is destroyed (no publish on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = TeamController()
-    except (ValueError, ParameterException) as error:
-        print(f'team_controller: bad parameter: {" ".join(str(error).split())}',
-              file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
+    return ros.run_node('team_controller', TeamController, args, prefix='bad parameter: ',
+                        make_executor=_executor)
+
+
+def _executor(node):
     if node.executor_kind == 'events':
         from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-    else:
-        executor = SingleThreadedExecutor()
-    return spin(node, executor)
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 if __name__ == '__main__':

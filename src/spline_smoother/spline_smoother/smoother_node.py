@@ -18,16 +18,11 @@ import math
 import sys
 
 import numpy as np
-import rclpy
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import curve_to_msg, plan_status, points_array
 from formation_core.flatness import ActuatorLimits
 from formation_core.model import Limits, Room, Vehicle
@@ -160,10 +155,7 @@ class SplineSmoother(Node):
             if reason is not None:
                 raise ValueError(f'bad parameter: {name} {reason}')
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        status_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.VOLATILE)
+        latched, status_qos = ros.LATCHED, ros.STATUS
         self.trajectory_publisher = self.create_publisher(TrajectorySet, topics.TRAJECTORIES,
                                                           latched)
         self.status_publisher = self.create_publisher(PlanStatus, topics.PLAN_STATUS,
@@ -263,32 +255,8 @@ class SplineSmoother(Node):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
-    # context stays valid until the node is destroyed (no publish on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = SplineSmoother()
-    except (ValueError, ParameterException) as error:   # a bad override: one line, exit 1
-        print(f'spline_smoother: {" ".join(str(error).split())}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
-        # while nothing arrives
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # a bad override: one line, exit 1 (formation_core.ros.run_node)
+    return ros.run_node('spline_smoother', SplineSmoother, args)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,207 @@
+"""The rclpy side shared by every node: named QoS profiles, parameter declaration, ``main()``.
+
+The only module of ``formation_core`` that imports rclpy; the nodes import it, the algorithm
+modules never do.
+
+Named QoS profiles (one definition each):
+
+- :data:`LATCHED`: reliable, transient-local, depth 1 (goals, plans, trajectories, health,
+  holds: a late joiner gets the latest);
+- :data:`STATUS`: reliable, volatile, depth 10 (``PlanStatus``, the supervisor's inputs);
+- :data:`STATE`: reliable, volatile, depth 1 (``VehicleState``, tracking state);
+- :data:`SENSOR`: rclpy's ``qos_profile_sensor_data`` (poses, setpoints, odometry).
+
+:func:`run_node` is the one ``main()`` (after ros2/demos): init, construct (a start-up error,
+e.g. a bad parameter override, is one line on stderr and exit status 1), spin until Ctrl-C or
+shutdown (``KeyboardInterrupt`` and ``ExternalShutdownException`` end it quietly), then
+``destroy_node()`` and ``rclpy.try_shutdown()``; exit status 0.
+"""
+
+import sys
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile, \
+    ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+
+def latched(depth=1):
+    """Reliable, transient-local, keep-last ``depth``: the QoS of latched topics."""
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def reliable(depth):
+    """Reliable, volatile, keep-last ``depth``."""
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+#: Latched topics (goals, nominal plan, trajectories, health, team hold).
+LATCHED = latched(1)
+#: Status streams (``PlanStatus``; the supervisor's tracking and vehicle-state inputs).
+STATUS = reliable(10)
+#: The latest state only (``VehicleState``, ``TrackingStatus`` publishers).
+STATE = reliable(1)
+#: Poses, setpoints, odometry.
+SENSOR = qos_profile_sensor_data
+
+#: Exit status of a node that could not start (bad parameter, bad config, port in use).
+EXIT_START_FAILED = 1
+
+_START_ERRORS = (ValueError, ParameterException)
+
+
+def descriptor(description='', *, low=None, high=None, step=0, read_only=False, integer=False,
+               dynamic_typing=False):
+    """A ``ParameterDescriptor`` with its range (rclpy checks it on declare and on set).
+
+    Parameters
+    ----------
+    description : str
+        What the parameter means, with its unit.
+    low, high : float or int, optional
+        The closed range; both or neither.
+    step : float or int, optional
+        Range step (0: any value in the range).
+    read_only : bool, optional
+        Refuse every set after the declaration.
+    integer : bool, optional
+        An ``IntegerRange`` instead of a ``FloatingPointRange``.
+    dynamic_typing : bool, optional
+        Allow a value of another type than the default's.
+
+    Returns
+    -------
+    rcl_interfaces.msg.ParameterDescriptor
+    """
+    result = ParameterDescriptor(description=description, read_only=read_only,
+                                 dynamic_typing=dynamic_typing)
+    if (low is None) != (high is None):
+        raise ValueError('a parameter range needs both ends')
+    if low is not None:
+        if integer:
+            result.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                 step=int(step))]
+        else:
+            result.floating_point_range = [FloatingPointRange(
+                from_value=float(low), to_value=float(high), step=float(step))]
+    return result
+
+
+def one_line(error):
+    """``error`` as one line (white space folded)."""
+    return ' '.join(str(error).split())
+
+
+def spin_node(node, executor, *, rclpy_signals=False, spin=None, finish=None, name=None,
+              errors=()):
+    """Spin ``node`` until Ctrl-C or shutdown, then destroy it and shut down.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node (added to ``executor`` here; other nodes may be added before).
+    executor : rclpy.executors.Executor
+        The executor to spin.
+    rclpy_signals : bool, optional
+        rclpy's signal handlers are installed (SIGINT shuts the context down): spin with
+        ``executor.spin()``. Otherwise SIGINT raises ``KeyboardInterrupt`` and the loop waits
+        at most 0.1 s per turn so that it is seen even while nothing arrives.
+    spin : callable, optional
+        ``spin(executor)`` instead of the loop (e.g. one that stops on a signal flag).
+    finish : callable, optional
+        ``finish(node)`` after the spin, before ``destroy_node`` (e.g. leave the vehicles).
+    name : str, optional
+        The executable's name, for the line of an error in ``errors``.
+    errors : tuple of exception types, optional
+        Errors raised while spinning that end the node with one line on stderr and exit
+        status 1 (default none: a traceback).
+
+    Returns
+    -------
+    int
+        0, or 1 after one of ``errors``.
+    """
+    status = 0
+    executor.add_node(node)
+    try:
+        if spin is not None:
+            spin(executor)
+        elif rclpy_signals:
+            executor.spin()
+        else:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except _rclpy.RCLError:
+        # SIGINT shuts the context down while a callback still publishes: that is the
+        # shutdown, not an error (anything else is)
+        if rclpy.ok():
+            raise
+    except errors as error:
+        print(f'{name}: {one_line(error)}', file=sys.stderr, flush=True)
+        status = EXIT_START_FAILED
+    finally:
+        for spun in executor.get_nodes():
+            executor.remove_node(spun)
+        if finish is not None:
+            finish(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+def run_node(name, make_node, args=None, *, prefix='', errors=_START_ERRORS,
+             rclpy_signals=False, make_executor=None, spin=None, finish=None, spin_errors=()):
+    """The ``main()`` of a node: init, construct, spin, clean up; the exit status.
+
+    Parameters
+    ----------
+    name : str
+        The executable's name, the first word of its error line (``name: prefix message``).
+    make_node : callable
+        ``make_node()`` builds the node (after ``rclpy.init``).
+    args : list of str, optional
+        Command-line arguments for ``rclpy.init`` (default ``sys.argv``).
+    prefix : str, optional
+        Put before the error message, e.g. ``'bad parameter: '``.
+    errors : tuple of exception types, optional
+        Start-up errors: one line on stderr and exit status :data:`EXIT_START_FAILED` (1).
+        Default ``ValueError`` and rclpy's ``ParameterException`` (a bad override or range).
+    rclpy_signals : bool, optional
+        Keep rclpy's signal handlers (SIGINT shuts the context down) instead of
+        ``KeyboardInterrupt`` (:func:`spin_node`).
+    make_executor : callable, optional
+        ``make_executor(node)`` returns the executor (default a ``SingleThreadedExecutor``).
+    spin, finish : callable, optional
+        Passed to :func:`spin_node`.
+    spin_errors : tuple of exception types, optional
+        Errors while spinning that end the node with one line and exit status 1.
+
+    Returns
+    -------
+    int
+        0 after a normal stop (Ctrl-C, shutdown), 1 when the node could not start.
+    """
+    options = SignalHandlerOptions.ALL if rclpy_signals else SignalHandlerOptions.NO
+    rclpy.init(args=args, signal_handler_options=options)
+    try:
+        node = make_node()
+    except errors as error:
+        print(f'{name}: {prefix}{one_line(error)}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return EXIT_START_FAILED
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    executor = SingleThreadedExecutor() if make_executor is None else make_executor(node)
+    return spin_node(node, executor, rclpy_signals=rclpy_signals, spin=spin, finish=finish,
+                     name=name, errors=spin_errors)
