@@ -59,7 +59,7 @@ import math
 
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
-from formation_core.ned import ned_euler_to_enu, ned_to_enu, wrap_angle
+from formation_core.ned import ned_euler_to_enu, ned_to_enu, wrap_angle, yaw_ned_to_enu
 import numpy as np
 
 from flight_sim.battery import Battery, BatteryConfig
@@ -826,7 +826,7 @@ class Autopilot:
     def _enu(self, ned, rotate):
         vector = np.asarray(ned, dtype=float)
         if rotate:      # body NED: x forward along the heading, y right
-            heading = math.pi / 2 - self.yaw
+            heading = yaw_ned_to_enu(self.yaw)
             c, s = math.cos(heading), math.sin(heading)
             vector = np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1],
                                vector[2]])

@@ -21,7 +21,8 @@ import math
 
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
-from formation_core.ned import enu_euler_to_ned, enu_to_ned, quaternion_from_euler
+from formation_core.ned import enu_euler_to_ned, enu_to_ned, quaternion_from_euler, \
+    yaw_ned_to_enu
 
 #: Reference point of the simulated GPS (PX4 SITL's default home), deg.
 REFERENCE_LAT, REFERENCE_LON = 47.397742, 8.545594
@@ -404,7 +405,7 @@ class SimVehicle:
                 return
             lat, lon, alt = self._geodetic(autopilot.home)
             n, e, d = enu_to_ned(autopilot.home)
-            qx, qy, qz, qw = quaternion_from_euler(0.0, 0.0, math.pi / 2 - autopilot.home_yaw)
+            qx, qy, qz, qw = quaternion_from_euler(0.0, 0.0, yaw_ned_to_enu(autopilot.home_yaw))
             link.home_position_send(lat, lon, alt, n, e, d, [qw, qx, qy, qz], 0.0, 0.0, 0.0,
                                     int(now * 1e6))
 

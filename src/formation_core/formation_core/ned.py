@@ -90,12 +90,34 @@ def ned_euler_to_enu(roll, pitch, yaw):
         ZYX Euler angles of the FLU body in world ENU, rad (yaw from east, counter-clockwise):
         ``(roll, -pitch, pi/2 - yaw)``, yaw wrapped to ``[-pi, pi)``.
     """
-    return float(roll), float(-pitch), float(wrap_angle(math.pi / 2 - yaw))
+    return float(roll), float(-pitch), yaw_enu_to_ned(yaw)
 
 
 def enu_euler_to_ned(roll, pitch, yaw):
     """Inverse of :func:`ned_euler_to_enu` (the same map: it is an involution)."""
     return ned_euler_to_enu(roll, pitch, yaw)
+
+
+def yaw_enu_to_ned(yaw):
+    """A heading from ENU (from east, counter-clockwise) to NED (from north, clockwise), rad.
+
+    ``pi/2 - yaw`` wrapped to ``[-pi, pi)``: the yaw of :func:`ned_euler_to_enu`. The map is an
+    involution, so it also takes a NED heading to ENU (:func:`yaw_ned_to_enu`).
+
+    Parameters
+    ----------
+    yaw : float
+        The heading, rad.
+
+    Returns
+    -------
+    float
+    """
+    return float(wrap_angle(math.pi / 2 - yaw))
+
+
+#: NED heading to ENU (the same map as :func:`yaw_enu_to_ned`).
+yaw_ned_to_enu = yaw_enu_to_ned
 
 
 def frd_rates_to_flu(rates):

@@ -16,7 +16,7 @@ import numpy as np
 #: A drone name: a letter, then letters, digits or underscores (it becomes the ``/<drone>/``
 #: namespace of the drone's topics).
 DRONE_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
-_DRONE_RULE = 'a letter, then letters, digits or underscores'
+_DRONE_RULE = 'drone names are a letter, then letters, digits or underscores'
 
 
 def is_number(value):
@@ -89,10 +89,9 @@ def integer(name, value, minimum=None):
 
     Parameters
     ----------
-    name : str
-        The argument's name, for the message.
-    value : object
-        The value to check (an int or numpy integer, not a bool, not a float).
+    name, value : str, object
+        The argument's name (for the message); the value to check (an int or numpy
+        integer, not a bool, not a float).
     minimum : int, optional
         The smallest value accepted.
 
@@ -113,10 +112,8 @@ def finite_array(name, value, shape=None):
 
     Parameters
     ----------
-    name : str
-        The argument's name, for the message.
-    value : array_like
-        Numbers (no bools, no strings).
+    name, value : str, array_like
+        The argument's name (for the message); numbers (no bools, no strings).
     shape : tuple of (int or None), optional
         The shape required; ``None`` in a place accepts any length there.
 
@@ -142,10 +139,8 @@ def finite_vector(name, value, length):
 
     Parameters
     ----------
-    name : str
-        The argument's name, for the message.
-    value : array_like
-        The numbers.
+    name, value : str, array_like
+        The argument's name (for the message); the numbers.
     length : int
         How many there must be.
 
@@ -164,10 +159,8 @@ def points(name, value, n=None):
 
     Parameters
     ----------
-    name : str
-        The argument's name, for the message.
-    value : array_like
-        The points.
+    name, value : str, array_like
+        The argument's name (for the message); the points.
     n : int, optional
         How many points there must be (any number when omitted).
 
@@ -183,10 +176,8 @@ def drone_name(name, value):
 
     Parameters
     ----------
-    name : str
-        The argument's name, for the message.
-    value : object
-        The candidate drone name.
+    name, value : str, object
+        The argument's name (for the message); the candidate drone name.
 
     Returns
     -------
@@ -202,10 +193,8 @@ def drone_names(name, values):
 
     Parameters
     ----------
-    name : str
-        The argument's name, for the message.
-    values : iterable of str
-        The drone names, in order.
+    name, values : str, iterable of str
+        The argument's name (for the message); the drone names, in order.
 
     Returns
     -------

@@ -3,7 +3,7 @@ import math
 from formation_core.ned import (ENU_NED, enu_euler_to_ned, enu_to_ned, euler_from_quaternion,
                                 euler_from_rotation, FLU_FRD, frd_rates_to_flu, ned_euler_to_enu,
                                 ned_to_enu, quaternion_from_euler, rotation_from_euler,
-                                wrap_angle)
+                                wrap_angle, yaw_enu_to_ned, yaw_ned_to_enu)
 import numpy as np
 import pytest
 
@@ -71,3 +71,12 @@ def test_zero_quaternion_is_rejected():
 
 def test_body_rates_flip_pitch_and_yaw():
     np.testing.assert_array_equal(frd_rates_to_flu([0.1, 0.2, 0.3]), [0.1, -0.2, -0.3])
+
+
+@pytest.mark.parametrize('enu, ned', [(0.0, math.pi / 2), (math.pi / 2, 0.0),
+                                      (math.pi, -math.pi / 2), (-math.pi / 2, -math.pi)])
+def test_yaw_conversion_is_the_euler_one_and_an_involution(enu, ned):
+    assert yaw_enu_to_ned(enu) == pytest.approx(ned)
+    assert yaw_ned_to_enu(ned) == pytest.approx(wrap_angle(enu))
+    assert yaw_enu_to_ned(enu) == ned_euler_to_enu(0.0, 0.0, enu)[2]
+    assert -math.pi <= yaw_enu_to_ned(enu + 8 * math.pi) < math.pi

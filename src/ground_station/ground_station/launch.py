@@ -16,7 +16,6 @@ import os
 import shutil
 import sys
 import tempfile
-from urllib.parse import urlparse
 
 import yaml
 
@@ -62,14 +61,15 @@ UWB_SUBSCRIBERS = ('rpt_controller', 'team_controller', 'supervisor', 'recorder'
 
 
 def sim_port(url):
-    """The UDP port of a bridge URL (``udpout:HOST:PORT`` / ``udpin:HOST:PORT``)."""
-    kind, _, rest = url.partition(':')
-    if kind not in ('udpout', 'udpin', 'udp'):
+    """The UDP port of a bridge URL (``udpout:HOST:PORT`` / ``udpin:HOST:PORT``).
+
+    Parsed by ``formation_core.mavlink.parse_url`` (``ValueError`` naming a bad URL).
+    """
+    from formation_core.mavlink import parse_url    # pymavlink: only when a team is launched
+    link = parse_url(url)
+    if link.kind not in ('udpout', 'udpin'):
         raise ValueError(f'{url}: the simulator needs udpout:/udpin: MAVLink URLs')
-    port = urlparse('//' + rest).port
-    if port is None:
-        raise ValueError(f'{url}: no port in the MAVLink URL')
-    return port
+    return link.port
 
 
 def team_values(team, drone=None):

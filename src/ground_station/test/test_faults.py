@@ -388,56 +388,44 @@ def test_a_killed_controller_holds_the_team_and_its_restart_flies_on(team):
     recover_and_switch(team, start, 'controller killed')
 
 
-def test_a_killed_planner_leaves_the_team_hovering_and_its_restart_plans_the_switch(team):
+def kill_mid_switch_and_restart(team, node, label, published, waited_for, timeout, figure):
+    """Kill pipeline stage ``node`` mid-switch: the team hovers; restarted, it serves the switch.
+
+    Planning 3 drones takes well under a second: to die surely mid-switch the stage is frozen
+    (SIGSTOP) before the switch is asked for, and killed once ``published()`` (its input,
+    delivered) has grown; nothing of the switch may be published until it is restarted.
+    """
     start = time.time()
-    before = len(team.truth.goals)
-    # planning 3 drones takes well under a second: to die surely mid-switch the planner is
-    # frozen (SIGSTOP) before the switch is asked for, and killed once the goals are out (its
-    # goals delivered, nothing published)
-    team.killed = ['orca_planner']
-    os.killpg(team.processes['orca_planner'].pid, signal.SIGSTOP)
+    before = len(published())
+    team.killed = [node]
+    os.killpg(team.processes[node].pid, signal.SIGSTOP)
     process, switch_id = start_switch(team, *ROTATION)
-    team.wait(lambda: len(team.truth.goals) > before, 30.0, 'the goals of the switch')
+    team.wait(lambda: len(published()) > before, timeout, waited_for)
     time.sleep(0.5)
-    killed = team.kill('orca_planner')
+    killed = team.kill(node)
     time.sleep(3.0)
-    assert latest_switch(team).switch_id < switch_id, 'the killed planner still published'
+    assert latest_switch(team).switch_id < switch_id, f'the killed {label} still published'
     assert np.all(team.truth.speeds() < 0.3), 'the team moved without a plan'
     assert team.healthy()
-    team.start('orca_planner')
+    team.start(node)
     team.killed = []
     flown = fly_to_the_end(team, switch_id)
     assert flown.switch_id == switch_id
     out, err = process.communicate(timeout=60)
     assert process.returncode == 0, out + err
-    report('planner', kill_to_planned=stamp_seconds(flown.header.stamp) - killed)
-    judge(team, start, 'planner killed')
-    recover_and_switch(team, start, 'planner killed')
+    report(label, **{figure: stamp_seconds(flown.header.stamp) - killed})
+    judge(team, start, f'{label} killed')
+    recover_and_switch(team, start, f'{label} killed')
+
+
+def test_a_killed_planner_leaves_the_team_hovering_and_its_restart_plans_the_switch(team):
+    kill_mid_switch_and_restart(team, 'orca_planner', 'planner', lambda: team.truth.goals,
+                                'the goals of the switch', 30.0, 'kill_to_planned')
 
 
 def test_a_killed_smoother_leaves_the_team_hovering_and_its_restart_smooths_the_switch(team):
-    start = time.time()
-    before = len(team.truth.nominal)
-    # frozen before the switch is asked for, killed once the planner's nominal plan is out
-    team.killed = ['spline_smoother']
-    os.killpg(team.processes['spline_smoother'].pid, signal.SIGSTOP)
-    process, switch_id = start_switch(team, *ROTATION)
-    team.wait(lambda: len(team.truth.nominal) > before, 60.0, 'the nominal plan of the switch')
-    time.sleep(0.5)
-    killed = team.kill('spline_smoother')
-    time.sleep(3.0)
-    assert latest_switch(team).switch_id < switch_id, 'the killed smoother still published'
-    assert np.all(team.truth.speeds() < 0.3), 'the team moved without a plan'
-    assert team.healthy()
-    team.start('spline_smoother')
-    team.killed = []
-    flown = fly_to_the_end(team, switch_id)
-    assert flown.switch_id == switch_id
-    out, err = process.communicate(timeout=60)
-    assert process.returncode == 0, out + err
-    report('smoother', kill_to_smoothed=stamp_seconds(flown.header.stamp) - killed)
-    judge(team, start, 'smoother killed')
-    recover_and_switch(team, start, 'smoother killed')
+    kill_mid_switch_and_restart(team, 'spline_smoother', 'smoother', lambda: team.truth.nominal,
+                                'the nominal plan of the switch', 60.0, 'kill_to_smoothed')
 
 
 def test_a_killed_recorder_changes_nothing_in_flight_and_leaves_a_readable_bag(team):

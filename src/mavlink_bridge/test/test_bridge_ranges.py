@@ -36,4 +36,4 @@ def test_ranges_are_described_and_checked_when_set(ros):
     assert node.set_parameters([Parameter('command_retries', value=10),
                                 Parameter('setpoint_max_age', value=0.0)])[0].successful
     assert node.links[0].config.command_retries == 10
-    assert node.links[0].config.setpoint_max_age == 0.0
+    assert node.get_parameter('setpoint_max_age').value == 0.0

@@ -41,7 +41,6 @@ forgotten.
 """
 
 import math
-import re
 import sys
 import threading
 import time
@@ -64,14 +63,13 @@ from formation_msgs.msg import (FormationGoals, PlanStatus, SampledReference, Te
                                 TeamHold, TrajectorySet, VehicleState)
 from formation_msgs.srv import ListPatterns, SwitchFormation
 
-from formation_core import ros, topics
+from formation_core import ros, topics, validate
 from formation_core.conversions import (curve_from_msg, plan_status, point_msgs, points_array,
                                         seconds_stamp, stamp_seconds, vector_msgs)
 from formation_core.hold import stop_point
 from formation_core.model import Limits, Room, Vehicle, SMOOTH_DT
 from pattern_server import switch
 
-_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _POSITIVE = ('radius', 'half_height', 'v_h', 'a_h', 'v_v', 'a_v', 'pose_timeout', 'pose_window',
              'response_timeout', 'default_scale', 'angular_velocity_max',
              'angular_acceleration_max', 'angular_jerk_max', 'reference_dt',
@@ -84,14 +82,10 @@ def _check_parameter(parameter):
     """Why a parameter value is unacceptable, or None."""
     name, value = parameter.name, parameter.value
     if name == 'drones':
-        names = list(value)
-        if not names:
-            return 'drones must name at least one drone'
-        bad = [n for n in names if not _NAME.match(n)]
-        if bad:
-            return f'drone names must be letters, digits and underscores: {bad}'
-        if len(set(names)) != len(names):
-            return f'drone names must be unique: {names}'
+        try:
+            validate.drone_names('drones', value)     # the team config's rule
+        except ValueError as error:
+            return str(error)
     elif name in _POSITIVE:
         if not math.isfinite(value) or value <= 0.0:
             return f'{name} must be a positive finite number, got {value}'

@@ -15,7 +15,6 @@ Run: ``install/rpt_controller/lib/rpt_controller/rpt_controller --ros-args -p dr
 """
 
 import math
-import re
 import sys
 
 import numpy as np
@@ -23,7 +22,7 @@ import numpy as np
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from formation_core import ros, topics
+from formation_core import ros, topics, validate
 from formation_core.conversions import curve_from_msg, seconds_stamp, stamp_seconds
 from formation_core.flatness import ActuatorLimits, GRAVITY
 from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
@@ -32,7 +31,6 @@ from geometry_msgs.msg import AccelStamped, PoseStamped
 from rpt_controller.rpt import CommandLimits, HORIZONTAL, RptGains, VERTICAL
 from rpt_controller.tracker import Tracker, TrackerConfig
 
-_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 
 # parameter name -> (default, description); every one typed by its default
 PARAMETERS = {
@@ -216,9 +214,7 @@ class RptController(Node):
     def __init__(self, drone=None, **kwargs):
         if drone is None:
             drone = _drone_from(kwargs.get('parameter_overrides'), sys.argv)
-        if not isinstance(drone, str) or not _NAME.match(drone):
-            raise ValueError(f'drone must be a name of letters, digits and underscores starting '
-                             f'with a letter, got {drone!r}')
+        validate.drone_name('drone', drone)       # the team config's rule (ValueError)
         super().__init__(f'rpt_controller_{drone}', **kwargs)
         for name, (default, description) in PARAMETERS.items():
             self.declare_parameter(name, default if name != 'drone' else drone,

@@ -28,7 +28,6 @@ Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
 """
 
 import math
-import re
 import sys
 
 from rclpy.exceptions import ParameterException
@@ -37,7 +36,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from formation_core import ros, topics
+from formation_core import ros, topics, validate
 from formation_core.conversions import seconds_stamp, stamp_seconds
 from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
 from geometry_msgs.msg import AccelStamped, PoseStamped
@@ -47,7 +46,6 @@ from rpt_controller.rpt_controller_node import (config_from, log_events, PARAMET
                                                 trajectory_for)
 from rpt_controller.team import TeamTracker
 
-_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 
 #: the team node's own parameters; the rest are rpt_controller's but ``drone``
 TEAM_PARAMETERS = {
@@ -86,11 +84,7 @@ class TeamController(Node):
             drones = []
         if not drones:
             raise ValueError('drones must name at least one drone (-p "drones:=[drone_0]")')
-        bad = [d for d in drones if not isinstance(d, str) or not _NAME.match(d)]
-        if bad:
-            raise ValueError(f'drone names must be letters, digits and underscores starting '
-                             f'with a letter, got {bad}')
-        self.drones = drones
+        self.drones = validate.drone_names('drones', drones)     # the team config's rule
         self.values = {name: self.get_parameter(name).value for name in SHARED}
         self.status_rate = self._status_rate(self.get_parameter('status_rate').value)
         self.executor_kind = self.get_parameter('executor').value

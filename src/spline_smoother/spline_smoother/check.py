@@ -441,7 +441,18 @@ def _pair_dist(a, b):
     return horizontal[:, 0], vertical[:, 0]
 
 
-def _limits(limits):
+def as_limits(limits):
+    """``limits`` as ``formation_core.model.Limits``.
+
+    Parameters
+    ----------
+    limits : Limits, dict or sequence of 4 floats
+        ``v_h, a_h, v_v, a_v`` (m/s, m/s^2) in any of these forms.
+
+    Returns
+    -------
+    formation_core.model.Limits
+    """
     if isinstance(limits, Limits):
         return limits
     if isinstance(limits, dict):
@@ -529,7 +540,7 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
         raise ValueError(f'half_height must be positive and finite, got {half_height!r}')
     if not np.isfinite(dt) or dt <= 0 or not np.isfinite(tolerance) or tolerance <= 0:
         raise ValueError('dt and tolerance must be positive')
-    limits = _limits(limits)
+    limits = as_limits(limits)
     if names is None and isinstance(trajectories, (list, tuple)) and all(
             isinstance(item, dict) and isinstance(item.get('drone'), str)
             for item in trajectories):

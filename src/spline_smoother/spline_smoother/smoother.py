@@ -515,7 +515,7 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
     """
     times, positions = _validate(times, positions)
     if not isinstance(limits, Limits):
-        limits = checker._limits(limits)
+        limits = checker.as_limits(limits)
     n = positions.shape[1]
     names = [f'drone_{i}' for i in range(n)] if names is None else list(names)
     if len(names) != n:

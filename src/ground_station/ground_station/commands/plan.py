@@ -126,7 +126,7 @@ def pattern_goals(text, n, radius, half_height, room):
         raise CommandError('patterns need the pattern_server package, which is not installed; '
                            'use --starts/--goals') from None
     name, values = parse_pattern(text)
-    center = [values.get(axis, default) for axis, default in zip('xyz', (3.5, 8.0, 3.0))]
+    center = [values.get(axis, default) for axis, default in zip('xyz', Room().center.tolist())]
     try:
         goals = static_goals(name, n, scale=values.get('scale', 1.0), center=tuple(center),
                              yaw=math.radians(values.get('yaw', 0.0)),
