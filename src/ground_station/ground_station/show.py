@@ -236,7 +236,7 @@ class Show:
         from formation_msgs.msg import TeamHealth, TrajectorySet, VehicleState
         from formation_testing.harness import RosHarness
         from nav_msgs.msg import Odometry
-        from formation_core import ros
+        from formation_core.ros import LATCHED
         from rclpy.qos import qos_profile_sensor_data
         self.ros = RosHarness()
         self.states, self.truth = {}, {}
@@ -249,9 +249,8 @@ class Show:
             self.ros.helper.create_subscription(
                 Odometry, topics.mavlink_odom(name),
                 lambda m, d=name: self.truth.__setitem__(d, m), qos_profile_sensor_data)
-        latched = ros.LATCHED
-        self.trajectories = self.ros.collect(TrajectorySet, topics.TRAJECTORIES, latched)
-        self.health = self.ros.collect(TeamHealth, topics.HEALTH, latched)
+        self.trajectories = self.ros.collect(TrajectorySet, topics.TRAJECTORIES, LATCHED)
+        self.health = self.ros.collect(TeamHealth, topics.HEALTH, LATCHED)
 
     def wait(self, predicate, timeout, what):
         deadline = time.monotonic() + timeout
