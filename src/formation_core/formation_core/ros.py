@@ -52,6 +52,9 @@ STATE = reliable(1)
 #: Poses, setpoints, odometry.
 SENSOR = qos_profile_sensor_data
 
+#: The upper end of a "finite, >= low" range (rclpy's ranges are closed, so inf is refused).
+FINITE = sys.float_info.max
+
 #: Exit status of a node that could not start (bad parameter, bad config, port in use).
 EXIT_START_FAILED = 1
 

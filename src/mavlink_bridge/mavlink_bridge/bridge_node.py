@@ -81,8 +81,7 @@ FAILSAFES = {
 POSITION_TOPICS = {'uwb': topics.uwb_pose, 'odometry': lambda d: f'/{d}/external_nav/odom'}
 
 
-#: The upper end of a "finite, >= low" range (rclpy ranges are closed: inf is refused).
-_FINITE = sys.float_info.max
+_FINITE = ros.FINITE
 
 
 def _fixed(**limits):

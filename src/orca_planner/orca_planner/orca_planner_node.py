@@ -48,7 +48,11 @@ from formation_msgs.msg import FormationGoals, NominalPath, NominalPlan, PlanSta
 from orca_planner import checks, orca, reference
 
 _POSITIVE = ('dt', 'tau', 'radius', 'half_height', 'v_h', 'v_v', 'time_limit', 'start_radius')
-_NON_NEGATIVE = ('margin', 'perturbation', 'bias')
+
+
+def _non_negative():
+    """A descriptor of a finite value >= 0 (rclpy checks the range before the callback)."""
+    return ros.descriptor('>= 0 and finite', low=0.0, high=ros.FINITE)
 
 
 class RejectedGoals(ValueError):
@@ -60,19 +64,15 @@ def check_parameter(name, value, current):
 
     ``current`` maps the other parameters to their values (for ``tau >= dt``).
     """
-    if name in _POSITIVE or name in _NON_NEGATIVE:
+    if name in _POSITIVE:      # (0, inf): an open end, which a descriptor range cannot say
         if not math.isfinite(value):
             return f'{name} must be finite, got {value}'
-        if name in _POSITIVE and value <= 0.0:
+        if value <= 0.0:
             return f'{name} must be positive, got {value}'
-        if value < 0.0:
-            return f'{name} must not be negative, got {value}'
         if name == 'tau' and value < current['dt']:
             return f'tau ({value} s) must be at least dt ({current["dt"]} s)'
         if name == 'dt' and value > current['tau']:
             return f'dt ({value} s) must not exceed tau ({current["tau"]} s)'
-    elif name == 'seed' and value < 0:
-        return f'seed must be non-negative, got {value}'
     elif name == 'room':
         try:
             Room.from_bounds(value)
@@ -94,11 +94,12 @@ class OrcaPlannerNode(Node):
         self.declare_parameter('half_height', vehicle.half_height)
         self.declare_parameter('v_h', limits.v_h)
         self.declare_parameter('v_v', limits.v_v)
-        self.declare_parameter('seed', 0)
+        seed_range = ros.descriptor('random seed', low=0, high=2 ** 63 - 1, integer=True)
+        self.declare_parameter('seed', 0, seed_range)
         self.declare_parameter('time_limit', 120.0)
-        self.declare_parameter('margin', orca.DEFAULT_MARGIN)
-        self.declare_parameter('perturbation', orca.DEFAULT_PERTURBATION)
-        self.declare_parameter('bias', orca.DEFAULT_BIAS)
+        self.declare_parameter('margin', orca.DEFAULT_MARGIN, _non_negative())
+        self.declare_parameter('perturbation', orca.DEFAULT_PERTURBATION, _non_negative())
+        self.declare_parameter('bias', orca.DEFAULT_BIAS, _non_negative())
         self.declare_parameter('check_room', True)
         self.declare_parameter('room', [float(v) for v in Room().bounds])
         # a start may be this close to a wall (the vehicle's physical radius; the drone then

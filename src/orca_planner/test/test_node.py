@@ -297,3 +297,17 @@ def test_the_installed_node_plans_across_processes(ros, processes):
     assert statuses[-1].ok
     out, err = ProcessGroup.stop(planner)
     assert "switch 30 ('test')" in out + err
+
+
+def test_simple_ranges_are_in_the_descriptors(ros):
+    node = OrcaPlannerNode(context=ros.context)
+    margin = node.describe_parameter('margin').floating_point_range[0]
+    assert margin.from_value == 0.0 and math.isfinite(margin.to_value)
+    assert node.describe_parameter('bias').floating_point_range[0].from_value == 0.0
+    assert node.describe_parameter('seed').integer_range[0].from_value == 0
+    for name, value in [('margin', -0.1), ('perturbation', math.inf), ('bias', math.nan),
+                        ('seed', -1)]:
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and name in result.reason, (name, result.reason)
+    assert node.set_parameters([Parameter('margin', value=0.0)])[0].successful
+    node.destroy_node()

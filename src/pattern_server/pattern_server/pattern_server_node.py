@@ -78,6 +78,12 @@ _STAGES = {PlanStatus.STAGE_PATTERN: 'pattern_server', PlanStatus.STAGE_PLANNER:
            PlanStatus.STAGE_SMOOTHER: 'spline_smoother'}
 
 
+def _finite(low=-ros.FINITE):
+    """A descriptor of a finite value >= ``low`` (rclpy checks it before the callback)."""
+    return ros.descriptor(f'finite, >= {low:g}' if low > -ros.FINITE else 'finite', low=low,
+                          high=ros.FINITE)
+
+
 def _check_parameter(parameter):
     """Why a parameter value is unacceptable, or None."""
     name, value = parameter.name, parameter.value
@@ -94,14 +100,10 @@ def _check_parameter(parameter):
             Room.from_bounds(value)
         except ValueError as error:
             return f'room: {error}'
-    elif name in ('default_height', 'rotation_angle', 'spiral_angle'):
-        if not math.isfinite(value):
-            return f'{name} must be finite, got {value}'
-        if name != 'default_height' and value == 0.0:
-            return f'{name} must not be 0'
-    elif name in ('spiral_climb', 'hold_tolerance'):
-        if not math.isfinite(value) or value < 0.0:
-            return f'{name} must be finite and >= 0, got {value}'
+    # default_height, rotation_angle, spiral_angle (finite), spiral_climb, hold_tolerance
+    # (finite, >= 0): ranges in their descriptors
+    elif name in ('rotation_angle', 'spiral_angle') and value == 0.0:
+        return f'{name} must not be 0'
     elif name == 'figure_eight_size':
         values = list(value)
         if len(values) != 2 or not all(math.isfinite(v) and v > 0 for v in values):
@@ -137,17 +139,17 @@ class PatternServer(Node):
         self.declare_parameter('response_timeout', 60.0)
         self.declare_parameter('wait_for_trajectories', True)
         self.declare_parameter('default_scale', 1.0)
-        self.declare_parameter('default_height', 3.0)
-        self.declare_parameter('rotation_angle', math.radians(240.0))
+        self.declare_parameter('default_height', 3.0, _finite())
+        self.declare_parameter('rotation_angle', math.radians(240.0), _finite())
         self.declare_parameter('angular_velocity_max', 0.4)
         self.declare_parameter('angular_acceleration_max', 1.0)
         self.declare_parameter('angular_jerk_max', 1.0)
         self.declare_parameter('figure_eight_size', [4.0, 1.5])
-        self.declare_parameter('spiral_angle', 2.0 * math.pi)
-        self.declare_parameter('spiral_climb', 1.0)
+        self.declare_parameter('spiral_angle', 2.0 * math.pi, _finite())
+        self.declare_parameter('spiral_climb', 1.0, _finite(low=0.0))
         self.declare_parameter('reference_dt', SMOOTH_DT)
         self.declare_parameter('pose_window', 0.5)
-        self.declare_parameter('hold_tolerance', 0.5)
+        self.declare_parameter('hold_tolerance', 0.5, _finite(low=0.0))
         self.declare_parameter('vehicle_state_timeout', 3.0)
         self.declare_parameter('require_health', True)
         self.declare_parameter('health_timeout', 1.0)

@@ -427,3 +427,15 @@ def test_after_a_team_hold_the_team_starts_from_where_the_hold_stopped_it(ros):
     assert response.accepted, response.message
     ros.wait_for(lambda: goals, WAIT, 'the goals')
     np.testing.assert_allclose(points_array(goals[-1].starts), stops, atol=1e-9)
+
+
+def test_simple_ranges_are_in_the_descriptors(ros):
+    server = make_server(ros)
+    climb = server.describe_parameter('spiral_climb').floating_point_range[0]
+    assert climb.from_value == 0.0 and math.isfinite(climb.to_value)
+    for name, value in [('spiral_climb', -1.0), ('hold_tolerance', math.inf),
+                        ('default_height', math.nan), ('rotation_angle', 0.0),
+                        ('spiral_angle', -math.inf)]:
+        result = server.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and name in result.reason, (name, result.reason)
+    assert server.set_parameters([Parameter('default_height', value=-1.0)])[0].successful
