@@ -37,14 +37,10 @@ import time
 import traceback
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import plan_status, point_msgs, points_array
 from formation_core.model import Limits, Room, Vehicle
 from formation_msgs.msg import FormationGoals, NominalPath, NominalPlan, PlanStatus
@@ -52,7 +48,11 @@ from formation_msgs.msg import FormationGoals, NominalPath, NominalPlan, PlanSta
 from orca_planner import checks, orca, reference
 
 _POSITIVE = ('dt', 'tau', 'radius', 'half_height', 'v_h', 'v_v', 'time_limit', 'start_radius')
-_NON_NEGATIVE = ('margin', 'perturbation', 'bias')
+
+
+def _non_negative():
+    """A descriptor of a finite value >= 0 (rclpy checks the range before the callback)."""
+    return ros.descriptor('>= 0 and finite', low=0.0, high=ros.FINITE)
 
 
 class RejectedGoals(ValueError):
@@ -64,19 +64,15 @@ def check_parameter(name, value, current):
 
     ``current`` maps the other parameters to their values (for ``tau >= dt``).
     """
-    if name in _POSITIVE or name in _NON_NEGATIVE:
+    if name in _POSITIVE:      # (0, inf): an open end, which a descriptor range cannot say
         if not math.isfinite(value):
             return f'{name} must be finite, got {value}'
-        if name in _POSITIVE and value <= 0.0:
+        if value <= 0.0:
             return f'{name} must be positive, got {value}'
-        if value < 0.0:
-            return f'{name} must not be negative, got {value}'
         if name == 'tau' and value < current['dt']:
             return f'tau ({value} s) must be at least dt ({current["dt"]} s)'
         if name == 'dt' and value > current['tau']:
             return f'dt ({value} s) must not exceed tau ({current["tau"]} s)'
-    elif name == 'seed' and value < 0:
-        return f'seed must be non-negative, got {value}'
     elif name == 'room':
         try:
             Room.from_bounds(value)
@@ -98,20 +94,18 @@ class OrcaPlannerNode(Node):
         self.declare_parameter('half_height', vehicle.half_height)
         self.declare_parameter('v_h', limits.v_h)
         self.declare_parameter('v_v', limits.v_v)
-        self.declare_parameter('seed', 0)
+        seed_range = ros.descriptor('random seed', low=0, high=2 ** 63 - 1, integer=True)
+        self.declare_parameter('seed', 0, seed_range)
         self.declare_parameter('time_limit', 120.0)
-        self.declare_parameter('margin', orca.DEFAULT_MARGIN)
-        self.declare_parameter('perturbation', orca.DEFAULT_PERTURBATION)
-        self.declare_parameter('bias', orca.DEFAULT_BIAS)
+        self.declare_parameter('margin', orca.DEFAULT_MARGIN, _non_negative())
+        self.declare_parameter('perturbation', orca.DEFAULT_PERTURBATION, _non_negative())
+        self.declare_parameter('bias', orca.DEFAULT_BIAS, _non_negative())
         self.declare_parameter('check_room', True)
         self.declare_parameter('room', [float(v) for v in Room().bounds])
         # a start may be this close to a wall (the vehicle's physical radius; the drone then
         # flies away from the wall first); goals and the rest of the plan keep ``radius``
         self.declare_parameter('start_radius', vehicle.radius)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        status_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.VOLATILE)
+        latched, status_qos = ros.LATCHED, ros.STATUS
         self.plan_publisher = self.create_publisher(NominalPlan, topics.NOMINAL, latched)
         self.status_publisher = self.create_publisher(PlanStatus, topics.PLAN_STATUS,
                                                       status_qos)
@@ -265,28 +259,8 @@ def check_room(room, times, positions, radius, names, start_radius=None):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
-    # context stays valid until the node is destroyed (no publish on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = OrcaPlannerNode()
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
-        # while nothing arrives
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # a bad override: one line, exit 1 (formation_core.ros.run_node)
+    return ros.run_node('orca_planner', OrcaPlannerNode, args, prefix='bad parameter: ')
 
 
 if __name__ == '__main__':

@@ -1,6 +1,7 @@
 """The orca_planner node over real DDS: goals in, verified NominalPlan and PlanStatus out."""
 
 import math
+import subprocess
 
 import numpy as np
 import pytest
@@ -264,6 +265,17 @@ def test_parameters_are_validated(ros):
         OrcaPlannerNode(context=ros.context, parameter_overrides=[Parameter('v_h', value=0.0)])
 
 
+@pytest.mark.parametrize('override, name', [('dt:=-0.25', 'dt'), ('v_h:=0.0', 'v_h'),
+                                            ('seed:=1.5', 'seed')])
+def test_the_executable_exits_with_one_line_on_a_bad_override(override, name):
+    result = subprocess.run([executable('orca_planner', 'orca_planner'), '--ros-args',
+                             '-p', override], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('orca_planner: bad parameter: '), lines
+    assert name in lines[0] and 'Traceback' not in result.stderr
+
+
 def test_the_installed_node_plans_across_processes(ros, processes):
     # the executable `ros2 run orca_planner orca_planner` would start, with a parameter
     planner = processes.start([executable('orca_planner', 'orca_planner'), '--ros-args',
@@ -285,3 +297,17 @@ def test_the_installed_node_plans_across_processes(ros, processes):
     assert statuses[-1].ok
     out, err = ProcessGroup.stop(planner)
     assert "switch 30 ('test')" in out + err
+
+
+def test_simple_ranges_are_in_the_descriptors(ros):
+    node = OrcaPlannerNode(context=ros.context)
+    margin = node.describe_parameter('margin').floating_point_range[0]
+    assert margin.from_value == 0.0 and math.isfinite(margin.to_value)
+    assert node.describe_parameter('bias').floating_point_range[0].from_value == 0.0
+    assert node.describe_parameter('seed').integer_range[0].from_value == 0
+    for name, value in [('margin', -0.1), ('perturbation', math.inf), ('bias', math.nan),
+                        ('seed', -1)]:
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and name in result.reason, (name, result.reason)
+    assert node.set_parameters([Parameter('margin', value=0.0)])[0].successful
+    node.destroy_node()

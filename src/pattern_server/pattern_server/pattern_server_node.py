@@ -41,7 +41,6 @@ forgotten.
 """
 
 import math
-import re
 import sys
 import threading
 import time
@@ -50,13 +49,10 @@ from functools import partial
 
 import numpy as np
 
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -67,14 +63,13 @@ from formation_msgs.msg import (FormationGoals, PlanStatus, SampledReference, Te
                                 TeamHold, TrajectorySet, VehicleState)
 from formation_msgs.srv import ListPatterns, SwitchFormation
 
-from formation_core import topics
+from formation_core import ros, topics, validate
 from formation_core.conversions import (curve_from_msg, plan_status, point_msgs, points_array,
                                         seconds_stamp, stamp_seconds, vector_msgs)
 from formation_core.hold import stop_point
 from formation_core.model import Limits, Room, Vehicle, SMOOTH_DT
 from pattern_server import switch
 
-_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _POSITIVE = ('radius', 'half_height', 'v_h', 'a_h', 'v_v', 'a_v', 'pose_timeout', 'pose_window',
              'response_timeout', 'default_scale', 'angular_velocity_max',
              'angular_acceleration_max', 'angular_jerk_max', 'reference_dt',
@@ -83,18 +78,20 @@ _STAGES = {PlanStatus.STAGE_PATTERN: 'pattern_server', PlanStatus.STAGE_PLANNER:
            PlanStatus.STAGE_SMOOTHER: 'spline_smoother'}
 
 
+def _finite(low=-ros.FINITE):
+    """A descriptor of a finite value >= ``low`` (rclpy checks it before the callback)."""
+    return ros.descriptor(f'finite, >= {low:g}' if low > -ros.FINITE else 'finite', low=low,
+                          high=ros.FINITE)
+
+
 def _check_parameter(parameter):
     """Why a parameter value is unacceptable, or None."""
     name, value = parameter.name, parameter.value
     if name == 'drones':
-        names = list(value)
-        if not names:
-            return 'drones must name at least one drone'
-        bad = [n for n in names if not _NAME.match(n)]
-        if bad:
-            return f'drone names must be letters, digits and underscores: {bad}'
-        if len(set(names)) != len(names):
-            return f'drone names must be unique: {names}'
+        try:
+            validate.drone_names('drones', value)     # the team config's rule
+        except ValueError as error:
+            return str(error)
     elif name in _POSITIVE:
         if not math.isfinite(value) or value <= 0.0:
             return f'{name} must be a positive finite number, got {value}'
@@ -103,14 +100,10 @@ def _check_parameter(parameter):
             Room.from_bounds(value)
         except ValueError as error:
             return f'room: {error}'
-    elif name in ('default_height', 'rotation_angle', 'spiral_angle'):
-        if not math.isfinite(value):
-            return f'{name} must be finite, got {value}'
-        if name != 'default_height' and value == 0.0:
-            return f'{name} must not be 0'
-    elif name in ('spiral_climb', 'hold_tolerance'):
-        if not math.isfinite(value) or value < 0.0:
-            return f'{name} must be finite and >= 0, got {value}'
+    # default_height, rotation_angle, spiral_angle (finite), spiral_climb, hold_tolerance
+    # (finite, >= 0): ranges in their descriptors
+    elif name in ('rotation_angle', 'spiral_angle') and value == 0.0:
+        return f'{name} must not be 0'
     elif name == 'figure_eight_size':
         values = list(value)
         if len(values) != 2 or not all(math.isfinite(v) and v > 0 for v in values):
@@ -146,27 +139,22 @@ class PatternServer(Node):
         self.declare_parameter('response_timeout', 60.0)
         self.declare_parameter('wait_for_trajectories', True)
         self.declare_parameter('default_scale', 1.0)
-        self.declare_parameter('default_height', 3.0)
-        self.declare_parameter('rotation_angle', math.radians(240.0))
+        self.declare_parameter('default_height', 3.0, _finite())
+        self.declare_parameter('rotation_angle', math.radians(240.0), _finite())
         self.declare_parameter('angular_velocity_max', 0.4)
         self.declare_parameter('angular_acceleration_max', 1.0)
         self.declare_parameter('angular_jerk_max', 1.0)
         self.declare_parameter('figure_eight_size', [4.0, 1.5])
-        self.declare_parameter('spiral_angle', 2.0 * math.pi)
-        self.declare_parameter('spiral_climb', 1.0)
+        self.declare_parameter('spiral_angle', 2.0 * math.pi, _finite())
+        self.declare_parameter('spiral_climb', 1.0, _finite(low=0.0))
         self.declare_parameter('reference_dt', SMOOTH_DT)
         self.declare_parameter('pose_window', 0.5)
-        self.declare_parameter('hold_tolerance', 0.5)
+        self.declare_parameter('hold_tolerance', 0.5, _finite(low=0.0))
         self.declare_parameter('vehicle_state_timeout', 3.0)
         self.declare_parameter('require_health', True)
         self.declare_parameter('health_timeout', 1.0)
 
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        status_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.VOLATILE)
-        vehicle_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.VOLATILE)
+        latched, status_qos, vehicle_qos = ros.LATCHED, ros.STATUS, ros.STATE
 
         self.names = list(self.get_parameter('drones').value)
         self.poses = {}       # name -> (receipt time s, (x, y, z)) of the latest pose
@@ -335,7 +323,8 @@ class PatternServer(Node):
 
     def busy(self, now):
         """Why a new switch must wait, or None."""
-        for switch_id, (_, asked, pattern) in self.waiting.items():
+        if self.waiting:     # the first switch still awaited (at most one is: this rule)
+            switch_id, (_, asked, pattern) = next(iter(self.waiting.items()))
             timeout = self.get_parameter('response_timeout').value
             return (f'switch {switch_id} ({pattern}) is still being planned (asked '
                     f'{now - asked:.1f} s ago; its answer is awaited up to {timeout:g} s); '
@@ -481,32 +470,9 @@ class PatternServer(Node):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
-    # context stays valid until the node is destroyed (no publish on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = PatternServer()
-    except (InvalidParameterValueException, InvalidParameterTypeException, ValueError) as error:
-        print(f'pattern_server: bad parameter: {" ".join(str(error).split())}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        # a bounded wait, so that SIGINT (a KeyboardInterrupt, no rclpy handler) is seen even
-        # while nothing arrives
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return ros.run_node('pattern_server', PatternServer, args, prefix='bad parameter: ',
+                        errors=(InvalidParameterValueException, InvalidParameterTypeException,
+                                ValueError))
 
 
 if __name__ == '__main__':

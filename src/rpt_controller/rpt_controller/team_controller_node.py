@@ -28,30 +28,24 @@ Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
 """
 
 import math
-import re
 import sys
 
-import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from formation_core import topics
+from formation_core import ros, topics, validate
 from formation_core.conversions import seconds_stamp, stamp_seconds
 from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
 from geometry_msgs.msg import AccelStamped, PoseStamped
 
 from rpt_controller.rpt_controller_node import (config_from, log_events, PARAMETERS, pose_fix,
-                                                setpoint_message, spin, tracking_message,
+                                                setpoint_message, tracking_message,
                                                 trajectory_for)
 from rpt_controller.team import TeamTracker
 
-_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 
 #: the team node's own parameters; the rest are rpt_controller's but ``drone``
 TEAM_PARAMETERS = {
@@ -90,11 +84,7 @@ class TeamController(Node):
             drones = []
         if not drones:
             raise ValueError('drones must name at least one drone (-p "drones:=[drone_0]")')
-        bad = [d for d in drones if not isinstance(d, str) or not _NAME.match(d)]
-        if bad:
-            raise ValueError(f'drone names must be letters, digits and underscores starting '
-                             f'with a letter, got {bad}')
-        self.drones = drones
+        self.drones = validate.drone_names('drones', drones)     # the team config's rule
         self.values = {name: self.get_parameter(name).value for name in SHARED}
         self.status_rate = self._status_rate(self.get_parameter('status_rate').value)
         self.executor_kind = self.get_parameter('executor').value
@@ -104,13 +94,7 @@ class TeamController(Node):
         self.team = TeamTracker(drones, config_from(self.values))   # ValueError names it
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             history=HistoryPolicy.KEEP_LAST)
-        state_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.VOLATILE,
-                               history=HistoryPolicy.KEEP_LAST)
-        sensor = qos_profile_sensor_data
+        latched, state_qos, sensor = ros.LATCHED, ros.STATE, ros.SENSOR
         #: poses stored by the callbacks since the last tick, per drone
         self.inbox = [[] for _ in drones]
         self.setpoint_publishers = [
@@ -259,25 +243,15 @@ class TeamController(Node):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the loop below and the
-    # context stays valid until the node is destroyed (no publish on a shut-down context)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = TeamController()
-    except (ValueError, ParameterException) as error:
-        print(f'team_controller: bad parameter: {" ".join(str(error).split())}',
-              file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
+    return ros.run_node('team_controller', TeamController, args, prefix='bad parameter: ',
+                        make_executor=_executor)
+
+
+def _executor(node):
     if node.executor_kind == 'events':
         from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-    else:
-        executor = SingleThreadedExecutor()
-    return spin(node, executor)
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 if __name__ == '__main__':
