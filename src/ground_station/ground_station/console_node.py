@@ -14,15 +14,13 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import curve_from_msg, stamp_seconds
 from formation_msgs.msg import FormationGoals, TrajectorySet
 from formation_msgs.srv import ListPatterns
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = ros.LATCHED
 _KINDS = {ListPatterns.Response.KIND_STATIC: 'static',
           ListPatterns.Response.KIND_DYNAMIC: 'dynamic'}
 

@@ -27,16 +27,12 @@ from functools import partial
 import math
 import sys
 
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import qos_profile_sensor_data
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from visualization_msgs.msg import MarkerArray
 
-from formation_core import topics
+from formation_core import ros, topics
 from formation_core.conversions import curve_from_msg, points_array, stamp_seconds
 from formation_core.model import Room
 from formation_core.team import check_drone_names
@@ -46,14 +42,12 @@ from geometry_msgs.msg import PoseStamped
 from ground_station.markers import drone_health, keys, marker_array, path_points, plan_held, \
     STATIC_NAMESPACES, team_markers
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = ros.LATCHED
 #: The QoS of the marker topic: reliable, volatile (RViz2's marker display default; a new
 #: array every 1 / rate s, so no late-joiner history is needed), depth 10: a second of arrays
 #: kept for a subscriber that is slow to acknowledge (a recorder just matched, under load),
 #: where depth 1 would overwrite them unsent.
-MARKERS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+MARKERS_QOS = ros.reliable(10)
 
 # parameter name -> (default, description)
 PARAMETERS = {
@@ -234,30 +228,7 @@ class MarkersNode(Node):
 
 
 def main(args=None):
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in spin
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = MarkersNode()
-    except (ValueError, ParameterException) as error:
-        print(f'markers: error: {" ".join(str(error).split())}', file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 1
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        # bounded waits, so that SIGINT (a KeyboardInterrupt) is seen while nothing arrives
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return ros.run_node('markers', MarkersNode, args, prefix='error: ')
 
 
 if __name__ == '__main__':
