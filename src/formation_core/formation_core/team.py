@@ -20,6 +20,14 @@ Format (every section but ``drones`` is optional and takes the DESIGN.md default
     room: {x: [0.0, 7.0], y: [0.0, 16.0], z: [0.0, 6.0]}  # m
     parameters:                   # optional: extra ROS parameters per node name
       rpt_controller: {k_s: 50.0}
+    controller: per_drone         # optional: per_drone (one rpt_controller process per
+                                  # drone, the default) or team (one team_controller process)
+    network:                      # optional: DDS discovery of every node started from here
+      discovery_range: SUBNET     # LOCALHOST (default), SUBNET, SYSTEM_DEFAULT or OFF
+      static_peers: [10.0.0.2]    # hosts (IP or name) always contacted, unicast
+      domain_id: 7                # ROS_DOMAIN_ID, 0..232
+    show:                         # optional: what `formation show` / `fly` fly by default
+      sequence: [circle, 'rectangle:scale=1.2']   # steps NAME[:key=value,...]
 
 ``vehicle.safety_margin`` is the paper's "safety threshold": planners work with the radius
 extended by it (:attr:`Team.planning_vehicle`), so tracking errors of up to about that much per
@@ -45,10 +53,19 @@ import yaml
 from formation_core.model import Limits, Room, Vehicle
 
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
-_SECTIONS = ('drones', 'vehicle', 'limits', 'room', 'parameters', 'real', 'origin')
+_SECTIONS = ('drones', 'vehicle', 'limits', 'room', 'parameters', 'real', 'origin',
+             'controller', 'network', 'show')
 _DRONE_FIELDS = ('name', 'mavlink_url', 'sysid', 'home', 'position_source', 'uwb_topic')
 #: Where a drone's position comes from (the bridge's ``position_sources`` values).
 POSITION_SOURCES = ('uwb', 'vehicle')
+#: How the team's controllers run: one ``rpt_controller`` process per drone, or one
+#: ``team_controller`` process for every drone.
+CONTROLLERS = ('per_drone', 'team')
+#: ``ROS_AUTOMATIC_DISCOVERY_RANGE`` values (ROS 2 Jazzy).
+DISCOVERY_RANGES = ('LOCALHOST', 'SUBNET', 'SYSTEM_DEFAULT', 'OFF')
+#: Highest ``ROS_DOMAIN_ID`` (Linux; ids above 101 share ports with ephemeral ones up to 232).
+MAX_DOMAIN_ID = 232
+_PEER = re.compile(r'^[A-Za-z0-9_.:\-\[\]]+$')
 _TOPIC = re.compile(r'^/[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
 
 
@@ -108,6 +125,29 @@ class Drone:
 
 
 @dataclass(frozen=True)
+class Network:
+    """The team config's ``network`` section: how the nodes find each other over DDS.
+
+    ``None`` fields are not set by the config (the environment's value, or ROS's default,
+    stays); :func:`ground_station.launch.network_environment` turns this into environment
+    variables for every process started from the config.
+
+    Parameters
+    ----------
+    discovery_range : str or None
+        ``ROS_AUTOMATIC_DISCOVERY_RANGE``: one of :data:`DISCOVERY_RANGES`.
+    static_peers : tuple of str or None
+        ``ROS_STATIC_PEERS``: hosts (IP addresses or names) contacted by unicast.
+    domain_id : int or None
+        ``ROS_DOMAIN_ID``, 0..:data:`MAX_DOMAIN_ID`.
+    """
+
+    discovery_range: str = None
+    static_peers: tuple = None
+    domain_id: int = None
+
+
+@dataclass(frozen=True)
 class Team:
     """The team: drones, vehicle size, limits, room, and per-node extra parameters."""
 
@@ -119,6 +159,9 @@ class Team:
     safety_margin: float = 0.0
     real: bool = False
     origin: tuple = None   # (lat deg, lon deg, alt m AMSL) or None
+    controller: str = 'per_drone'   # one of CONTROLLERS
+    network: Network = Network()
+    sequence: tuple = None   # the show's default steps (``show.sequence``), or None
 
     @property
     def planning_vehicle(self):
@@ -202,6 +245,53 @@ def _origin(data, where):
         if not low <= value <= high:
             raise TeamConfigError(f'{where}.{what}: {value:g} is outside [{low:g}, {high:g}]')
     return (lat, lon, alt)
+
+
+def _network(data, where):
+    """``network``: ``{discovery_range, static_peers, domain_id}``, each optional."""
+    data = _mapping(data, where)
+    fields = ('discovery_range', 'static_peers', 'domain_id')
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise TeamConfigError(f'{where}: unknown field(s) {", ".join(unknown)} '
+                              f'(known: {", ".join(fields)})')
+    reach = data.get('discovery_range')
+    if reach is not None and reach not in DISCOVERY_RANGES:
+        raise TeamConfigError(f'{where}.discovery_range: expected one of '
+                              f'{", ".join(DISCOVERY_RANGES)}, got {reach!r}')
+    peers = data.get('static_peers')
+    if peers is not None:
+        if not isinstance(peers, (list, tuple)):
+            raise TeamConfigError(f'{where}.static_peers: expected a list of hosts (IP '
+                                  f'addresses or names), got {peers!r}')
+        for index, peer in enumerate(peers):
+            if not isinstance(peer, str) or not _PEER.match(peer):
+                raise TeamConfigError(f'{where}.static_peers[{index}]: {peer!r} is not a host '
+                                      '(an IP address or a name, no spaces or semicolons)')
+        if reach == 'OFF' and peers:
+            raise TeamConfigError(f'{where}.static_peers: discovery_range OFF discovers no '
+                                  'peer, static or not: remove one of the two')
+        peers = tuple(peers)
+    domain = data.get('domain_id')
+    if domain is not None and (isinstance(domain, bool) or not isinstance(domain, int)
+                               or not 0 <= domain <= MAX_DOMAIN_ID):
+        raise TeamConfigError(f'{where}.domain_id: expected an integer in 0..{MAX_DOMAIN_ID}, '
+                              f'got {domain!r}')
+    return Network(reach, peers, domain)
+
+
+def _show(data, where):
+    """``show``: ``{sequence: [STEP, ...]}`` (the steps' syntax is checked by the show)."""
+    data = _mapping(data, where)
+    unknown = sorted(set(data) - {'sequence'})
+    if unknown:
+        raise TeamConfigError(f'{where}: unknown field(s) {", ".join(unknown)} (known: sequence)')
+    steps = data.get('sequence')
+    if not isinstance(steps, list) or not steps \
+            or not all(isinstance(step, str) and step.strip() for step in steps):
+        raise TeamConfigError(f'{where}.sequence: expected a non-empty list of steps '
+                              f'(NAME[:key=value,...]), got {steps!r}')
+    return tuple(step.strip() for step in steps)
 
 
 def _drones(data, where, room, real=False):
@@ -300,8 +390,16 @@ def parse_team(data, source='team config'):
         raise TeamConfigError(f'{source}: real: expected true or false, got {real!r}')
     origin = _origin(data['origin'], f'{source}: origin') if data.get('origin') is not None \
         else None
+    controller = data.get('controller', 'per_drone')
+    if controller not in CONTROLLERS:
+        raise TeamConfigError(f'{source}: controller: expected one of {", ".join(CONTROLLERS)}, '
+                              f'got {controller!r}')
+    network = _network(data['network'], f'{source}: network') \
+        if data.get('network') is not None else Network()
+    sequence = _show(data['show'], f'{source}: show') if data.get('show') is not None else None
     drones = _drones(data['drones'], f'{source}: drones', room, real)
-    team = Team(drones, vehicle, limits, room, dict(parameters), margin, real, origin)
+    team = Team(drones, vehicle, limits, room, dict(parameters), margin, real, origin,
+                controller, network, sequence)
     check_layout(team, source)
     return team
 

@@ -9,6 +9,11 @@ Usage::
 
     python -m ground_station.launch NODE CONFIG [--drone D] [--output BAG]
                                     [--params-dir DIR] [--dry-run] [--ros-args ...]
+
+The config's ``network`` section (``formation_core.team.Network``) becomes the DDS discovery
+environment of the node (:func:`network_environment`): what the config sets wins over the
+environment, what it leaves out is inherited, and the discovery range is LOCALHOST when
+neither says otherwise.
 """
 
 import argparse
@@ -128,6 +133,58 @@ def node_parameters(node, team, drone=None, extra=None):
     return parameters
 
 
+#: the discovery range when neither the config nor the environment sets one
+DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
+
+
+def network_environment(team, environ=None):
+    """The DDS discovery environment variables of every process started for ``team``.
+
+    Parameters
+    ----------
+    team : formation_core.team.Team
+        Its ``network`` section: a field it sets wins over ``environ``.
+    environ : mapping, optional
+        The inherited environment (default ``os.environ``): used for what the config leaves
+        out.
+
+    Returns
+    -------
+    dict
+        ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (always: the config's, else the environment's, else
+        LOCALHOST), ``ROS_STATIC_PEERS`` (``;``-separated) and ``ROS_DOMAIN_ID`` where the
+        config or the environment has them; ``ROS_LOCALHOST_ONLY`` (deprecated, it would
+        contradict the range) maps to None: to be removed.
+    """
+    environ = os.environ if environ is None else environ
+    network = team.network
+    values = {'ROS_AUTOMATIC_DISCOVERY_RANGE': network.discovery_range
+              or environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or DEFAULT_DISCOVERY_RANGE,
+              'ROS_LOCALHOST_ONLY': None}
+    if network.static_peers is not None:
+        values['ROS_STATIC_PEERS'] = ';'.join(network.static_peers)
+    elif 'ROS_STATIC_PEERS' in environ:
+        values['ROS_STATIC_PEERS'] = environ['ROS_STATIC_PEERS']
+    if network.domain_id is not None:
+        values['ROS_DOMAIN_ID'] = str(network.domain_id)
+    elif 'ROS_DOMAIN_ID' in environ:
+        values['ROS_DOMAIN_ID'] = environ['ROS_DOMAIN_ID']
+    return values
+
+
+def apply_network(team, environ=None, values=None):
+    """Set :func:`network_environment` (or ``values``, one it returned) in ``environ``
+    (default ``os.environ``); return ``environ``."""
+    environ = os.environ if environ is None else environ
+    values = network_environment(team, environ) if values is None else values
+    for name, value in values.items():
+        if value is None:
+            environ.pop(name, None)
+        else:
+            environ[name] = value
+    return environ
+
+
 def write_parameters_file(directory, node, parameters, tag=''):
     """Write ``parameters`` as a ROS 2 parameters file; return its path."""
     os.makedirs(directory, exist_ok=True)
@@ -196,13 +253,18 @@ def main(argv=None):
     try:
         cmd = prepare(args.node, args.config, args.drone, args.output, args.params_dir,
                       ros_args)
+        team = load_team(args.config)
+        network = network_environment(team)
     except (TeamConfigError, ValueError, KeyError, FileNotFoundError) as error:
         message = error.args[0] if isinstance(error, KeyError) else error
         print(f'{args.node}: error: {message}', file=sys.stderr)
         return 1
     if args.dry_run:
         print(' '.join(cmd))
+        print('environment: ' + ' '.join(f'{name}={value}' for name, value in network.items()
+                                         if value is not None))
         return 0
+    apply_network(team, values=network)   # the node inherits it through exec
     sys.stdout.flush()
     os.execvp(cmd[0], cmd)
 

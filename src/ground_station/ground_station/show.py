@@ -3,9 +3,11 @@
 What ``formation show`` (and ``make demo``) runs:
 
 1. starts the recorder, flight_sim, mavlink_bridge, the supervisor, one rpt_controller per
-   drone, spline_smoother, orca_planner and pattern_server, each through its run script's
-   launch layer (:mod:`ground_station.launch`) with parameters from the team config, logs in
-   ``runs/<timestamp>/logs/``;
+   drone (or one team_controller: the config's ``controller: team``), spline_smoother,
+   orca_planner and pattern_server, each through its run script's launch layer
+   (:mod:`ground_station.launch`) with parameters from the team config and its ``network``
+   environment, logs in ``runs/<timestamp>/logs/``; ``skip`` leaves out nodes another host
+   runs;
 2. waits for every vehicle's MAVLink link and the supervisor's word that every drone is
    healthy, then takes the team off with the supervisor's ``/formation/takeoff`` (setpoint
    mode, arm and takeoff of every drone through the bridge);
@@ -93,10 +95,15 @@ class Show:
         Where ``<timestamp>/`` is created.
     altitude : float
         Takeoff height above home, m.
-    sequence : sequence of str
-        Pattern names to switch through.
+    sequence : sequence of str, optional
+        Steps to switch through (default: the config's ``show.sequence``, else
+        :data:`SEQUENCE`).
     say : callable
         Where progress lines go (default: printed and flushed).
+    skip : sequence of str
+        Nodes not to start (they run on another host, started there with their run scripts):
+        node names of :meth:`nodes` (``rpt_controller`` is every drone's) or labels
+        (``rpt_controller_drone_3``). The show still waits for them over DDS.
 
     :class:`Fly` is the same run on a real team: no simulator, a pre-flight check.
     """
@@ -105,9 +112,11 @@ class Show:
     name = 'show'
     #: whether the run starts flight_sim for the team
     simulated = True
+    #: the steps flown when neither the caller nor the config's ``show.sequence`` gives any
+    default_sequence = SEQUENCE
 
-    def __init__(self, config, runs_dir='runs', altitude=2.0, sequence=SEQUENCE, say=_say,
-                 settle=1.0):
+    def __init__(self, config, runs_dir='runs', altitude=2.0, sequence=None, say=_say,
+                 settle=1.0, skip=()):
         self.config = str(config)
         self.team = load_team(config)
         if self.team.real:
@@ -116,11 +125,13 @@ class Show:
         if missing:
             raise ShowError(f'{config}: drones[].home is needed for the simulator '
                             f'(missing for {", ".join(missing)})')
-        self._init(runs_dir, altitude, sequence, say, settle)
+        self._init(runs_dir, altitude, sequence, say, settle, skip)
 
-    def _init(self, runs_dir, altitude, sequence, say, settle):
+    def _init(self, runs_dir, altitude, sequence, say, settle, skip=()):
         self.run_dir = Path(runs_dir) / _timestamp()
         self.altitude = float(altitude)
+        if sequence is None:   # the config's show.sequence, else the class default
+            sequence = self.team.sequence or self.default_sequence
         self.sequence = list(sequence)
         for step in self.sequence:
             self.request(step)   # a typo fails here, before anything flies
@@ -128,6 +139,13 @@ class Show:
         self.settle = float(settle)
         self.processes = None
         self.ros = None
+        self.skip = set(skip)
+        every = {name for pair in self.nodes() for name in (pair[0], self.label(*pair))}
+        unknown = sorted(self.skip - every)
+        if unknown:
+            raise ShowError(f'--skip: {", ".join(unknown)} is not a node of this '
+                            f'{self.name} (its nodes: '
+                            f'{", ".join(self.label(*pair) for pair in self.nodes())})')
 
     # processes -------------------------------------------------------------------------
     @staticmethod
@@ -151,8 +169,26 @@ class Show:
         middle = [drone] if drone else [str(self.bag)] if node == 'recorder' else []
         return [str(script), self.config, *middle, '--params-dir', parameters]
 
+    def nodes(self):
+        """The (node, drone or None) pairs the run starts, in start order."""
+        nodes = [('recorder', None)] + [('flight_sim', None)] * self.simulated
+        nodes += [('mavlink_bridge', None), ('supervisor', None)]
+        if self.team.controller == 'team':
+            nodes += [('team_controller', None)]
+        else:
+            nodes += [('rpt_controller', name) for name in self.team.names]
+        nodes += [('spline_smoother', None), ('orca_planner', None), ('pattern_server', None)]
+        return nodes
+
+    @staticmethod
+    def label(node, drone):
+        return f'{node}_{drone}' if drone else node
+
     def start_processes(self):
         from formation_testing.processes import ProcessGroup
+        from ground_station.launch import apply_network
+        # the config's network section: this process's own ROS session and every child
+        apply_network(self.team)
         if signal.getsignal(signal.SIGINT) == signal.SIG_IGN \
                 and threading.current_thread() is threading.main_thread():
             # the nodes are stopped with SIGINT, and a child inherits an ignored SIGINT (a show
@@ -165,14 +201,16 @@ class Show:
         parameters = str(self.run_dir / 'params')
         self.processes = ProcessGroup()
         self.bag = self.run_dir / 'flight'
-        nodes = [('recorder', None)] + [('flight_sim', None)] * self.simulated
-        nodes += [('mavlink_bridge', None), ('supervisor', None)]
-        nodes += [('rpt_controller', name) for name in self.team.names]
-        nodes += [('spline_smoother', None), ('orca_planner', None), ('pattern_server', None)]
+        nodes = [(node, drone) for node, drone in self.nodes()
+                 if node not in self.skip and self.label(node, drone) not in self.skip]
+        left = [self.label(*pair) for pair in self.nodes() if pair not in nodes]
+        if left:
+            self.say(f'{self.name}: not starting {", ".join(left)} (--skip: started on '
+                     'another host with their run scripts)')
         self.named = {}
         scripted = 0
         for node, drone in nodes:
-            label = f'{node}_{drone}' if drone else node
+            label = self.label(node, drone)
             command = self.command(node, drone, parameters)
             process = self.processes.start(command, log=logs / f'{label}.log')
             self.named[label] = process
@@ -403,7 +441,7 @@ class Fly(Show):
 
     Parameters
     ----------
-    config, runs_dir, altitude, sequence, say, settle
+    config, runs_dir, altitude, sequence, say, settle, skip
         As for :class:`Show` (homes are optional: ``altitude`` is above where each
         autopilot reads its height before takeoff).
     min_battery : float
@@ -417,9 +455,11 @@ class Fly(Show):
 
     name = 'fly'
     simulated = False
+    default_sequence = ('circle',)
 
-    def __init__(self, config, runs_dir='runs', altitude=1.5, sequence=('circle',), say=_say,
-                 settle=1.0, min_battery=None, min_voltage=0.0, preflight_timeout=30.0):
+    def __init__(self, config, runs_dir='runs', altitude=1.5, sequence=None, say=_say,
+                 settle=1.0, min_battery=None, min_voltage=0.0, preflight_timeout=30.0,
+                 skip=()):
         from ground_station import preflight
         self.config = str(config)
         self.team = load_team(config)
@@ -435,7 +475,7 @@ class Fly(Show):
         self.preflight_timeout = float(preflight_timeout)
         if not (math.isfinite(self.preflight_timeout) and self.preflight_timeout > 0.0):
             raise ShowError(f'--preflight-timeout must be > 0 s, got {preflight_timeout}')
-        self._init(runs_dir, altitude, sequence, say, settle)
+        self._init(runs_dir, altitude, sequence, say, settle, skip)
 
     def connect(self):
         from formation_msgs.msg import VehicleState

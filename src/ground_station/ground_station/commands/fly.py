@@ -1,7 +1,7 @@
 """``formation fly``: fly a team of real vehicles (``real: true`` in the team config)."""
 
 from ground_station.cli import CommandError
-from ground_station.commands.show import report_result
+from ground_station.commands.show import add_skip, report_result
 
 HELP = ('fly a real team: pre-flight check, take off, switch through the patterns, land, '
         'report')
@@ -14,9 +14,9 @@ def add_arguments(parser):
     parser.add_argument('--runs-dir', default='runs', help='where runs/<timestamp>/ goes')
     parser.add_argument('--altitude', type=float, default=1.5,
                         help='takeoff height above the ground (m, default %(default)g)')
-    parser.add_argument('--sequence', nargs='+', default=['circle'], metavar='STEP',
+    parser.add_argument('--sequence', nargs='+', default=None, metavar='STEP',
                         help='patterns to switch through, each NAME[:key=value,...] '
-                        '(default: circle)')
+                        "(default: the config's show.sequence, else circle)")
     parser.add_argument('--min-battery', type=float, default=MIN_BATTERY, metavar='PERCENT',
                         help='refuse to take off with a drone charged below this (percent, '
                         'default %(default)g)')
@@ -27,6 +27,7 @@ def add_arguments(parser):
     parser.add_argument('--preflight-timeout', type=float, default=30.0, metavar='SECONDS',
                         help='how long the pre-flight check waits for every drone to pass, '
                         "from the bridge's first vehicle state (s, default %(default)g)")
+    add_skip(parser)
 
 
 def run(args):
@@ -34,7 +35,7 @@ def run(args):
     try:
         fly = Fly(args.config, args.runs_dir, args.altitude, args.sequence,
                   min_battery=args.min_battery, min_voltage=args.min_voltage,
-                  preflight_timeout=args.preflight_timeout)
+                  preflight_timeout=args.preflight_timeout, skip=args.skip)
     except ShowError as error:
         raise CommandError(str(error)) from None
     result = fly.run()

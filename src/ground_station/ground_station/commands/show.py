@@ -11,15 +11,26 @@ def add_arguments(parser):
                         help='team config with a home for every drone')
     parser.add_argument('--runs-dir', default='runs', help='where runs/<timestamp>/ goes')
     parser.add_argument('--altitude', type=float, default=2.0, help='takeoff height (m)')
-    parser.add_argument('--sequence', nargs='+', default=list(SEQUENCE), metavar='STEP',
+    parser.add_argument('--sequence', nargs='+', default=None, metavar='STEP',
                         help='patterns to switch through, each NAME[:key=value,...] '
-                        f'(default: {" ".join(SEQUENCE)})')
+                        "(default: the config's show.sequence, else "
+                        f'{" ".join(SEQUENCE)})')
+    add_skip(parser)
+
+
+def add_skip(parser):
+    parser.add_argument('--skip', nargs='+', default=[], metavar='NODE',
+                        help='nodes not to start here: another host runs them with their run '
+                        'scripts and the same config (its network section), e.g. '
+                        "team_controller mavlink_bridge; rpt_controller is every drone's, "
+                        'rpt_controller_drone_3 one')
 
 
 def run(args):
     from ground_station.show import Show, ShowError
     try:
-        show = Show(args.config, args.runs_dir, args.altitude, args.sequence)
+        show = Show(args.config, args.runs_dir, args.altitude, args.sequence,
+                    skip=args.skip)
     except ShowError as error:
         raise CommandError(str(error)) from None
     return report_result('show', show, show.run())

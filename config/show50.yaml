@@ -1,0 +1,64 @@
+# The 50-drone simulated show (issue 15): `make demo ARGS='--config config/show50.yaml'`.
+# A 30 m x 30 m x 10 m room (the paper's 50-drone studies use a 30 m cube), homes on a 10 x 5
+# grid 2.5 m apart, and one team_controller process for the 50 drones (controller: team):
+# 50 rpt_controller processes would need about five cores (src/rpt_controller/README.md).
+# Format: formation_core.team. Its show sequence is in tools/demo.sh's SHOW50 comment and the
+# ground_station README (formation show --sequence ...).
+drones:
+  - {name: drone_0, mavlink_url: 'udpout:127.0.0.1:14600', sysid: 1, home: [3.75, 10.00, 0.0]}
+  - {name: drone_1, mavlink_url: 'udpout:127.0.0.1:14601', sysid: 2, home: [6.25, 10.00, 0.0]}
+  - {name: drone_2, mavlink_url: 'udpout:127.0.0.1:14602', sysid: 3, home: [8.75, 10.00, 0.0]}
+  - {name: drone_3, mavlink_url: 'udpout:127.0.0.1:14603', sysid: 4, home: [11.25, 10.00, 0.0]}
+  - {name: drone_4, mavlink_url: 'udpout:127.0.0.1:14604', sysid: 5, home: [13.75, 10.00, 0.0]}
+  - {name: drone_5, mavlink_url: 'udpout:127.0.0.1:14605', sysid: 6, home: [16.25, 10.00, 0.0]}
+  - {name: drone_6, mavlink_url: 'udpout:127.0.0.1:14606', sysid: 7, home: [18.75, 10.00, 0.0]}
+  - {name: drone_7, mavlink_url: 'udpout:127.0.0.1:14607', sysid: 8, home: [21.25, 10.00, 0.0]}
+  - {name: drone_8, mavlink_url: 'udpout:127.0.0.1:14608', sysid: 9, home: [23.75, 10.00, 0.0]}
+  - {name: drone_9, mavlink_url: 'udpout:127.0.0.1:14609', sysid: 10, home: [26.25, 10.00, 0.0]}
+  - {name: drone_10, mavlink_url: 'udpout:127.0.0.1:14610', sysid: 11, home: [3.75, 12.50, 0.0]}
+  - {name: drone_11, mavlink_url: 'udpout:127.0.0.1:14611', sysid: 12, home: [6.25, 12.50, 0.0]}
+  - {name: drone_12, mavlink_url: 'udpout:127.0.0.1:14612', sysid: 13, home: [8.75, 12.50, 0.0]}
+  - {name: drone_13, mavlink_url: 'udpout:127.0.0.1:14613', sysid: 14, home: [11.25, 12.50, 0.0]}
+  - {name: drone_14, mavlink_url: 'udpout:127.0.0.1:14614', sysid: 15, home: [13.75, 12.50, 0.0]}
+  - {name: drone_15, mavlink_url: 'udpout:127.0.0.1:14615', sysid: 16, home: [16.25, 12.50, 0.0]}
+  - {name: drone_16, mavlink_url: 'udpout:127.0.0.1:14616', sysid: 17, home: [18.75, 12.50, 0.0]}
+  - {name: drone_17, mavlink_url: 'udpout:127.0.0.1:14617', sysid: 18, home: [21.25, 12.50, 0.0]}
+  - {name: drone_18, mavlink_url: 'udpout:127.0.0.1:14618', sysid: 19, home: [23.75, 12.50, 0.0]}
+  - {name: drone_19, mavlink_url: 'udpout:127.0.0.1:14619', sysid: 20, home: [26.25, 12.50, 0.0]}
+  - {name: drone_20, mavlink_url: 'udpout:127.0.0.1:14620', sysid: 21, home: [3.75, 15.00, 0.0]}
+  - {name: drone_21, mavlink_url: 'udpout:127.0.0.1:14621', sysid: 22, home: [6.25, 15.00, 0.0]}
+  - {name: drone_22, mavlink_url: 'udpout:127.0.0.1:14622', sysid: 23, home: [8.75, 15.00, 0.0]}
+  - {name: drone_23, mavlink_url: 'udpout:127.0.0.1:14623', sysid: 24, home: [11.25, 15.00, 0.0]}
+  - {name: drone_24, mavlink_url: 'udpout:127.0.0.1:14624', sysid: 25, home: [13.75, 15.00, 0.0]}
+  - {name: drone_25, mavlink_url: 'udpout:127.0.0.1:14625', sysid: 26, home: [16.25, 15.00, 0.0]}
+  - {name: drone_26, mavlink_url: 'udpout:127.0.0.1:14626', sysid: 27, home: [18.75, 15.00, 0.0]}
+  - {name: drone_27, mavlink_url: 'udpout:127.0.0.1:14627', sysid: 28, home: [21.25, 15.00, 0.0]}
+  - {name: drone_28, mavlink_url: 'udpout:127.0.0.1:14628', sysid: 29, home: [23.75, 15.00, 0.0]}
+  - {name: drone_29, mavlink_url: 'udpout:127.0.0.1:14629', sysid: 30, home: [26.25, 15.00, 0.0]}
+  - {name: drone_30, mavlink_url: 'udpout:127.0.0.1:14630', sysid: 31, home: [3.75, 17.50, 0.0]}
+  - {name: drone_31, mavlink_url: 'udpout:127.0.0.1:14631', sysid: 32, home: [6.25, 17.50, 0.0]}
+  - {name: drone_32, mavlink_url: 'udpout:127.0.0.1:14632', sysid: 33, home: [8.75, 17.50, 0.0]}
+  - {name: drone_33, mavlink_url: 'udpout:127.0.0.1:14633', sysid: 34, home: [11.25, 17.50, 0.0]}
+  - {name: drone_34, mavlink_url: 'udpout:127.0.0.1:14634', sysid: 35, home: [13.75, 17.50, 0.0]}
+  - {name: drone_35, mavlink_url: 'udpout:127.0.0.1:14635', sysid: 36, home: [16.25, 17.50, 0.0]}
+  - {name: drone_36, mavlink_url: 'udpout:127.0.0.1:14636', sysid: 37, home: [18.75, 17.50, 0.0]}
+  - {name: drone_37, mavlink_url: 'udpout:127.0.0.1:14637', sysid: 38, home: [21.25, 17.50, 0.0]}
+  - {name: drone_38, mavlink_url: 'udpout:127.0.0.1:14638', sysid: 39, home: [23.75, 17.50, 0.0]}
+  - {name: drone_39, mavlink_url: 'udpout:127.0.0.1:14639', sysid: 40, home: [26.25, 17.50, 0.0]}
+  - {name: drone_40, mavlink_url: 'udpout:127.0.0.1:14640', sysid: 41, home: [3.75, 20.00, 0.0]}
+  - {name: drone_41, mavlink_url: 'udpout:127.0.0.1:14641', sysid: 42, home: [6.25, 20.00, 0.0]}
+  - {name: drone_42, mavlink_url: 'udpout:127.0.0.1:14642', sysid: 43, home: [8.75, 20.00, 0.0]}
+  - {name: drone_43, mavlink_url: 'udpout:127.0.0.1:14643', sysid: 44, home: [11.25, 20.00, 0.0]}
+  - {name: drone_44, mavlink_url: 'udpout:127.0.0.1:14644', sysid: 45, home: [13.75, 20.00, 0.0]}
+  - {name: drone_45, mavlink_url: 'udpout:127.0.0.1:14645', sysid: 46, home: [16.25, 20.00, 0.0]}
+  - {name: drone_46, mavlink_url: 'udpout:127.0.0.1:14646', sysid: 47, home: [18.75, 20.00, 0.0]}
+  - {name: drone_47, mavlink_url: 'udpout:127.0.0.1:14647', sysid: 48, home: [21.25, 20.00, 0.0]}
+  - {name: drone_48, mavlink_url: 'udpout:127.0.0.1:14648', sysid: 49, home: [23.75, 20.00, 0.0]}
+  - {name: drone_49, mavlink_url: 'udpout:127.0.0.1:14649', sysid: 50, home: [26.25, 20.00, 0.0]}
+vehicle: {radius: 0.75, half_height: 1.0, safety_margin: 0.15}
+limits: {v_h: 1.0, a_h: 1.0, v_v: 0.5, a_v: 0.5}
+room: {x: [0.0, 30.0], y: [0.0, 30.0], z: [0.0, 10.0]}
+controller: team
+parameters:
+  rpt_controller:
+    pose_timeout: 0.5
