@@ -2,8 +2,7 @@
 # A 30 m x 30 m x 10 m room (the paper's 50-drone studies use a 30 m cube), homes on a 10 x 5
 # grid 2.5 m apart, and one team_controller process for the 50 drones (controller: team):
 # 50 rpt_controller processes would need about five cores (src/rpt_controller/README.md).
-# Format: formation_core.team. Its show sequence is in tools/demo.sh's SHOW50 comment and the
-# ground_station README (formation show --sequence ...).
+# Format: formation_core.team; `show.sequence` is what `formation show` flies by default.
 drones:
   - {name: drone_0, mavlink_url: 'udpout:127.0.0.1:14600', sysid: 1, home: [3.75, 10.00, 0.0]}
   - {name: drone_1, mavlink_url: 'udpout:127.0.0.1:14601', sysid: 2, home: [6.25, 10.00, 0.0]}
@@ -62,3 +61,9 @@ controller: team
 parameters:
   rpt_controller:
     pose_timeout: 0.5
+show:
+  # filled shapes of outer radius 3.5 x 3.5 = 12.25 m: 50 drones keep 2.1 m or more apart in
+  # each (1.8 m planned). The grid of homes fits inside the first circle, so the first switch
+  # only spreads the team out (a smaller circle makes ORCA crowd the middle and stall).
+  sequence: ['circle:scale=3.5', 'rectangle:scale=3.5', 'heart:scale=3.5', 'octagon:scale=3.5',
+             'circle:scale=3.5']
