@@ -172,7 +172,17 @@ def main(argv=None):
     sampler.done.set()
     sampler.join(timeout=5)
     if 'airborne' not in marks or 'landed' not in marks or run_dir is None:
-        print(f'bench: the show did not fly to the end (exit status {status})')
+        # what each process used while it ran (the last samples before the stop), to see
+        # where the CPU went
+        print(f'bench: the show did not fly to the end (exit status {status}); CPU over the '
+              'run until the processes were stopped:')
+        ran = [sample for sample in sampler.samples if len(sample[1]) >= 8] or sampler.samples
+        first, last = ran[0], ran[-1]
+        span = max(last[0] - first[0], 1e-9)
+        for label in sorted(last[1], key=lambda k: -(last[1][k] - first[1].get(k, 0.0))):
+            share = (last[1][label] - first[1].get(label, 0.0)) / span
+            print(f'| {label} | {share:.2f} |')
+        print(f'load average during: {min(s[2] for s in ran):.1f}..{max(s[2] for s in ran):.1f}')
         return 1
     start, stop = marks['airborne'], marks['landed']
     window = stop - start

@@ -61,6 +61,10 @@ controller: team
 parameters:
   rpt_controller:
     pose_timeout: 0.5
+  team_controller:
+    # rclpy's EventsExecutor: about half the CPU of the single-threaded one at 50 drones
+    # (src/rpt_controller/README.md)
+    executor: events
 show:
   # filled shapes of outer radius 3.5 x 3.5 = 12.25 m: 50 drones keep 2.1 m or more apart in
   # each (1.8 m planned). The grid of homes fits inside the first circle, so the first switch

@@ -180,6 +180,11 @@ class FlightSim(Node):
         self.truth_publishers = [
             self.create_publisher(Odometry, topics.ground_truth(d), POSE_QOS,
                                   event_callbacks=quiet) for d in names]
+        # one message per drone and topic, filled in place at each publish (rclpy serializes
+        # on publish): building 100 messages 50 times a second was most of the publishing
+        # cost of a 50-drone team
+        self.uwb_messages = [self._pose_message() for _ in names]
+        self.truth_messages = [self._odometry_message(d) for d in names]
         self.physics_timer = self.create_timer(1.0 / value('physics_rate'), self._step)
         self.uwb_timer = self.create_timer(1.0 / value('uwb_rate'), self._publish_uwb)
         self.truth_timer = self.create_timer(1.0 / value('ground_truth_rate'),
@@ -245,38 +250,50 @@ class FlightSim(Node):
         self.state_stamp = self.get_clock().now().to_msg()
         self.sim.step(time.monotonic())
 
+    @staticmethod
+    def _pose_message():
+        msg = PoseStamped()
+        msg.header.frame_id = topics.WORLD_FRAME
+        msg.pose.orientation.w = 1.0
+        return msg
+
+    @staticmethod
+    def _odometry_message(drone):
+        msg = Odometry()
+        msg.header.frame_id = topics.WORLD_FRAME
+        msg.child_frame_id = f'{drone}/base_link'
+        return msg
+
     def _publish_uwb(self):
         stamp = self.state_stamp
         measured, valid, _ = self.uwb.measure(self.sim.position, self.sim.time)
+        rows = np.asarray(measured, dtype=float).tolist()
         for i, publisher in enumerate(self.uwb_publishers):
             if not valid[i]:
                 continue
-            msg = PoseStamped()
+            msg = self.uwb_messages[i]
             msg.header.stamp = stamp
-            msg.header.frame_id = topics.WORLD_FRAME
             p = msg.pose.position
-            p.x, p.y, p.z = (float(v) for v in measured[i])
-            msg.pose.orientation.w = 1.0
+            p.x, p.y, p.z = rows[i]
             publisher.publish(msg)
 
     def _publish_truth(self):
         stamp = self.state_stamp
         sim = self.sim
+        positions = np.asarray(sim.position, dtype=float).tolist()
+        rates = np.asarray(sim.rates, dtype=float).tolist()
         for i, publisher in enumerate(self.truth_publishers):
-            msg = Odometry()
+            msg = self.truth_messages[i]
             msg.header.stamp = stamp
-            msg.header.frame_id = topics.WORLD_FRAME
-            msg.child_frame_id = f'{sim.names[i]}/base_link'
             p = msg.pose.pose.position
-            p.x, p.y, p.z = (float(v) for v in sim.position[i])
+            p.x, p.y, p.z = positions[i]
             q = msg.pose.pose.orientation
-            q.x, q.y, q.z, q.w = (float(v) for v in quaternion_from_euler(*sim.attitude[i]))
+            q.x, q.y, q.z, q.w = quaternion_from_euler(*sim.attitude[i]).tolist()
             # nav_msgs/Odometry: the twist is in child_frame_id (the FLU body)
-            velocity = rotation_from_euler(*sim.attitude[i]).T @ sim.velocity[i]
             v = msg.twist.twist.linear
-            v.x, v.y, v.z = (float(c) for c in velocity)
+            v.x, v.y, v.z = (rotation_from_euler(*sim.attitude[i]).T @ sim.velocity[i]).tolist()
             w = msg.twist.twist.angular
-            w.x, w.y, w.z = (float(c) for c in sim.rates[i])
+            w.x, w.y, w.z = rates[i]
             publisher.publish(msg)
 
     def destroy_node(self):
