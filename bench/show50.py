@@ -151,11 +151,15 @@ def main(argv=None):
     from formation_core.team import load_team
     drones = load_team(args.config).names
     load_before = os.getloadavg()
+    # a ROS domain of its own (and the supervisor's socket with it): other shows on this
+    # machine must not mix with this one
+    from formation_testing.isolation import claim_domain_id
+    env = dict(os.environ, ROS_DOMAIN_ID=str(claim_domain_id()))
     command = ['formation', 'show', '--config', args.config, '--runs-dir', args.runs_dir,
                *args.show_args]
-    print('bench: ' + ' '.join(command), flush=True)
+    print(f'bench: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} ' + ' '.join(command), flush=True)
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True, cwd=TOP)
+                               text=True, cwd=TOP, env=env)
     sampler = Sampler(process.pid)
     sampler.start()
     marks, run_dir = {}, None
@@ -176,7 +180,8 @@ def main(argv=None):
         # where the CPU went
         print(f'bench: the show did not fly to the end (exit status {status}); CPU over the '
               'run until the processes were stopped:')
-        ran = [sample for sample in sampler.samples if len(sample[1]) >= 8] or sampler.samples
+        most = max(len(sample[1]) for sample in sampler.samples)
+        ran = [sample for sample in sampler.samples if len(sample[1]) == most]
         first, last = ran[0], ran[-1]
         span = max(last[0] - first[0], 1e-9)
         for label in sorted(last[1], key=lambda k: -(last[1][k] - first[1].get(k, 0.0))):
