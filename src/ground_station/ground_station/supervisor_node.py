@@ -29,6 +29,7 @@ import time
 
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -134,15 +135,21 @@ class Supervisor(Node):
         self.hold_publisher = self.create_publisher(TeamHold, topics.TEAM_HOLD, LATCHED)
         self.health_publisher = self.create_publisher(TeamHealth, topics.HEALTH, LATCHED)
         sensor = qos_profile_sensor_data
+        # no QoS event handlers on the per-drone streams: each is one more waitable in every
+        # executor wake-up (py-spy on a 50-drone show: a third of this node's time was the
+        # wait set, 200 subscriptions with their handlers), as flight_sim and the bridge do
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
         for name in self.names:
             self.create_subscription(TrackingStatus, topics.tracking(name),
-                                     partial(self.on_tracking, name), sensor)
+                                     partial(self.on_tracking, name), sensor,
+                                     event_callbacks=quiet)
             self.create_subscription(PoseStamped, topics.uwb_pose(name),
-                                     partial(self.on_pose, name), sensor)
+                                     partial(self.on_pose, name), sensor, event_callbacks=quiet)
             self.create_subscription(Odometry, topics.mavlink_odom(name),
-                                     partial(self.on_odom, name), sensor)
+                                     partial(self.on_odom, name), sensor, event_callbacks=quiet)
             self.create_subscription(VehicleState, topics.mavlink_state(name),
-                                     partial(self.on_vehicle_state, name), STATE_QOS)
+                                     partial(self.on_vehicle_state, name), STATE_QOS,
+                                     event_callbacks=quiet)
         self.create_subscription(FormationGoals, topics.GOALS, self.on_goals, LATCHED)
         self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
                                  LATCHED)
