@@ -276,17 +276,22 @@ class Show:
         from nav_msgs.msg import Odometry
         from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
                                ReliabilityPolicy)
+        from rclpy.event_handler import SubscriptionEventCallbacks
         self.ros = RosHarness()
         self.states, self.truth = {}, {}
+        # no QoS event handlers: one waitable less per subscription in every executor wake
+        # (two per drone here), as the supervisor
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
         for name in self.team.names:
             self.ros.helper.create_subscription(
                 VehicleState, topics.mavlink_state(name),
-                lambda m, d=name: self.states.__setitem__(d, m), 10)
+                lambda m, d=name: self.states.__setitem__(d, m), 10, event_callbacks=quiet)
             # the autopilot's own telemetry (10 Hz) is enough to see the takeoff height, and
             # far lighter than the simulator's 50 Hz ground truth
             self.ros.helper.create_subscription(
                 Odometry, topics.mavlink_odom(name),
-                lambda m, d=name: self.truth.__setitem__(d, m), qos_profile_sensor_data)
+                lambda m, d=name: self.truth.__setitem__(d, m), qos_profile_sensor_data,
+                event_callbacks=quiet)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.trajectories = self.ros.collect(TrajectorySet, topics.TRAJECTORIES, latched)
