@@ -9,7 +9,7 @@ airborne" to "team landed" in the show's output):
 - per per-drone stream, the rate the recorder got, as the lowest drone's mean rate and the
   worst gap between two messages of one drone: UWB poses and ground truth (flight_sim),
   MAVLink odometry and vehicle state (mavlink_bridge), setpoints and tracking status (the
-  controllers); team health (supervisor);
+  controllers); team health (supervisor) when the bag has it;
 - per switch: request to checked trajectories (pattern_server, orca_planner, spline_smoother:
   goals, nominal plan and trajectories as recorded);
 - the report's worst tracking error, minimum separation, conflicts and violations;
@@ -219,9 +219,10 @@ def main(argv=None):
         low, median, gap = _stream(times, drones, suffix, window)
         print(f'| {suffix} ({who}) | {nominal} Hz | {low:.1f} Hz | {median:.1f} Hz | '
               f'{gap * 1000:.0f} ms |')
-    health = times.get('/formation/health', np.empty(0))
-    print(f'| /formation/health (supervisor) | 5 Hz | {len(health) / window:.1f} Hz | | '
-          f'{(np.max(np.diff(health)) if len(health) > 1 else window) * 1000:.0f} ms |')
+    if '/formation/health' in times:   # the recorder's default topics leave it out
+        health = times['/formation/health']
+        print(f'| /formation/health (supervisor) | 5 Hz | {len(health) / window:.1f} Hz | | '
+              f'{(np.max(np.diff(health)) if len(health) > 1 else window) * 1000:.0f} ms |')
     print('\n| switch | goals -> checked trajectories (s) |\n| --- | --- |')
     for index, (goals, trajectories) in enumerate(_switches(mcap_path), 1):
         print(f'| {index} | {trajectories - goals:.1f} |')
