@@ -59,6 +59,11 @@ limits: {v_h: 1.0, a_h: 1.0, v_v: 0.5, a_v: 0.5}
 room: {x: [0.0, 30.0], y: [0.0, 30.0], z: [0.0, 10.0]}
 controller: team
 parameters:
+  supervisor:
+    # the simulated UWB runs at 50 Hz (0.2 s dropouts leave 40 a second): below 30 the machine
+    # cannot keep the team's rates, and the team must not take off, switch or fly on (on 2
+    # shared cores the 50-drone show starved to 23 Hz and came to a conflict in hover)
+    min_pose_rate: 30.0
   rpt_controller:
     pose_timeout: 0.5
   team_controller:

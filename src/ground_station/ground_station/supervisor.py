@@ -67,6 +67,11 @@ class WatchdogConfig:
         Seconds after the start during which a stream never heard is not a fault.
     start_tolerance : float
         Largest distance between a drone and the first point of its new trajectory, m.
+    min_pose_rate : float
+        Fewest UWB poses per second (counted over the last second) of a healthy drone, Hz;
+        0 (the default) turns the rule off. A machine that cannot keep its rates (a team too
+        large for its cores) starves the pose stream first: then the team must not take off,
+        switch or go on flying a switch.
     """
 
     controller_timeout: float = 0.3
@@ -75,6 +80,7 @@ class WatchdogConfig:
     state_timeout: float = 3.0
     grace: float = 2.0
     start_tolerance: float = 0.75
+    min_pose_rate: float = 0.0
 
     def __post_init__(self):
         for name in ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout',
@@ -84,6 +90,10 @@ class WatchdogConfig:
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
         if not (math.isfinite(self.grace) and self.grace >= 0):
             raise ValueError(f'grace must be a finite number >= 0 s, got {self.grace!r}')
+        if not (isinstance(self.min_pose_rate, (int, float))
+                and math.isfinite(self.min_pose_rate) and self.min_pose_rate >= 0):
+            raise ValueError(f'min_pose_rate must be a finite number >= 0 Hz, '
+                             f'got {self.min_pose_rate!r}')
 
 
 @dataclass
@@ -352,6 +362,12 @@ class Watchdog:
         elif controller_ok and record.tracking.stale_pose:
             pose_ok = False
             problems.append('the controller calls its pose stale')
+        elif config.min_pose_rate > 0 and now - self.started >= 1.0:
+            rate = sum(1 for t, _ in record.recent if now - 1.0 < t <= now)
+            if rate < config.min_pose_rate:
+                pose_ok = False
+                problems.append(f'poses at {rate} Hz, below min_pose_rate '
+                                f'{config.min_pose_rate:g} Hz')
         vehicle = record.vehicle
         link_age = odom_age if record.odom_time is not None else state_age
         if state_age > config.state_timeout:

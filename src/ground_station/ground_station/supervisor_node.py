@@ -74,6 +74,7 @@ PARAMETERS = {
     'state_timeout': (3.0, 'a bridge vehicle state this old is a lost link, s'),
     'grace': (2.0, 'after start, streams never heard are not faults for this long, s'),
     'start_tolerance': (0.75, 'a new plan must start every drone this close to where it is, m'),
+    'min_pose_rate': (0.0, 'fewest UWB poses per second of a healthy drone, Hz (0: no rule)'),
     'hold_mode': ('plan', 'how a team hold stops a flying plan: plan (along it) or brake'),
     'stop_time': (1.0, 'length of the stop ramp of a team hold, s'),
     'command_timeout': (10.0, 'how long a bridge service call may take, s'),
@@ -82,8 +83,8 @@ PARAMETERS = {
     'socket': (True, 'serve the formation command on the UNIX socket of the ROS domain'),
 }
 _LIVE = ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
-         'start_tolerance', 'hold_mode', 'stop_time', 'command_timeout', 'takeoff_timeout',
-         'hold_confirm_timeout', 'health_rate')
+         'start_tolerance', 'min_pose_rate', 'hold_mode', 'stop_time', 'command_timeout',
+         'takeoff_timeout', 'hold_confirm_timeout', 'health_rate')
 
 
 def _check(name, value):
@@ -96,9 +97,9 @@ def _check(name, value):
     elif name == 'hold_mode':
         if value not in HOLD_MODES:
             return f'hold_mode must be one of {", ".join(HOLD_MODES)}, got {value!r}'
-    elif name == 'grace':
+    elif name in ('grace', 'min_pose_rate'):
         if not (math.isfinite(value) and value >= 0.0):
-            return f'grace must be a finite number >= 0 s, got {value!r}'
+            return f'{name} must be a finite number >= 0, got {value!r}'
     elif isinstance(PARAMETERS.get(name, (None,))[0], float):
         if not (math.isfinite(value) and value > 0.0):
             return f'{name} must be a finite number > 0, got {value!r}'
@@ -186,7 +187,7 @@ class Supervisor(Node):
     def _watchdog_config(self, overrides=None):
         values = {name: self.value(name) for name in (
             'controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
-            'start_tolerance')}
+            'start_tolerance', 'min_pose_rate')}
         values.update(overrides or {})
         return WatchdogConfig(**values)
 

@@ -146,7 +146,32 @@ def test_a_controller_refusing_the_plan_holds_the_team():
     assert watchdog.update(10.04) is None
 
 
+@pytest.mark.parametrize(('every', 'healthy'), [(1, True), (2, True), (3, False)])
+def test_a_starved_pose_stream_holds_the_flying_team_below_min_pose_rate(every, healthy):
+    # a pose every 1, 2, 3 ticks of 20 ms: 50 and 25 Hz pass a 25 Hz minimum, 17 Hz (a
+    # machine that cannot keep its rates) does not
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_pose_rate=25.0), now=0.0)
+    watchdog.on_goals(3, 0.0, 'circle')
+    orders = []
+    for k in range(int(round(4.0 / 0.02)) + 1):
+        t = k * 0.02
+        feed(watchdog, t, pose=False)
+        if k % every == 0:
+            for name in NAMES:
+                watchdog.on_pose(name, t, HOVER[name])
+        orders.append(watchdog.update(t))
+    assert watchdog.team_healthy() is healthy
+    held = [o for o in orders if o is not None]
+    if healthy:
+        assert not held
+    else:
+        assert held[0].drones == tuple(NAMES)
+        assert 'poses at 16 Hz, below min_pose_rate 25 Hz' in held[0].reason
+
+
 def test_watchdog_settings_are_checked():
+    with pytest.raises(ValueError, match='min_pose_rate'):
+        WatchdogConfig(min_pose_rate=-1.0)
     with pytest.raises(ValueError, match='controller_timeout'):
         WatchdogConfig(controller_timeout=0.0)
     with pytest.raises(ValueError, match='grace'):
