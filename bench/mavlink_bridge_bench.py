@@ -18,8 +18,13 @@ bridge, UDP). The peer run: the same vehicles fed straight from this process wit
 (no ROS, no bridge), the floor of what the link itself costs; ``latency ratio`` is the bridge's
 median latency over the direct one.
 
+``--take-rates 0 200`` runs each size with the bridge's ``setpoint_take_rate`` 0 (the executor
+calls one callback per setpoint, the former way) and 200 Hz (a timer takes the queued
+setpoints), one after the other in the same run; ``load avg`` is the 1-minute load average at
+the end of each run.
+
 Usage: ``tools/with_env python bench/mavlink_bridge_bench.py [--sizes 6 50 100]
-[--duration 10]``.
+[--duration 10] [--take-rates 0 200] [--no-direct] [--profile-bridge FILE]``.
 """
 
 import argparse
@@ -234,7 +239,7 @@ def direct_phase(ports, duration):
     return sent
 
 
-def bench_size(n, duration, workdir):
+def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from formation_testing.isolation import free_udp_ports
@@ -247,7 +252,7 @@ def bench_size(n, duration, workdir):
         json.dump({'mavlink_bridge': {'ros__parameters': {
             'drones': [f'd{i}' for i in range(n)],
             'urls': [f'udpout:127.0.0.1:{p}' for p in ports],
-            'command_timeout': 10.0}}}, stream)          # JSON is YAML
+            'command_timeout': 10.0, 'setpoint_take_rate': take_rate}}}, stream)  # JSON: YAML
     vehicles = start_vehicles(ports, out, physics_rate=50.0)
     profile = ['-m', 'cProfile', '-o', PROFILE] if PROFILE else []
     bridge = subprocess.Popen([sys.executable, *profile,
@@ -276,6 +281,13 @@ def bench_size(n, duration, workdir):
         stop(bridge)
         stop(vehicles)
     rate, delivered, ms = latencies(sent, out, duration)
+    result = {'n': n, 'take_rate': take_rate, 'rate': rate, 'delivered': delivered,
+              'bridge_cpu': bridge_cpu, 'vehicles_cpu': vehicles_cpu,
+              'publisher_cpu': publisher_cpu, 'p50': percentile(ms, 0.5),
+              'p95': percentile(ms, 0.95), 'max': ms[-1] if ms else math.nan,
+              'direct_p50': math.nan, 'load': os.getloadavg()[0]}
+    if not direct:
+        return result
 
     # the peer: the same vehicles, fed directly (they are fresh: setpoints count on arrival);
     # new ports, since the machine may have handed the old ones out meanwhile
@@ -289,10 +301,8 @@ def bench_size(n, duration, workdir):
         time.sleep(0.3)
         stop(vehicles)
     _, _, direct_ms = latencies(sent_direct, out_direct, min(duration, 5.0))
-    return {'n': n, 'rate': rate, 'delivered': delivered, 'bridge_cpu': bridge_cpu,
-            'vehicles_cpu': vehicles_cpu, 'publisher_cpu': publisher_cpu,
-            'p50': percentile(ms, 0.5), 'p95': percentile(ms, 0.95),
-            'max': ms[-1] if ms else math.nan, 'direct_p50': percentile(direct_ms, 0.5)}
+    result['direct_p50'] = percentile(direct_ms, 0.5)
+    return result
 
 
 def main(argv=None):
@@ -303,6 +313,10 @@ def main(argv=None):
     parser.add_argument('--ports', help=argparse.SUPPRESS)
     parser.add_argument('--out', help=argparse.SUPPRESS)
     parser.add_argument('--physics-rate', type=float, default=50.0, help=argparse.SUPPRESS)
+    parser.add_argument('--take-rates', type=float, nargs='+', default=[200.0],
+                        help="the bridge's setpoint_take_rate, Hz, one run each per size "
+                             '(0: one executor callback per setpoint, the former way)')
+    parser.add_argument('--no-direct', action='store_true', help='skip the pymavlink peer')
     parser.add_argument('--profile-bridge', metavar='FILE',
                         help='write a cProfile of the bridge process to FILE')
     args = parser.parse_args(argv)
@@ -317,18 +331,22 @@ def main(argv=None):
     results = []
     with tempfile.TemporaryDirectory(prefix='mavlink-bench-') as workdir:
         for n in args.sizes:
-            print(f'bench: {n} vehicles ...', flush=True)
-            results.append(bench_size(n, args.duration, workdir))
+            for index, take_rate in enumerate(args.take_rates):
+                print(f'bench: {n} vehicles, setpoint_take_rate {take_rate:g} ...', flush=True)
+                results.append(bench_size(n, args.duration, workdir, take_rate,
+                                          direct=not args.no_direct and index == 0))
     load = ', '.join(f'{x:.1f}' for x in os.getloadavg())
     print(f'\nsetpoints published at {RATE:g} Hz per vehicle for {args.duration:g} s, one bridge '
           f'process, {os.cpu_count()} cores, load average {load}\n')
-    header = ('vehicles', 'rate/vehicle Hz', 'delivered', 'bridge CPU %core',
-              'vehicles CPU %core', 'publisher CPU %core', 'latency p50 ms', 'p95 ms', 'max ms',
+    header = ('vehicles', 'take rate Hz', 'load avg', 'rate/vehicle Hz', 'delivered',
+              'bridge CPU %core', 'vehicles CPU %core', 'publisher CPU %core',
+              'latency p50 ms', 'p95 ms', 'max ms',
               'direct p50 ms', 'latency ratio')
     print(' | '.join(header))
     print(' | '.join('---' for _ in header))
     for r in results:
-        print(f"{r['n']} | {r['rate']:.1f} | {100 * r['delivered']:.1f}% | "
+        print(f"{r['n']} | {r['take_rate']:g} | {r['load']:.1f} | {r['rate']:.1f} | "
+              f"{100 * r['delivered']:.1f}% | "
               f"{100 * r['bridge_cpu']:.0f} | {100 * r['vehicles_cpu']:.0f} | "
               f"{100 * r['publisher_cpu']:.0f} | {r['p50']:.1f} | "
               f"{r['p95']:.1f} | {r['max']:.0f} | {r['direct_p50']:.2f} | "

@@ -18,9 +18,13 @@ in one process on one single-threaded executor (the peer), and the script prints
   and ``TeamTracker.step`` against N ``Tracker.on_pose`` and ``Tracker.step`` calls),
   microseconds per drone.
 
+With ``--callbacks`` the team controller is also run the former way (``take_in_timer false``:
+the executor calls one pose callback per message) before the default way (the 50 Hz timer takes
+every queued pose), in the same run, with the ratios.
+
 Usage: ``tools/with_env python bench/team_controller.py [--seconds 10] [--sizes 10 50 100]
-[--no-peer]``. Figures depend on the machine and its load; the rpt_controller README records
-one run.
+[--no-peer] [--callbacks] [--no-step-costs]``. Figures depend on the machine and its load;
+the rpt_controller README records one run.
 """
 
 import argparse
@@ -73,9 +77,10 @@ def spin_while(executor, seconds, predicate=None):
         executor.spin_once(timeout_sec=0.05)
 
 
-def measure(count, seconds, kind, executor_kind='single'):
+def measure(count, seconds, kind, executor_kind='single', take_in_timer=True):
     """Run ``kind`` ('team' or 'nodes') for ``count`` drones on a single-threaded or events
-    executor; return the figures."""
+    executor (the team node taking its poses in the timer or one callback per message);
+    return the figures."""
     publisher = subprocess.Popen([sys.executable, peer.__file__, '--publisher', str(count)],
                                  env=os.environ.copy())
     context = rclpy.context.Context()
@@ -89,7 +94,8 @@ def measure(count, seconds, kind, executor_kind='single'):
         names = drone_names(count)
         if kind == 'team':
             nodes = [InstrumentedTeam(context=context, parameter_overrides=[
-                Parameter('drones', value=names)])]
+                Parameter('drones', value=names),
+                Parameter('take_in_timer', value=take_in_timer)])]
             trackers = nodes[0].team.trackers
         else:
             nodes = [Instrumented(drone=name, context=context) for name in names]
@@ -170,6 +176,11 @@ def main(argv=None):
                         help='only the team controller (no N per-drone nodes)')
     parser.add_argument('--executor', choices=['single', 'events'], default='single',
                         help='the executor of the measured process (both runs)')
+    parser.add_argument('--callbacks', action='store_true',
+                        help='also the team controller with take_in_timer false (one pose '
+                             'callback per message through the executor, the former way)')
+    parser.add_argument('--no-step-costs', action='store_true',
+                        help='skip the cost of a tick without ROS')
     args = parser.parse_args(argv)
     domain = isolate()
     print(f'ROS_DOMAIN_ID={domain}, discovery LOCALHOST')
@@ -177,7 +188,7 @@ def main(argv=None):
           f'{args.executor} executor')
     print('| drones | pose fix + step without ROS, team / N Trackers (us per drone) | ratio |')
     print('| --- | --- | --- |')
-    for count in args.sizes:
+    for count in [] if args.no_step_costs else args.sizes:
         costs = step_costs(count)
         print(f'| {count} | {costs["team"]:.0f} / {costs["single"]:.0f} | '
               f'{costs["single"] / costs["team"]:.1f} |', flush=True)
@@ -186,13 +197,18 @@ def main(argv=None):
           'setpoint rate per drone (Hz) | pose-to-setpoint median / p99 (ms) | samples | '
           'tracking |')
     print('| --- | --- | --- | --- | --- | --- | --- | --- | --- |')
-    ratios = []
+    ratios, taken = [], []
     for count in args.sizes:
         results = {}
-        for kind in ('team',) if args.no_peer else ('team', 'nodes'):
+        kinds = (['callbacks'] if args.callbacks else []) + ['team']
+        for kind in kinds if args.no_peer else kinds + ['nodes']:
             load = os.getloadavg()[0]
-            result = results[kind] = measure(count, args.seconds, kind, args.executor)
-            label = 'team_controller' if kind == 'team' else f'{count} rpt_controller nodes'
+            result = results[kind] = measure(count, args.seconds,
+                                             'team' if kind == 'callbacks' else kind,
+                                             args.executor, take_in_timer=kind == 'team')
+            label = {'team': 'team_controller',
+                     'callbacks': 'team_controller, take_in_timer false',
+                     'nodes': f'{count} rpt_controller nodes'}[kind]
             print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
                   f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
                   f'{result["median"]:.1f} / {result["p99"]:.1f} | {result["samples"]} | '
@@ -201,6 +217,17 @@ def main(argv=None):
             team, nodes = results['team'], results['nodes']
             ratios.append((count, nodes['cpu'] / nodes['rate'] / (team['cpu'] / team['rate']),
                            nodes['p99'] / team['p99'], team['rate'] / nodes['rate']))
+        if 'callbacks' in results:
+            team, old = results['team'], results['callbacks']
+            taken.append((count, old['cpu'] / old['rate'] / (team['cpu'] / team['rate']),
+                          old['p99'] / team['p99'], team['rate'] / old['rate']))
+    if taken:
+        print()
+        print('| drones | CPU per setpoint, callbacks / take in timer | p99 latency, callbacks / '
+              'take in timer | setpoint rate, take in timer / callbacks |')
+        print('| --- | --- | --- | --- |')
+        for count, cpu, p99, rate in taken:
+            print(f'| {count} | {cpu:.1f} | {p99:.1f} | {rate:.1f} |')
     if ratios:
         print()
         print('| drones | CPU per setpoint, nodes / team | p99 latency, nodes / team | '

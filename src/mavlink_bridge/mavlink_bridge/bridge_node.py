@@ -24,7 +24,12 @@ Per drone ``d`` (names from ``formation_core.topics``):
   vehicle that never answers blocks nothing.
 
 One timer (``io_rate``) drains every readable link without blocking (``select`` with a zero
-timeout), sends heartbeats and the setpoint floor, and resolves the futures.
+timeout), sends heartbeats and the setpoint floor, and resolves the futures. A second timer
+(``setpoint_take_rate``, 200 Hz) takes every queued setpoint of every drone
+(``take_message`` until empty): the setpoint subscriptions are in a callback group the
+executor never waits on (:class:`TakenInTimer`), so a hundred drones' setpoints cost a few
+executor wake-ups per tick instead of one per message (``setpoint_take_rate 0``: one callback
+per message, the former way).
 """
 
 from functools import partial
@@ -45,7 +50,7 @@ from geometry_msgs.msg import AccelStamped, PoseStamped
 import numpy as np
 from nav_msgs.msg import Odometry
 import rclpy
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import (NameValidationException, ParameterException,
                               ParameterUninitializedException)
@@ -86,6 +91,20 @@ FAILSAFES = {
 POSITION_TOPICS = {'uwb': topics.uwb_pose, 'odometry': lambda d: f'/{d}/external_nav/odom'}
 
 
+class TakenInTimer(CallbackGroup):
+    """A callback group the executor never waits on nor runs: the node takes its
+    subscriptions' messages itself (``take_message``, in a timer)."""
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass
+
+
 def _fixed():
     return ParameterDescriptor(read_only=True)
 
@@ -115,6 +134,7 @@ class MavlinkBridge(Node):
         self.declare_parameter('reconnect_delay', 2.0, _fixed())
         self.declare_parameter('px4_prestream', 1.0)
         self.declare_parameter('io_rate', 50.0, _fixed())
+        self.declare_parameter('setpoint_take_rate', 200.0, _fixed())
         self.declare_parameter('state_publish_rate', 1.0, _fixed())
         self.declare_parameter('takeoff_settle_speed', 0.1)
         self.declare_parameter('takeoff_settle_time', 0.5)
@@ -186,15 +206,20 @@ class MavlinkBridge(Node):
         # a hundred drones those waitables cost several ms per executor wake-up
         quiet_pub = dict(event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
         quiet_sub = dict(event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        take_rate = self.get_parameter('setpoint_take_rate').value
+        taken = dict(callback_group=TakenInTimer())
+        self._setpoint_subscriptions = []
+        services = []
         for link in self.links:
             name = link.name
             self.state_publishers.append(self.create_publisher(
                 VehicleState, topics.mavlink_state(name), STATE_QOS, **quiet_pub))
             self.odom_publishers.append(self.create_publisher(
                 Odometry, topics.mavlink_odom(name), ODOM_QOS, **quiet_pub))
-            self.create_subscription(AccelStamped, topics.setpoint_accel(name),
-                                     lambda msg, link=link: self._on_setpoint(link, msg),
-                                     SETPOINT_QOS, **quiet_sub)
+            self._setpoint_subscriptions.append((link, self.create_subscription(
+                AccelStamped, topics.setpoint_accel(name),
+                lambda msg, link=link: self._on_setpoint(link, msg), SETPOINT_QOS,
+                **(taken if take_rate > 0.0 else {}), **quiet_sub)))
             if link.position_source == 'uwb':
                 self.create_subscription(PoseStamped, pose_topics[self.links.index(link)],
                                          lambda msg, link=link: self._on_pose(link, msg),
@@ -204,17 +229,24 @@ class MavlinkBridge(Node):
                                          lambda msg, link=link: self._on_odometry(link, msg),
                                          POSE_QOS, **quiet_sub)
             # partial() of a coroutine function stays one: the executor awaits it. The
-            # reentrant group lets the node's timer and subscriptions run while a call waits
-            group = self.service_group
-            self.create_service(SetBool, topics.arm_service(name), partial(self._arm, link),
-                                callback_group=group)
-            self.create_service(Trigger, topics.mode_service(name),
-                                partial(self._setpoint_mode, link), callback_group=group)
-            self.create_service(Takeoff, topics.takeoff_service(name),
-                                partial(self._takeoff, link), callback_group=group)
-            self.create_service(Trigger, topics.land_service(name), partial(self._land, link),
-                                callback_group=group)
+            # reentrant group lets the node's timer and subscriptions run while a call waits;
+            # with a take timer the I/O timer takes the requests (_take_requests)
+            group = taken['callback_group'] if take_rate > 0.0 else self.service_group
+            services.extend((
+                self.create_service(SetBool, topics.arm_service(name),
+                                    partial(self._arm, link), callback_group=group),
+                self.create_service(Trigger, topics.mode_service(name),
+                                    partial(self._setpoint_mode, link), callback_group=group),
+                self.create_service(Takeoff, topics.takeoff_service(name),
+                                    partial(self._takeoff, link), callback_group=group),
+                self.create_service(Trigger, topics.land_service(name),
+                                    partial(self._land, link), callback_group=group)))
+        #: the services whose requests the I/O timer takes (none: the executor takes them)
+        self._taken_services = services if take_rate > 0.0 else []
         self.io_timer = self.create_timer(1.0 / self.get_parameter('io_rate').value, self._io)
+        self.setpoint_timer = None
+        if take_rate > 0.0:
+            self.setpoint_timer = self.create_timer(1.0 / take_rate, self._take_setpoints)
         self.state_timer = self.create_timer(
             1.0 / self.get_parameter('state_publish_rate').value, self._publish_all_states)
         self.get_logger().info(
@@ -345,6 +377,9 @@ class MavlinkBridge(Node):
             elif name in ('io_rate', 'state_publish_rate'):
                 if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
                     problem = 'must be a float > 0 (Hz)'
+            elif name == 'setpoint_take_rate':
+                if not (isinstance(value, float) and math.isfinite(value) and value >= 0.0):
+                    problem = 'must be a float >= 0 (Hz; 0: one callback per message)'
             elif name == 'command_retries':
                 if not (isinstance(value, int) and 0 <= value <= 10):
                     problem = 'must be an integer in 0..10'
@@ -384,6 +419,7 @@ class MavlinkBridge(Node):
 
     # --- the I/O loop ---------------------------------------------------------------------
     def _io(self):
+        self._take_requests()
         now = time.monotonic()
         links = [k for k in self.links if k.fileno is not None]
         readable = set()
@@ -449,6 +485,35 @@ class MavlinkBridge(Node):
         if stamp_ns == 0:
             return None
         return (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
+
+    def _take_requests(self):
+        """Take every queued service request and run its callback as an executor task (with a
+        take timer the services are in a group the executor does not wait on: 4 per drone
+        would make every executor wake-up rebuild a wait set of several hundred entities)."""
+        executor = self.executor
+        if executor is None:
+            return
+        for service in self._taken_services:
+            request, header = service.handle.service_take_request(service.srv_type.Request)
+            while header is not None:
+                executor.create_task(self._serve, service, request, header)
+                request, header = service.handle.service_take_request(
+                    service.srv_type.Request)
+
+    @staticmethod
+    async def _serve(service, request, header):
+        """What rclpy's executor does with a request it takes: await the callback, reply."""
+        response = await service.callback(request, service.srv_type.Response())
+        service.send_response(response, header)
+
+    def _take_setpoints(self):
+        """Handle every queued setpoint of every drone, oldest first (the take timer)."""
+        for link, subscription in self._setpoint_subscriptions:
+            handle = subscription.handle
+            taken = handle.take_message(AccelStamped, False)
+            while taken is not None:
+                self._on_setpoint(link, taken[0])
+                taken = handle.take_message(AccelStamped, False)
 
     def _on_setpoint(self, link, msg):
         now = time.monotonic()

@@ -8,8 +8,15 @@ geometry_msgs/AccelStamped on ``topics.setpoint_accel(drone)`` at ``rate`` Hz an
 formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
 ``topics.TRAJECTORIES`` and ``topics.TEAM_HOLD`` (reliable + transient-local).
 
-* A pose callback only stores the message (a list per drone); the one ``rate`` Hz timer fuses
-  the stored poses into each drone's filter, in arrival order, and then steps every drone
+* Poses and vehicle states are taken by the timer, not dispatched by the executor
+  (``take_in_timer``, default true): their subscriptions are in a callback group the executor
+  never waits on (:class:`TakenInTimer`), and each tick first takes every queued message of
+  every drone (``Subscription.handle.take_message`` until empty), so the executor waits on one
+  timer and a few other entities instead of 2 N + subscriptions, and runs one callback per
+  tick instead of one per message. ``take_in_timer false`` (the former way, kept for the
+  benchmark) lets the executor call one callback per message, which only stores it. The one
+  ``rate`` Hz timer fuses the stored poses into each drone's filter, in arrival order, and
+  then steps every drone
   (:class:`rpt_controller.team.TeamTracker`: the per-drone Tracker's rules, the B-spline
   references and the control law vectorised across drones). A pose without a stamp (or
   stamped more than 0.5 s ahead) takes the timer's time rather than its arrival time, at most
@@ -20,7 +27,8 @@ formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
   flag, acting flag, hold id or refused switch id changes.
 
 Parameters: ``drones`` (string array, required), ``status_rate`` (Hz), ``executor``
-(``single`` or ``events``: the executable's executor, read at start) and every parameter of
+(``single`` or ``events``: the executable's executor, read at start), ``take_in_timer``
+(read at start) and every parameter of
 ``rpt_controller`` but ``drone``, shared by all drones.
 
 Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
@@ -32,6 +40,8 @@ import re
 import sys
 
 import rclpy
+from rclpy.callback_groups import CallbackGroup
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -58,6 +68,8 @@ TEAM_PARAMETERS = {
     'status_rate': (10.0, 'tracking status rate per drone, Hz (and at once on a change)'),
     'executor': ('single', 'executor of the executable: single (SingleThreadedExecutor) or '
                            'events (rclpy.experimental.EventsExecutor); read at start'),
+    'take_in_timer': (True, 'the timer takes the poses and vehicle states (true) or the '
+                            'executor calls one callback per message (false); read at start'),
 }
 EXECUTORS = ('single', 'events')
 SHARED = {name: value for name, value in PARAMETERS.items() if name != 'drone'}
@@ -67,6 +79,34 @@ def status_key(step, tracker):
     """What makes a tracking status due at once when it changes."""
     return (step.state, step.switch_id, step.stale, step.acting, tracker.hold_id,
             tracker.refused_switch_id)
+
+
+class TakenInTimer(CallbackGroup):
+    """A callback group the executor never waits on nor runs: its subscriptions' messages are
+    taken by their owner (``subscription.handle.take_message``), e.g. in a timer.
+
+    (rclpy's executors build their wait set from the entities whose group ``can_execute``.
+    The EventsExecutor does not look at groups: it calls the subscription's callback, so the
+    callback must still do the right thing with a message.)
+    """
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass
+
+
+def take_all(subscription, into):
+    """Append every message queued on ``subscription`` to the list ``into``, oldest first."""
+    handle, msg_type = subscription.handle, subscription.msg_type
+    taken = handle.take_message(msg_type, False)
+    while taken is not None:
+        into.append(taken[0])
+        taken = handle.take_message(msg_type, False)
 
 
 class TeamController(Node):
@@ -98,6 +138,7 @@ class TeamController(Node):
         self.values = {name: self.get_parameter(name).value for name in SHARED}
         self.status_rate = self._status_rate(self.get_parameter('status_rate').value)
         self.executor_kind = self.get_parameter('executor').value
+        self.take_in_timer = self.get_parameter('take_in_timer').value
         if self.executor_kind not in EXECUTORS:
             raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, got '
                              f'{self.executor_kind!r}')
@@ -111,19 +152,31 @@ class TeamController(Node):
                                durability=DurabilityPolicy.VOLATILE,
                                history=HistoryPolicy.KEEP_LAST)
         sensor = qos_profile_sensor_data
-        #: poses stored by the callbacks since the last tick, per drone
+        # no QoS event handlers: each is a waitable the executor rebuilds on every wake-up
+        quiet_pub = dict(event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        quiet_sub = dict(event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        taken = dict(quiet_sub, callback_group=TakenInTimer()) if self.take_in_timer \
+            else quiet_sub
+        #: poses stored since the last tick, per drone
         self.inbox = [[] for _ in drones]
+        #: vehicle states taken by the timer, per drone (take_in_timer)
+        self.state_inbox = [[] for _ in drones]
         self.setpoint_publishers = [
-            self.create_publisher(AccelStamped, topics.setpoint_accel(d), sensor)
+            self.create_publisher(AccelStamped, topics.setpoint_accel(d), sensor, **quiet_pub)
             for d in drones]
         self.tracking_publishers = [
-            self.create_publisher(TrackingStatus, topics.tracking(d), sensor) for d in drones]
+            self.create_publisher(TrackingStatus, topics.tracking(d), sensor, **quiet_pub)
+            for d in drones]
+        self.pose_subscriptions = []
+        self.state_subscriptions = []
         for index, drone in enumerate(drones):
-            self.create_subscription(PoseStamped, topics.uwb_pose(drone),
-                                     self.inbox[index].append, sensor)
-            self.create_subscription(
+            self.pose_subscriptions.append(self.create_subscription(
+                PoseStamped, topics.uwb_pose(drone), self.inbox[index].append, sensor,
+                **taken))
+            self.state_subscriptions.append(self.create_subscription(
                 VehicleState, topics.mavlink_state(drone),
-                lambda msg, index=index: self.on_vehicle_state(index, msg), state_qos)
+                lambda msg, index=index: self.on_vehicle_state(index, msg), state_qos,
+                **taken))
         self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
                                  latched)
         self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
@@ -155,6 +208,10 @@ class TeamController(Node):
                 if parameter.name == 'executor' and parameter.value != self.executor_kind:
                     return SetParametersResult(successful=False,
                                                reason='executor is read at start only')
+                if (parameter.name == 'take_in_timer'
+                        and parameter.value != self.take_in_timer):
+                    return SetParametersResult(successful=False,
+                                               reason='take_in_timer is read at start only')
                 if parameter.name == 'status_rate':
                     status_rate = self._status_rate(parameter.value)
                 elif parameter.name in values:
@@ -232,7 +289,21 @@ class TeamController(Node):
                 if verdict in ('invalid', 'outlier', 'restarted'):
                     logger.warning(f'{drone}: pose fix {verdict}', throttle_duration_sec=2.0)
 
+    def take_messages(self):
+        """Take every queued vehicle state (applied now) and pose (into the inbox)."""
+        for index, subscription in enumerate(self.state_subscriptions):
+            states = self.state_inbox[index]
+            take_all(subscription, states)
+            if states:
+                for msg in states:
+                    self.on_vehicle_state(index, msg)
+                states.clear()
+        for subscription, inbox in zip(self.pose_subscriptions, self.inbox):
+            take_all(subscription, inbox)
+
     def on_timer(self):
+        if self.take_in_timer:
+            self.take_messages()
         now = self.now()
         self.fuse_poses(now)
         steps = self.team.step(now)
