@@ -38,6 +38,7 @@ Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
 import math
 import re
 import sys
+import time
 
 import rclpy
 from rclpy.callback_groups import CallbackGroup
@@ -181,6 +182,8 @@ class TeamController(Node):
                                  latched)
         self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
         self.last_status = [None] * len(drones)
+        #: wall time of the last warning of each kind (warn_throttled)
+        self._warned = {}
         #: when each drone's next periodic tracking status is due (s), None before the first
         self.status_due = [None] * len(drones)
         #: stamp (s) of the newest fix each drone's last step used; the benchmark reads it
@@ -268,9 +271,22 @@ class TeamController(Node):
     def now(self):
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def warn_throttled(self, kind, period, text):
+        """Log a warning at most once per ``period`` s (wall time) per ``kind``.
+
+        The same throttling as ``logger.warning(..., throttle_duration_sec=period)`` from one
+        call site, but a suppressed warning costs a dictionary look-up: rclpy's logger finds
+        its caller (``inspect``, ``os.path.realpath``) on every call, throttled or not, about
+        0.1-1 ms, and a process that falls behind (stale poses, filter restarts for every
+        drone) otherwise spends most of its time there and falls further behind.
+        """
+        clock = time.monotonic()
+        if clock - self._warned.get(kind, -math.inf) >= period:
+            self._warned[kind] = clock
+            self.get_logger().warning(text)
+
     def fuse_poses(self, now):
         """Feed every stored pose to its drone's filter, in arrival order (batched)."""
-        logger = self.get_logger()
         fixes = []
         for drone, inbox in zip(self.drones, self.inbox):
             mine = []
@@ -280,14 +296,14 @@ class TeamController(Node):
                 for msg in messages:
                     stamp, position, warning = pose_fix(msg, now)
                     if warning is not None:
-                        logger.warning(f'{drone}: {warning}', throttle_duration_sec=5.0)
+                        self.warn_throttled('pose', 5.0, f'{drone}: {warning}')
                     if stamp is not None:
                         mine.append((stamp, position))
             fixes.append(mine)
         for drone, verdicts in zip(self.drones, self.team.on_poses(fixes)):
             for verdict in verdicts:
                 if verdict in ('invalid', 'outlier', 'restarted'):
-                    logger.warning(f'{drone}: pose fix {verdict}', throttle_duration_sec=2.0)
+                    self.warn_throttled('fix', 2.0, f'{drone}: pose fix {verdict}')
 
     def take_messages(self):
         """Take every queued vehicle state (applied now) and pose (into the inbox)."""
