@@ -73,8 +73,12 @@ def run_vehicles(args):
     n = len(ports)
     received = []
 
+    from formation_core import mavlink as mav
+    # acceleration setpoints, with a heading (the bridge holds the vehicle's yaw) or without
+    accelerations = (mav.ACCELERATION_ONLY, mav.ACCELERATION_YAW)
+
     def on_setpoint(vehicle, msg, now, accepted):
-        if msg.type_mask == 0x0C3F:
+        if msg.type_mask in accelerations:
             received.append((time.time(), vehicle.autopilot.index, msg.afy))
 
     sim = TeamSimulator([f'd{i}' for i in range(n)], [f'udpin:127.0.0.1:{p}' for p in ports],
