@@ -28,7 +28,6 @@ import sys
 import time
 
 import rclpy
-from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
@@ -38,26 +37,14 @@ from formation_msgs.srv import Takeoff
 from formation_testing.isolation import isolate
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
+from rpt_controller.team_controller_node import TakenInTimer
 from std_srvs.srv import SetBool, Trigger
-
-
-class Never(CallbackGroup):
-    """What the nodes' TakenInTimer groups do: never waited on, never run."""
-
-    def can_execute(self, entity):
-        return False
-
-    def beginning_execution(self, entity):
-        return False
-
-    def ending_execution(self, entity):
-        pass
 
 
 def build(node, kind, way, count):
     quiet_pub = dict(event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
     quiet_sub = dict(event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-    taken = dict(callback_group=Never()) if way == 'new' else {}
+    taken = dict(callback_group=TakenInTimer()) if way == 'new' else {}
     qos = qos_profile_sensor_data
     for i in range(count):
         if kind == 'team':
