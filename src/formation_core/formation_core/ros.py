@@ -21,6 +21,7 @@ import sys
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -208,3 +209,22 @@ def run_node(name, make_node, args=None, *, prefix='', errors=_START_ERRORS,
     executor = SingleThreadedExecutor() if make_executor is None else make_executor(node)
     return spin_node(node, executor, rclpy_signals=rclpy_signals, spin=spin, finish=finish,
                      name=name, errors=spin_errors)
+
+
+class TakenInTimer(CallbackGroup):
+    """A callback group the executor never waits on nor runs: its subscriptions' messages are
+    taken by their owner (``subscription.handle.take_message``), e.g. in a timer.
+
+    (rclpy's executors build their wait set from the entities whose group ``can_execute``.
+    The EventsExecutor does not look at groups: it calls the subscription's callback, so the
+    callback must still do the right thing with a message.)
+    """
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass

@@ -8,8 +8,15 @@ geometry_msgs/AccelStamped on ``topics.setpoint_accel(drone)`` at ``rate`` Hz an
 formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
 ``topics.TRAJECTORIES`` and ``topics.TEAM_HOLD`` (reliable + transient-local).
 
-* A pose callback only stores the message (a list per drone); the one ``rate`` Hz timer fuses
-  the stored poses into each drone's filter, in arrival order, and then steps every drone
+* Poses and vehicle states are taken by the timer, not dispatched by the executor
+  (``take_in_timer``, default true): their subscriptions are in a callback group the executor
+  never waits on (:class:`TakenInTimer`), and each tick first takes every queued message of
+  every drone (``Subscription.handle.take_message`` until empty), so the executor waits on one
+  timer and a few other entities instead of 2 N + subscriptions, and runs one callback per
+  tick instead of one per message. ``take_in_timer false`` (the former way, kept for the
+  benchmark) lets the executor call one callback per message, which only stores it. The one
+  ``rate`` Hz timer fuses the stored poses into each drone's filter, in arrival order, and
+  then steps every drone
   (:class:`rpt_controller.team.TeamTracker`: the per-drone Tracker's rules, the B-spline
   references and the control law vectorised across drones). A pose without a stamp (or
   stamped more than 0.5 s ahead) takes the timer's time rather than its arrival time, at most
@@ -20,7 +27,8 @@ formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
   flag, acting flag, hold id or refused switch id changes.
 
 Parameters: ``drones`` (string array, required), ``status_rate`` (Hz), ``executor``
-(``single`` or ``events``: the executable's executor, read at start) and every parameter of
+(``single`` or ``events``: the executable's executor, read at start), ``take_in_timer``
+(read at start) and every parameter of
 ``rpt_controller`` but ``drone``, shared by all drones.
 
 Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
@@ -29,7 +37,9 @@ Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
 
 import math
 import sys
+import time
 
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -52,6 +62,8 @@ TEAM_PARAMETERS = {
     'status_rate': (10.0, 'tracking status rate per drone, Hz (and at once on a change)'),
     'executor': ('single', 'executor of the executable: single (SingleThreadedExecutor) or '
                            'events (rclpy.experimental.EventsExecutor); read at start'),
+    'take_in_timer': (True, 'the timer takes the poses and vehicle states (true) or the '
+                            'executor calls one callback per message (false); read at start'),
 }
 EXECUTORS = ('single', 'events')
 SHARED = {name: value for name, value in PARAMETERS.items() if name != 'drone'}
@@ -61,6 +73,18 @@ def status_key(step, tracker):
     """What makes a tracking status due at once when it changes."""
     return (step.state, step.switch_id, step.stale, step.acting, tracker.hold_id,
             tracker.refused_switch_id)
+
+
+TakenInTimer = ros.TakenInTimer
+
+
+def take_all(subscription, into):
+    """Append every message queued on ``subscription`` to the list ``into``, oldest first."""
+    handle, msg_type = subscription.handle, subscription.msg_type
+    taken = handle.take_message(msg_type, False)
+    while taken is not None:
+        into.append(taken[0])
+        taken = handle.take_message(msg_type, False)
 
 
 class TeamController(Node):
@@ -88,6 +112,7 @@ class TeamController(Node):
         self.values = {name: self.get_parameter(name).value for name in SHARED}
         self.status_rate = self._status_rate(self.get_parameter('status_rate').value)
         self.executor_kind = self.get_parameter('executor').value
+        self.take_in_timer = self.get_parameter('take_in_timer').value
         if self.executor_kind not in EXECUTORS:
             raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, got '
                              f'{self.executor_kind!r}')
@@ -95,23 +120,37 @@ class TeamController(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
         latched, state_qos, sensor = ros.LATCHED, ros.STATE, ros.SENSOR
-        #: poses stored by the callbacks since the last tick, per drone
+        # no QoS event handlers: each is a waitable the executor rebuilds on every wake-up
+        quiet_pub = dict(event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        quiet_sub = dict(event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        taken = dict(quiet_sub, callback_group=ros.TakenInTimer()) if self.take_in_timer \
+            else quiet_sub
+        #: poses stored since the last tick, per drone
         self.inbox = [[] for _ in drones]
+        #: vehicle states taken by the timer, per drone (take_in_timer)
+        self.state_inbox = [[] for _ in drones]
         self.setpoint_publishers = [
-            self.create_publisher(AccelStamped, topics.setpoint_accel(d), sensor)
+            self.create_publisher(AccelStamped, topics.setpoint_accel(d), sensor, **quiet_pub)
             for d in drones]
         self.tracking_publishers = [
-            self.create_publisher(TrackingStatus, topics.tracking(d), sensor) for d in drones]
+            self.create_publisher(TrackingStatus, topics.tracking(d), sensor, **quiet_pub)
+            for d in drones]
+        self.pose_subscriptions = []
+        self.state_subscriptions = []
         for index, drone in enumerate(drones):
-            self.create_subscription(PoseStamped, topics.uwb_pose(drone),
-                                     self.inbox[index].append, sensor)
-            self.create_subscription(
+            self.pose_subscriptions.append(self.create_subscription(
+                PoseStamped, topics.uwb_pose(drone), self.inbox[index].append, sensor,
+                **taken))
+            self.state_subscriptions.append(self.create_subscription(
                 VehicleState, topics.mavlink_state(drone),
-                lambda msg, index=index: self.on_vehicle_state(index, msg), state_qos)
+                lambda msg, index=index: self.on_vehicle_state(index, msg), state_qos,
+                **taken))
         self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
                                  latched)
         self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
         self.last_status = [None] * len(drones)
+        #: wall time of the last warning of each kind (warn_throttled)
+        self._warned = {}
         #: when each drone's next periodic tracking status is due (s), None before the first
         self.status_due = [None] * len(drones)
         #: stamp (s) of the newest fix each drone's last step used; the benchmark reads it
@@ -139,6 +178,10 @@ class TeamController(Node):
                 if parameter.name == 'executor' and parameter.value != self.executor_kind:
                     return SetParametersResult(successful=False,
                                                reason='executor is read at start only')
+                if (parameter.name == 'take_in_timer'
+                        and parameter.value != self.take_in_timer):
+                    return SetParametersResult(successful=False,
+                                               reason='take_in_timer is read at start only')
                 if parameter.name == 'status_rate':
                     status_rate = self._status_rate(parameter.value)
                 elif parameter.name in values:
@@ -195,9 +238,22 @@ class TeamController(Node):
     def now(self):
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def warn_throttled(self, kind, period, text):
+        """Log a warning at most once per ``period`` s (wall time) per ``kind``.
+
+        The same throttling as ``logger.warning(..., throttle_duration_sec=period)`` from one
+        call site, but a suppressed warning costs a dictionary look-up: rclpy's logger finds
+        its caller (``inspect``, ``os.path.realpath``) on every call, throttled or not, about
+        0.1-1 ms, and a process that falls behind (stale poses, filter restarts for every
+        drone) otherwise spends most of its time there and falls further behind.
+        """
+        clock = time.monotonic()
+        if clock - self._warned.get(kind, -math.inf) >= period:
+            self._warned[kind] = clock
+            self.get_logger().warning(text)
+
     def fuse_poses(self, now):
         """Feed every stored pose to its drone's filter, in arrival order (batched)."""
-        logger = self.get_logger()
         fixes = []
         for drone, inbox in zip(self.drones, self.inbox):
             mine = []
@@ -207,16 +263,30 @@ class TeamController(Node):
                 for msg in messages:
                     stamp, position, warning = pose_fix(msg, now)
                     if warning is not None:
-                        logger.warning(f'{drone}: {warning}', throttle_duration_sec=5.0)
+                        self.warn_throttled('pose', 5.0, f'{drone}: {warning}')
                     if stamp is not None:
                         mine.append((stamp, position))
             fixes.append(mine)
         for drone, verdicts in zip(self.drones, self.team.on_poses(fixes)):
             for verdict in verdicts:
                 if verdict in ('invalid', 'outlier', 'restarted'):
-                    logger.warning(f'{drone}: pose fix {verdict}', throttle_duration_sec=2.0)
+                    self.warn_throttled('fix', 2.0, f'{drone}: pose fix {verdict}')
+
+    def take_messages(self):
+        """Take every queued vehicle state (applied now) and pose (into the inbox)."""
+        for index, subscription in enumerate(self.state_subscriptions):
+            states = self.state_inbox[index]
+            take_all(subscription, states)
+            if states:
+                for msg in states:
+                    self.on_vehicle_state(index, msg)
+                states.clear()
+        for subscription, inbox in zip(self.pose_subscriptions, self.inbox):
+            take_all(subscription, inbox)
 
     def on_timer(self):
+        if self.take_in_timer:
+            self.take_messages()
         now = self.now()
         self.fuse_poses(now)
         steps = self.team.step(now)
