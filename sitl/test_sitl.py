@@ -280,13 +280,22 @@ def test_formation_fly_flies_arducopter_sitl_indoors_on_forwarded_uwb(sitl, tmp_
     failsafes = set_states[-1].failsafes
     assert 'GUID_TIMEOUT=0.5' in failsafes and 'FS_GCS_ENABLE=5' in failsafes, failsafes
     reasons = {s.not_ready_reason for s in states if s.connected and not s.ready}
-    assert any(r.startswith('PreArm:') for r in reasons), reasons   # ArduPilot's own text
+    # ArduPilot's own text while its pre-arm bit was clear
+    assert any(r.startswith('PreArm:') or r.startswith('pre-arm checks failing (SYS_STATUS')
+               for r in reasons), reasons
     first_ready = next(s for s in states if s.ready)
     assert first_ready.origin_set and first_ready.poses_forwarded > 0
     assert all(s.position_source == 'uwb' for s in states)
-    # SITL's truth (SIM_STATE, as the feeder logged it): the pre-arm bit on its own link
+    # the feeder's own link (SITL's truth, SIM_STATE, and SYS_STATUS): the pre-arm bit went
+    # from clear to set, and the bridge called the vehicle ready only once it was set
     truth = _truth(truth_log)
+    known = truth['prearm'] >= 0
+    assert known.any() and truth['prearm'][known][0] == 0, 'pre-arm bit never seen clear'
     assert np.any(truth['prearm'] == 1), 'SITL never reported its pre-arm checks passing'
+    prearm_at = float(truth['t'][np.argmax(truth['prearm'] == 1)])
+    ready_stamp = first_ready.header.stamp.sec + first_ready.header.stamp.nanosec * 1e-9
+    # SYS_STATUS comes at 2 Hz on the feeder's link (the bridge's own rate may differ)
+    assert ready_stamp > prearm_at - 1.0, (ready_stamp, prearm_at)
     assert truth['armed'][-1] == 0, 'still armed at the end'
     ground = float(np.median(truth['z'][:20]))
     peak_height = float(np.max(truth['z']) - ground)

@@ -88,6 +88,10 @@ def main(argv=None):
                 print(f'uwb_feeder: cannot connect to {args.url}: {error}', file=sys.stderr)
                 return 1
             time.sleep(0.5)
+    # pymavlink meets a closed TCP peer with "EOF on TCP socket" and a reconnect, in a tight
+    # loop, instead of an error: take the first EOF as the end
+    closed = []
+    link.handle_eof = lambda: closed.append(True)
     rclpy.init()
     node = rclpy.create_node('uwb_feeder')
     pose_pub = node.create_publisher(PoseStamped, f'/{args.drone}/uwb/pose',
@@ -119,6 +123,9 @@ def main(argv=None):
                             target, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                             msg_id, 1e6 / rate, 0, 0, 0, 0, 0)
             msg = link.recv_match(blocking=True, timeout=0.1)
+            if closed:
+                print('uwb_feeder: SITL closed the link', file=sys.stderr)
+                return 1
             if msg is None:
                 continue
             kind = msg.get_type()
