@@ -3,7 +3,6 @@ SHELL := /bin/bash
 PYTHON ?=
 ARGS ?=
 ARDUCOPTER ?=
-PX4 ?=
 
 .PHONY: help setup test demo lint clean sitl-test
 
@@ -12,7 +11,7 @@ help:
 	@echo 'make test    run the whole test suite (sets up first when needed)'
 	@echo 'make demo    run the end-to-end job (sets up first when needed)'
 	@echo 'make lint    flake8 over src/ and test/'
-	@echo 'make sitl-test ARDUCOPTER=/path/to/arducopter [PX4=/path/to/px4-build-dir]'
+	@echo 'make sitl-test ARDUCOPTER=/path/to/arducopter'
 	@echo '             opt-in: formation fly on autopilot SITL (see ../shared/SITL.md)'
 	@echo 'make clean   remove build/, install/, log/ (keeps .venv)'
 
@@ -31,7 +30,7 @@ lint: setup
 # opt-in, not part of `make test` (pytest.ini's testpaths leave sitl/ out); skipped without
 # the binaries; building them: ../shared/SITL.md
 sitl-test: setup
-	@ARDUCOPTER=$(if $(ARDUCOPTER),$(abspath $(ARDUCOPTER))) PX4=$(if $(PX4),$(abspath $(PX4))) tools/with_env python -m pytest sitl -s -p no:cacheprovider $(ARGS)
+	@ARDUCOPTER=$(if $(ARDUCOPTER),$(abspath $(ARDUCOPTER))) tools/with_env python -m pytest sitl -s -p no:cacheprovider $(ARGS)
 
 clean:
 	rm -rf build install log
