@@ -72,6 +72,7 @@ def main(argv=None):
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry
     from rclpy.qos import qos_profile_sensor_data
+    from rclpy.signals import SignalHandlerOptions
 
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append('SIGTERM'))
@@ -92,7 +93,8 @@ def main(argv=None):
     # loop, instead of an error: take the first EOF as the end
     closed = []
     link.handle_eof = lambda: closed.append(True)
-    rclpy.init()
+    # no rclpy signal handlers: SIGTERM / SIGINT end the loop here, then rclpy is shut down
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('uwb_feeder')
     pose_pub = node.create_publisher(PoseStamped, f'/{args.drone}/uwb/pose',
                                      qos_profile_sensor_data)
