@@ -1002,7 +1002,8 @@ class VehicleLink:
         stamp_usec = int(stamp_usec)
         interval = 1e6 / self.config.external_nav_rate
         last = self._last_pose_usec
-        if last is not None and 0 <= stamp_usec - last < interval - 1.0:
+        # strictly: EKF3 drops a sample closer than 20 ms to the last, even by 1 us
+        if last is not None and 0 <= stamp_usec - last < interval:
             self.counts['poses_skipped'] += 1
             return False
         if attitude is None:
