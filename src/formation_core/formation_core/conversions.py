@@ -44,6 +44,25 @@ def curve_from_msg(msg):
                         msg.degree)
 
 
+def curves_from_set(msg):
+    """Every drone's BSplineCurve of a formation_msgs/TrajectorySet.
+
+    Returns
+    -------
+    curves : dict
+        Drone name -> BSplineCurve, for the well-formed trajectories.
+    problems : dict
+        Drone name -> why its trajectory could not be read (``ValueError`` text).
+    """
+    curves, problems = {}, {}
+    for trajectory in msg.trajectories:
+        try:
+            curves[trajectory.drone] = curve_from_msg(trajectory)
+        except ValueError as error:
+            problems[trajectory.drone] = str(error)
+    return curves, problems
+
+
 def stamp_seconds(stamp):
     """builtin_interfaces/Time as float seconds."""
     return stamp.sec + 1e-9 * stamp.nanosec

@@ -1,6 +1,8 @@
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
-from formation_core.conversions import (curve_from_msg, curve_to_msg, point_msgs, points_array,
-                                        seconds_stamp, stamp_seconds, vector_msgs)
+from formation_core.conversions import (curve_from_msg, curve_to_msg, curves_from_set, point_msgs,
+                                        points_array, seconds_stamp, stamp_seconds,
+                                        vector_msgs)
+from formation_msgs.msg import TrajectorySet
 import numpy as np
 import pytest
 
@@ -27,6 +29,15 @@ def test_malformed_trajectory_message_raises():
     msg.knots = [0.0, 1.0]
     with pytest.raises(ValueError, match='knots'):
         curve_from_msg(msg)
+
+
+def test_a_set_gives_its_well_formed_curves_and_names_the_malformed_ones():
+    good = curve_to_msg('a', BSplineCurve([0, 0, 1, 1], [[0, 0, 0], [1, 1, 1]], 1))
+    bad = curve_to_msg('b', BSplineCurve([0, 0, 1, 1], [[0, 0, 0], [1, 1, 1]], 1))
+    bad.knots = [0.0, 1.0]
+    curves, problems = curves_from_set(TrajectorySet(trajectories=[good, bad]))
+    assert list(curves) == ['a'] and list(problems) == ['b'] and 'knots' in problems['b']
+    np.testing.assert_array_equal(curves['a'](0.5), [0.5, 0.5, 0.5])
 
 
 @pytest.mark.parametrize('seconds', [0.0, 1.5, 1_700_000_000.123456789, 12.9999999999])

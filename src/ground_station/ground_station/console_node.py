@@ -16,7 +16,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from formation_core import ros, topics
-from formation_core.conversions import curve_from_msg, stamp_seconds
+from formation_core.conversions import curves_from_set, stamp_seconds
 from formation_msgs.msg import FormationGoals, TrajectorySet
 from formation_msgs.srv import ListPatterns
 
@@ -40,13 +40,10 @@ class ConsoleNode(Node):
         self.create_timer(self.get_parameter('patterns_period').value, self.ask_patterns)
 
     def on_trajectories(self, msg):
-        curves = {}
-        for trajectory in msg.trajectories:
-            try:
-                curves[trajectory.drone] = curve_from_msg(trajectory)
-            except ValueError as error:
-                self.get_logger().warning(f'switch {msg.switch_id}: {trajectory.drone}: '
-                                          f'cannot draw its trajectory: {error}')
+        curves, problems = curves_from_set(msg)
+        for drone, error in problems.items():
+            self.get_logger().warning(f'switch {msg.switch_id}: {drone}: '
+                                      f'cannot draw its trajectory: {error}')
         self.state.set_plan(msg.switch_id, msg.pattern, stamp_seconds(msg.header.stamp),
                             msg.duration, msg.check.min_horizontal_separation, msg.check.safe,
                             curves)

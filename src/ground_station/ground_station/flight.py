@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from formation_core import topics
-from formation_core.conversions import curve_from_msg, stamp_seconds
+from formation_core.conversions import curves_from_set, stamp_seconds
 
 #: Actual-motion sources, best first: (topic function, type, label).
 ACTUAL_SOURCES = (
@@ -258,13 +258,9 @@ def load_flight(bag, drones=None):
     if topics.TRAJECTORIES in rows:
         for received, msg in _decoded(rows[topics.TRAJECTORIES], bag,
                                       bag.topics[topics.TRAJECTORIES].msgtype):
-            curves = {}
-            for trajectory in msg.trajectories:
-                try:
-                    curves[trajectory.drone] = curve_from_msg(trajectory)
-                except ValueError as error:
-                    flight.warnings.append(f'trajectory of {trajectory.drone} in switch '
-                                           f'{msg.switch_id} is malformed: {error}')
+            curves, problems = curves_from_set(msg)
+            flight.warnings += [f'trajectory of {drone} in switch {msg.switch_id} is '
+                                f'malformed: {error}' for drone, error in problems.items()]
             order += [t.drone for t in msg.trajectories if t.drone not in order]
             flight.trajectories.append(TrajectoryRecord(
                 received * 1e-9 - origin, stamp_seconds(msg.header.stamp) - origin, curves,

@@ -33,7 +33,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from visualization_msgs.msg import MarkerArray
 
 from formation_core import ros, topics
-from formation_core.conversions import curve_from_msg, points_array, stamp_seconds
+from formation_core.conversions import curves_from_set, points_array, stamp_seconds
 from formation_core.model import Room
 from formation_core.team import check_drone_names
 from formation_msgs.msg import FormationGoals, TeamHealth, TeamHold, TrajectorySet
@@ -159,13 +159,10 @@ class MarkersNode(Node):
     def on_trajectories(self, msg):
         if not msg.check.safe:
             return
-        curves = {}
-        for trajectory in msg.trajectories:
-            try:
-                curves[trajectory.drone] = curve_from_msg(trajectory)
-            except ValueError as error:
-                self.get_logger().warning(f'switch {msg.switch_id}: trajectory of '
-                                          f'{trajectory.drone} not drawn: {error}')
+        curves, problems = curves_from_set(msg)
+        for drone, error in problems.items():
+            self.get_logger().warning(f'switch {msg.switch_id}: trajectory of '
+                                      f'{drone} not drawn: {error}')
         self.plan = (msg.switch_id, stamp_seconds(msg.header.stamp), msg.duration, curves)
         self.version += 1
 
