@@ -344,7 +344,16 @@ def recover_and_switch(team, start, what):
     team.wait(team.healthy, 60.0, 'every drone healthy again')
     code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout', '60')
     assert code == 0, f'{what}: the team does not hover and accept setpoints: {out}{err}'
-    code, out, err = team.formation('switch', 'circle', '--scale', '1.1')
+    # pattern_server has been seen to hear a restarted bridge's vehicle states seconds after
+    # the supervisor does (DDS matching; 2 runs in 6): such a refusal is asked again, for at
+    # most 10 s, and any other refusal fails at once
+    deadline = time.monotonic() + 10.0
+    while True:
+        code, out, err = team.formation('switch', 'circle', '--scale', '1.1')
+        if code == 0 or 'no vehicle state for' not in out + err \
+                or time.monotonic() > deadline:
+            break
+        time.sleep(1.0)
     assert code == 0, f'{what}: the new switch was refused: {out}{err}'
     switch_id = int(out.split()[1])
     flown = fly_to_the_end(team, switch_id)
