@@ -96,7 +96,7 @@ def test_the_executable_exits_with_one_line_on_bad_parameters(processes):
     process = processes.start([executable('flight_sim', 'flight_sim'), '--ros-args',
                                '-p', f'ports:=[{port}]', '-p', 'homes:=[1.0, 2.0]'])
     out, err = process.communicate(timeout=60)
-    assert process.returncode == 1
+    assert process.returncode == 2
     lines = [line for line in err.splitlines() if line.strip()]
     assert lines == ['flight_sim: parameter homes has 2 numbers, expected 3 per drone '
                      '(3 for 1 drones)']

@@ -11,10 +11,20 @@ Named QoS profiles (one definition each):
 - :data:`STATE`: reliable, volatile, depth 1 (``VehicleState``, tracking state);
 - :data:`SENSOR`: rclpy's ``qos_profile_sensor_data`` (poses, setpoints, odometry).
 
-:func:`run_node` is the one ``main()`` (after ros2/demos): init, construct (a start-up error,
-e.g. a bad parameter override, is one line on stderr and exit status 1), spin until Ctrl-C or
-shutdown (``KeyboardInterrupt`` and ``ExternalShutdownException`` end it quietly), then
-``destroy_node()`` and ``rclpy.try_shutdown()``; exit status 0.
+:func:`run_node` is the one ``main()`` (after ros2/demos): init, construct, spin until Ctrl-C
+or shutdown (``KeyboardInterrupt`` and ``ExternalShutdownException`` end it quietly), then
+``destroy_node()`` and ``rclpy.try_shutdown()``.
+
+Exit status, the same for every node:
+
+- 0: stopped normally (Ctrl-C, SIGTERM, shutdown);
+- 1 (:data:`EXIT_START_FAILED`): could not start for another reason than a parameter (a UDP
+  port in use, a file that cannot be written), or ended on an error while running;
+- 2 (:data:`EXIT_BAD_PARAMETER`): a bad parameter (an override out of its range or of the
+  wrong type, inconsistent parameters, a bad team config or name), like a command line
+  refused by ``argparse``.
+
+Either start-up error is one line on stderr, ``<executable>: <reason>``.
 """
 
 import sys
@@ -22,7 +32,7 @@ import sys
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.callback_groups import CallbackGroup
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile, \
@@ -56,10 +66,33 @@ SENSOR = qos_profile_sensor_data
 #: The upper end of a "finite, >= low" range (rclpy's ranges are closed, so inf is refused).
 FINITE = sys.float_info.max
 
-#: Exit status of a node that could not start (bad parameter, bad config, port in use).
+#: Exit status of a node that could not start for another reason than a parameter (a port in
+#: use, an unwritable file) or that ended on an error while running.
 EXIT_START_FAILED = 1
+#: Exit status of a node started with a bad parameter (range, type, consistency, names).
+EXIT_BAD_PARAMETER = 2
+
+#: The errors that mean "a bad parameter": exit status :data:`EXIT_BAD_PARAMETER`.
+BAD_PARAMETER_ERRORS = (ValueError, ParameterException, NameValidationException)
 
 _START_ERRORS = (ValueError, ParameterException)
+
+
+def exit_status(error):
+    """The exit status of a node whose start failed with ``error``.
+
+    Parameters
+    ----------
+    error : BaseException
+        The error raised while the node was being constructed.
+
+    Returns
+    -------
+    int
+        :data:`EXIT_BAD_PARAMETER` (2) for one of :data:`BAD_PARAMETER_ERRORS`, otherwise
+        :data:`EXIT_START_FAILED` (1).
+    """
+    return EXIT_BAD_PARAMETER if isinstance(error, BAD_PARAMETER_ERRORS) else EXIT_START_FAILED
 
 
 def descriptor(description='', *, low=None, high=None, step=0, read_only=False, integer=False,
@@ -178,8 +211,9 @@ def run_node(name, make_node, args=None, *, prefix='', errors=_START_ERRORS,
     prefix : str, optional
         Put before the error message, e.g. ``'bad parameter: '``.
     errors : tuple of exception types, optional
-        Start-up errors: one line on stderr and exit status :data:`EXIT_START_FAILED` (1).
-        Default ``ValueError`` and rclpy's ``ParameterException`` (a bad override or range).
+        Start-up errors: one line on stderr and the exit status of :func:`exit_status` (2 for a
+        bad parameter, 1 otherwise). Default ``ValueError`` and rclpy's
+        ``ParameterException`` (a bad override or range).
     rclpy_signals : bool, optional
         Keep rclpy's signal handlers (SIGINT shuts the context down) instead of
         ``KeyboardInterrupt`` (:func:`spin_node`).
@@ -193,7 +227,8 @@ def run_node(name, make_node, args=None, *, prefix='', errors=_START_ERRORS,
     Returns
     -------
     int
-        0 after a normal stop (Ctrl-C, shutdown), 1 when the node could not start.
+        0 after a normal stop (Ctrl-C, shutdown), 2 when a parameter was bad, 1 when the node
+        could not start for another reason or ended on one of ``spin_errors``.
     """
     options = SignalHandlerOptions.ALL if rclpy_signals else SignalHandlerOptions.NO
     rclpy.init(args=args, signal_handler_options=options)
@@ -202,7 +237,7 @@ def run_node(name, make_node, args=None, *, prefix='', errors=_START_ERRORS,
     except errors as error:
         print(f'{name}: {prefix}{one_line(error)}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
-        return EXIT_START_FAILED
+        return exit_status(error)
     except (KeyboardInterrupt, ExternalShutdownException):
         rclpy.try_shutdown()
         return 0

@@ -392,7 +392,7 @@ def test_recorder_node_parameters_and_subscription_qos(ros, tmp_path):
 def test_recorder_refuses_bad_parameters(parameters, words, processes, tmp_path):
     recorder = processes.start(recorder_command(tmp_path / 'bag', *parameters))
     _, err = recorder.communicate(timeout=60)
-    assert recorder.returncode == 1
+    assert recorder.returncode == 2
     assert words in err
     assert not (tmp_path / 'bag').exists()
 

@@ -88,6 +88,6 @@ def test_the_executable_exits_with_one_line_on_bad_parameters(processes):
     process = processes.start([executable('mavlink_bridge', 'mavlink_bridge'), '--ros-args',
                                '-p', 'drones:=[a, b]', '-p', 'sysids:=[1]'])
     out, err = process.communicate(timeout=60)
-    assert process.returncode == 1
+    assert process.returncode == 2
     lines = [line for line in err.splitlines() if line.strip()]
     assert lines == ['mavlink_bridge: parameter sysids has 1 entries for 2 drones']

@@ -259,7 +259,7 @@ def check_room(room, times, positions, radius, names, start_radius=None):
 
 
 def main(args=None):
-    # a bad override: one line, exit 1 (formation_core.ros.run_node)
+    # a bad override: one line, exit 2 (formation_core.ros.run_node)
     return ros.run_node('orca_planner', OrcaPlannerNode, args, prefix='bad parameter: ')
 
 

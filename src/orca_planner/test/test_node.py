@@ -270,7 +270,7 @@ def test_parameters_are_validated(ros):
 def test_the_executable_exits_with_one_line_on_a_bad_override(override, name):
     result = subprocess.run([executable('orca_planner', 'orca_planner'), '--ros-args',
                              '-p', override], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 1, result.stderr
+    assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('orca_planner: bad parameter: '), lines
     assert name in lines[0] and 'Traceback' not in result.stderr

@@ -54,7 +54,7 @@ def test_bad_parameter_exits_with_one_line(processes):
     process = processes.start([executable('pattern_server', 'pattern_server'), '--ros-args',
                                '-p', 'room:=[0.0, 7.0, 16.0, 0.0, 0.0, 6.0]'])
     out, err = process.communicate(timeout=60.0)
-    assert process.returncode == 1
+    assert process.returncode == 2
     lines = [line for line in err.splitlines() if line.strip()]
     assert lines and lines[-1].startswith('pattern_server: bad parameter:')
     assert 'room' in lines[-1]

@@ -290,7 +290,7 @@ def test_process_with_a_bad_parameter_exits_with_one_line(processes, value):
     process = processes.start([executable('rpt_controller', 'rpt_controller'), '--ros-args',
                                '-p', 'drone:=d9', '-p', f'k_s:={value}'])
     out, err = process.communicate(timeout=60.0)
-    assert process.returncode == 1
+    assert process.returncode == 2
     lines = [line for line in err.splitlines() if line.startswith('rpt_controller:')]
     assert len(lines) == 1 and 'k_s' in lines[0], err
     assert 'Traceback' not in err

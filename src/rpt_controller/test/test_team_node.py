@@ -239,7 +239,7 @@ def test_runs_as_a_process(ros, processes, executor):
 def test_process_without_drones_exits_with_one_line(processes):
     process = processes.start([executable('rpt_controller', 'team_controller')])
     out, err = process.communicate(timeout=60.0)
-    assert process.returncode == 1
+    assert process.returncode == 2
     lines = [line for line in err.splitlines() if line.startswith('team_controller:')]
     assert len(lines) == 1 and 'drones' in lines[0], err
     assert 'Traceback' not in err

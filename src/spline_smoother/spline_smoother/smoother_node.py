@@ -255,7 +255,7 @@ class SplineSmoother(Node):
 
 
 def main(args=None):
-    # a bad override: one line, exit 1 (formation_core.ros.run_node)
+    # a bad override: one line, exit 2 (formation_core.ros.run_node)
     return ros.run_node('spline_smoother', SplineSmoother, args)
 
 

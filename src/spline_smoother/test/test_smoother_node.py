@@ -116,5 +116,5 @@ def test_the_executable_says_what_is_wrong_in_one_line():
     result = subprocess.run([executable('spline_smoother', 'spline_smoother'), '--ros-args',
                              '-p', 'start_delay:=-2.0'], capture_output=True, text=True,
                             timeout=60)
-    assert result.returncode == 1
+    assert result.returncode == 2
     assert result.stderr.strip() == 'spline_smoother: bad parameter: start_delay must be >= 0'

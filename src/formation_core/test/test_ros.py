@@ -1,0 +1,63 @@
+"""formation_core.ros: exit statuses of run_node, descriptors and QoS profiles."""
+
+import errno
+
+import pytest
+import rclpy
+from rclpy.exceptions import InvalidParameterValueException, InvalidTopicNameException
+
+from formation_core import ros
+
+
+@pytest.mark.parametrize('error, status', [
+    (ValueError('v_h must be > 0'), ros.EXIT_BAD_PARAMETER),
+    (InvalidParameterValueException('k_s', -1.0, 'out of range'), ros.EXIT_BAD_PARAMETER),
+    (InvalidTopicNameException('/a b', 'contains a space', 2), ros.EXIT_BAD_PARAMETER),
+    (OSError(errno.EADDRINUSE, 'address in use'), ros.EXIT_START_FAILED),
+    (RuntimeError('no such bag directory'), ros.EXIT_START_FAILED),
+])
+def test_exit_status_is_2_for_a_bad_parameter_and_1_otherwise(error, status):
+    assert ros.exit_status(error) == status
+
+
+def test_the_two_statuses_differ_from_success_and_each_other():
+    assert len({0, ros.EXIT_START_FAILED, ros.EXIT_BAD_PARAMETER}) == 3
+    assert ros.EXIT_BAD_PARAMETER == 2
+
+
+def _raising(error):
+    def make_node():
+        raise error
+    return make_node
+
+
+@pytest.mark.parametrize('error, errors, status, line', [
+    (ValueError('dt must be > 0'), ros.BAD_PARAMETER_ERRORS, 2, 'node_x: bad: dt must be > 0'),
+    (OSError(errno.EADDRINUSE, 'in use'), (OSError,), 1, 'node_x: bad: [Errno 98] in use'),
+])
+def test_run_node_prints_one_line_and_returns_the_status(error, errors, status, line, capsys):
+    assert ros.run_node('node_x', _raising(error), [], prefix='bad: ', errors=errors) == status
+    assert capsys.readouterr().err.splitlines() == [line]
+
+
+def test_an_error_run_node_does_not_expect_is_not_swallowed():
+    try:
+        with pytest.raises(KeyError):
+            ros.run_node('node_x', _raising(KeyError('x')), [])
+    finally:
+        rclpy.try_shutdown()
+
+
+@pytest.mark.parametrize('kwargs', [{'low': 0.0}, {'high': 1.0}])
+def test_a_range_needs_both_ends(kwargs):
+    with pytest.raises(ValueError, match='both ends'):
+        ros.descriptor('x', **kwargs)
+
+
+def test_descriptor_ranges():
+    fp = ros.descriptor('speed (m/s)', low=0.0, high=ros.FINITE)
+    assert fp.floating_point_range[0].from_value == 0.0
+    assert fp.floating_point_range[0].to_value == ros.FINITE and not fp.integer_range
+    count = ros.descriptor('count', low=1, high=10, integer=True, read_only=True)
+    assert count.integer_range[0].from_value == 1 and count.integer_range[0].to_value == 10
+    assert count.read_only and not count.floating_point_range
