@@ -27,6 +27,8 @@ Exit status, the same for every node:
 Either start-up error is one line on stderr, ``<executable>: <reason>``.
 """
 
+import math
+import re
 import sys
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -65,6 +67,15 @@ SENSOR = qos_profile_sensor_data
 
 #: The upper end of a "finite, >= low" range (rclpy's ranges are closed, so inf is refused).
 FINITE = sys.float_info.max
+#: The smallest positive double: ``[POSITIVE_LOW, FINITE]`` holds exactly the finite doubles
+#: > 0, so "> 0" is a closed rclpy range (rclpy's relative tolerance at the ends is no help
+#: to 0: ``isclose(0, POSITIVE_LOW)`` is false).
+POSITIVE_LOW = math.ulp(0.0)
+#: Ranges for :func:`declare`: finite and > 0, finite and >= 0.
+POSITIVE = (POSITIVE_LOW, FINITE)
+NON_NEGATIVE = (0.0, FINITE)
+#: The upper end of an integer range with no upper end (an int64 parameter's largest value).
+INT_MAX = 2 ** 63 - 1
 
 #: Exit status of a node that could not start for another reason than a parameter (a port in
 #: use, an unwritable file) or that ended on an error while running.
@@ -132,9 +143,99 @@ def descriptor(description='', *, low=None, high=None, step=0, read_only=False, 
     return result
 
 
+def range_text(low, high):
+    """A closed range as an operator reads it: ``'> 0'``, ``'>= 0'``, ``'in [1, 14]'``.
+
+    Parameters
+    ----------
+    low, high : float or int
+        The ends of the range (:data:`POSITIVE_LOW` reads as "> 0", :data:`FINITE` as no
+        upper end).
+
+    Returns
+    -------
+    str
+    """
+    low_text = '> 0' if low == POSITIVE_LOW else f'>= {low:g}'
+    if high >= min(FINITE, INT_MAX):
+        return low_text
+    if low == POSITIVE_LOW:
+        return f'in (0, {high:g}]'
+    return f'in [{low:g}, {high:g}]'
+
+
+def declare(node, name, default, description='', *, range=None, read_only=False, step=0):
+    """Declare parameter ``name`` of ``node`` with its descriptor: description, range, access.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node that owns the parameter.
+    name : str
+        The parameter's name.
+    default : bool, int, float, str, list or rclpy.Parameter.Type
+        The default value; its type is the parameter's type.
+    description : str, optional
+        What it means, with its unit; the range's text is appended (``'...; > 0'``).
+    range : tuple, optional
+        ``(low, high)``, closed (e.g. :data:`POSITIVE`, :data:`NON_NEGATIVE`); rclpy refuses
+        a value outside it at the declaration (an override) and on every set.
+    read_only : bool, optional
+        Refuse every set after the declaration.
+    step : int or float, optional
+        Range step (0: any value in the range).
+
+    Returns
+    -------
+    rclpy.parameter.Parameter
+        The declared parameter.
+    """
+    integer = isinstance(default, int) and not isinstance(default, bool)
+    if range is not None:
+        text = range_text(*range)
+        description = f'{description}; {text}' if description else text
+        low, high = range
+        if integer and high >= FINITE:
+            high = INT_MAX
+        result = descriptor(description, low=low, high=high, step=step, read_only=read_only,
+                            integer=integer)
+    else:
+        result = descriptor(description, read_only=read_only)
+    return node.declare_parameter(name, default, result)
+
+
+_RANGE_REASON = re.compile(
+    r'Parameter (?P<name>\S+) out of range\.? Min: (?P<low>\S+), Max: (?P<high>\S+), '
+    r'value: (?P<value>[^\s:]+)')
+_STEP_REASON = re.compile(
+    r'The parameter value for (?P<name>\S+) is not (?:close enough to )?a valid step\. '
+    r'Min: (?P<low>[^\s,]+), max: \S+ value: (?P<value>[^\s,]+), step: (?P<step>[^\s:]+)')
+
+
 def one_line(error):
-    """``error`` as one line (white space folded)."""
-    return ' '.join(str(error).split())
+    """``error`` as one line (white space folded); rclpy's range refusal read as its range.
+
+    Parameters
+    ----------
+    error : BaseException or str
+        The error (or message).
+
+    Returns
+    -------
+    str
+        E.g. ``'dt must be > 0, got -0.25'`` for rclpy's "Parameter dt out of range Min:
+        4.9e-324, Max: 1.79e+308, value: -0.25".
+    """
+    text = ' '.join(str(error).split())
+    found = _STEP_REASON.search(text)
+    if found is not None:
+        return (f'{found["name"]} must be {found["low"]} plus a multiple of {found["step"]}, '
+                f'got {found["value"]}')
+    found = _RANGE_REASON.search(text)
+    if found is None:
+        return text
+    low, high = float(found['low']), float(found['high'].rstrip(','))
+    return f'{found["name"]} must be {range_text(low, high)}, got {found["value"]}'
 
 
 def spin_node(node, executor, *, rclpy_signals=False, spin=None, finish=None, name=None,

@@ -1,9 +1,11 @@
 """formation_core.ros: exit statuses of run_node, descriptors and QoS profiles."""
 
 import errno
+import math
 
 import pytest
 import rclpy
+from rclpy.parameter import Parameter
 from rclpy.exceptions import InvalidParameterValueException, InvalidTopicNameException
 
 from formation_core import ros
@@ -61,3 +63,61 @@ def test_descriptor_ranges():
     count = ros.descriptor('count', low=1, high=10, integer=True, read_only=True)
     assert count.integer_range[0].from_value == 1 and count.integer_range[0].to_value == 10
     assert count.read_only and not count.floating_point_range
+
+
+@pytest.mark.parametrize('low, high, text', [
+    (ros.POSITIVE_LOW, ros.FINITE, '> 0'), (0.0, ros.FINITE, '>= 0'), (1, 14, 'in [1, 14]'),
+    (ros.POSITIVE_LOW, 90.0, 'in (0, 90]'), (1.0, ros.FINITE, '>= 1'),
+])
+def test_range_text(low, high, text):
+    assert ros.range_text(low, high) == text
+
+
+@pytest.fixture
+def node():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    made = rclpy.create_node('declare_test', context=context)
+    try:
+        yield made
+    finally:
+        made.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('value', [0.0, -1.0, -0.0, math.inf, math.nan])
+def test_a_positive_parameter_refuses_zero_negative_and_non_finite(node, value):
+    ros.declare(node, 'rate', 50.0, 'rate, Hz', range=ros.POSITIVE)
+    result = node.set_parameters([Parameter('rate', value=value)])[0]
+    assert not result.successful
+    assert node.get_parameter('rate').value == 50.0
+
+
+@pytest.mark.parametrize('value', [ros.POSITIVE_LOW, 1e-12, 1e300])
+def test_a_positive_parameter_takes_any_positive_finite_value(node, value):
+    ros.declare(node, 'rate', 50.0, 'rate, Hz', range=ros.POSITIVE)
+    assert node.set_parameters([Parameter('rate', value=value)])[0].successful
+
+
+def test_declare_puts_the_range_in_the_description_and_keeps_read_only(node):
+    ros.declare(node, 'cells', 4, 'battery cells', range=(1, 14), read_only=True)
+    ros.declare(node, 'gain', 1.0, 'gain', range=ros.NON_NEGATIVE)
+    cells, gain = node.describe_parameters(['cells', 'gain'])
+    assert cells.description == 'battery cells; in [1, 14]' and cells.read_only
+    assert cells.integer_range[0].to_value == 14
+    assert gain.description == 'gain; >= 0' and not gain.read_only
+
+
+def test_a_refused_override_reads_as_its_range():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        made = rclpy.create_node('declare_test', context=context,
+                                 parameter_overrides=[Parameter('dt', value=-0.25)])
+        with pytest.raises(InvalidParameterValueException) as raised:
+            ros.declare(made, 'dt', 0.25, 'step, s', range=ros.POSITIVE)
+        assert ros.one_line(raised.value) == 'dt must be > 0, got -0.25'
+        assert ros.exit_status(raised.value) == ros.EXIT_BAD_PARAMETER
+        made.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

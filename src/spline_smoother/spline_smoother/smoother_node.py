@@ -20,7 +20,7 @@ import sys
 import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 
 from formation_core import ros, topics
 from formation_core.conversions import curve_to_msg, plan_status, points_array
@@ -33,74 +33,70 @@ from spline_smoother.smoother import SmootherOptions, SmoothingError, smooth_pla
 _OPTIONS = SmootherOptions()
 _ACTUATOR = ActuatorLimits()
 
-#: name -> (default, description); every parameter of the node, typed by its default.
+#: name -> (default, description, range); every parameter of the node, typed by its default,
+#: with its closed range (checked by rclpy) or None. Open ends are not ranges: ``max_tilt_deg``
+#: < 90 and ``time_scale_step`` > 1 are the callback's, with the room's consistency.
+_P, _N = ros.POSITIVE, ros.NON_NEGATIVE
 PARAMETERS = {
-    'v_h': (Limits().v_h, 'horizontal speed norm limit, m/s'),
-    'a_h': (Limits().a_h, 'horizontal acceleration norm limit, m/s^2'),
-    'v_v': (Limits().v_v, 'vertical speed limit, m/s'),
-    'a_v': (Limits().a_v, 'vertical acceleration limit, m/s^2'),
+    'v_h': (Limits().v_h, 'horizontal speed norm limit, m/s', _P),
+    'a_h': (Limits().a_h, 'horizontal acceleration norm limit, m/s^2', _P),
+    'v_v': (Limits().v_v, 'vertical speed limit, m/s', _P),
+    'a_v': (Limits().a_v, 'vertical acceleration limit, m/s^2', _P),
     'radius': (Vehicle().radius,
-               'vehicle radius, m, used when the NominalPlan does not carry one'),
+               'vehicle radius, m, used when the NominalPlan does not carry one', _P),
     'half_height': (Vehicle().half_height,
-                    'vehicle half-height, m, used when the NominalPlan does not carry one'),
+                    'vehicle half-height, m, used when the NominalPlan does not carry one', _P),
     'start_radius': (Vehicle().radius,
                      'physical radius, m: a pair starting 2 start_radius apart horizontally '
-                     '(inside the planning distance) must keep its start distance until clear'),
-    'check_actuator': (True, 'check thrust and tilt (fixed yaw) and slow maneuvers down'),
-    'max_tilt_deg': (math.degrees(_ACTUATOR.max_tilt), 'largest tilt, degrees'),
-    'thrust_min': (_ACTUATOR.thrust_min, 'smallest specific thrust, m/s^2'),
-    'thrust_max': (_ACTUATOR.thrust_max, 'largest specific thrust, m/s^2'),
-    'check_room': (True, 'refuse trajectories that leave the room'),
-    'room': (list(Room().bounds), 'room bounds x0, x1, y0, y1, z0, z1, m'),
-    'sample_dt': (_OPTIONS.check_dt, 'initial sampling step of the plan checker, s'),
-    'jerk_weight': (_OPTIONS.jerk_weight, 'weight of the jerk energy (Eq. 14)'),
-    'fit_weight': (_OPTIONS.fit_weight, 'weight of the squared fit to the nominal waypoints'),
-    'knot_interval': (_OPTIONS.knot_interval, 'spacing of the uniform knots, s'),
+                     '(inside the planning distance) must keep its start distance until clear',
+                     _P),
+    'check_actuator': (True, 'check thrust and tilt (fixed yaw) and slow maneuvers down', None),
+    'max_tilt_deg': (math.degrees(_ACTUATOR.max_tilt), 'largest tilt, degrees, < 90',
+                     (ros.POSITIVE_LOW, 90.0)),
+    'thrust_min': (_ACTUATOR.thrust_min, 'smallest specific thrust, m/s^2', _N),
+    'thrust_max': (_ACTUATOR.thrust_max, 'largest specific thrust, m/s^2', _P),
+    'check_room': (True, 'refuse trajectories that leave the room', None),
+    'room': (list(Room().bounds), 'room bounds x0, x1, y0, y1, z0, z1, m', None),
+    'sample_dt': (_OPTIONS.check_dt, 'initial sampling step of the plan checker, s', _P),
+    'jerk_weight': (_OPTIONS.jerk_weight, 'weight of the jerk energy (Eq. 14)', _N),
+    'fit_weight': (_OPTIONS.fit_weight, 'weight of the squared fit to the nominal waypoints',
+                   _P),
+    'knot_interval': (_OPTIONS.knot_interval, 'spacing of the uniform knots, s', _P),
     'polygon_sides': (_OPTIONS.polygon_sides,
-                      'sides of the polygon inscribed in the horizontal bound discs'),
-    'refine_rounds': (_OPTIONS.refine_rounds, 'largest number of refinement rounds'),
+                      'sides of the polygon inscribed in the horizontal bound discs, even',
+                      (4, ros.FINITE)),
+    'refine_rounds': (_OPTIONS.refine_rounds, 'largest number of refinement rounds', _N),
     'local_rounds': (_OPTIONS.local_rounds,
-                     'pulls of a pair toward the nominal before its window is slowed'),
-    'refine_gain': (_OPTIONS.refine_gain, 'fit weight factor per pull'),
-    'time_scale_step': (_OPTIONS.time_scale_step, 'slow-down factor per step'),
-    'max_time_scale': (_OPTIONS.max_time_scale, 'largest slow-down of any part of a plan'),
-    'start_delay': (2.0, 'start stamp = receipt time + start_delay, s'),
+                     'pulls of a pair toward the nominal before its window is slowed', _N),
+    'refine_gain': (_OPTIONS.refine_gain, 'fit weight factor per pull', _P),
+    'time_scale_step': (_OPTIONS.time_scale_step, 'slow-down factor per step, > 1',
+                        (1.0, ros.FINITE)),
+    'max_time_scale': (_OPTIONS.max_time_scale, 'largest slow-down of any part of a plan',
+                       (1.0, ros.FINITE)),
+    'start_delay': (2.0, 'start stamp = receipt time + start_delay, s', _N),
 }
 
-_POSITIVE = ('v_h', 'a_h', 'v_v', 'a_v', 'radius', 'half_height', 'thrust_max', 'sample_dt',
-             'fit_weight', 'knot_interval', 'refine_gain', 'start_radius')
+
+#: Parameters that must be even (a range step of 2 from 4).
+_STEP = {'polygon_sides': 2}
 
 
 def _validate(name, value):
-    """The reason ``value`` is not acceptable for parameter ``name``, or None."""
-    default = PARAMETERS[name][0]
-    if isinstance(default, bool):
-        return None if isinstance(value, bool) else 'must be a bool'
-    if isinstance(default, list):
+    """The reason ``value`` is not acceptable for parameter ``name``, or None.
+
+    Only what the descriptor's range cannot say: the room's consistency and two open ends.
+    """
+    if name == 'room':
         if len(value) != 6 or not all(math.isfinite(v) for v in value):
             return 'must be 6 finite numbers x0, x1, y0, y1, z0, z1'
         try:
             Room.from_bounds(value)
         except ValueError as error:
             return str(error)
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value):
-        return 'must be a finite number'
-    if name in _POSITIVE and value <= 0:
-        return 'must be positive'
-    if name in ('jerk_weight', 'thrust_min', 'start_delay') and value < 0:
-        return 'must be >= 0'
-    if name == 'max_tilt_deg' and not 0 < value < 90:
-        return 'must be in (0, 90) degrees'
-    if name == 'polygon_sides' and (value < 4 or value % 2):
-        return 'must be an even integer >= 4'
-    if name in ('refine_rounds', 'local_rounds') and value < 0:
-        return 'must be >= 0'
+    if name == 'max_tilt_deg' and value >= 90:
+        return f'must be in (0, 90) degrees, got {value}'
     if name == 'time_scale_step' and value <= 1:
-        return 'must be > 1'
-    if name == 'max_time_scale' and value < 1:
-        return 'must be >= 1'
+        return f'must be > 1, got {value}'
     return None
 
 
@@ -149,11 +145,12 @@ class SplineSmoother(Node):
 
     def __init__(self, **kwargs):
         super().__init__('spline_smoother', **kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        for name, (default, description, limits) in PARAMETERS.items():
+            ros.declare(self, name, default, description, range=limits,
+                        step=_STEP.get(name, 0))
             reason = _validate(name, self.get_parameter(name).value)
             if reason is not None:
-                raise ValueError(f'bad parameter: {name} {reason}')
+                raise ValueError(f'{name} {reason}')
         self.add_on_set_parameters_callback(self.on_set_parameters)
         latched, status_qos = ros.LATCHED, ros.STATUS
         self.trajectory_publisher = self.create_publisher(TrajectorySet, topics.TRAJECTORIES,
@@ -256,7 +253,7 @@ class SplineSmoother(Node):
 
 def main(args=None):
     # a bad override: one line, exit 2 (formation_core.ros.run_node)
-    return ros.run_node('spline_smoother', SplineSmoother, args)
+    return ros.run_node('spline_smoother', SplineSmoother, args, prefix='bad parameter: ')
 
 
 if __name__ == '__main__':

@@ -1,7 +1,7 @@
 import re
 import subprocess
 
-from formation_core import topics
+from formation_core import ros as formation_ros, topics
 from formation_core.conversions import curve_from_msg, point_msgs, stamp_seconds
 from formation_testing.processes import executable
 from formation_msgs.msg import NominalPath, NominalPlan, PlanStatus, TrajectorySet
@@ -106,10 +106,24 @@ def test_parameters_are_validated(ros, smoother):
     assert node.settings()[0].v_h == 0.8
 
 
-def test_a_bad_override_is_refused_at_start(ros):
-    with pytest.raises(ValueError, match='bad parameter: polygon_sides'):
-        SplineSmoother(context=ros.context,
-                       parameter_overrides=[Parameter('polygon_sides', value=7)])
+@pytest.mark.parametrize('name, value, words', [
+    ('polygon_sides', 7, 'polygon_sides must be 4 plus a multiple of 2, got 7'),
+    ('v_h', 0.0, 'v_h must be > 0, got 0.0'),
+    ('refine_rounds', -1, 'refine_rounds must be >= 0, got -1'),
+    ('max_tilt_deg', 90.0, 'max_tilt_deg must be in (0, 90) degrees, got 90.0'),
+    ('time_scale_step', 1.0, 'time_scale_step must be > 1, got 1.0'),
+])
+def test_a_bad_override_is_refused_at_start(ros, name, value, words):
+    with pytest.raises(formation_ros.BAD_PARAMETER_ERRORS) as raised:
+        SplineSmoother(context=ros.context, parameter_overrides=[Parameter(name, value=value)])
+    assert formation_ros.one_line(raised.value) == words
+
+
+def test_ranges_are_in_the_descriptors(smoother):
+    v_h, sides = smoother[0].describe_parameters(['v_h', 'polygon_sides'])
+    assert v_h.floating_point_range[0].from_value == formation_ros.POSITIVE_LOW
+    assert v_h.description.endswith('; > 0')
+    assert sides.integer_range[0].from_value == 4 and sides.integer_range[0].step == 2
 
 
 def test_the_executable_says_what_is_wrong_in_one_line():
@@ -117,4 +131,5 @@ def test_the_executable_says_what_is_wrong_in_one_line():
                              '-p', 'start_delay:=-2.0'], capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 2
-    assert result.stderr.strip() == 'spline_smoother: bad parameter: start_delay must be >= 0'
+    assert result.stderr.strip() == ('spline_smoother: bad parameter: start_delay must be >= 0, '
+                                     'got -2.0')
