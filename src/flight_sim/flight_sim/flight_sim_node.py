@@ -37,7 +37,7 @@ from flight_sim.uwb import UwbConfig, UwbModel
 
 POSE_QOS = qos_profile_sensor_data
 
-#: Float parameters, default and the smallest value allowed (inclusive unless noted).
+#: Float parameters: default and the kind of its range (:data:`_RANGES`); all read-only.
 _FLOATS = {
     'physics_rate': (100.0, 'positive'),
     'telemetry_rate': (10.0, 'positive'),
@@ -76,12 +76,13 @@ _FLOATS = {
     'battery_endurance': (900.0, 'positive'),
     'battery_start': (100.0, 'percent'),
 }
-_CHECKS = {
-    'positive': (lambda v: v > 0.0, 'a float > 0'),
-    'non-negative': (lambda v: v >= 0.0, 'a float >= 0'),
-    'probability': (lambda v: 0.0 <= v <= 1.0, 'a float in [0, 1]'),
-    'finite': (lambda v: True, 'a finite float'),
-    'percent': (lambda v: 0.0 <= v <= 100.0, 'a float in [0, 100]'),
+#: The closed range of each kind of float parameter, checked by rclpy (the descriptor's range).
+_RANGES = {
+    'positive': ros.POSITIVE,
+    'non-negative': ros.NON_NEGATIVE,
+    'probability': (0.0, 1.0),
+    'finite': (-ros.FINITE, ros.FINITE),
+    'percent': (0.0, 100.0),
 }
 
 
@@ -99,17 +100,19 @@ class FlightSim(Node):
         self.declare_parameter('urls', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('ports', Parameter.Type.INTEGER_ARRAY, _fixed())
         self.declare_parameter('host', '127.0.0.1', _fixed())
-        self.declare_parameter('base_port', 14600, _fixed())
+        ros.declare(self, 'base_port', 14600, 'first UDP port (ports unset)',
+                    range=(1, 65535), read_only=True)
         self.declare_parameter('sysids', Parameter.Type.INTEGER_ARRAY, _fixed())
         self.declare_parameter('homes', Parameter.Type.DOUBLE_ARRAY, _fixed())
         self.declare_parameter('yaws', Parameter.Type.DOUBLE_ARRAY, _fixed())
         self.declare_parameter('external_nav', Parameter.Type.BOOL_ARRAY, _fixed())
-        self.declare_parameter('battery_cells', 4, _fixed())
+        ros.declare(self, 'battery_cells', 4, 'battery cells in series', range=(1, 14),
+                    read_only=True)
         self.declare_parameter('autopilot', 'ardupilot', _fixed())
         self.declare_parameter('signing_key_file', '', _fixed())
         self.declare_parameter('seed', 0, _fixed())
-        for name, (default, _) in _FLOATS.items():
-            self.declare_parameter(name, default, _fixed())
+        for name, (default, kind) in _FLOATS.items():
+            ros.declare(self, name, default, range=_RANGES[kind], read_only=True)
 
         value = self._value
         names = list(value('drones'))
@@ -200,14 +203,11 @@ class FlightSim(Node):
             return None
 
     def _check_parameters(self, parameters):
+        """What the descriptors' ranges cannot say: names, URLs, the arrays' entries."""
         for parameter in parameters:
             name, value = parameter.name, parameter.value
             problem = None
-            if name in _FLOATS:
-                check, text = _CHECKS[_FLOATS[name][1]]
-                if not (isinstance(value, float) and math.isfinite(value) and check(value)):
-                    problem = f'must be {text}'
-            elif name == 'drones':
+            if name == 'drones':
                 try:
                     check_drone_names(value)
                 except ValueError as error:
@@ -222,9 +222,8 @@ class FlightSim(Node):
                     mav.check_urls(value)
                 except ValueError as error:
                     problem = str(error)
-            elif name in ('ports', 'base_port'):
-                ports = value if isinstance(value, (list, tuple)) or value is None else [value]
-                if any(not 0 < p < 65536 for p in ports or []):
+            elif name == 'ports' and value is not None:
+                if any(not 0 < p < 65536 for p in value):
                     problem = 'ports must be in 1..65535'
             elif name == 'sysids' and value is not None:
                 if any(not 1 <= s <= 255 for s in value):
@@ -232,9 +231,6 @@ class FlightSim(Node):
             elif name in ('homes', 'yaws') and value is not None:
                 if not all(math.isfinite(v) for v in value):
                     problem = 'entries must be finite'
-            elif name == 'battery_cells':
-                if not (isinstance(value, int) and 1 <= value <= 14):
-                    problem = 'must be an integer in 1..14'
             if problem is not None:
                 return SetParametersResult(successful=False, reason=f'{name}: {problem}')
         return SetParametersResult(successful=True)

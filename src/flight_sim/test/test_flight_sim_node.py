@@ -79,10 +79,22 @@ def test_inconsistent_arrays_are_refused(ros, overrides, match):
     ({'drones': ['0bad']}, 'drones'),
     ({'urls': ['udpsomething:1']}, 'urls'),
     ({'max_yaw_rate_deg': 0.0}, 'max_yaw_rate_deg'),
+    ({'battery_cells': 15}, 'battery_cells'),
+    ({'base_port': 0}, 'base_port'),
+    ({'ports': [14600, 70000]}, 'ports'),
+    ({'sysids': [0]}, 'sysids'),
 ])
 def test_bad_values_are_refused(ros, overrides, match):
     with pytest.raises(InvalidParameterValueException, match=match):
         _sim(ros, **overrides)
+
+
+def test_the_ranges_are_in_the_descriptors(ros):
+    node = _sim(ros)
+    rate, cells = node.describe_parameters(['uwb_rate', 'battery_cells'])
+    assert rate.read_only and rate.description == '> 0'
+    assert rate.floating_point_range[0].from_value > 0.0
+    assert cells.integer_range[0].from_value == 1 and cells.integer_range[0].to_value == 14
 
 
 def test_parameters_are_read_only_while_running(ros):

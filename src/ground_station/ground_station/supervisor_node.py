@@ -33,7 +33,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 
 from formation_core import ros, topics
 from formation_core.conversions import seconds_stamp, stamp_seconds
@@ -61,26 +61,30 @@ _LANDED = {VehicleState.LANDED_STATE_ON_GROUND: 'ground', VehicleState.LANDED_ST
            VehicleState.LANDED_STATE_TAKEOFF: 'takeoff',
            VehicleState.LANDED_STATE_LANDING: 'landing'}
 
-# parameter name -> (default, description)
+# parameter name -> (default, description, range or None); read-only unless in _LIVE
+_P, _N = ros.POSITIVE, ros.NON_NEGATIVE
 PARAMETERS = {
-    'drones': (['drone_0'], 'the team, in order (read-only)'),
-    'radius': (0.75, 'vehicle radius for the landing columns, m'),
-    'half_height': (1.0, 'vehicle half-height, m'),
-    'rate': (50.0, "watchdog rate, Hz (the controllers' control rate)"),
-    'health_rate': (5.0, 'TeamHealth publication rate, Hz (and on every change)'),
-    'controller_timeout': (0.3, 'a controller silent this long is unhealthy, s'),
-    'pose_timeout': (0.5, 'a pose stream silent this long is unhealthy, s'),
-    'link_timeout': (0.5, 'bridge telemetry silent this long is a lost link, s'),
-    'state_timeout': (3.0, 'a bridge vehicle state this old is a lost link, s'),
-    'grace': (2.0, 'after start, streams never heard are not faults for this long, s'),
-    'start_tolerance': (0.75, 'a new plan must start every drone this close to where it is, m'),
-    'min_pose_rate': (0.0, 'fewest UWB poses per second of a healthy drone, Hz (0: no rule)'),
-    'hold_mode': ('plan', 'how a team hold stops a flying plan: plan (along it) or brake'),
-    'stop_time': (1.0, 'length of the stop ramp of a team hold, s'),
-    'command_timeout': (10.0, 'how long a bridge service call may take, s'),
-    'takeoff_timeout': (90.0, 'how long a team takeoff waits for every drone to hover, s'),
-    'hold_confirm_timeout': (0.5, 'how long a hold waits for every controller to confirm, s'),
-    'socket': (True, 'serve the formation command on the UNIX socket of the ROS domain'),
+    'drones': (['drone_0'], 'the team, in order (read-only)', None),
+    'radius': (0.75, 'vehicle radius for the landing columns, m', _P),
+    'half_height': (1.0, 'vehicle half-height, m', _P),
+    'rate': (50.0, "watchdog rate, Hz (the controllers' control rate)", _P),
+    'health_rate': (5.0, 'TeamHealth publication rate, Hz (and on every change)', _P),
+    'controller_timeout': (0.3, 'a controller silent this long is unhealthy, s', _P),
+    'pose_timeout': (0.5, 'a pose stream silent this long is unhealthy, s', _P),
+    'link_timeout': (0.5, 'bridge telemetry silent this long is a lost link, s', _P),
+    'state_timeout': (3.0, 'a bridge vehicle state this old is a lost link, s', _P),
+    'grace': (2.0, 'after start, streams never heard are not faults for this long, s', _N),
+    'start_tolerance': (0.75, 'a new plan must start every drone this close to where it is, m',
+                        _P),
+    'min_pose_rate': (0.0, 'fewest UWB poses per second of a healthy drone, Hz (0: no rule)',
+                      _N),
+    'hold_mode': ('plan', 'how a team hold stops a flying plan: plan (along it) or brake', None),
+    'stop_time': (1.0, 'length of the stop ramp of a team hold, s', _P),
+    'command_timeout': (10.0, 'how long a bridge service call may take, s', _P),
+    'takeoff_timeout': (90.0, 'how long a team takeoff waits for every drone to hover, s', _P),
+    'hold_confirm_timeout': (0.5, 'how long a hold waits for every controller to confirm, s',
+                             _P),
+    'socket': (True, 'serve the formation command on the UNIX socket of the ROS domain', None),
 }
 _LIVE = ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
          'start_tolerance', 'min_pose_rate', 'hold_mode', 'stop_time', 'command_timeout',
@@ -88,7 +92,10 @@ _LIVE = ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 
 
 
 def _check(name, value):
-    """Why ``value`` is not acceptable for parameter ``name``, or None."""
+    """Why ``value`` is not acceptable for parameter ``name``, or None.
+
+    Only what a descriptor range cannot say (the numbers' ranges are in the descriptors).
+    """
     if name == 'drones':
         try:
             check_drone_names(value)
@@ -97,12 +104,6 @@ def _check(name, value):
     elif name == 'hold_mode':
         if value not in HOLD_MODES:
             return f'hold_mode must be one of {", ".join(HOLD_MODES)}, got {value!r}'
-    elif name in ('grace', 'min_pose_rate'):
-        if not (math.isfinite(value) and value >= 0.0):
-            return f'{name} must be a finite number >= 0, got {value!r}'
-    elif isinstance(PARAMETERS.get(name, (None,))[0], float):
-        if not (math.isfinite(value) and value > 0.0):
-            return f'{name} must be a finite number > 0, got {value!r}'
     return None
 
 
@@ -112,9 +113,9 @@ class Supervisor(Node):
     def __init__(self, **kwargs):
         super().__init__('supervisor', **kwargs)
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=name not in _LIVE))
+        for name, (default, description, limits) in PARAMETERS.items():
+            ros.declare(self, name, default, description, range=limits,
+                        read_only=name not in _LIVE)
         self.names = list(self.get_parameter('drones').value)
         self.lock = threading.RLock()
         self.watchdog = Watchdog(self.names, self._watchdog_config(), self.now())
@@ -126,6 +127,7 @@ class Supervisor(Node):
         self.last_tick = None
         self.judge_after = -math.inf
         self.group = ReentrantCallbackGroup()
+        self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.hold_publisher = self.create_publisher(TeamHold, topics.TEAM_HOLD, LATCHED)
         self.health_publisher = self.create_publisher(TeamHealth, topics.HEALTH, LATCHED)
@@ -192,6 +194,7 @@ class Supervisor(Node):
         return WatchdogConfig(**values)
 
     def on_set_parameters(self, parameters):
+        """Validate a change: each value, then the watchdog configuration it makes."""
         overrides = {}
         for parameter in parameters:
             reason = _check(parameter.name, parameter.value)
@@ -201,12 +204,18 @@ class Supervisor(Node):
                 overrides[parameter.name] = parameter.value
         if overrides and hasattr(self, 'watchdog'):
             try:
-                config = self._watchdog_config(overrides)
+                self._watchdog_config(overrides)
             except ValueError as error:
                 return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, parameters):
+        """Post-set: the watchdog takes the accepted configuration."""
+        if hasattr(self, 'watchdog') and any(
+                p.name in WatchdogConfig.__dataclass_fields__ for p in parameters):
+            config = self._watchdog_config()
             with self.lock:
                 self.watchdog.config = config
-        return SetParametersResult(successful=True)
 
     def now(self):
         return self.get_clock().now().nanoseconds * 1e-9

@@ -1,0 +1,55 @@
+"""The supervisor's parameters: ranges in the descriptors, cross-checks on set, applied after."""
+
+import math
+
+from formation_core import ros as formation_ros
+from ground_station.supervisor_node import Supervisor
+import pytest
+from rclpy.parameter import Parameter
+
+
+@pytest.fixture
+def supervisor(ros):
+    return ros.add(Supervisor(context=ros.context, parameter_overrides=[
+        Parameter('drones', value=['a', 'b']), Parameter('socket', value=False)]))
+
+
+def test_ranges_are_in_the_descriptors(supervisor):
+    rate, grace, mode = supervisor.describe_parameters(['rate', 'grace', 'hold_mode'])
+    assert rate.floating_point_range[0].from_value == formation_ros.POSITIVE_LOW
+    assert rate.read_only and rate.description.endswith('; > 0')
+    assert grace.floating_point_range[0].from_value == 0.0 and not grace.read_only
+    assert not mode.floating_point_range and not mode.read_only
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('pose_timeout', 0.0, 'out of range'), ('pose_timeout', math.inf, 'out of range'),
+    ('grace', -0.1, 'out of range'), ('hold_mode', 'drift', 'hold_mode must be one of'),
+    ('rate', 10.0, 'read-only'),
+])
+def test_a_bad_set_is_refused_with_the_reason_and_changes_nothing(supervisor, name, value,
+                                                                  words):
+    before = supervisor.get_parameter(name).value
+    config = supervisor.watchdog.config
+    result = supervisor.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful and words in result.reason
+    assert supervisor.get_parameter(name).value == before
+    assert supervisor.watchdog.config is config
+
+
+def test_an_accepted_set_reaches_the_watchdog_after_it_is_set(supervisor):
+    assert supervisor.set_parameters([Parameter('pose_timeout', value=0.8),
+                                      Parameter('min_pose_rate', value=20.0)])[0].successful
+    assert supervisor.watchdog.config.pose_timeout == 0.8
+    assert supervisor.watchdog.config.min_pose_rate == 20.0
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('controller_timeout', -1.0, 'controller_timeout must be > 0, got -1.0'),
+    ('drones', ['a', 'a'], 'drones:'),
+])
+def test_a_bad_override_is_refused_at_start(ros, name, value, words):
+    with pytest.raises(formation_ros.BAD_PARAMETER_ERRORS) as raised:
+        Supervisor(context=ros.context, parameter_overrides=[
+            Parameter('socket', value=False), Parameter(name, value=value)])
+    assert words in formation_ros.one_line(raised.value)
