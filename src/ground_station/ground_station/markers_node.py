@@ -29,7 +29,7 @@ import sys
 
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from visualization_msgs.msg import MarkerArray
 
 from formation_core import ros, topics
@@ -49,25 +49,31 @@ LATCHED = ros.LATCHED
 #: where depth 1 would overwrite them unsent.
 MARKERS_QOS = ros.reliable(10)
 
-# parameter name -> (default, description)
+# parameter name -> (default, description, range or None)
+_P = ros.POSITIVE
 PARAMETERS = {
-    'drones': (['drone_0'], 'the team, in order (read-only)'),
-    'radius': (0.75, "the vehicles' own radius, m (the team config's vehicle.radius)"),
-    'half_height': (1.0, "the vehicles' own half-height, m"),
-    'room': ([float(v) for v in Room().bounds], 'flight volume x0, x1, y0, y1, z0, z1, m'),
-    'rate': (10.0, 'marker publication rate, Hz (read-only)'),
-    'lifetime': (1.0, 'seconds a marker lives unless refreshed (> 1 / rate)'),
-    'path_dt': (0.2, 'sampling step of the drawn trajectories, s'),
+    'drones': (['drone_0'], 'the team, in order (read-only)', None),
+    'radius': (0.75, "the vehicles' own radius, m (the team config's vehicle.radius)", _P),
+    'half_height': (1.0, "the vehicles' own half-height, m", _P),
+    'room': ([float(v) for v in Room().bounds], 'flight volume x0, x1, y0, y1, z0, z1, m',
+             None),
+    'rate': (10.0, 'marker publication rate, Hz (read-only)', (ros.POSITIVE_LOW, 100.0)),
+    'lifetime': (1.0, 'seconds a marker lives unless refreshed (> 1 / rate)', _P),
+    'path_dt': (0.2, 'sampling step of the drawn trajectories, s', _P),
     'plan_period': (1.0, 'the paths, goals and room are sent again this often, s (and at once '
-                         'when they change; they live lifetime + plan_period)'),
-    'health_timeout': (1.0, 'a TeamHealth older than this makes the health unknown, s'),
+                         'when they change; they live lifetime + plan_period)', _P),
+    'health_timeout': (1.0, 'a TeamHealth older than this makes the health unknown, s', _P),
 }
 _LIVE = ('radius', 'half_height', 'room', 'lifetime', 'path_dt', 'plan_period',
          'health_timeout')
 
 
 def _check(name, value, rate):
-    """Why ``value`` is not acceptable for parameter ``name``, or None."""
+    """Why ``value`` is not acceptable for parameter ``name``, or None.
+
+    Names, the room and ``lifetime`` against ``rate``: the numbers' ranges are in the
+    descriptors.
+    """
     if name == 'drones':
         try:
             check_drone_names(value)
@@ -82,11 +88,6 @@ def _check(name, value, rate):
         if not (math.isfinite(value) and value * rate > 1.0):
             return (f'lifetime must be longer than one period (1 / rate = {1.0 / rate:g} s), '
                     f'got {value!r}')
-    elif name == 'rate':
-        if not (math.isfinite(value) and 0.0 < value <= 100.0):
-            return f'rate must be in (0, 100] Hz, got {value!r}'
-    elif not (math.isfinite(value) and value > 0.0):
-        return f'{name} must be a finite number > 0, got {value!r}'
     return None
 
 
@@ -96,9 +97,9 @@ class MarkersNode(Node):
     def __init__(self, **kwargs):
         super().__init__('markers', **kwargs)
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=name not in _LIVE))
+        for name, (default, description, limits) in PARAMETERS.items():
+            ros.declare(self, name, default, description, range=limits,
+                        read_only=name not in _LIVE)
         self.names = list(self.get_parameter('drones').value)
         self.positions = {}
         self.health = None          # (receipt time s, {drone: healthy})

@@ -224,7 +224,7 @@ def test_bad_parameters_are_refused_with_the_reason(ros, node):
     result = node.set_parameters([Parameter('room', value=[0.0, 1.0, 0.0, 1.0, 2.0, 1.0])])[0]
     assert not result.successful and 'room' in result.reason
     result = node.set_parameters([Parameter('path_dt', value=-1.0)])[0]
-    assert not result.successful and 'path_dt must be a finite number > 0' in result.reason
+    assert not result.successful and 'path_dt out of range' in result.reason
     assert node.get_parameter('path_dt').value == 0.25
     assert node.set_parameters([Parameter('lifetime', value=2.0)])[0].successful
 

@@ -47,13 +47,6 @@ from formation_msgs.msg import FormationGoals, NominalPath, NominalPlan, PlanSta
 
 from orca_planner import checks, orca, reference
 
-_POSITIVE = ('dt', 'tau', 'radius', 'half_height', 'v_h', 'v_v', 'time_limit', 'start_radius')
-
-
-def _non_negative():
-    """A descriptor of a finite value >= 0 (rclpy checks the range before the callback)."""
-    return ros.descriptor('>= 0 and finite', low=0.0, high=ros.FINITE)
-
 
 class RejectedGoals(ValueError):
     """Goals the planner refuses; the message is the reason sent in PlanStatus."""
@@ -62,18 +55,15 @@ class RejectedGoals(ValueError):
 def check_parameter(name, value, current):
     """Why ``value`` is not acceptable for parameter ``name`` (None when it is).
 
-    ``current`` maps the other parameters to their values (for ``tau >= dt``).
+    Only the rules a descriptor's range cannot say (the ranges are checked by rclpy first):
+    ``tau >= dt`` and the room's consistency. ``current`` maps the other parameters to their
+    values.
     """
-    if name in _POSITIVE:      # (0, inf): an open end, which a descriptor range cannot say
-        if not math.isfinite(value):
-            return f'{name} must be finite, got {value}'
-        if value <= 0.0:
-            return f'{name} must be positive, got {value}'
-        if name == 'tau' and value < current['dt']:
-            return f'tau ({value} s) must be at least dt ({current["dt"]} s)'
-        if name == 'dt' and value > current['tau']:
-            return f'dt ({value} s) must not exceed tau ({current["tau"]} s)'
-    elif name == 'room':
+    if name == 'tau' and value < current['dt']:
+        return f'tau ({value} s) must be at least dt ({current["dt"]} s)'
+    if name == 'dt' and value > current['tau']:
+        return f'dt ({value} s) must not exceed tau ({current["tau"]} s)'
+    if name == 'room':
         try:
             Room.from_bounds(value)
         except (TypeError, ValueError) as error:
@@ -88,23 +78,29 @@ class OrcaPlannerNode(Node):
         super().__init__('orca_planner', **kwargs)
         vehicle, limits = Vehicle(), Limits()
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.declare_parameter('dt', 0.25)
-        self.declare_parameter('tau', orca.DEFAULT_TAU)
-        self.declare_parameter('radius', vehicle.radius)
-        self.declare_parameter('half_height', vehicle.half_height)
-        self.declare_parameter('v_h', limits.v_h)
-        self.declare_parameter('v_v', limits.v_v)
-        seed_range = ros.descriptor('random seed', low=0, high=2 ** 63 - 1, integer=True)
-        self.declare_parameter('seed', 0, seed_range)
-        self.declare_parameter('time_limit', 120.0)
-        self.declare_parameter('margin', orca.DEFAULT_MARGIN, _non_negative())
-        self.declare_parameter('perturbation', orca.DEFAULT_PERTURBATION, _non_negative())
-        self.declare_parameter('bias', orca.DEFAULT_BIAS, _non_negative())
+        positive, non_negative = ros.POSITIVE, ros.NON_NEGATIVE
+        ros.declare(self, 'dt', 0.25, 'planning step, s (<= tau)', range=positive)
+        ros.declare(self, 'tau', orca.DEFAULT_TAU, 'ORCA time horizon, s (>= dt)',
+                    range=positive)
+        ros.declare(self, 'radius', vehicle.radius, 'planning radius, m', range=positive)
+        ros.declare(self, 'half_height', vehicle.half_height, 'vehicle half-height, m',
+                    range=positive)
+        ros.declare(self, 'v_h', limits.v_h, 'horizontal speed limit, m/s', range=positive)
+        ros.declare(self, 'v_v', limits.v_v, 'vertical speed limit, m/s', range=positive)
+        ros.declare(self, 'seed', 0, 'random seed', range=(0, ros.INT_MAX))
+        ros.declare(self, 'time_limit', 120.0, 'longest plan, s', range=positive)
+        ros.declare(self, 'margin', orca.DEFAULT_MARGIN, 'safety margin, m',
+                    range=non_negative)
+        ros.declare(self, 'perturbation', orca.DEFAULT_PERTURBATION,
+                    'deadlock perturbation, m/s', range=non_negative)
+        ros.declare(self, 'bias', orca.DEFAULT_BIAS, 'right-hand bias, fraction of the speed',
+                    range=non_negative)
         self.declare_parameter('check_room', True)
         self.declare_parameter('room', [float(v) for v in Room().bounds])
         # a start may be this close to a wall (the vehicle's physical radius; the drone then
         # flies away from the wall first); goals and the rest of the plan keep ``radius``
-        self.declare_parameter('start_radius', vehicle.radius)
+        ros.declare(self, 'start_radius', vehicle.radius,
+                    'physical radius for starts near walls and neighbours, m', range=positive)
         latched, status_qos = ros.LATCHED, ros.STATUS
         self.plan_publisher = self.create_publisher(NominalPlan, topics.NOMINAL, latched)
         self.status_publisher = self.create_publisher(PlanStatus, topics.PLAN_STATUS,

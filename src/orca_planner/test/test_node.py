@@ -250,9 +250,10 @@ def test_a_close_start_pair_plans_apart_and_inside_the_physical_distance_is_refu
 def test_parameters_are_validated(ros):
     link = Link(ros)
     node = link.node
-    for name, value, reason in [('dt', -0.25, 'dt must be positive'),
+    for name, value, reason in [('dt', -0.25, 'dt out of range'),
                                 ('tau', 0.1, 'at least dt'),
-                                ('radius', math.inf, 'radius must be finite'),
+                                ('radius', math.inf, 'radius out of range'),
+                                ('v_h', 0.0, 'v_h out of range'),
                                 ('seed', -3, 'seed'),
                                 ('room', [0.0, 7.0, 16.0, 0.0, 0.0, 6.0], 'room')]:
         result = node.set_parameters([Parameter(name, value=value)])[0]
