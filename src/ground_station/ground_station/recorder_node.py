@@ -46,7 +46,6 @@ drain_period : float
 
 from datetime import datetime
 from functools import partial
-import math
 import signal
 import sys
 import time
@@ -74,19 +73,14 @@ EXECUTORS = ('drain', 'events')
 
 
 def _check(name, value):
-    """The reason ``value`` is not acceptable for parameter ``name``, or ``None``."""
+    """The reason ``value`` is not acceptable for parameter ``name``, or ``None``.
+
+    Choices, names and topic entries (the numbers' ranges are in their descriptors).
+    """
     if name == 'storage' and value not in STORAGES:
         return f'storage must be one of {", ".join(STORAGES)}, got {value!r}'
-    if name == 'flush_period' and not (isinstance(value, float) and math.isfinite(value)
-                                       and value > 0.0):
-        return f'flush_period must be a positive number of seconds, got {value!r}'
     if name == 'executor' and value not in EXECUTORS:
         return f'executor must be one of {", ".join(EXECUTORS)}, got {value!r}'
-    if name == 'drain_period' and not (isinstance(value, float) and math.isfinite(value)
-                                       and 0.0 < value <= 1.0):
-        return f'drain_period must be in (0, 1] s, got {value!r}'
-    if name == 'queue_depth' and not (isinstance(value, int) and value >= 1):
-        return f'queue_depth must be a positive integer, got {value!r}'
     if name == 'drones' and value:
         try:
             validate.drone_names('drones', value)     # the team config's rule
@@ -122,16 +116,20 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__('recorder', **kwargs)
         self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
         fixed = ParameterDescriptor(read_only=True)
         self.declare_parameter('output', '', fixed)
         self.declare_parameter('storage', 'mcap', fixed)
         self.declare_parameter('drones', list(DEFAULT_DRONES), fixed)
         self.declare_parameter('default_topics', True, fixed)
         self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, fixed)
-        self.declare_parameter('flush_period', 1.0)
-        self.declare_parameter('queue_depth', 100, fixed)
+        ros.declare(self, 'flush_period', 1.0, 'how often the bag is flushed, s',
+                    range=ros.POSITIVE)
+        ros.declare(self, 'queue_depth', 100, 'subscription depth per topic',
+                    range=(1, ros.INT_MAX), read_only=True)
         self.declare_parameter('executor', 'drain', fixed)
-        self.declare_parameter('drain_period', DRAIN_PERIOD, fixed)
+        ros.declare(self, 'drain_period', DRAIN_PERIOD, 'period of the drain timer, s',
+                    range=(ros.POSITIVE_LOW, 1.0), read_only=True)
         self.executor_kind = self.get_parameter('executor').value
 
         specs = default_topics(self.get_parameter('drones').value or []) \
@@ -168,15 +166,19 @@ class RecorderNode(Node):
 
     # parameters ------------------------------------------------------------------------
     def on_set_parameters(self, parameters):
+        """Validate a change (applied by :meth:`on_parameters_set`)."""
         for parameter in parameters:
             reason = _check(parameter.name, parameter.value)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, parameters):
+        """Post-set: a new ``flush_period`` re-times the flush timer."""
         for parameter in parameters:
             if parameter.name == 'flush_period' and hasattr(self, 'flush_timer'):
                 self.destroy_timer(self.flush_timer)
                 self.flush_timer = self.create_timer(parameter.value, self.on_flush)
-        return SetParametersResult(successful=True)
 
     # recording -------------------------------------------------------------------------
     def subscribe(self, name, msgtype, qos):

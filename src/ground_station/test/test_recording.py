@@ -385,7 +385,8 @@ def test_recorder_node_parameters_and_subscription_qos(ros, tmp_path):
 @pytest.mark.parametrize('parameters, words', [
     (['storage:=tape'], 'storage must be one of mcap, sqlite3'),
     (['executor:=threads'], 'executor must be one of drain, events'),
-    (['drain_period:=0.0'], 'drain_period must be in (0, 1] s'),
+    (['drain_period:=0.0'], 'drain_period must be in (0, 1], got 0.0'),
+    (['queue_depth:=0'], 'queue_depth must be >= 1, got 0'),
     (["topics:=['/x:NotAType']"], 'bad message type'),
     (["topics:=['/x:nope_msgs/Thing']"], 'nope_msgs/msg/Thing is not installed'),
 ])

@@ -70,38 +70,27 @@ from formation_core.hold import stop_point
 from formation_core.model import Limits, Room, Vehicle, SMOOTH_DT
 from pattern_server import switch
 
-_POSITIVE = ('radius', 'half_height', 'v_h', 'a_h', 'v_v', 'a_v', 'pose_timeout', 'pose_window',
-             'response_timeout', 'default_scale', 'angular_velocity_max',
-             'angular_acceleration_max', 'angular_jerk_max', 'reference_dt',
-             'vehicle_state_timeout', 'health_timeout')
 _STAGES = {PlanStatus.STAGE_PATTERN: 'pattern_server', PlanStatus.STAGE_PLANNER: 'orca_planner',
            PlanStatus.STAGE_SMOOTHER: 'spline_smoother'}
 
 
-def _finite(low=-ros.FINITE):
-    """A descriptor of a finite value >= ``low`` (rclpy checks it before the callback)."""
-    return ros.descriptor(f'finite, >= {low:g}' if low > -ros.FINITE else 'finite', low=low,
-                          high=ros.FINITE)
-
-
 def _check_parameter(parameter):
-    """Why a parameter value is unacceptable, or None."""
+    """Why a parameter value is unacceptable, or None.
+
+    What a descriptor range cannot say (the numbers' ranges are in their descriptors): names,
+    the room, angles that must not be 0, the figure-eight size's entries.
+    """
     name, value = parameter.name, parameter.value
     if name == 'drones':
         try:
             validate.drone_names('drones', value)     # the team config's rule
         except ValueError as error:
             return str(error)
-    elif name in _POSITIVE:
-        if not math.isfinite(value) or value <= 0.0:
-            return f'{name} must be a positive finite number, got {value}'
     elif name == 'room':
         try:
             Room.from_bounds(value)
         except ValueError as error:
             return f'room: {error}'
-    # default_height, rotation_angle, spiral_angle (finite), spiral_climb, hold_tolerance
-    # (finite, >= 0): ranges in their descriptors
     elif name in ('rotation_angle', 'spiral_angle') and value == 0.0:
         return f'{name} must not be 0'
     elif name == 'figure_eight_size':
@@ -128,31 +117,41 @@ class PatternServer(Node):
         self.declare_parameter(
             'drones', [f'drone_{i}' for i in range(6)],
             ParameterDescriptor(description='the team, in order', read_only=True))
-        self.declare_parameter('radius', vehicle.radius)
-        self.declare_parameter('half_height', vehicle.half_height)
-        self.declare_parameter('room', list(room.bounds))
-        self.declare_parameter('v_h', limits.v_h)
-        self.declare_parameter('a_h', limits.a_h)
-        self.declare_parameter('v_v', limits.v_v)
-        self.declare_parameter('a_v', limits.a_v)
-        self.declare_parameter('pose_timeout', 1.0)
-        self.declare_parameter('response_timeout', 60.0)
-        self.declare_parameter('wait_for_trajectories', True)
-        self.declare_parameter('default_scale', 1.0)
-        self.declare_parameter('default_height', 3.0, _finite())
-        self.declare_parameter('rotation_angle', math.radians(240.0), _finite())
-        self.declare_parameter('angular_velocity_max', 0.4)
-        self.declare_parameter('angular_acceleration_max', 1.0)
-        self.declare_parameter('angular_jerk_max', 1.0)
-        self.declare_parameter('figure_eight_size', [4.0, 1.5])
-        self.declare_parameter('spiral_angle', 2.0 * math.pi, _finite())
-        self.declare_parameter('spiral_climb', 1.0, _finite(low=0.0))
-        self.declare_parameter('reference_dt', SMOOTH_DT)
-        self.declare_parameter('pose_window', 0.5)
-        self.declare_parameter('hold_tolerance', 0.5, _finite(low=0.0))
-        self.declare_parameter('vehicle_state_timeout', 3.0)
-        self.declare_parameter('require_health', True)
-        self.declare_parameter('health_timeout', 1.0)
+        positive, finite, non_negative = ros.POSITIVE, (-ros.FINITE, ros.FINITE), \
+            ros.NON_NEGATIVE
+        for name, default, description, limits in (
+                ('radius', vehicle.radius, 'vehicle radius, m', positive),
+                ('half_height', vehicle.half_height, 'vehicle half-height, m', positive),
+                ('room', list(room.bounds), 'x0, x1, y0, y1, z0, z1, m', None),
+                ('v_h', limits.v_h, 'horizontal speed limit, m/s', positive),
+                ('a_h', limits.a_h, 'horizontal acceleration limit, m/s^2', positive),
+                ('v_v', limits.v_v, 'vertical speed limit, m/s', positive),
+                ('a_v', limits.a_v, 'vertical acceleration limit, m/s^2', positive),
+                ('pose_timeout', 1.0, 'an older pose means the drone dropped out, s', positive),
+                ('response_timeout', 60.0, 'how long to wait for the trajectories, s',
+                 positive),
+                ('wait_for_trajectories', True, 'false: answer right after the goals', None),
+                ('default_scale', 1.0, 'static shape scale when the request says 0', positive),
+                ('default_height', 3.0, 'static shape height when the request says 0, m',
+                 finite),
+                ('rotation_angle', math.radians(240.0), 'rotation angle, rad, not 0', finite),
+                ('angular_velocity_max', 0.4, 'rotation speed limit, rad/s', positive),
+                ('angular_acceleration_max', 1.0, 'rotation acceleration limit, rad/s^2',
+                 positive),
+                ('angular_jerk_max', 1.0, 'rotation jerk limit, rad/s^3', positive),
+                ('figure_eight_size', [4.0, 1.5], 'largest half-length, half-width, m', None),
+                ('spiral_angle', 2.0 * math.pi, 'spiral angle, rad, not 0', finite),
+                ('spiral_climb', 1.0, 'spiral climb, m', non_negative),
+                ('reference_dt', SMOOTH_DT, 'time between reference samples, s', positive),
+                ('pose_window', 0.5, "poses whose median is a drone's position, s", positive),
+                ('hold_tolerance', 0.5, 'a drone this close to its last goal starts there, m',
+                 non_negative),
+                ('vehicle_state_timeout', 3.0, 'an older VehicleState is a silent bridge, s',
+                 positive),
+                ('require_health', True, "refuse switches the supervisor's health forbids",
+                 None),
+                ('health_timeout', 1.0, 'an older TeamHealth is no supervisor, s', positive)):
+            ros.declare(self, name, default, description, range=limits)
 
         latched, status_qos, vehicle_qos = ros.LATCHED, ros.STATUS, ros.STATE
 
