@@ -56,6 +56,18 @@ def reliable(depth):
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def sensor(depth):
+    """``SENSOR`` (best effort, volatile) keeping the last ``depth`` messages.
+
+    For a subscription whose messages are taken in a timer (:func:`take_all`): the reader's
+    depth is local, so a deeper queue matches the same publishers and holds what arrives
+    between two takes (50 at 50 Hz: one second).
+    """
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 #: Latched topics (goals, nominal plan, trajectories, health, team hold).
 LATCHED = latched(1)
 #: Status streams (``PlanStatus``; the supervisor's tracking and vehicle-state inputs).
@@ -345,6 +357,59 @@ def run_node(name, make_node, args=None, *, prefix='', errors=_START_ERRORS,
     executor = SingleThreadedExecutor() if make_executor is None else make_executor(node)
     return spin_node(node, executor, rclpy_signals=rclpy_signals, spin=spin, finish=finish,
                      name=name, errors=spin_errors)
+
+
+def take_all(subscription, *, raw=False):
+    """Every message queued on ``subscription``, oldest first, with its receipt time.
+
+    Uses ``Subscription.handle.take_message(msg_type, raw)``, what rclpy's own executor calls
+    to take a message (rclpy 7.1, Jazzy); the subscription is usually in a
+    :class:`TakenInTimer` group.
+
+    Parameters
+    ----------
+    subscription : rclpy.subscription.Subscription
+        The subscription to drain.
+    raw : bool, optional
+        Take the serialized CDR bytes instead of a message object.
+
+    Returns
+    -------
+    list of (message, int)
+        Each message (or its bytes) and the time the middleware received it, ns of the system
+        clock (``received_timestamp``: when the sample arrived, however late it is taken).
+    """
+    taken = []
+    handle, msg_type = subscription.handle, subscription.msg_type
+    with handle:
+        message = handle.take_message(msg_type, raw)
+        while message is not None:
+            taken.append((message[0], message[1]['received_timestamp']))
+            message = handle.take_message(msg_type, raw)
+    return taken
+
+
+def receipt_seconds(clock, received_ns, now):
+    """A message's receipt time in ``clock``'s seconds, from :func:`take_all`'s stamp.
+
+    Parameters
+    ----------
+    clock : rclpy.clock.Clock
+        The node's clock (``node.get_clock()``).
+    received_ns : int
+        The middleware's receipt stamp, ns of the system clock (0 when it has none).
+    now : float
+        The take time in ``clock``'s seconds.
+
+    Returns
+    -------
+    float
+        The receipt stamp in s, at most ``now``; ``now`` itself when there is no stamp or the
+        node runs on simulated time (``use_sim_time``: the stamp is on another clock).
+    """
+    if not received_ns or getattr(clock, 'ros_time_is_active', False):
+        return now
+    return min(received_ns * 1e-9, now)
 
 
 class TakenInTimer(CallbackGroup):

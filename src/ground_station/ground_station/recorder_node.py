@@ -95,22 +95,6 @@ def _check(name, value):
     return None
 
 
-def _take_all(subscription):
-    """Every message waiting on ``subscription``: a list of (CDR bytes, receive time ns).
-
-    Uses ``Subscription.handle.take_message(msg_type, raw)``, what rclpy's own executor calls
-    to take a message (rclpy 7.1, Jazzy); this is the one place that relies on it.
-    """
-    taken = []
-    with subscription.handle:
-        while True:
-            message = subscription.handle.take_message(subscription.msg_type, True)
-            if message is None:
-                return taken
-            data, info = message
-            taken.append((data, info['received_timestamp']))
-
-
 class RecorderNode(Node):
 
     def __init__(self, **kwargs):
@@ -199,7 +183,7 @@ class RecorderNode(Node):
         if not self.bag.is_open:
             return
         for name, subscription in self.subscriptions_by_topic.items():
-            self.bag.write_many(name, _take_all(subscription))
+            self.bag.write_many(name, ros.take_all(subscription, raw=True))
 
     def adopt_pending(self):
         """Subscribe to ``auto`` topics whose first publisher has appeared."""

@@ -31,7 +31,6 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
 from rcl_interfaces.msg import SetParametersResult
 
@@ -131,22 +130,36 @@ class Supervisor(Node):
 
         self.hold_publisher = self.create_publisher(TeamHold, topics.TEAM_HOLD, LATCHED)
         self.health_publisher = self.create_publisher(TeamHealth, topics.HEALTH, LATCHED)
-        sensor = qos_profile_sensor_data
         # no QoS event handlers on the per-drone streams: each is one more waitable in every
         # executor wake-up (py-spy on a 50-drone show: a third of this node's time was the
         # wait set, 200 subscriptions with their handlers), as flight_sim and the bridge do
         quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
+        # the per-drone streams are taken by the watchdog timer (formation_core.ros.take_all),
+        # with the time the middleware received each message, instead of one executor
+        # callback per message: 4 N subscriptions the executor never waits on
+        # (a second of every stream queued: a stalled tick still counts every pose)
+        taken = dict(event_callbacks=quiet, callback_group=ros.TakenInTimer())
+        sensor = ros.sensor(50)
+        # An empty take costs about as much as a full one, so each stream is taken every
+        # ``every`` ticks, about as often as it carries messages: poses (50 Hz) every tick,
+        # tracking status and odometry (10-50 Hz) every 2nd (40 ms late at most, against the
+        # 0.3 s controller timeout), vehicle states (1-10 Hz) every 5th. Receipt times are
+        # the middleware's, so a later take makes nothing look older.
+        # Odometry is only a sign of life: taken serialized, never deserialized (a message of
+        # 90 numbers).
+        #: (every, drone, subscription, raw, handler(name, msg, received s))
+        self.streams = []
+        self.ticks = 0
         for name in self.names:
-            self.create_subscription(TrackingStatus, topics.tracking(name),
-                                     partial(self.on_tracking, name), sensor,
-                                     event_callbacks=quiet)
-            self.create_subscription(PoseStamped, topics.uwb_pose(name),
-                                     partial(self.on_pose, name), sensor, event_callbacks=quiet)
-            self.create_subscription(Odometry, topics.mavlink_odom(name),
-                                     partial(self.on_odom, name), sensor, event_callbacks=quiet)
-            self.create_subscription(VehicleState, topics.mavlink_state(name),
-                                     partial(self.on_vehicle_state, name), STATE_QOS,
-                                     event_callbacks=quiet)
+            for every, msg_type, topic, handler, qos, raw in (
+                    (2, TrackingStatus, topics.tracking(name), self.on_tracking, sensor, False),
+                    (1, PoseStamped, topics.uwb_pose(name), self.on_pose, sensor, False),
+                    (2, Odometry, topics.mavlink_odom(name), self.on_odom, sensor, True),
+                    (5, VehicleState, topics.mavlink_state(name), self.on_vehicle_state,
+                     STATE_QOS, False)):
+                subscription = self.create_subscription(
+                    msg_type, topic, partial(handler, name), qos, **taken)
+                self.streams.append((every, name, subscription, raw, handler))
         self.create_subscription(FormationGoals, topics.GOALS, self.on_goals, LATCHED)
         self.create_subscription(TrajectorySet, topics.TRAJECTORIES, self.on_trajectories,
                                  LATCHED)
@@ -221,28 +234,39 @@ class Supervisor(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     # inputs --------------------------------------------------------------------------------
-    def on_tracking(self, name, msg):
+    def take_streams(self, now, every=False):
+        """Take the queued per-drone messages due this tick (``every``: all of them) into
+        the watchdog, at their receipt times."""
+        clock = self.get_clock()
+        self.ticks += 1
+        with self.lock:
+            for period, name, subscription, raw, handler in self.streams:
+                if every or self.ticks % period == 0:
+                    for msg, received_ns in ros.take_all(subscription, raw=raw):
+                        handler(name, msg, ros.receipt_seconds(clock, received_ns, now))
+
+    def on_tracking(self, name, msg, now=None):
         report = TrackingReport(msg.state, msg.switch_id, msg.position_error_norm, msg.s_dot,
                                 msg.stale_pose, msg.acting, msg.hold_id, msg.refused_switch_id)
         with self.lock:
-            self.watchdog.on_tracking(name, self.now(), report)
+            self.watchdog.on_tracking(name, self.now() if now is None else now, report)
 
-    def on_pose(self, name, msg):
+    def on_pose(self, name, msg, now=None):
         p = msg.pose.position
         with self.lock:
-            self.watchdog.on_pose(name, self.now(), (p.x, p.y, p.z))
+            self.watchdog.on_pose(name, self.now() if now is None else now, (p.x, p.y, p.z))
 
-    def on_odom(self, name, msg):
+    def on_odom(self, name, msg, now=None):
         with self.lock:
-            self.watchdog.on_odom(name, self.now())
+            self.watchdog.on_odom(name, self.now() if now is None else now)
 
-    def on_vehicle_state(self, name, msg):
+    def on_vehicle_state(self, name, msg, now=None):
         report = VehicleReport(msg.connected, msg.armed, msg.mode, msg.landed_state,
                                msg.accepting_setpoints, msg.ready, msg.not_ready_reason,
                                float(msg.battery_voltage), int(msg.battery_remaining),
                                msg.message)
         with self.lock:
-            self.watchdog.on_vehicle_state(name, self.now(), report)
+            self.watchdog.on_vehicle_state(name, self.now() if now is None else now, report)
 
     def on_goals(self, msg):
         with self.lock:
@@ -273,6 +297,7 @@ class Supervisor(Node):
     # the watchdog --------------------------------------------------------------------------
     def on_timer(self):
         now = self.now()
+        self.take_streams(now)
         period = 1.0 / self.value('rate')
         if self.last_tick is not None and now - self.last_tick > max(3.0 * period, 0.1):
             # this process stalled (a loaded machine): the messages queued meanwhile are

@@ -1,6 +1,9 @@
 """The pattern_server node: SwitchFormation and ListPatterns, goals on /formation/goals.
 
-Knows the team (parameter ``drones``) and their positions from ``/<drone>/uwb/pose``. A
+Knows the team (parameter ``drones``) and their positions from ``/<drone>/uwb/pose``, and
+their vehicles from ``/<drone>/mavlink/state``; both are taken every ``TAKE_PERIOD`` (0.05 s)
+and at every request, with the middleware's receipt times (``formation_core.ros.take_all``),
+rather than dispatched one callback per message. A
 SwitchFormation request is checked and turned into goals by :mod:`pattern_server.switch`; an
 accepted one is published as a ``FormationGoals`` (reliable, transient-local) with a
 ``PlanStatus`` for the pattern stage, and the service callback (a coroutine) then waits, up to
@@ -50,9 +53,9 @@ from functools import partial
 import numpy as np
 
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -70,6 +73,8 @@ from formation_core.hold import stop_point
 from formation_core.model import Limits, Room, Vehicle, SMOOTH_DT
 from pattern_server import switch
 
+#: Poses and vehicle states are taken this often, s (and at every request).
+TAKE_PERIOD = 0.05
 _STAGES = {PlanStatus.STAGE_PATTERN: 'pattern_server', PlanStatus.STAGE_PLANNER: 'orca_planner',
            PlanStatus.STAGE_SMOOTHER: 'spline_smoother'}
 
@@ -153,7 +158,7 @@ class PatternServer(Node):
                 ('health_timeout', 1.0, 'an older TeamHealth is no supervisor, s', positive)):
             ros.declare(self, name, default, description, range=limits)
 
-        latched, status_qos, vehicle_qos = ros.LATCHED, ros.STATUS, ros.STATE
+        latched, status_qos = ros.LATCHED, ros.STATUS
 
         self.names = list(self.get_parameter('drones').value)
         self.poses = {}       # name -> (receipt time s, (x, y, z)) of the latest pose
@@ -175,11 +180,23 @@ class PatternServer(Node):
         self.create_subscription(PlanStatus, topics.PLAN_STATUS, self.on_plan_status, status_qos)
         self.create_subscription(TeamHealth, topics.HEALTH, self.on_health, latched)
         self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
+        # the poses and vehicle states are taken every TAKE_PERIOD and at each request
+        # (formation_core.ros.take_all, with their receipt times), not one executor callback
+        # per message: 2 N subscriptions the executor never waits on
+        taken = dict(callback_group=ros.TakenInTimer(),
+                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        pose_qos = ros.sensor(max(5, int(2.0 * TAKE_PERIOD * 50.0) + 5))
+        #: (drone, subscription, handler(name, msg, received s)) taken together
+        self.streams = []
         for name in self.names:
-            self.create_subscription(PoseStamped, topics.uwb_pose(name),
-                                     partial(self.on_pose, name), qos_profile_sensor_data)
-            self.create_subscription(VehicleState, topics.mavlink_state(name),
-                                     partial(self.on_vehicle_state, name), vehicle_qos)
+            for msg_type, topic, handler, qos in (
+                    (PoseStamped, topics.uwb_pose(name), self.on_pose, pose_qos),
+                    (VehicleState, topics.mavlink_state(name), self.on_vehicle_state,
+                     ros.STATUS)):
+                subscription = self.create_subscription(
+                    msg_type, topic, partial(handler, name), qos, **taken)
+                self.streams.append((name, subscription, handler))
+        self.create_timer(TAKE_PERIOD, self.take_streams)
         self.create_service(SwitchFormation, topics.SWITCH, self.on_switch,
                             callback_group=ReentrantCallbackGroup())
         self.create_service(ListPatterns, topics.LIST_PATTERNS, self.on_list_patterns)
@@ -242,15 +259,23 @@ class PatternServer(Node):
             if switch_id <= msg.switch_id and not future.done():
                 future.set_result(msg)
 
-    def on_vehicle_state(self, name, msg):
+    def take_streams(self):
+        """Take every queued pose and vehicle state, at their receipt times."""
+        now, clock = self.now(), self.get_clock()
+        for name, subscription, handler in self.streams:
+            for msg, received_ns in ros.take_all(subscription):
+                handler(name, msg, ros.receipt_seconds(clock, received_ns, now))
+
+    def on_vehicle_state(self, name, msg, now=None):
         if msg.landed_state == VehicleState.LANDED_STATE_ON_GROUND:
             # landed: the plan that left it somewhere is over
             self.formation.pop(name, None)
         landed = _LANDED.get(msg.landed_state, 'landed state unknown')
         detail = (f'mode {msg.mode or "?"}, {"armed" if msg.armed else "disarmed"}, {landed}')
-        self.vehicles[name] = (self.now(), msg.connected, msg.accepting_setpoints, detail)
+        self.vehicles[name] = (self.now() if now is None else now, msg.connected,
+                               msg.accepting_setpoints, detail)
 
-    def on_pose(self, name, msg):
+    def on_pose(self, name, msg, now=None):
         p = msg.pose.position
         position = (p.x, p.y, p.z)
         if not all(math.isfinite(c) for c in position):
@@ -262,7 +287,7 @@ class PatternServer(Node):
                 f'{name}: ignoring a pose in frame {msg.header.frame_id!r} (expected '
                 f'{topics.WORLD_FRAME!r})', throttle_duration_sec=5.0)
             return
-        now = self.now()
+        now = self.now() if now is None else now
         self.poses[name] = (now, position)
         recent = self.recent[name]
         recent.append((now, position))
@@ -392,6 +417,7 @@ class PatternServer(Node):
     async def on_switch(self, request, response):
         wait = self.get_parameter('wait_for_trajectories').value
         with self.lock:
+            self.take_streams()
             now = self.now()
             try:
                 fields, plan = self.plan(request, now)

@@ -1,0 +1,169 @@
+"""CPU of the supervisor and pattern_server taking a team's per-drone streams, old and new.
+
+Issue 15: at 50 drones the supervisor subscribes 4 streams per drone (tracking status, UWB
+pose, bridge odometry, vehicle state) and pattern_server 2 (pose, vehicle state); until
+this change the executor dispatched one callback per message. Now those subscriptions are
+in a :class:`formation_core.ros.TakenInTimer` group and the node's own timer takes them
+(:func:`formation_core.ros.take_all`): the supervisor's 50 Hz watchdog tick, pattern_server
+every 0.05 s.
+
+This script starts, at the same time and fed by the same streams, four node processes: the
+supervisor and pattern_server as they are now, and both as they were at ``--baseline`` (their
+node files from git, run against the current packages), then plays ``--drones`` drones'
+streams from this process for ``--seconds`` (poses at 50 Hz, tracking and odometry at 10 Hz,
+vehicle states at 2 Hz), and prints each process's CPU share (user + system time over wall
+time, /proc) and the new/old ratios. Side by side, the load of the machine falls on both.
+
+Usage: ``tools/with_env python bench/stream_intake.py [--drones 50] [--seconds 10]
+[--baseline 4542690]``.
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from formation_core import ros, topics
+from formation_msgs.msg import TrackingStatus, VehicleState
+from formation_testing.isolation import isolate
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+NODES = {'supervisor': 'src/ground_station/ground_station/supervisor_node.py',
+         'pattern_server': 'src/pattern_server/pattern_server/pattern_server_node.py'}
+INSTALLED = {'supervisor': 'install/ground_station/lib/ground_station/supervisor',
+             'pattern_server': 'install/pattern_server/lib/pattern_server/pattern_server'}
+
+
+def cpu_seconds(pid):
+    """User + system CPU time of a process so far, s (Linux /proc)."""
+    with open(f'/proc/{pid}/stat') as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def baseline_file(name, ref):
+    """The node file of ``name`` at git ``ref``, written under build/bench_baseline."""
+    commit = subprocess.run(['git', '-C', TOP, 'rev-parse', '--short=12', ref], check=True,
+                            capture_output=True, text=True).stdout.strip()
+    text = subprocess.run(['git', '-C', TOP, 'show', f'{commit}:{NODES[name]}'], check=True,
+                          capture_output=True, text=True).stdout
+    path = os.path.join(TOP, 'build', 'bench_baseline', commit, f'{name}_node_old.py')
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, 'w', encoding='utf-8') as stream:
+        stream.write(text)
+    return path
+
+
+def start(name, way, drones, ref):
+    command = ([os.path.join(TOP, INSTALLED[name])] if way == 'new'
+               else [sys.executable, baseline_file(name, ref)])
+    names = '[' + ', '.join(drones) + ']'
+    args = ['--ros-args', '-r', f'__node:={name}_{way}', '-p', f'drones:={names}']
+    if name == 'supervisor':
+        args += ['-p', 'socket:=false']
+    return subprocess.Popen(command + args, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+class Streams:
+    """Every drone's per-drone streams, published from one node at their rates."""
+
+    def __init__(self, node, drones):
+        sensor = ros.SENSOR
+        self.pubs = [(node.create_publisher(PoseStamped, topics.uwb_pose(d), sensor),
+                      node.create_publisher(TrackingStatus, topics.tracking(d), sensor),
+                      node.create_publisher(Odometry, topics.mavlink_odom(d), sensor),
+                      node.create_publisher(VehicleState, topics.mavlink_state(d), ros.STATE))
+                     for d in drones]
+        self.node = node
+        self.poses = []
+        for index in range(len(drones)):
+            msg = PoseStamped()
+            msg.header.frame_id = topics.WORLD_FRAME
+            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = \
+                1.0 + index, 2.0, 2.0
+            self.poses.append(msg)
+        self.tracking = TrackingStatus(state=TrackingStatus.STATE_HOLD)
+        self.odom = Odometry()
+        self.state = VehicleState(connected=True, armed=True, mode='GUIDED',
+                                  landed_state=VehicleState.LANDED_STATE_IN_AIR,
+                                  accepting_setpoints=True)
+        self.tick = 0
+        self.sent = 0
+        node.create_timer(0.02, self.on_tick)
+
+    def on_tick(self):
+        self.tick += 1
+        stamp = self.node.get_clock().now().to_msg()
+        for index, (pose, tracking, odom, state) in enumerate(self.pubs):
+            msg = self.poses[index]
+            msg.header.stamp = stamp
+            pose.publish(msg)
+            self.sent += 1
+            if self.tick % 5 == index % 5:
+                tracking.publish(self.tracking)
+                odom.publish(self.odom)
+                self.sent += 2
+            if self.tick % 25 == index % 25:
+                state.publish(self.state)
+                self.sent += 1
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--drones', type=int, default=50)
+    parser.add_argument('--seconds', type=float, default=10.0)
+    parser.add_argument('--baseline', default='4542690',
+                        help='git ref of the per-message-callback nodes (default 4542690)')
+    args = parser.parse_args()
+    isolate()
+    drones = [f'd{i}' for i in range(args.drones)]
+    processes = {(name, way): start(name, way, drones, args.baseline)
+                 for name in NODES for way in ('old', 'new')}
+    rclpy.init()
+    node = rclpy.create_node('stream_intake_bench')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        settle = time.monotonic() + 8.0           # the nodes start and discover the streams
+        while time.monotonic() < settle:
+            executor.spin_once(timeout_sec=0.1)
+        streams = Streams(node, drones)
+        warm = time.monotonic() + 3.0
+        while time.monotonic() < warm:
+            executor.spin_once(timeout_sec=0.05)
+        before = {key: cpu_seconds(p.pid) for key, p in processes.items()}
+        began, sent = time.monotonic(), streams.sent
+        end = began + args.seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        wall = time.monotonic() - began
+        used = {key: cpu_seconds(p.pid) - before[key] for key, p in processes.items()}
+        rate = (streams.sent - sent) / wall
+    finally:
+        for process in processes.values():
+            process.terminate()
+        for process in processes.values():
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f'{args.drones} drones, {rate:.0f} messages/s published for {wall:.1f} s, load '
+          f'{os.getloadavg()[0]:.1f}')
+    print(f'{"node":<16}{"old (cores)":>12}{"new (cores)":>12}{"new/old":>9}')
+    for name in NODES:
+        old, new = used[(name, 'old')] / wall, used[(name, 'new')] / wall
+        print(f'{name:<16}{old:>12.3f}{new:>12.3f}{new / old if old else float("nan"):>9.2f}')
+
+
+if __name__ == '__main__':
+    main()
