@@ -18,7 +18,11 @@ leaves one):
   readable; a new recorder records the next switch;
 - the bridge killed mid-rotation: the supervisor holds the team and status says "link lost";
   the bridge restarted by its run script resumes, the controllers start from where each drone
-  is.
+  is;
+- last, on a second team whose controllers are one ``team_controller`` process (team config
+  ``controller: team``): that process killed mid-rotation, so every drone loses its
+  controller at once: the bridge brakes each one, the team holds naming all three, and the
+  restarted team controller holds where the drones are and flies the next switch.
 
 Each case judges the stamp-aligned ground truth of the simulator (the test's own
 subscriptions, resampled on one 50 Hz grid with ``report.grid_positions``) over the whole
@@ -161,8 +165,9 @@ class GroundTruth:
 class FaultTeam:
     """The node processes of the team, started and restarted through their run scripts."""
 
-    def __init__(self, directory):
+    def __init__(self, directory, controller='per_drone'):
         self.directory = Path(directory)
+        self.controller = controller
         self.logs = self.directory / 'logs'
         self.logs.mkdir(parents=True)
         self.params = str(self.directory / 'params')
@@ -172,13 +177,14 @@ class FaultTeam:
             'drones': [{'name': n, 'mavlink_url': f'udpout:127.0.0.1:{p}', 'home': h}
                        for n, p, h in zip(NAMES, ports, HOMES)],
             'vehicle': {'radius': RADIUS, 'half_height': HALF_HEIGHT, 'safety_margin': MARGIN},
+            'controller': controller,
             # link_timeout 1 s and controller_timeout 0.5 s, not 0.5 and 0.3: under the load
             # of four test runs on 2 cores the bridge's 10 Hz telemetry paused past 0.5 s for
             # all drones at once, and a controller's 50 Hz status past 0.3 s: false (safe)
             # team holds that cut the very switch a case wanted to see flown
             # fs_gcs_timeout 20 s, not 10: a bridge restarted under that load can take longer
             # than 10 s to reconnect, and the GCS failsafe then lands the team (by design)
-            'parameters': {'rpt_controller': {'pose_timeout': 0.5},
+            'parameters': {'rpt_controller': {'pose_timeout': 0.5},   # (the team controller's too)
                            'supervisor': {'link_timeout': 1.0, 'controller_timeout': 0.5},
                            'mavlink_bridge': {'fs_gcs_timeout': 20.0}},
         }))
@@ -250,12 +256,18 @@ class FaultTeam:
 
 
 @pytest.fixture(scope='module')
-def team(tmp_path_factory):
-    team = FaultTeam(tmp_path_factory.mktemp('faults'))
+def team(request, tmp_path_factory):
+    """The airborne team; ``controller`` (indirect parameter) ``per_drone`` or ``team``.
+
+    Module scope with a parameter: pytest stops one team before it starts the other.
+    """
+    controller = getattr(request, 'param', 'per_drone')
+    team = FaultTeam(tmp_path_factory.mktemp('faults'), controller)
+    controllers = [f'rpt_controller:{n}' for n in NAMES] if controller == 'per_drone' \
+        else ['team_controller']
     try:
-        for label in ['recorder', 'flight_sim', 'mavlink_bridge', 'supervisor',
-                      *[f'rpt_controller:{n}' for n in NAMES], 'spline_smoother',
-                      'orca_planner', 'pattern_server']:
+        for label in ['recorder', 'flight_sim', 'mavlink_bridge', 'supervisor', *controllers,
+                      'spline_smoother', 'orca_planner', 'pattern_server']:
             team.start(label)
         team.wait(team.healthy, 120.0, 'the supervisor to report every drone healthy')
         code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout', '120')
@@ -507,3 +519,30 @@ def test_sigint_stops_every_node_without_a_traceback(team):
               (team.logs / f'{label.replace(":", "_")}.log').read_text()]
     assert not traced, f'tracebacks in the logs of {traced} (logs in {team.logs})'
     assert all(code == 0 for code in results.values()), results
+
+
+@pytest.mark.parametrize('team', ['team'], indirect=True)
+def test_a_killed_team_controller_holds_the_team_and_its_restart_flies_on(team):
+    """Every drone's controller dies at once: each drone brakes, none collides or falls."""
+    start = time.time()
+    process, switch_id = start_switch(team, *ROTATION)
+    mid_switch(team, switch_id)
+    team.killed = ['team_controller']
+    killed = team.kill('team_controller')
+    hold = hold_after(team, killed)
+    assert 'controller silent' in hold.reason and hold.switch_id >= switch_id
+    assert set(hold.drones) == set(NAMES), hold.drones
+    rest = at_rest_after(team, killed)
+    report('team controller', kill_to_hold=stamp_seconds(hold.header.stamp) - killed,
+           kill_to_rest=rest)
+    code, out, _ = team.formation('status')
+    assert code == 0
+    rows = [line for line in out.splitlines() if line.split()[:1] and line.split()[0] in NAMES]
+    assert len(rows) == 3 and all(row.split()[1] == 'FAULT' for row in rows), out
+    code, _, err = team.formation('switch', 'octagon')
+    assert code == 1 and 'controller silent' in err, err
+    process.communicate(timeout=30)
+    judge(team, start, 'team controller killed')
+    team.start('team_controller')
+    team.killed = []
+    recover_and_switch(team, start, 'team controller killed')
