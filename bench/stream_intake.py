@@ -139,13 +139,14 @@ def main():
         while time.monotonic() < warm:
             executor.spin_once(timeout_sec=0.05)
         before = {key: cpu_seconds(p.pid) for key, p in processes.items()}
-        began, sent = time.monotonic(), streams.sent
+        began, sent, tick0 = time.monotonic(), streams.sent, streams.tick
         end = began + args.seconds
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         wall = time.monotonic() - began
         used = {key: cpu_seconds(p.pid) - before[key] for key, p in processes.items()}
         rate = (streams.sent - sent) / wall
+        ticks = (streams.tick - tick0) / wall
     finally:
         for process in processes.values():
             process.terminate()
@@ -157,7 +158,8 @@ def main():
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    print(f'{args.drones} drones, {rate:.0f} messages/s published for {wall:.1f} s, load '
+    print(f'{args.drones} drones, {rate:.0f} messages/s published ({ticks:.1f} ticks/s of 50) '
+          f'for {wall:.1f} s, load '
           f'{os.getloadavg()[0]:.1f}')
     print(f'{"node":<16}{"old (cores)":>12}{"new (cores)":>12}{"new/old":>9}')
     for name in NODES:

@@ -384,29 +384,37 @@ def report(what, **figures):
           flush=True)
 
 
-def test_a_killed_controller_holds_the_team_and_its_restart_flies_on(team):
+def kill_controller_and_restart(team, label, drones, what):
+    """Kill controller process ``label`` mid-rotation: ``drones`` brake, the team holds naming
+    them, status says FAULT, switches are refused; restarted, it flies the next switch."""
     start = time.time()
     process, switch_id = start_switch(team, *ROTATION)
     mid_switch(team, switch_id)
-    team.killed = ['rpt_controller:drone_1']
-    killed = team.kill('rpt_controller:drone_1')
-    hold = hold_after(team, killed, ['drone_1'])
+    team.killed = [label]
+    killed = team.kill(label)
+    hold = hold_after(team, killed, drones)
     assert 'controller silent' in hold.reason and hold.switch_id >= switch_id
+    assert set(drones) <= set(hold.drones), hold.drones
     rest = at_rest_after(team, killed)
-    report('controller', kill_to_hold=stamp_seconds(hold.header.stamp) - killed,
-           kill_to_rest=rest)
+    report(what, kill_to_hold=stamp_seconds(hold.header.stamp) - killed, kill_to_rest=rest)
     code, out, _ = team.formation('status')
     assert code == 0
-    row = next(line for line in out.splitlines() if line.startswith('drone_1 '))
-    assert row.split()[1] == 'FAULT' and 'drone_1: controller silent' in out, out
+    rows = {line.split()[0]: line for line in out.splitlines() if line.split()[:1]
+            and line.split()[0] in NAMES}
+    assert all(rows[d].split()[1] == 'FAULT' and f'{d}: controller silent' in out
+               for d in drones), out
     assert 'stopped by a team hold' in out
     code, _, err = team.formation('switch', 'octagon')
-    assert code == 1 and 'drone_1 (controller silent' in err, err
+    assert code == 1 and f'{drones[0]} (controller silent' in err, err
     process.communicate(timeout=30)
-    judge(team, start, 'controller killed')
-    team.start('rpt_controller:drone_1')
+    judge(team, start, f'{what} killed')
+    team.start(label)
     team.killed = []
-    recover_and_switch(team, start, 'controller killed')
+    recover_and_switch(team, start, f'{what} killed')
+
+
+def test_a_killed_controller_holds_the_team_and_its_restart_flies_on(team):
+    kill_controller_and_restart(team, 'rpt_controller:drone_1', ['drone_1'], 'controller')
 
 
 def kill_mid_switch_and_restart(team, node, label, published, waited_for, timeout, figure):
@@ -524,25 +532,4 @@ def test_sigint_stops_every_node_without_a_traceback(team):
 @pytest.mark.parametrize('team', ['team'], indirect=True)
 def test_a_killed_team_controller_holds_the_team_and_its_restart_flies_on(team):
     """Every drone's controller dies at once: each drone brakes, none collides or falls."""
-    start = time.time()
-    process, switch_id = start_switch(team, *ROTATION)
-    mid_switch(team, switch_id)
-    team.killed = ['team_controller']
-    killed = team.kill('team_controller')
-    hold = hold_after(team, killed)
-    assert 'controller silent' in hold.reason and hold.switch_id >= switch_id
-    assert set(hold.drones) == set(NAMES), hold.drones
-    rest = at_rest_after(team, killed)
-    report('team controller', kill_to_hold=stamp_seconds(hold.header.stamp) - killed,
-           kill_to_rest=rest)
-    code, out, _ = team.formation('status')
-    assert code == 0
-    rows = [line for line in out.splitlines() if line.split()[:1] and line.split()[0] in NAMES]
-    assert len(rows) == 3 and all(row.split()[1] == 'FAULT' for row in rows), out
-    code, _, err = team.formation('switch', 'octagon')
-    assert code == 1 and 'controller silent' in err, err
-    process.communicate(timeout=30)
-    judge(team, start, 'team controller killed')
-    team.start('team_controller')
-    team.killed = []
-    recover_and_switch(team, start, 'team controller killed')
+    kill_controller_and_restart(team, 'team_controller', NAMES, 'team controller')
