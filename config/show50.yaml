@@ -64,6 +64,8 @@ parameters:
     # cannot keep the team's rates, and the team must not take off, switch or fly on (on 2
     # shared cores the 50-drone show starved to 23 Hz and came to a conflict in hover)
     min_pose_rate: 30.0
+    # the controllers publish setpoints at 50 Hz: below 30 they fall behind, likewise
+    min_setpoint_rate: 30.0
   rpt_controller:
     pose_timeout: 0.5
   team_controller:

@@ -9,8 +9,10 @@ must hold now, and why.
 Health, per drone:
 
 - controller: its tracking status within ``controller_timeout`` (the controller publishes it
-  at its 50 Hz control rate);
-- pose: a UWB pose within ``pose_timeout``, and the controller does not call it stale;
+  at its 50 Hz control rate), and, with ``min_setpoint_rate`` set, at least that many of its
+  setpoints in the last second;
+- pose: a UWB pose within ``pose_timeout``, and the controller does not call it stale (and,
+  with ``min_pose_rate`` set, at least that many poses in the last second);
 - link: the bridge's vehicle state within ``state_timeout`` saying ``connected``, and the
   bridge's telemetry (``/<drone>/mavlink/odom``, 10 Hz) within ``link_timeout`` once it has
   been heard at all (the vehicle state alone comes only once a second: too slow to notice a
@@ -34,6 +36,7 @@ A hold covers every switch known so far (``switch_id``): the controllers stop th
 only later ones. Times are seconds on one clock, passed in.
 """
 
+from collections import deque
 from dataclasses import dataclass, field
 import math
 
@@ -72,6 +75,11 @@ class WatchdogConfig:
         0 (the default) turns the rule off. A machine that cannot keep its rates (a team too
         large for its cores) starves the pose stream first: then the team must not take off,
         switch or go on flying a switch.
+    min_setpoint_rate : float
+        Fewest acceleration setpoints per second (counted over the last second) a drone's
+        controller must publish, Hz; 0 (the default) turns the rule off. A controller that
+        falls behind its rate (50 Hz) on a starved machine tracks worse: as for the poses,
+        the team then holds, and does not take off or switch.
     """
 
     controller_timeout: float = 0.3
@@ -81,6 +89,7 @@ class WatchdogConfig:
     grace: float = 2.0
     start_tolerance: float = 0.75
     min_pose_rate: float = 0.0
+    min_setpoint_rate: float = 0.0
 
     def __post_init__(self):
         for name in ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout',
@@ -90,10 +99,11 @@ class WatchdogConfig:
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
         if not (math.isfinite(self.grace) and self.grace >= 0):
             raise ValueError(f'grace must be a finite number >= 0 s, got {self.grace!r}')
-        if not (isinstance(self.min_pose_rate, (int, float))
-                and math.isfinite(self.min_pose_rate) and self.min_pose_rate >= 0):
-            raise ValueError(f'min_pose_rate must be a finite number >= 0 Hz, '
-                             f'got {self.min_pose_rate!r}')
+        for name in ('min_pose_rate', 'min_setpoint_rate'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and value >= 0):
+                raise ValueError(f'{name} must be a finite number >= 0 Hz, got {value!r}')
 
 
 @dataclass
@@ -140,6 +150,8 @@ class DroneRecord:
     position: np.ndarray = None
     #: recent poses (receipt time, position), for a robust position
     recent: list = field(default_factory=list)
+    #: receipt times of the setpoints of the last second (min_setpoint_rate)
+    setpoints: deque = field(default_factory=deque)
 
     def robust_position(self, window=0.5):
         """Per-axis median of the poses of the last ``window`` s (None: no pose)."""
@@ -241,6 +253,16 @@ class Watchdog:
         record.recent.append((now, position))
         while record.recent and record.recent[0][0] < now - 1.0:
             record.recent.pop(0)
+
+    def on_setpoint(self, name, now):
+        """A setpoint of drone ``name``'s controller was received at ``now``, s."""
+        record = self._record(name)
+        if record is None:
+            return
+        times = record.setpoints
+        times.append(now)
+        while times and times[0] <= now - 1.0:
+            times.popleft()
 
     def on_odom(self, name, now):
         record = self._record(name)
@@ -355,6 +377,12 @@ class Watchdog:
             problems.append(f'controller silent for {controller_age:.1f} s'
                             if record.tracking_time is not None else
                             f'no controller heard (is rpt_controller_{name} running?)')
+        elif config.min_setpoint_rate > 0 and now - self.started >= 1.0:
+            rate = sum(1 for t in record.setpoints if now - 1.0 < t <= now)
+            if rate < config.min_setpoint_rate:
+                controller_ok = False
+                problems.append(f'setpoints at {rate} Hz, below min_setpoint_rate '
+                                f'{config.min_setpoint_rate:g} Hz')
         pose_ok = pose_age <= config.pose_timeout
         if not pose_ok:
             problems.append(f'no pose for {pose_age:.1f} s' if record.pose_time is not None

@@ -40,7 +40,7 @@ from formation_core.team import check_drone_names
 from formation_msgs.msg import (DroneHealth, FormationGoals, PlanStatus, TeamHealth, TeamHold,
                                 TrackingStatus, TrajectorySet, VehicleState)
 from formation_msgs.srv import SwitchFormation, TeamCommand, TeamTakeoff, Takeoff
-from geometry_msgs.msg import Point, PoseStamped
+from geometry_msgs.msg import AccelStamped, Point, PoseStamped
 from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool, Trigger
 
@@ -77,6 +77,8 @@ PARAMETERS = {
                         _P),
     'min_pose_rate': (0.0, 'fewest UWB poses per second of a healthy drone, Hz (0: no rule)',
                       _N),
+    'min_setpoint_rate': (0.0, "fewest setpoints per second of a healthy drone's controller, "
+                               'Hz (0: no rule)', _N),
     'hold_mode': ('plan', 'how a team hold stops a flying plan: plan (along it) or brake', None),
     'stop_time': (1.0, 'length of the stop ramp of a team hold, s', _P),
     'command_timeout': (10.0, 'how long a bridge service call may take, s', _P),
@@ -86,8 +88,8 @@ PARAMETERS = {
     'socket': (True, 'serve the formation command on the UNIX socket of the ROS domain', None),
 }
 _LIVE = ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
-         'start_tolerance', 'min_pose_rate', 'hold_mode', 'stop_time', 'command_timeout',
-         'takeoff_timeout', 'hold_confirm_timeout', 'health_rate')
+         'start_tolerance', 'min_pose_rate', 'min_setpoint_rate', 'hold_mode', 'stop_time',
+         'command_timeout', 'takeoff_timeout', 'hold_confirm_timeout', 'health_rate')
 
 
 def _check(name, value):
@@ -155,6 +157,8 @@ class Supervisor(Node):
                     (2, TrackingStatus, topics.tracking(name), self.on_tracking, sensor, False),
                     (1, PoseStamped, topics.uwb_pose(name), self.on_pose, sensor, False),
                     (2, Odometry, topics.mavlink_odom(name), self.on_odom, sensor, True),
+                    (2, AccelStamped, topics.setpoint_accel(name), self.on_setpoint, sensor,
+                     True),
                     (5, VehicleState, topics.mavlink_state(name), self.on_vehicle_state,
                      STATE_QOS, False)):
                 subscription = self.create_subscription(
@@ -202,7 +206,7 @@ class Supervisor(Node):
     def _watchdog_config(self, overrides=None):
         values = {name: self.value(name) for name in (
             'controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
-            'start_tolerance', 'min_pose_rate')}
+            'start_tolerance', 'min_pose_rate', 'min_setpoint_rate')}
         values.update(overrides or {})
         return WatchdogConfig(**values)
 
@@ -255,6 +259,10 @@ class Supervisor(Node):
         p = msg.pose.position
         with self.lock:
             self.watchdog.on_pose(name, self.now() if now is None else now, (p.x, p.y, p.z))
+
+    def on_setpoint(self, name, msg, now=None):
+        with self.lock:
+            self.watchdog.on_setpoint(name, self.now() if now is None else now)
 
     def on_odom(self, name, msg, now=None):
         with self.lock:

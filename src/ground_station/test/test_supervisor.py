@@ -169,9 +169,44 @@ def test_a_starved_pose_stream_holds_the_flying_team_below_min_pose_rate(every, 
         assert 'poses at 16 Hz, below min_pose_rate 25 Hz' in held[0].reason
 
 
+@pytest.mark.parametrize(('every', 'starved', 'healthy'), [
+    (1, (), True), (2, ('b',), True), (3, ('b',), False), (3, NAMES, False)])
+def test_a_controller_behind_its_rate_holds_the_team_below_min_setpoint_rate(every, starved,
+                                                                             healthy):
+    # the starved drones' setpoints come every 1, 2, 3 ticks of 20 ms: 50 and 25 Hz pass a
+    # 25 Hz minimum, 17 Hz does not; the others' come at 50 Hz; their tracking status is on
+    # time either way (only the setpoint rule can see it)
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0), now=0.0)
+    watchdog.on_goals(3, 0.0, 'circle')
+    orders = []
+    for k in range(int(round(4.0 / 0.02)) + 1):
+        t = k * 0.02
+        feed(watchdog, t)
+        for name in NAMES:
+            if name not in starved or k % every == 0:
+                watchdog.on_setpoint(name, t)
+        orders.append(watchdog.update(t))
+    assert watchdog.team_healthy() is healthy
+    held = [o for o in orders if o is not None]
+    if healthy:
+        assert not held
+    else:
+        assert set(held[0].drones) == set(starved)
+        assert 'setpoints at 16 Hz, below min_setpoint_rate 25 Hz' in held[0].reason
+        assert not watchdog.health[starved[0]].controller_ok
+
+
+def test_the_setpoint_rule_is_off_by_default():
+    watchdog = healthy_team()                     # no setpoint heard at all
+    feed(watchdog, 10.02)
+    assert watchdog.update(10.02) is None and watchdog.team_healthy()
+
+
 def test_watchdog_settings_are_checked():
     with pytest.raises(ValueError, match='min_pose_rate'):
         WatchdogConfig(min_pose_rate=-1.0)
+    with pytest.raises(ValueError, match='min_setpoint_rate'):
+        WatchdogConfig(min_setpoint_rate=math.inf)
     with pytest.raises(ValueError, match='controller_timeout'):
         WatchdogConfig(controller_timeout=0.0)
     with pytest.raises(ValueError, match='grace'):

@@ -1,11 +1,14 @@
 """The supervisor's parameters: ranges in the descriptors, cross-checks on set, applied after."""
 
 import math
+import time
 
-from formation_core import ros as formation_ros
+from formation_core import ros as formation_ros, topics
+from geometry_msgs.msg import AccelStamped
 from ground_station.supervisor_node import Supervisor
 import pytest
 from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
 
 
 @pytest.fixture
@@ -53,3 +56,20 @@ def test_a_bad_override_is_refused_at_start(ros, name, value, words):
         Supervisor(context=ros.context, parameter_overrides=[
             Parameter('socket', value=False), Parameter(name, value=value)])
     assert words in formation_ros.one_line(raised.value)
+
+
+def test_the_setpoints_of_each_controller_are_counted_from_their_topic(ros, supervisor):
+    publisher = ros.publisher(AccelStamped, topics.setpoint_accel('a'), qos_profile_sensor_data)
+    ros.wait_for(lambda: publisher.get_subscription_count() > 0, 20.0, 'the supervisor')
+    sent = 0
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        publisher.publish(AccelStamped())
+        sent += 1
+        ros.spin_for(0.02)
+    ros.spin_for(0.2)
+    heard = supervisor.watchdog.drones['a'].setpoints
+    assert sent * 0.5 <= len(heard) <= sent, (len(heard), sent)
+    assert not supervisor.watchdog.drones['b'].setpoints
+    assert supervisor.set_parameters([Parameter('min_setpoint_rate', value=30.0)])[0].successful
+    assert supervisor.watchdog.config.min_setpoint_rate == 30.0
