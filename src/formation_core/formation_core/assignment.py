@@ -62,7 +62,17 @@ def assign(starts, goals, method='hungarian'):
 
 
 def total_cost(starts, goals, result):
-    """Sum of squared distances of an assignment, m^2."""
+    """Sum of squared distances of an assignment, m^2.
+
+    Parameters
+    ----------
+    starts : array_like, shape (n, 3)
+        Start positions, m, world ENU.
+    goals : array_like, shape (n, 3)
+        Goal positions, m, world ENU.
+    result : array_like of int, shape (n,)
+        The assignment: drone ``i`` goes to ``goals[result[i]]``.
+    """
     starts = np.asarray(starts, dtype=float)
     goals = np.asarray(goals, dtype=float)
     return float(np.sum((goals[np.asarray(result)] - starts) ** 2))

@@ -70,6 +70,15 @@ def derivative_control_points(knots, control_points, degree):
 
     ``Q_i = p (P_{i+1} - P_i) / (t_{i+p+1} - t_{i+1})``, with 0 where the knot span is empty.
 
+    Parameters
+    ----------
+    knots : numpy.ndarray, shape (m + p + 1,)
+        Knot vector ``t`` of the spline, s.
+    control_points : numpy.ndarray, shape (m, d)
+        Control points ``P`` of the spline.
+    degree : int
+        Degree ``p`` of the spline, at least 1.
+
     Returns
     -------
     knots : numpy.ndarray, shape (len(t) - 2,)
@@ -185,7 +194,13 @@ class BSplineCurve:
         return self.control_points.shape[1]
 
     def derivative_curve(self, order=1):
-        """The ``order``-th derivative as a :class:`BSplineCurve` (its control points bound it)."""
+        """The ``order``-th derivative as a :class:`BSplineCurve` (its control points bound it).
+
+        Parameters
+        ----------
+        order : int, optional
+            Derivative order, 0 (the curve itself) up to the degree.
+        """
         if not 0 <= order <= self.degree:
             raise ValueError(f'derivative order must be in 0..{self.degree}, got {order}')
         return BSplineCurve(*self._splines[order])

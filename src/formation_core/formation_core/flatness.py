@@ -79,7 +79,15 @@ def thrust_attitude(acceleration, yaw=0.0, gravity=GRAVITY):
 
 
 def tilt(acceleration, gravity=GRAVITY):
-    """Angle between the thrust vector and world z, rad, for a kinematic acceleration."""
+    """Angle between the thrust vector and world z, rad, for a kinematic acceleration.
+
+    Parameters
+    ----------
+    acceleration : array_like, shape (..., 3)
+        Kinematic acceleration, m/s^2, world ENU (gravity not included).
+    gravity : float, optional
+        Gravitational acceleration, m/s^2, added along world +z.
+    """
     force = _acceleration(acceleration) + np.array([0.0, 0.0, gravity])
     return np.arctan2(np.hypot(force[..., 0], force[..., 1]), force[..., 2])
 
@@ -122,7 +130,17 @@ def limit_acceleration(acceleration, limits=ActuatorLimits(), gravity=GRAVITY):
 
 
 def feasible(acceleration, limits=ActuatorLimits(), gravity=GRAVITY):
-    """True where an acceleration needs no clipping: tilt and thrust within ``limits``."""
+    """True where an acceleration needs no clipping: tilt and thrust within ``limits``.
+
+    Parameters
+    ----------
+    acceleration : array_like, shape (..., 3)
+        Kinematic acceleration, m/s^2, world ENU.
+    limits : ActuatorLimits, optional
+        Tilt (rad) and mass-normalised thrust (m/s^2) limits of the airframe.
+    gravity : float, optional
+        Gravitational acceleration, m/s^2.
+    """
     thrust, _, _ = thrust_attitude(acceleration, 0.0, gravity)
     return ((tilt(acceleration, gravity) <= limits.max_tilt + 1e-12)
             & (thrust >= limits.thrust_min - 1e-12) & (thrust <= limits.thrust_max + 1e-12))

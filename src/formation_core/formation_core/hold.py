@@ -23,13 +23,29 @@ MODE_BRAKE = 1
 
 
 def ramp_rate(tau, stop_time):
-    """Rate of the stop ramp ``tau`` s after the hold stamp: 1 falling linearly to 0."""
+    """Rate of the stop ramp ``tau`` s after the hold stamp: 1 falling linearly to 0.
+
+    Parameters
+    ----------
+    tau : float
+        Time since the hold stamp, s; negative values count as 0.
+    stop_time : float
+        Ramp length ``T``, s, positive.
+    """
     return max(0.0, 1.0 - max(0.0, tau) / stop_time)
 
 
 def ramp_distance(tau, stop_time):
     """Integral of :func:`ramp_rate` from the hold stamp, s: ``tau - tau^2 / (2 T)``, then
-    ``T / 2``."""
+    ``T / 2``.
+
+    Parameters
+    ----------
+    tau : float
+        Time since the hold stamp, s; clipped to ``[0, stop_time]``.
+    stop_time : float
+        Ramp length ``T``, s, positive.
+    """
     tau = min(max(0.0, tau), stop_time)
     return tau - tau * tau / (2.0 * stop_time)
 

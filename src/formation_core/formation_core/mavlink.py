@@ -61,6 +61,16 @@ class TargetGroups:
 
     ArduPilot Copter treats a group (position, velocity, acceleration) as ignored when any bit
     of it is set, so a group is used only when all three of its bits are clear.
+
+    Attributes
+    ----------
+    position, velocity, acceleration : bool
+        Whether the vehicle acts on the target's position (m), velocity (m/s) and
+        acceleration (m/s^2), local NED.
+    force : bool
+        Whether the acceleration is read as a force (the ``FORCE_SET`` bit).
+    yaw, yaw_rate : bool
+        Whether it acts on the yaw (rad) and yaw rate (rad/s) target.
     """
 
     position: bool
@@ -93,7 +103,13 @@ def target_groups(type_mask):
 
 
 def autopilot_id(name):
-    """``'ardupilot'`` or ``'px4'`` as its ``MAV_AUTOPILOT`` value; ``ValueError`` otherwise."""
+    """``'ardupilot'`` or ``'px4'`` as its ``MAV_AUTOPILOT`` value; ``ValueError`` otherwise.
+
+    Parameters
+    ----------
+    name : str
+        ``'ardupilot'`` or ``'px4'`` (case and surrounding spaces ignored).
+    """
     try:
         return _AUTOPILOT_NAMES[str(name).strip().lower()]
     except KeyError:
@@ -102,18 +118,42 @@ def autopilot_id(name):
 
 
 def autopilot_name(autopilot):
-    """Readable name of a ``MAV_AUTOPILOT`` value."""
+    """Readable name of a ``MAV_AUTOPILOT`` value.
+
+    Parameters
+    ----------
+    autopilot : int
+        A ``MAV_AUTOPILOT`` value.
+    """
     entry = mavlink.enums['MAV_AUTOPILOT'].get(int(autopilot))
     return entry.name[len('MAV_AUTOPILOT_'):] if entry else f'AUTOPILOT({autopilot})'
 
 
 def setpoint_mode(autopilot):
-    """The mode that accepts external setpoints (``GUIDED``/``OFFBOARD``), or None."""
+    """The mode that accepts external setpoints (``GUIDED``/``OFFBOARD``), or None.
+
+    Parameters
+    ----------
+    autopilot : int
+        A ``MAV_AUTOPILOT`` value.
+    """
     return SETPOINT_MODES.get(int(autopilot))
 
 
 def mode_name(autopilot, mav_type, base_mode, custom_mode):
-    """Flight mode name from the HEARTBEAT fields, decoded for that autopilot."""
+    """Flight mode name from the HEARTBEAT fields, decoded for that autopilot.
+
+    Parameters
+    ----------
+    autopilot : int
+        ``MAV_AUTOPILOT`` value of the sender.
+    mav_type : int
+        ``MAV_TYPE`` of the sender (selects the ArduPilot mode table).
+    base_mode : int
+        HEARTBEAT ``base_mode`` (``MAV_MODE_FLAG`` bits).
+    custom_mode : int
+        HEARTBEAT ``custom_mode``.
+    """
     if int(autopilot) == AUTOPILOT_PX4:
         return mavutil.interpret_px4_mode(base_mode, custom_mode)
     if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -124,6 +164,13 @@ def mode_name(autopilot, mav_type, base_mode, custom_mode):
 
 def mode_encoding(autopilot, name):
     """What a vehicle of ``autopilot`` puts in its HEARTBEAT for mode ``name``.
+
+    Parameters
+    ----------
+    autopilot : int
+        A ``MAV_AUTOPILOT`` value (ArduPilot or PX4).
+    name : str
+        Mode name, e.g. ``'GUIDED'`` or ``'OFFBOARD'``.
 
     Returns
     -------
@@ -156,6 +203,13 @@ def set_mode_params(autopilot, name):
 
     ArduPilot: ``(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode number, 0)``; PX4:
     ``(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main mode, sub mode)``.
+
+    Parameters
+    ----------
+    autopilot : int
+        A ``MAV_AUTOPILOT`` value (ArduPilot or PX4).
+    name : str
+        Mode name; ``ValueError`` for a mode the autopilot does not have.
     """
     _, custom_mode = mode_encoding(autopilot, name)
     flag = float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
@@ -165,7 +219,19 @@ def set_mode_params(autopilot, name):
 
 
 def mode_from_set_mode(autopilot, param1, param2, param3=0.0):
-    """The mode name a ``MAV_CMD_DO_SET_MODE`` (or ``SET_MODE``) asks for, or None."""
+    """The mode name a ``MAV_CMD_DO_SET_MODE`` (or ``SET_MODE``) asks for, or None.
+
+    Parameters
+    ----------
+    autopilot : int
+        ``MAV_AUTOPILOT`` value of the vehicle receiving the command.
+    param1 : float
+        Base mode flags; the custom-mode flag must be set.
+    param2 : float
+        ArduPilot: the mode number; PX4: the main mode.
+    param3 : float, optional
+        PX4: the sub mode (ignored by ArduPilot).
+    """
     if not (math.isfinite(param1) and math.isfinite(param2)):
         return None
     if not int(param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -178,19 +244,37 @@ def mode_from_set_mode(autopilot, param1, param2, param3=0.0):
 
 
 def result_name(result):
-    """``MAV_RESULT`` value as text, e.g. ``ACCEPTED``, ``DENIED``."""
+    """``MAV_RESULT`` value as text, e.g. ``ACCEPTED``, ``DENIED``.
+
+    Parameters
+    ----------
+    result : int
+        A ``MAV_RESULT`` value.
+    """
     entry = mavlink.enums['MAV_RESULT'].get(int(result))
     return entry.name[len('MAV_RESULT_'):] if entry else f'RESULT({result})'
 
 
 def command_name(command):
-    """``MAV_CMD`` value as text, e.g. ``COMPONENT_ARM_DISARM``."""
+    """``MAV_CMD`` value as text, e.g. ``COMPONENT_ARM_DISARM``.
+
+    Parameters
+    ----------
+    command : int
+        A ``MAV_CMD`` value.
+    """
     entry = mavlink.enums['MAV_CMD'].get(int(command))
     return entry.name[len('MAV_CMD_'):] if entry else f'COMMAND({command})'
 
 
 def landed_state_name(state):
-    """``MAV_LANDED_STATE`` value as text, e.g. ``IN_AIR``."""
+    """``MAV_LANDED_STATE`` value as text, e.g. ``IN_AIR``.
+
+    Parameters
+    ----------
+    state : int
+        A ``MAV_LANDED_STATE`` value.
+    """
     entry = mavlink.enums['MAV_LANDED_STATE'].get(int(state))
     return entry.name[len('MAV_LANDED_STATE_'):] if entry else f'LANDED_STATE({state})'
 
@@ -205,7 +289,13 @@ GPS_FIX_REQUIRED = mavlink.GPS_FIX_TYPE_3D_FIX
 
 
 def ekf_ready(flags):
-    """True when ``EKF_STATUS_REPORT.flags`` allow a takeoff (0x08 and 0x10 set, 0x80 clear)."""
+    """True when ``EKF_STATUS_REPORT.flags`` allow a takeoff (0x08 and 0x10 set, 0x80 clear).
+
+    Parameters
+    ----------
+    flags : int
+        ``EKF_STATUS_REPORT.flags`` (``EKF_STATUS_FLAGS`` bits).
+    """
     flags = int(flags)
     return (flags & EKF_REQUIRED) == EKF_REQUIRED and not flags & EKF_FORBIDDEN
 
@@ -219,7 +309,14 @@ PREARM_CHECK = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 def prearm_state(present, enabled, health):
     """What the ``SYS_STATUS`` prearm bit says: True (passing), False (failing), None (not
-    reported: bit not present, or the vehicle's arming checks are off)."""
+    reported: bit not present, or the vehicle's arming checks are off).
+
+    Parameters
+    ----------
+    present, enabled, health : int
+        ``SYS_STATUS`` ``onboard_control_sensors_present``, ``_enabled`` and ``_health``
+        bit fields.
+    """
     if not int(present) & PREARM_CHECK or not int(enabled) & PREARM_CHECK:
         return None
     return bool(int(health) & PREARM_CHECK)
@@ -235,7 +332,17 @@ EXTERNAL_NAV_MIN_INTERVAL = 0.020
 
 def geodetic_to_mavlink(lat, lon, alt):
     """(lat deg, lon deg, alt m AMSL) as the integers of ``SET_GPS_GLOBAL_ORIGIN``:
-    degE7, degE7, mm. ``ValueError`` for an impossible point."""
+    degE7, degE7, mm. ``ValueError`` for an impossible point.
+
+    Parameters
+    ----------
+    lat : float
+        Latitude, deg, in [-90, 90].
+    lon : float
+        Longitude, deg, in [-180, 180].
+    alt : float
+        Altitude, m AMSL, in [-1000, 10000].
+    """
     lat, lon, alt = float(lat), float(lon), float(alt)
     if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
         raise ValueError(f'latitude must be in [-90, 90] deg, got {lat}')
@@ -261,12 +368,26 @@ _INTEGER_TYPES = {
 
 
 def param_is_integer(param_type):
-    """True for the MAV_PARAM_TYPE integer types (up to 32 bits)."""
+    """True for the MAV_PARAM_TYPE integer types (up to 32 bits).
+
+    Parameters
+    ----------
+    param_type : int
+        A ``MAV_PARAM_TYPE`` value.
+    """
     return int(param_type) in _INTEGER_TYPES
 
 
 def param_in_range(value, param_type):
-    """True when ``value`` fits ``param_type`` (finite; an integer type's range)."""
+    """True when ``value`` fits ``param_type`` (finite; an integer type's range).
+
+    Parameters
+    ----------
+    value : float
+        The parameter value.
+    param_type : int
+        A ``MAV_PARAM_TYPE`` value.
+    """
     if not math.isfinite(value):
         return False
     if param_is_integer(param_type):
@@ -280,6 +401,15 @@ def encode_param(autopilot, value, param_type):
 
     ArduPilot sends every value as a float of the number (a C cast); PX4 copies the bytes of
     an integer into the float field (``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``).
+
+    Parameters
+    ----------
+    autopilot : int
+        ``MAV_AUTOPILOT`` value of the vehicle (selects the encoding).
+    value : float
+        The parameter value; an integer type's value is rounded.
+    param_type : int
+        A ``MAV_PARAM_TYPE`` value.
     """
     if int(autopilot) == AUTOPILOT_PX4 and param_is_integer(param_type):
         fmt = _INTEGER_TYPES[int(param_type)][0]
@@ -289,7 +419,17 @@ def encode_param(autopilot, value, param_type):
 
 
 def decode_param(autopilot, param_value, param_type):
-    """The number a PARAM_VALUE (or PARAM_SET) carries: the inverse of :func:`encode_param`."""
+    """The number a PARAM_VALUE (or PARAM_SET) carries: the inverse of :func:`encode_param`.
+
+    Parameters
+    ----------
+    autopilot : int
+        ``MAV_AUTOPILOT`` value of the vehicle (selects the encoding).
+    param_value : float
+        The message's ``param_value`` field.
+    param_type : int
+        The message's ``param_type`` (``MAV_PARAM_TYPE``).
+    """
     if int(autopilot) == AUTOPILOT_PX4 and param_is_integer(param_type):
         fmt = _INTEGER_TYPES[int(param_type)][0]
         raw = struct.pack('<f', param_value)[:struct.calcsize(fmt)]
@@ -298,7 +438,13 @@ def decode_param(autopilot, param_value, param_type):
 
 
 def param_name(param_id):
-    """A PARAM_* message's ``param_id`` (bytes or str, NUL-padded to 16) as text."""
+    """A PARAM_* message's ``param_id`` (bytes or str, NUL-padded to 16) as text.
+
+    Parameters
+    ----------
+    param_id : bytes or str
+        The message's ``param_id`` field.
+    """
     if isinstance(param_id, bytes):
         param_id = param_id.decode('ascii', 'replace')
     return str(param_id).split('\0', 1)[0]
@@ -348,6 +494,19 @@ class LinkUrl:
 
     ``kind`` is ``udpin``, ``udpout``, ``tcp``, ``tcpin`` or ``serial``; ``host``/``port`` for
     the network kinds, ``device``/``baud`` for serial.
+
+    Attributes
+    ----------
+    kind : str
+        ``'udpin'``, ``'udpout'``, ``'tcp'``, ``'tcpin'`` or ``'serial'``.
+    host : str
+        Host name or address (network kinds), else ``''``.
+    port : int
+        Port, 1..65535 (network kinds), else 0.
+    device : str
+        Serial device path (serial), else ``''``.
+    baud : int
+        Serial baud rate (serial), else 0.
     """
 
     kind: str
@@ -374,6 +533,11 @@ DEFAULT_BAUD = 115200
 def parse_url(url):
     """Parse a connection URL: ``udpin:H:P``, ``udpout:H:P``, ``udp:H:P`` (= udpin),
     ``tcp:H:P``, ``tcpin:H:P``, ``serial:DEVICE[:BAUD]`` or ``/dev/...[:BAUD]``.
+
+    Parameters
+    ----------
+    url : str
+        The connection URL (surrounding spaces ignored).
 
     Raises
     ------
@@ -403,7 +567,13 @@ def parse_url(url):
 
 
 def check_urls(urls):
-    """Raise ``ValueError`` naming the first URL of ``urls`` that :func:`parse_url` refuses."""
+    """Raise ``ValueError`` naming the first URL of ``urls`` that :func:`parse_url` refuses.
+
+    Parameters
+    ----------
+    urls : iterable of str or None
+        The URLs; None or empty checks nothing.
+    """
     for url in urls or ():
         parse_url(url)
 
@@ -414,6 +584,15 @@ def open_connection(url, source_system, source_component):
     UDP opens at once (``OSError`` when a ``udpin`` port is taken); TCP connects (it blocks
     until the peer answers or refuses: call it from a thread when that matters); serial opens
     the device.
+
+    Parameters
+    ----------
+    url : str or LinkUrl
+        Connection URL, or one already parsed.
+    source_system : int
+        MAVLink system id this end sends as, 1..255.
+    source_component : int
+        MAVLink component id this end sends as.
 
     Returns
     -------
@@ -435,7 +614,13 @@ def open_connection(url, source_system, source_component):
 
 def sim_url(bridge_url):
     """The simulator-side URL that answers a bridge URL: ``udpout:H:P`` -> ``udpin:H:P``,
-    ``udpin:H:P`` -> ``udpout:H:P``, ``tcp:H:P`` -> ``tcpin:H:P``."""
+    ``udpin:H:P`` -> ``udpout:H:P``, ``tcp:H:P`` -> ``tcpin:H:P``.
+
+    Parameters
+    ----------
+    bridge_url : str
+        The bridge's connection URL (network kinds only; ``ValueError`` for serial).
+    """
     link = parse_url(bridge_url)
     peer = {'udpout': 'udpin', 'udpin': 'udpout', 'tcp': 'tcpin', 'tcpin': 'tcp'}.get(link.kind)
     if peer is None:

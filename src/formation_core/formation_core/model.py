@@ -68,7 +68,17 @@ class Limits:
 
 @dataclass(frozen=True)
 class Room:
-    """Axis-aligned flight volume, world frame, m. Default: 7 m x 16 m x 6 m."""
+    """Axis-aligned flight volume, world frame, m. Default: 7 m x 16 m x 6 m.
+
+    Attributes
+    ----------
+    x_min, x_max : float
+        Bounds along world x (east), m.
+    y_min, y_max : float
+        Bounds along world y (north), m.
+    z_min, z_max : float
+        Floor and ceiling heights (world z, up), m.
+    """
 
     x_min: float = 0.0
     x_max: float = 7.0
@@ -86,7 +96,13 @@ class Room:
 
     @classmethod
     def from_bounds(cls, bounds):
-        """Build from ``(x0, x1, y0, y1, z0, z1)``."""
+        """Build from ``(x0, x1, y0, y1, z0, z1)``.
+
+        Parameters
+        ----------
+        bounds : iterable of 6 numbers
+            ``(x_min, x_max, y_min, y_max, z_min, z_max)``, m, world ENU.
+        """
         values = [float(v) for v in bounds]
         if len(values) != 6:
             raise ValueError(f'room needs 6 numbers x0,x1,y0,y1,z0,z1, got {len(values)}')

@@ -45,17 +45,35 @@ def enu_to_ned(vectors):
 
 
 def ned_to_enu(vectors):
-    """Convert local NED vectors to world ENU: ``(n, e, d) -> (e, n, -d)``."""
+    """Convert local NED vectors to world ENU: ``(n, e, d) -> (e, n, -d)``.
+
+    Parameters
+    ----------
+    vectors : array_like, shape (..., 3)
+        Positions (m), velocities (m/s) or accelerations (m/s^2) in local NED.
+    """
     return enu_to_ned(vectors)
 
 
 def wrap_angle(angle):
-    """Wrap an angle (rad) to ``[-pi, pi)``."""
+    """Wrap an angle (rad) to ``[-pi, pi)``.
+
+    Parameters
+    ----------
+    angle : float or array_like
+        Angle, rad.
+    """
     return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def rotation_from_euler(roll, pitch, yaw):
-    """Rotation matrix ``Rz(yaw) Ry(pitch) Rx(roll)`` (body to world), shape (3, 3)."""
+    """Rotation matrix ``Rz(yaw) Ry(pitch) Rx(roll)`` (body to world), shape (3, 3).
+
+    Parameters
+    ----------
+    roll, pitch, yaw : float
+        ZYX Euler angles, rad.
+    """
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -67,7 +85,13 @@ def rotation_from_euler(roll, pitch, yaw):
 
 
 def euler_from_rotation(rotation):
-    """ZYX Euler angles ``(roll, pitch, yaw)``, rad, of a body-to-world rotation matrix."""
+    """ZYX Euler angles ``(roll, pitch, yaw)``, rad, of a body-to-world rotation matrix.
+
+    Parameters
+    ----------
+    rotation : array_like, shape (3, 3)
+        Body-to-world rotation matrix.
+    """
     rotation = np.asarray(rotation, dtype=float)
     pitch = math.asin(max(-1.0, min(1.0, -rotation[2, 0])))
     roll = math.atan2(rotation[2, 1], rotation[2, 2])
@@ -94,7 +118,13 @@ def ned_euler_to_enu(roll, pitch, yaw):
 
 
 def enu_euler_to_ned(roll, pitch, yaw):
-    """Inverse of :func:`ned_euler_to_enu` (the same map: it is an involution)."""
+    """Inverse of :func:`ned_euler_to_enu` (the same map: it is an involution).
+
+    Parameters
+    ----------
+    roll, pitch, yaw : float
+        ZYX Euler angles, rad, of an FLU body in world ENU.
+    """
     return ned_euler_to_enu(roll, pitch, yaw)
 
 
@@ -121,13 +151,25 @@ yaw_ned_to_enu = yaw_enu_to_ned
 
 
 def frd_rates_to_flu(rates):
-    """Body angular rates FRD -> FLU (rad/s): ``(p, q, r) -> (p, -q, -r)``; also FLU -> FRD."""
+    """Body angular rates FRD -> FLU (rad/s): ``(p, q, r) -> (p, -q, -r)``; also FLU -> FRD.
+
+    Parameters
+    ----------
+    rates : array_like, shape (..., 3)
+        Body angular rates, rad/s, FRD (or FLU).
+    """
     rates = _vectors(rates)
     return rates * np.array([1.0, -1.0, -1.0])
 
 
 def quaternion_from_euler(roll, pitch, yaw):
-    """Unit quaternion ``(x, y, z, w)`` of the ZYX Euler angles (rad), w >= 0."""
+    """Unit quaternion ``(x, y, z, w)`` of the ZYX Euler angles (rad), w >= 0.
+
+    Parameters
+    ----------
+    roll, pitch, yaw : float
+        ZYX Euler angles, rad.
+    """
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
@@ -141,7 +183,13 @@ def quaternion_from_euler(roll, pitch, yaw):
 
 
 def euler_from_quaternion(quaternion):
-    """ZYX Euler angles ``(roll, pitch, yaw)``, rad, of a quaternion ``(x, y, z, w)``."""
+    """ZYX Euler angles ``(roll, pitch, yaw)``, rad, of a quaternion ``(x, y, z, w)``.
+
+    Parameters
+    ----------
+    quaternion : sequence of 4 floats
+        ``(x, y, z, w)``, finite and non-zero (normalised here).
+    """
     x, y, z, w = (float(q) for q in quaternion)
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if not norm > 0.0 or not math.isfinite(norm):

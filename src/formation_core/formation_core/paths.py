@@ -6,6 +6,13 @@ import os
 def executable(package, name):
     """Path of an installed node executable: the file ``ros2 run <package> <name>`` runs.
 
+    Parameters
+    ----------
+    package : str
+        ROS package name.
+    name : str
+        Executable name under ``lib/<package>``.
+
     Raises
     ------
     FileNotFoundError
@@ -23,7 +30,13 @@ def executable(package, name):
 
 
 def share_directory(package):
-    """The ``share/<package>`` directory of an installed package."""
+    """The ``share/<package>`` directory of an installed package.
+
+    Parameters
+    ----------
+    package : str
+        ROS package name.
+    """
     from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
     try:
         return get_package_share_directory(package)

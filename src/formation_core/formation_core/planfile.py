@@ -24,7 +24,17 @@ class PlanFileError(ValueError):
 
 @dataclass
 class NominalPath:
-    """A nominal path: ``points[k]`` (m) at ``k * dt`` s."""
+    """A nominal path: ``points[k]`` (m) at ``k * dt`` s.
+
+    Attributes
+    ----------
+    drone : str
+        Name of the drone.
+    dt : float
+        Sample period, s.
+    points : numpy.ndarray, shape (k, 3)
+        Sampled positions, m, world ENU.
+    """
 
     drone: str
     dt: float
@@ -71,7 +81,13 @@ class Plan:
 
 
 def json_value(value):
-    """Make numpy scalars and non-finite floats JSON friendly (inf as a string)."""
+    """Make numpy scalars and non-finite floats JSON friendly (inf as a string).
+
+    Parameters
+    ----------
+    value : object
+        A number, bool, string, sequence, array or dict of these; converted recursively.
+    """
     if isinstance(value, dict):
         return {str(k): json_value(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, np.ndarray)):
@@ -89,7 +105,13 @@ def json_value(value):
 
 
 def plan_to_dict(plan):
-    """The JSON document of ``plan`` as a dict."""
+    """The JSON document of ``plan`` as a dict.
+
+    Parameters
+    ----------
+    plan : Plan
+        The plan; its drone names and trajectories must pair up.
+    """
     if len(plan.drones) != len(plan.trajectories):
         raise ValueError(f'{len(plan.drones)} drone names for {len(plan.trajectories)} '
                          'trajectories')
@@ -122,7 +144,15 @@ def plan_to_dict(plan):
 
 
 def write_plan(path, plan):
-    """Write ``plan`` to ``path`` as a ``formation-plan/1`` JSON document."""
+    """Write ``plan`` to ``path`` as a ``formation-plan/1`` JSON document.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        File to (over)write.
+    plan : Plan
+        The plan to write.
+    """
     document = plan_to_dict(plan)
     with open(path, 'w', encoding='utf-8') as stream:
         json.dump(document, stream, indent=1)
@@ -182,7 +212,15 @@ def curve_from_dict(entry, where='', degree=None, name=None):
 
 
 def plan_from_dict(document, source='plan'):
-    """Build a :class:`Plan` from a parsed ``formation-plan/1`` document."""
+    """Build a :class:`Plan` from a parsed ``formation-plan/1`` document.
+
+    Parameters
+    ----------
+    document : dict
+        The parsed JSON document.
+    source : str, optional
+        Where it came from (a file name), to prefix the :class:`PlanFileError` messages.
+    """
     if not isinstance(document, dict):
         raise PlanFileError(f'{source}: expected a JSON object')
     if document.get('format') != FORMAT:
@@ -244,7 +282,13 @@ def plan_from_dict(document, source='plan'):
 
 
 def read_plan(path):
-    """Read the plan file at ``path``; :class:`PlanFileError` on anything unusable."""
+    """Read the plan file at ``path``; :class:`PlanFileError` on anything unusable.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The plan file.
+    """
     try:
         with open(path, encoding='utf-8') as stream:
             document = json.load(stream)

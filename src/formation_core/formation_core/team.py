@@ -146,7 +146,33 @@ class Network:
 
 @dataclass(frozen=True)
 class Team:
-    """The team: drones, vehicle size, limits, room, and per-node extra parameters."""
+    """The team: drones, vehicle size, limits, room, and per-node extra parameters.
+
+    Attributes
+    ----------
+    drones : tuple of Drone
+        The drones, in team order.
+    vehicle : Vehicle
+        Collision cylinder of one drone (radius, half-height), m.
+    limits : Limits
+        Horizontal and vertical speed (m/s) and acceleration (m/s^2) limits.
+    room : Room
+        Flight volume, m, world ENU.
+    parameters : dict
+        Extra ROS parameters per node name: ``{node: {parameter: value}}``.
+    safety_margin : float
+        Added to the vehicle radius for planning, m (see :attr:`planning_vehicle`).
+    real : bool
+        True for real vehicles (no flight_sim is started).
+    origin : tuple of 3 floats or None
+        Geodetic origin of the world frame (lat deg, lon deg, alt m AMSL), or None.
+    controller : str
+        One of :data:`CONTROLLERS`: ``'per_drone'`` or ``'team'``.
+    network : Network
+        How the nodes find each other over DDS.
+    sequence : tuple of str or None
+        The show's default steps (``show.sequence``), or None.
+    """
 
     drones: tuple
     vehicle: Vehicle = Vehicle()
@@ -171,7 +197,13 @@ class Team:
         return [drone.name for drone in self.drones]
 
     def drone(self, name):
-        """The :class:`Drone` called ``name``; ``KeyError`` if there is none."""
+        """The :class:`Drone` called ``name``; ``KeyError`` if there is none.
+
+        Parameters
+        ----------
+        name : str
+            Drone name.
+        """
         for drone in self.drones:
             if drone.name == name:
                 return drone
@@ -431,6 +463,13 @@ def check_layout(team, source='team config'):
       ``safety_margin``, half-height): closer than ``2 (radius + safety_margin)`` horizontally
       while within ``2 half_height`` vertically. The planners refuse every switch from such a
       start, so the team would take off and then be stuck until it lands.
+
+    Parameters
+    ----------
+    team : Team
+        The parsed team.
+    source : str, optional
+        Where the team came from, to prefix the error messages.
     """
     drones, where = team.drones, 'drones'
     seen = {}
@@ -462,7 +501,13 @@ def check_layout(team, source='team config'):
 
 
 def load_team(path):
-    """Read and validate the team config at ``path``; see :func:`parse_team`."""
+    """Read and validate the team config at ``path``; see :func:`parse_team`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The YAML team config.
+    """
     try:
         with open(path, encoding='utf-8') as stream:
             data = yaml.safe_load(stream)
@@ -477,6 +522,13 @@ def default_team(n, base_port=14600):
     """A team of ``n`` drones named ``drone_0 .. drone_{n-1}`` with default settings.
 
     Drone i links over ``udpout:127.0.0.1:<base_port + i>`` with sysid ``i + 1``.
+
+    Parameters
+    ----------
+    n : int
+        Number of drones, at least 1.
+    base_port : int, optional
+        UDP port of drone 0; drone ``i`` uses ``base_port + i``.
     """
     if int(n) != n or n < 1:
         raise ValueError(f'n must be a positive integer, got {n!r}')

@@ -72,6 +72,13 @@ def supervisor_socket(domain_id, uid=None):
     An abstract socket name (Linux: no file, gone with the process that bound it, even after
     SIGKILL), as ``bytes`` with the leading NUL. It holds the user id and the domain id, so two
     users or two ROS domains (parallel test sessions) never reach each other's supervisor.
+
+    Parameters
+    ----------
+    domain_id : int
+        ROS domain id, 0..232.
+    uid : int, optional
+        User id; the current process's (``os.getuid()``) by default.
     """
     domain = int(domain_id)
     if not 0 <= domain <= 232:
@@ -81,50 +88,110 @@ def supervisor_socket(domain_id, uid=None):
 
 
 def uwb_pose(drone):
-    """UWB-like position of ``drone``: geometry_msgs/PoseStamped, sensor-data QoS."""
+    """UWB-like position of ``drone``: geometry_msgs/PoseStamped, sensor-data QoS.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/uwb/pose'
 
 
 def ground_truth(drone):
-    """Simulator ground truth of ``drone``: nav_msgs/Odometry, sensor-data QoS."""
+    """Simulator ground truth of ``drone``: nav_msgs/Odometry, sensor-data QoS.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/ground_truth/odom'
 
 
 def setpoint_accel(drone):
-    """Acceleration setpoint for ``drone``: geometry_msgs/AccelStamped, sensor-data QoS."""
+    """Acceleration setpoint for ``drone``: geometry_msgs/AccelStamped, sensor-data QoS.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/setpoint/accel'
 
 
 def tracking(drone):
-    """Tracking status of ``drone``: formation_msgs/TrackingStatus."""
+    """Tracking status of ``drone``: formation_msgs/TrackingStatus.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/tracking'
 
 
 def mavlink_state(drone):
-    """Link and autopilot state of ``drone``: formation_msgs/VehicleState."""
+    """Link and autopilot state of ``drone``: formation_msgs/VehicleState.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/mavlink/state'
 
 
 def mavlink_odom(drone):
-    """Autopilot telemetry of ``drone`` in ENU: nav_msgs/Odometry."""
+    """Autopilot telemetry of ``drone`` in ENU: nav_msgs/Odometry.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/mavlink/odom'
 
 
 def arm_service(drone):
-    """Arm (true) or disarm (false) ``drone``: std_srvs/SetBool."""
+    """Arm (true) or disarm (false) ``drone``: std_srvs/SetBool.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/arm'
 
 
 def mode_service(drone):
-    """Switch ``drone`` to the mode that takes external setpoints: std_srvs/Trigger."""
+    """Switch ``drone`` to the mode that takes external setpoints: std_srvs/Trigger.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/set_setpoint_mode'
 
 
 def takeoff_service(drone):
-    """Take ``drone`` off to a height: formation_msgs/Takeoff."""
+    """Take ``drone`` off to a height: formation_msgs/Takeoff.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/takeoff'
 
 
 def land_service(drone):
-    """Land ``drone``: std_srvs/Trigger."""
+    """Land ``drone``: std_srvs/Trigger.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/land'

@@ -63,7 +63,12 @@ def number(name, value, unit=''):
 def positive(name, value, unit=''):
     """``value`` as a float; ``ValueError`` naming ``name`` unless ``0 < value < inf``.
 
-    Parameters as :func:`number`.
+    Parameters
+    ----------
+    name, value : str, object
+        The argument's name (for the message) and its value.
+    unit : str, optional
+        Appended to the rule in the message (e.g. ``' (s)'``).
     """
     return _real(name, value, lambda v: v > 0.0, 'positive and finite', unit)
 
@@ -71,7 +76,12 @@ def positive(name, value, unit=''):
 def non_negative(name, value, unit=''):
     """``value`` as a float; ``ValueError`` naming ``name`` unless ``0 <= value < inf``.
 
-    Parameters as :func:`number`.
+    Parameters
+    ----------
+    name, value : str, object
+        The argument's name (for the message) and its value.
+    unit : str, optional
+        Appended to the rule in the message (e.g. ``' (s)'``).
     """
     return _real(name, value, lambda v: v >= 0.0, 'non-negative and finite', unit)
 
@@ -79,7 +89,14 @@ def non_negative(name, value, unit=''):
 def in_range(name, value, low, high, unit=''):
     """``value`` as a float; ``ValueError`` naming ``name`` unless ``low <= value <= high``.
 
-    ``low, high`` (float) are the closed interval; the others as :func:`number`.
+    Parameters
+    ----------
+    name, value : str, object
+        The argument's name (for the message) and its value.
+    low, high : float
+        The closed interval the value must lie in.
+    unit : str, optional
+        Appended to the rule in the message (e.g. ``' (s)'``).
     """
     return _real(name, value, lambda v: low <= v <= high, f'in [{low}, {high}]', unit)
 
