@@ -96,12 +96,6 @@ TODO = {
     'pattern_server.dynamic',
     'pattern_server.shapes',
     'pattern_server.switch',
-    'rpt_controller.closed_loop',
-    'rpt_controller.estimator',
-    'rpt_controller.margins_report',
-    'rpt_controller.rpt',
-    'rpt_controller.team',
-    'rpt_controller.tracker',
     'spline_smoother.cnubs',
     'spline_smoother.smoother',
 }

@@ -53,7 +53,17 @@ class Sensor:
 
 def gust(start, duration, acceleration):
     """A disturbance acceleration ``acceleration`` (m/s^2, shape (3,)) on ``[start,
-    start + duration)`` s, zero elsewhere: a callable ``d(t)``."""
+    start + duration)`` s, zero elsewhere: a callable ``d(t)``.
+
+    Parameters
+    ----------
+    start : float
+        Onset of the gust, s.
+    duration : float
+        How long it blows, s.
+    acceleration : array_like, shape (3,)
+        Disturbance acceleration, m/s^2, world ENU.
+    """
     acceleration = np.asarray(acceleration, dtype=float)
 
     def disturbance(t):
@@ -62,7 +72,21 @@ def gust(start, duration, acceleration):
 
 
 def random_wind(seed, sigma=0.2, correlation_time=1.0, duration=60.0, step=0.01):
-    """Seeded Ornstein-Uhlenbeck wind acceleration, m/s^2 per axis (z at half strength)."""
+    """Seeded Ornstein-Uhlenbeck wind acceleration, m/s^2 per axis (z at half strength).
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the random generator.
+    sigma : float, optional
+        Stationary standard deviation of the horizontal wind acceleration, m/s^2.
+    correlation_time : float, optional
+        Correlation time of the process, s.
+    duration : float, optional
+        Length of the generated record, s (the last value holds after it).
+    step : float, optional
+        Sample period of the record, s.
+    """
     rng = np.random.default_rng(seed)
     n = int(math.ceil(duration / step)) + 1
     decay = math.exp(-step / correlation_time)
@@ -78,7 +102,15 @@ def random_wind(seed, sigma=0.2, correlation_time=1.0, duration=60.0, step=0.01)
 
 
 def plant_matrices(inner_lag, step=PLANT_STEP):
-    """Exact per-axis transition over ``step`` of ``[p, v, a]`` with inputs ``[u, d]``."""
+    """Exact per-axis transition over ``step`` of ``[p, v, a]`` with inputs ``[u, d]``.
+
+    Parameters
+    ----------
+    inner_lag : float
+        Inner-loop time constant, s (0: the acceleration follows the command at once).
+    step : float, optional
+        Integration step, s.
+    """
     if inner_lag > 0.0:
         a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / inner_lag]])
         b = np.array([[0.0, 0.0], [0.0, 1.0], [1.0 / inner_lag, 0.0]])
@@ -120,6 +152,8 @@ def simulate(duration, start_position, trajectory=None, trajectory_start=0.0,
         on the setpoints; None: none ever, which the tracker takes as not acting).
     start_velocity : array_like, shape (3,)
         True velocity at t = 0, m/s.
+    trajectory_start : float
+        Start time of ``trajectory``, s.
 
     Returns
     -------

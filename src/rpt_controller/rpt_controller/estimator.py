@@ -27,6 +27,13 @@ from formation_core.validate import non_negative, positive
 def process_noise(q, dt):
     """White-acceleration process noise over ``dt`` s for spectral density(ies) ``q``.
 
+    Parameters
+    ----------
+    q : float or array_like
+        Acceleration noise spectral density, m^2/s^3 (one per axis, or broadcast).
+    dt : float
+        Time step, s.
+
     Returns
     -------
     numpy.ndarray, shape (..., 2, 2)
@@ -46,6 +53,8 @@ def steady_state_gain(position_noise, accel_noise, dt, iterations=2000):
         Square root of the acceleration noise spectral density, m/s^2/sqrt(Hz).
     dt : float
         Sample time, s.
+    iterations : int, optional
+        Riccati iterations run towards the steady state.
 
     Returns
     -------
@@ -139,6 +148,13 @@ class PoseFilter:
         follows commanded manoeuvres without lag and its process noise only has to cover what
         the command does not explain (disturbances, the inner loop). Without any command the
         model is a plain constant-velocity one.
+
+        Parameters
+        ----------
+        t : float
+            Time from which the command applies, s; not before the last recorded one.
+        acceleration : array_like, shape (3,)
+            Commanded acceleration, m/s^2, world ENU; finite.
         """
         acceleration = np.asarray(acceleration, dtype=float)
         if acceleration.shape != (3,) or not np.all(np.isfinite(acceleration)):
@@ -181,6 +197,11 @@ class PoseFilter:
         """Position and velocity predicted to time ``t`` (s), without changing the filter.
 
         A ``t`` before the last fix returns the estimate at that fix.
+
+        Parameters
+        ----------
+        t : float
+            Time to predict to, s.
 
         Returns
         -------
@@ -282,6 +303,13 @@ def propagate_means(filters, ends):
     """Each filter's mean carried from its last fix to ``ends[i]`` (s) under its recorded
     inputs, in one vectorised pass over the input steps.
 
+    Parameters
+    ----------
+    filters : sequence of PoseFilter
+        Filters that each have a fix.
+    ends : sequence of float
+        Time to carry each filter's mean to, s, not before its last fix.
+
     Returns
     -------
     numpy.ndarray, shape (K, 3, 2)
@@ -315,6 +343,14 @@ def propagate_means(filters, ends):
 
 def estimate_filters(filters, times):
     """:meth:`PoseFilter.estimate` of several filters, each at its own time, in one pass.
+
+    Parameters
+    ----------
+    filters : sequence of PoseFilter
+        Filters that each have a fix (``ValueError`` otherwise).
+    times : sequence of float
+        Time to predict each filter to, s; a time before its last fix gives the fix's
+        estimate.
 
     Returns
     -------

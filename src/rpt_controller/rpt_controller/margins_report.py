@@ -24,7 +24,19 @@ from rpt_controller.tracker import STATE_FINISHED, TrackerConfig
 
 def margin_rows(inner_lags=(0.0, 0.05, 0.1, 0.2), dt=0.02, position_noise=0.1,
                 accel_noise=1.0):
-    """Margins per channel and loop model: a list of dicts (see :func:`rpt.margins`)."""
+    """Margins per channel and loop model: a list of dicts (see :func:`rpt.margins`).
+
+    Parameters
+    ----------
+    inner_lags : sequence of float, optional
+        Inner-loop time constants of the continuous models, s.
+    dt : float, optional
+        Sample time of the discrete models, s.
+    position_noise : float, optional
+        Standard deviation of a fix, m (for the Kalman filter's gain).
+    accel_noise : float, optional
+        Square root of the acceleration noise spectral density, m/s^2/sqrt(Hz).
+    """
     rows = []
     gain = steady_state_gain(position_noise, accel_noise, dt)
     for channel, design in (('x/y', rpt.HORIZONTAL), ('z', rpt.VERTICAL)):
@@ -62,6 +74,10 @@ def virtual_vehicle(k_s, noise=0.001, seed=1, duration=16.0):
         1/m.
     noise : float
         UWB noise standard deviation, m (the filter is told the same, at least 1 cm).
+    seed : int
+        Seeds the fix noise.
+    duration : float
+        Simulated time, s.
 
     Returns
     -------
@@ -96,6 +112,13 @@ def _db(value):
 
 
 def main(argv=None):
+    """Print the margin table, then the virtual-vehicle table, as Markdown (the package README's).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments (``--skip-virtual-vehicle``); ``sys.argv[1:]`` when None.
+    """
     parser = argparse.ArgumentParser(prog='rpt_margins', description=__doc__.split('\n')[0])
     parser.add_argument('--skip-virtual-vehicle', action='store_true',
                         help='print the margins only')

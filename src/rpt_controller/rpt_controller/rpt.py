@@ -50,7 +50,19 @@ from formation_core.validate import non_negative, positive
 
 
 def check_design(omega_n, zeta, eps, k_i):
-    """Raise ``ValueError`` unless every design parameter is a positive finite number."""
+    """Raise ``ValueError`` unless every design parameter is a positive finite number.
+
+    Parameters
+    ----------
+    omega_n : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    eps : float
+        Settling-time scale.
+    k_i : float
+        Integral pole, rad/s.
+    """
     for name, value in (('omega_n', omega_n), ('zeta', zeta), ('eps', eps), ('k_i', k_i)):
         positive(name, value)
 
@@ -108,6 +120,17 @@ def characteristic_polynomial(omega_n, zeta, eps, k_i):
     ``eps^-3 p_i(eps s) = s^3 + (2 zeta w + k_i)/eps s^2 + (w^2 + 2 zeta w k_i)/eps^2 s
     + k_i w^2/eps^3``.
 
+    Parameters
+    ----------
+    omega_n : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    eps : float
+        Settling-time scale (the paper flies ``eps = 1``).
+    k_i : float
+        Integral pole, rad/s.
+
     Returns
     -------
     numpy.ndarray, shape (4,)
@@ -120,7 +143,19 @@ def characteristic_polynomial(omega_n, zeta, eps, k_i):
 
 
 def desired_poles(omega_n, zeta, eps, k_i):
-    """The three closed-loop poles of Eq. 25 (scaled by ``1/eps``), rad/s, complex array."""
+    """The three closed-loop poles of Eq. 25 (scaled by ``1/eps``), rad/s, complex array.
+
+    Parameters
+    ----------
+    omega_n : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    eps : float
+        Settling-time scale; the poles are divided by it.
+    k_i : float
+        Integral pole, rad/s.
+    """
     check_design(omega_n, zeta, eps, k_i)
     pair = np.roots([1.0, 2.0 * zeta * omega_n, omega_n ** 2]).astype(complex)
     return np.concatenate([[-complex(k_i)], pair]) / eps
@@ -199,6 +234,11 @@ def discrete_error_system(dt):
     The integral row is exact: over one step with ``w`` held,
     ``int e += dt e + dt^2/2 e' - dt^3/6 w``.
 
+    Parameters
+    ----------
+    dt : float
+        Sample time, s, positive.
+
     Returns
     -------
     phi : numpy.ndarray, shape (3, 3)
@@ -219,6 +259,19 @@ def discrete_gains(omega_n, zeta, eps, k_i, dt):
     Poles of ``phi - gamma K`` (see :func:`discrete_error_system`) are placed at
     ``exp(lambda dt)`` for the continuous poles ``lambda`` of :func:`desired_poles`
     (Ackermann's formula, python-control); as ``dt -> 0`` this tends to :func:`gains`.
+
+    Parameters
+    ----------
+    omega_n : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    eps : float
+        Settling-time scale.
+    k_i : float
+        Integral pole, rad/s.
+    dt : float
+        Sample time, s.
 
     Returns
     -------
@@ -242,6 +295,19 @@ def loop_transfer(omega_n, zeta, eps, k_i, inner_lag=0.0):
     position and velocity gains of :func:`gains`) times the plant, a double integrator behind
     a first-order inner loop of time constant ``tau = inner_lag`` s (0: none). Negative
     feedback convention: the closed loop is ``L / (1 + L)``.
+
+    Parameters
+    ----------
+    omega_n : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    eps : float
+        Settling-time scale.
+    k_i : float
+        Integral pole, rad/s.
+    inner_lag : float, optional
+        Inner-loop time constant ``tau``, s, non-negative (0: no inner loop).
 
     Returns
     -------
@@ -337,6 +403,14 @@ def discrete_loop(omega_n, zeta, eps, k_i, dt, inner_lag=0.0, estimator_gain=Non
         :class:`rpt_controller.estimator.PoseFilter` does when given the commands).
     delay_steps : int
         Whole samples of transport delay between the plant and the controller.
+    omega_n : float
+        Natural frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    eps : float
+        Settling-time scale.
+    k_i : float
+        Integral pole, rad/s.
 
     Returns
     -------
@@ -390,7 +464,24 @@ def discrete_loop(omega_n, zeta, eps, k_i, dt, inner_lag=0.0, estimator_gain=Non
 
 def discrete_margins(omega_n, zeta, eps, k_i, dt, inner_lag=0.0, estimator_gain=None,
                      command_input=True, delay_steps=0):
-    """:func:`margins` of the sampled loop of :func:`discrete_loop`; same keys."""
+    """:func:`margins` of the sampled loop of :func:`discrete_loop`; same keys.
+
+    Parameters
+    ----------
+    omega_n, zeta, eps, k_i : float
+        The design, as :func:`gains`: rad/s, damping ratio, settling-time scale, rad/s.
+    dt : float
+        Sample time, s.
+    inner_lag : float, optional
+        Inner-loop time constant, s.
+    estimator_gain : array_like, shape (2,), optional
+        Steady-state Kalman gain of the pose filter, as :func:`discrete_loop`; None: true
+        state.
+    command_input : bool, optional
+        The filter propagates with the commanded acceleration.
+    delay_steps : int, optional
+        Whole samples of transport delay between the plant and the controller.
+    """
     return _margin_dict(discrete_loop(omega_n, zeta, eps, k_i, dt, inner_lag, estimator_gain,
                                       command_input, delay_steps))
 
@@ -430,6 +521,11 @@ class CommandLimits:
     def apply(self, acceleration):
         """Clip a kinematic ENU acceleration (m/s^2): horizontal norm (direction kept),
         vertical magnitude, then tilt and thrust by ``formation_core.flatness``.
+
+        Parameters
+        ----------
+        acceleration : array_like, shape (3,)
+            Kinematic acceleration command, m/s^2, world ENU.
 
         Returns
         -------
@@ -483,13 +579,29 @@ class AxisRpt:
         self.offset = np.zeros(3)
 
     def reset(self, integral=None):
-        """Set the integral state (zero by default), m s, and drop any hand-over offset."""
+        """Set the integral state (zero by default), m s, and drop any hand-over offset.
+
+        Parameters
+        ----------
+        integral : array_like, shape (3,), optional
+            Integral of the position error per axis, m s; zero when None.
+        """
         self.integral = np.zeros(3) if integral is None else np.array(integral, dtype=float)
         self.offset = np.zeros(3)
 
     def command(self, error, error_rate, feedforward):
         """The unlimited RPT command ``a_r + K_i int e + K_p e + K_d e'``, m/s^2, shape (3,)
-        (without the hand-over offset)."""
+        (without the hand-over offset).
+
+        Parameters
+        ----------
+        error : array_like, shape (3,)
+            Position error ``p_r - p``, m, world ENU.
+        error_rate : array_like, shape (3,)
+            Velocity error ``v_r - v``, m/s.
+        feedforward : array_like, shape (3,)
+            Reference acceleration ``a_r``, m/s^2.
+        """
         return (np.asarray(feedforward, dtype=float) + self.k[:, 0] * self.integral
                 + self.k[:, 1] * error + self.k[:, 2] * error_rate)
 
@@ -500,6 +612,17 @@ class AxisRpt:
         reference becomes an offset that fades out with time constant ``blend_time``; the
         integral state is left alone, so the loop keeps its designed response to the new
         error instead of hiding it in the integrator.
+
+        Parameters
+        ----------
+        error : array_like, shape (3,)
+            Position error to the new reference, m, world ENU.
+        error_rate : array_like, shape (3,)
+            Velocity error to the new reference, m/s.
+        feedforward : array_like, shape (3,)
+            Acceleration of the new reference, m/s^2.
+        target : array_like, shape (3,)
+            The command to start from (the last setpoint), m/s^2.
         """
         self.offset = np.asarray(target, dtype=float) - self.command(error, error_rate,
                                                                      feedforward)

@@ -104,12 +104,27 @@ class CurveBatch:
 
 def curve_states(curves, times):
     """Position, velocity and acceleration of each curve at its own time, in one pass
-    (:class:`CurveBatch`); shapes (N, d)."""
+    (:class:`CurveBatch`); shapes (N, d).
+
+    Parameters
+    ----------
+    curves : sequence of formation_core.bspline.BSplineCurve
+        The curves (m, world ENU, time s).
+    times : sequence of float
+        The time at which to evaluate each curve, s.
+    """
     return CurveBatch(curves).states(times)
 
 
 def limit_commands(raw, limits):
     """:meth:`rpt_controller.rpt.CommandLimits.apply` on an (N, 3) array of commands.
+
+    Parameters
+    ----------
+    raw : numpy.ndarray, shape (N, 3)
+        Kinematic acceleration commands, m/s^2, world ENU.
+    limits : rpt_controller.rpt.CommandLimits
+        Horizontal and vertical acceleration limits (m/s^2) and the actuator limits.
 
     Returns
     -------
@@ -197,7 +212,13 @@ class TeamTracker:
         self._batch = None
 
     def reconfigure(self, config):
-        """New settings for every drone in flight (:meth:`Tracker.reconfigure`)."""
+        """New settings for every drone in flight (:meth:`Tracker.reconfigure`).
+
+        Parameters
+        ----------
+        config : rpt_controller.tracker.TrackerConfig
+            The new settings.
+        """
         for tracker in self.trackers:
             tracker.reconfigure(config)
         self.config = config
@@ -209,6 +230,11 @@ class TeamTracker:
         The same as :meth:`Tracker.on_pose` of each fix in turn, with the filter update
         batched across drones (:func:`rpt_controller.estimator.update_filters`): the k-th fix
         of every drone that has one in one pass.
+
+        Parameters
+        ----------
+        fixes : sequence of list of (float, array_like)
+            Per drone, in team order: its fixes ``(stamp s, position m, world ENU)``.
         """
         verdicts = [[] for _ in fixes]
         depth = max((len(f) for f in fixes), default=0)
@@ -223,6 +249,11 @@ class TeamTracker:
 
     def step(self, now):
         """One control step of every drone at ``now`` (s).
+
+        Parameters
+        ----------
+        now : float
+            Control time, s.
 
         Returns
         -------

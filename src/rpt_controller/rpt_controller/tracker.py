@@ -172,6 +172,16 @@ class Plan:
         Absolute start time, s.
     switch_id : int
         Switch the trajectory answers.
+
+    Attributes
+    ----------
+    s : float
+        Virtual time, s from ``start``.
+    lag : float
+        Real time minus virtual time accumulated so far, s: ``s = now - start - lag``.
+    stop : tuple or None
+        The team hold that stops it: (stamp s, mode, stop_time s, s at the stamp, reference
+        position and velocity at the stamp), or None.
     """
 
     curve: object
@@ -186,7 +196,13 @@ class Plan:
     stop: tuple = None
 
     def advance(self, now):
-        """Set the virtual time for ``now`` (s) from the accumulated lag (at most the end)."""
+        """Set the virtual time for ``now`` (s) from the accumulated lag (at most the end).
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         if self.stop is not None:
             stamp, _, stop_time, s_hold = self.stop[:4]
             tau = max(0.0, now - stamp)
@@ -195,13 +211,47 @@ class Plan:
         self.s = min(max(0.0, now - self.start - self.lag), self.curve.end)
 
     def stopped(self, now):
-        """True once a team hold has brought it to rest (its ramp is over)."""
+        """True once a team hold has brought it to rest (its ramp is over).
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         return self.stop is not None and now - self.stop[0] >= self.stop[2]
 
 
 @dataclass
 class Step:
-    """What one control step produced."""
+    """What one control step produced.
+
+    Attributes
+    ----------
+    time : float
+        Time of the step, s.
+    acceleration : numpy.ndarray, shape (3,)
+        Limited kinematic acceleration setpoint, m/s^2, world ENU (hover = 0).
+    state : int
+        ``STATE_HOLD``, ``STATE_TRACKING``, ``STATE_FINISHED`` or ``STATE_STALE``.
+    switch_id : int
+        Switch of the active trajectory, 0 when none.
+    position_error : numpy.ndarray, shape (3,)
+        Reference minus estimated position, m.
+    virtual_time : float
+        Virtual time on the active trajectory, s (0 when none).
+    s_dot : float
+        Rate of the virtual time, ``ds/dt``, in (0, 1].
+    saturated : bool
+        The command was clipped by the limits.
+    stale : bool
+        The pose was missing, invalid or too old: no control law ran.
+    reference : numpy.ndarray, shape (3,)
+        Reference position, m (the hold point when holding).
+    position, velocity : numpy.ndarray, shape (3,)
+        Estimated position and velocity used, m and m/s (NaN when none).
+    acting : bool
+        The vehicle acts on the setpoints (a fresh vehicle state says so).
+    """
 
     time: float
     #: limited kinematic acceleration setpoint, m/s^2, world ENU (hover = 0)
@@ -226,7 +276,35 @@ class Step:
 @dataclass
 class LawInput:
     """One step's control-law input (:meth:`Tracker.begin_step`): ``rpt.step(error,
-    error_rate, feedforward, integrate=acting, dt=dt)``, and what finishing the step needs."""
+    error_rate, feedforward, integrate=acting, dt=dt)``, and what finishing the step needs.
+
+    Attributes
+    ----------
+    now : float
+        Time of the step, s.
+    elapsed : float
+        Time since the previous step, s.
+    dt : float
+        Step the integral is updated over, s: ``elapsed`` bounded by five control periods.
+    error : numpy.ndarray, shape (3,)
+        Reference minus estimated position, m, world ENU.
+    error_rate : numpy.ndarray, shape (3,)
+        Reference minus estimated velocity, m/s.
+    feedforward : numpy.ndarray, shape (3,)
+        Reference acceleration, m/s^2.
+    acting : bool
+        The vehicle acts on the setpoints (the integral runs only then).
+    state : int
+        ``STATE_HOLD``, ``STATE_TRACKING`` or ``STATE_FINISHED``.
+    s_dot : float
+        Rate of the virtual time, ``ds/dt``.
+    finished : bool
+        The active trajectory has reached its end.
+    reference : numpy.ndarray, shape (3,)
+        Reference position, m.
+    position, velocity : numpy.ndarray, shape (3,)
+        Estimated position (m) and velocity (m/s) at ``now``.
+    """
 
     now: float
     elapsed: float
@@ -297,6 +375,11 @@ class Tracker:
         """Switch to new settings in flight, keeping the estimate, the plans and the integral.
 
         The next step re-seats the integral so the setpoint does not jump with the gains.
+
+        Parameters
+        ----------
+        config : TrackerConfig
+            The new settings.
         """
         old = self.filter
         self.filter = config.make_filter()
@@ -310,12 +393,27 @@ class Tracker:
 
     # inputs --------------------------------------------------------------------------------
     def on_pose(self, stamp, position):
-        """A position fix (m, world ENU) taken at ``stamp`` (s). Returns the filter verdict."""
+        """A position fix (m, world ENU) taken at ``stamp`` (s). Returns the filter verdict.
+
+        Parameters
+        ----------
+        stamp : float
+            Time the fix was taken, s.
+        position : array_like, shape (3,)
+            Measured position, m, world ENU.
+        """
         return self.note_fix(self.filter.update(stamp, position))
 
     def note_fix(self, verdict):
         """Book the filter's ``verdict`` on a fix (:meth:`on_pose`, or the team controller's
-        batched filter update); returns it."""
+        batched filter update); returns it.
+
+        Parameters
+        ----------
+        verdict : str
+            The filter's verdict: ``'invalid'``, ``'started'``, ``'fused'``,
+            ``'restarted'`` or a rejection.
+        """
         self.poses[verdict] += 1
         if verdict == 'invalid':
             self.invalid_pose = True
@@ -332,19 +430,40 @@ class Tracker:
 
         ``stamp`` (s) is when the state arrived: it stops counting as acting
         ``vehicle_timeout`` later (None: it never goes stale).
+
+        Parameters
+        ----------
+        accepting_setpoints : bool
+            The autopilot acts on external setpoints (setpoint mode, armed).
+        landed : bool, optional
+            The vehicle is on the ground (then it does not count as acting).
+        stamp : float, optional
+            Arrival time of the state, s; None: it never goes stale.
         """
         self.accepting = bool(accepting_setpoints) and not landed
         self.state_time = None if stamp is None else float(stamp)
 
     def acting_at(self, now):
-        """True when a fresh vehicle state says the vehicle acts on setpoints at ``now``."""
+        """True when a fresh vehicle state says the vehicle acts on setpoints at ``now``.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         if self.accepting is not True:
             return False
         return self.state_time is None or now - self.state_time <= self.config.vehicle_timeout
 
     def known_not_acting(self, now):
         """True when a vehicle state was heard and the vehicle does not act now (False, landed
-        or gone stale); unknown (never heard: no bridge in the loop) is not "known"."""
+        or gone stale); unknown (never heard: no bridge in the loop) is not "known".
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         return self.accepting is not None and not self.acting_at(now)
 
     def on_trajectory(self, curve, start, switch_id=0):
@@ -353,6 +472,15 @@ class Tracker:
         The newest one wins: it replaces a trajectory still waiting for its start. A repeat of
         the active or waiting one (same switch id and start) is ignored, and so is one that a
         team hold cancelled (switch id up to the hold's).
+
+        Parameters
+        ----------
+        curve : formation_core.bspline.BSplineCurve
+            Position (m, world ENU) against seconds from ``start``.
+        start : float
+            Absolute start time, s; finite.
+        switch_id : int, optional
+            Switch the trajectory answers.
 
         Returns
         -------
@@ -382,6 +510,20 @@ class Tracker:
         A hold older than the newest one obeyed only raises the cancelled switch id. A running
         trajectory stops over ``stop_time`` s (``mode`` HOLD_PLAN along itself, HOLD_BRAKE
         along its tangent); a waiting one is dropped.
+
+        Parameters
+        ----------
+        stamp : float
+            Time of the hold, s.
+        switch_id : int
+            Trajectories up to this switch id are stopped or cancelled.
+        mode : int, optional
+            ``HOLD_PLAN`` (stop along the trajectory) or ``HOLD_BRAKE`` (along its
+            tangent).
+        stop_time : float, optional
+            Length of the stop ramp, s, positive.
+        hold_id : int, optional
+            Id of the hold; an older one than the newest obeyed is not applied.
 
         Returns
         -------
@@ -417,7 +559,13 @@ class Tracker:
 
     # the loop ------------------------------------------------------------------------------
     def stale_at(self, now):
-        """True when the pose is missing, invalid, or older than ``pose_timeout`` at ``now``."""
+        """True when the pose is missing, invalid, or older than ``pose_timeout`` at ``now``.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         return (not self.filter.initialized or self.invalid_pose
                 or now - self.filter.stamp > self.config.pose_timeout)
 
@@ -447,7 +595,13 @@ class Tracker:
 
     def planned_time(self, now):
         """The curve and the (clamped) virtual time the step at ``now`` will evaluate the
-        active plan at, or None (no active plan). Advancing is idempotent for one ``now``."""
+        active plan at, or None (no active plan). Advancing is idempotent for one ``now``.
+
+        Parameters
+        ----------
+        now : float
+            Time of the coming step, s.
+        """
         plan = self.active
         if plan is None:
             return None
@@ -519,6 +673,11 @@ class Tracker:
     def step(self, now):
         """One control step at time ``now`` (s).
 
+        Parameters
+        ----------
+        now : float
+            Control time, s.
+
         Returns
         -------
         Step
@@ -538,6 +697,11 @@ class Tracker:
         :meth:`finish_step` with its result completes the step. :meth:`step` does exactly
         that; the team controller runs the law of every drone in one vectorised pass
         (:mod:`rpt_controller.team`) between the two halves.
+
+        Parameters
+        ----------
+        now : float
+            Control time, s.
         """
         config = self.config
         elapsed = config.dt if self.last_time is None else max(0.0, now - self.last_time)
@@ -599,7 +763,17 @@ class Tracker:
 
     def finish_step(self, law, command, saturated):
         """Complete the step :meth:`begin_step` started, with the law's limited ``command``
-        (m/s^2) and ``saturated`` flag. Returns the :class:`Step`."""
+        (m/s^2) and ``saturated`` flag. Returns the :class:`Step`.
+
+        Parameters
+        ----------
+        law : LawInput
+            What :meth:`begin_step` returned.
+        command : numpy.ndarray, shape (3,)
+            The law's limited acceleration command, m/s^2, world ENU.
+        saturated : bool
+            The command was clipped.
+        """
         now, acting = law.now, law.acting
         if self.active is not None and not law.finished and self.active.stop is None:
             self.active.lag += (1.0 - law.s_dot) * law.elapsed
