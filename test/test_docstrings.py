@@ -89,13 +89,6 @@ TODO = {
     'mavlink_bridge.link',
     'mavlink_bridge.params',
     'mavlink_bridge.stream',
-    'orca_planner.capt',
-    'orca_planner.orca',
-    'orca_planner.scenarios',
-    'orca_planner.warmup',
-    'pattern_server.dynamic',
-    'pattern_server.shapes',
-    'pattern_server.switch',
     'spline_smoother.cnubs',
     'spline_smoother.smoother',
 }

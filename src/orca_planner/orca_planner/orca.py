@@ -77,6 +77,15 @@ SIDESTEP = 1.0
 class PlanningError(RuntimeError):
     """The planner could not make a safe plan in time; the message names the drones.
 
+    Parameters
+    ----------
+    message : str
+        What went wrong, naming the drones.
+    drones : iterable of int
+        Indices of the drones concerned (kept as :attr:`drones`).
+    time : float, optional
+        Plan time of the conflict, s; None for a time-limit failure.
+
     Attributes
     ----------
     drones : list of int
@@ -205,6 +214,15 @@ def minimum_times(starts, goals, v_h, v_v):
     """Shortest straight-line transition time of each drone, s (Eq. 8 with separate limits).
 
     ``max(|g^H - p^H| / v_h, |g^V - p^V| / v_v)``.
+
+    Parameters
+    ----------
+    starts, goals : array_like, shape (n, 3)
+        Start and goal positions, m, world ENU.
+    v_h : float
+        Horizontal speed limit, m/s.
+    v_v : float
+        Vertical speed limit, m/s.
     """
     delta = np.asarray(goals, dtype=float) - np.asarray(starts, dtype=float)
     return np.maximum(np.hypot(delta[:, 0], delta[:, 1]) / v_h, np.abs(delta[:, 2]) / v_v)
@@ -218,6 +236,20 @@ def endpoint_slack(points, radius, half_height, reach, exclude=None):
     margin may not exceed ``max(d_h - 2 r, d_v - 2 h)`` of any pair there. Pairs more than
     ``2 r + reach`` apart horizontally, and the pairs ``exclude = (i, j)`` (close start
     pairs), are not examined.
+
+    Parameters
+    ----------
+    points : numpy.ndarray, shape (n, 3)
+        The configuration (starts or goals), m, world ENU.
+    radius : float
+        Cylinder radius r, m.
+    half_height : float
+        Cylinder half-height h, m.
+    reach : float
+        Margin up to which pairs are examined, m: pairs farther than ``2 r + reach``
+        horizontally are skipped.
+    exclude : tuple of two int arrays, optional
+        Pairs ``(i, j)`` left out (close start pairs); None: none.
     """
     i, j = separation.candidate_pairs(points, 2.0 * radius + reach)
     if exclude is not None and len(exclude[0]):
@@ -234,6 +266,17 @@ def vertical_profile(z_start, z_goal, steps, total):
     """Algorithm 2 (modified to the team arrival): heights at steps ``0 .. total``, m.
 
     Uniform motion from ``z_start`` to ``z_goal`` over ``steps`` steps, then holding.
+
+    Parameters
+    ----------
+    z_start : numpy.ndarray, shape (n,)
+        Start heights, m.
+    z_goal : numpy.ndarray, shape (n,)
+        Goal heights, m.
+    steps : int or numpy.ndarray of int, shape (n,)
+        Steps each drone takes to reach its goal height (at least 1).
+    total : int
+        Last step of the profile.
 
     Returns
     -------
@@ -462,8 +505,45 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
                   room=None, start_radius=None):
     """:func:`plan`, returning a :class:`PlanResult` (the plan and how it was made).
 
-    Parameters are those of :func:`plan`; ``names`` (one string per drone) only changes how
-    drones are named in error messages (default ``drone <i>``).
+    The parameters are those of :func:`plan` (its ``**options`` by name here); ``names`` only
+    changes how drones are named in error messages (default ``drone <i>``).
+
+    Parameters
+    ----------
+    starts, goals : array_like, shape (n, 3)
+        Current positions and assigned goals, m, world ENU.
+    radius : float
+        Cylinder radius r of every drone, m.
+    half_height : float
+        Cylinder half-height h (downwash), m.
+    v_h, v_v : float
+        Horizontal speed norm and vertical speed limits, m/s.
+    dt : float
+        Planner step and sample spacing, s.
+    tau : float
+        Time horizon of the velocity obstacles, s.
+    seed : int
+        Seed of the preferred-velocity perturbation.
+    time_limit : float, optional
+        Plan time allowed, s (default ``3 T + 30`` with T the straight-line time).
+    arrival_time : float
+        Requested transition time, s; 0 = as fast as the limits allow.
+    pref_speed : float, optional
+        Preferred horizontal speed of Algorithm 1, m/s (default ``v_h``).
+    margin : float
+        Clearance kept on top of ``2 r`` and ``2 h``, m.
+    perturbation : float
+        Largest random perturbation of the preferred velocity, m/s.
+    bias : float
+        Right-hand bias near neighbours, fraction of the speed.
+    goal_tolerance : float
+        Distance at which a drone counts as at its goal, m.
+    names : sequence of str, optional
+        Drone names for the error messages.
+    room : formation_core.model.Room or sequence of 6 floats, optional
+        Walls the drones' cylinders stay inside; None: no walls.
+    start_radius : float, optional
+        How close to a wall a start may be, m (default ``radius``).
     """
     radius = positive('radius', radius)
     half_height = positive('half_height', half_height)

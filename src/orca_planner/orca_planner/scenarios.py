@@ -11,7 +11,21 @@ from orca_planner import capt
 
 
 def circle(n, radius, height, phase=0.0, center=(0.0, 0.0)):
-    """``n`` points evenly on a horizontal circle, shape (n, 3)."""
+    """``n`` points evenly on a horizontal circle, shape (n, 3).
+
+    Parameters
+    ----------
+    n : int
+        Number of points.
+    radius : float
+        Circle radius, m.
+    height : float
+        Height of the circle, m.
+    phase : float, optional
+        Angle of the first point, rad, counter-clockwise from +x.
+    center : tuple of 2 floats, optional
+        Circle centre (x, y), m.
+    """
     angle = phase + 2.0 * math.pi * np.arange(n) / n
     return np.stack([center[0] + radius * np.cos(angle), center[1] + radius * np.sin(angle),
                      np.full(n, float(height))], axis=1)
@@ -19,6 +33,15 @@ def circle(n, radius, height, phase=0.0, center=(0.0, 0.0)):
 
 def swap(n, radius=5.0, height=2.0):
     """``n`` drones on a circle at one altitude, each flying to the opposite point.
+
+    Parameters
+    ----------
+    n : int
+        Number of drones.
+    radius : float, optional
+        Circle radius, m.
+    height : float, optional
+        Flight height, m.
 
     Returns
     -------
@@ -34,6 +57,19 @@ def circle_to_pentagram(radius=6.0, star_radius=5.0, height=2.0, center_height=4
 
     The pentagram's six goals are its five tips and its centre, tilted by ``tilt`` about the
     x axis; goals are assigned by CAPT's Hungarian assignment, as in the paper.
+
+    Parameters
+    ----------
+    radius : float, optional
+        Radius of the start circle, m.
+    star_radius : float, optional
+        Radius of the pentagram's tips, m.
+    height : float, optional
+        Height of the start circle, m.
+    center_height : float, optional
+        Height of the pentagram's centre, m.
+    tilt : float, optional
+        Tilt of the pentagram plane about the x axis, rad.
 
     Returns
     -------
@@ -67,6 +103,17 @@ def random_cube(n, seed, side=None, radius=1.0):
     by CAPT's Hungarian assignment. The default side keeps the paper's density: 30 m for 50
     drones, ``30 (n / 50)^(1/3)`` m for n.
 
+    Parameters
+    ----------
+    n : int
+        Number of drones.
+    seed : int
+        Seeds the draw.
+    side : float, optional
+        Cube side, m (default: the paper's density).
+    radius : float, optional
+        Vehicle radius, m: points are more than ``2 sqrt(2) radius`` apart.
+
     Returns
     -------
     starts, goals : numpy.ndarray, shape (n, 3)
@@ -85,20 +132,58 @@ STACK_GAP = 0.2
 
 
 def column(n, center=(3.5, 8.0), bottom=0.5, half_height=1.0, gap=STACK_GAP):
-    """``n`` drones one above the other, ``2 half_height + gap`` apart, shape (n, 3)."""
+    """``n`` drones one above the other, ``2 half_height + gap`` apart, shape (n, 3).
+
+    Parameters
+    ----------
+    n : int
+        Number of drones.
+    center : tuple of 2 floats, optional
+        (x, y) of the column, m.
+    bottom : float, optional
+        Height of the lowest drone, m.
+    half_height : float, optional
+        Cylinder half-height h, m.
+    gap : float, optional
+        Vertical gap between neighbouring cylinders, m.
+    """
     heights = bottom + (2.0 * half_height + gap) * np.arange(n)
     return np.column_stack([np.full(n, float(center[0])), np.full(n, float(center[1])),
                             heights])
 
 
 def line(n, center=(3.5, 8.0), height=3.0, spacing=2.0):
-    """``n`` drones on a line along x at one height, ``spacing`` apart, shape (n, 3)."""
+    """``n`` drones on a line along x at one height, ``spacing`` apart, shape (n, 3).
+
+    Parameters
+    ----------
+    n : int
+        Number of drones.
+    center : tuple of 2 floats, optional
+        (x, y) of the middle of the line, m.
+    height : float, optional
+        Height, m.
+    spacing : float, optional
+        Distance between neighbours, m.
+    """
     x = center[0] + spacing * (np.arange(n) - (n - 1) / 2.0)
     return np.column_stack([x, np.full(n, float(center[1])), np.full(n, float(height))])
 
 
 def ring(n, center=(3.5, 8.0), height=3.0, spacing=2.0):
-    """``n`` drones on a horizontal circle at one height, neighbours ``spacing`` apart."""
+    """``n`` drones on a horizontal circle at one height, neighbours ``spacing`` apart.
+
+    Parameters
+    ----------
+    n : int
+        Number of drones (fewer than 3: a :func:`line`).
+    center : tuple of 2 floats, optional
+        (x, y) of the ring's centre, m.
+    height : float, optional
+        Height, m.
+    spacing : float, optional
+        Distance between neighbours, m.
+    """
     if n < 3:
         return line(n, center, height, spacing)
     radius = spacing / (2.0 * math.sin(math.pi / n))
@@ -114,6 +199,15 @@ def downwash_case(name, n, half_height=1.0):
     place: every drone crosses every other; for n = 2 the two stacked drones swap heights)
     and ``column_rotated`` (every drone one place up, the top one to the bottom). The column
     stands at (3.5, 8) in the show's room, its drones ``2 h + 0.2`` m apart from 0.5 m up.
+
+    Parameters
+    ----------
+    name : str
+        The case, one of the names above.
+    n : int
+        Number of drones.
+    half_height : float, optional
+        Cylinder half-height h, m.
     """
     stack = column(n, half_height=half_height)
     if name in ('column_to_line', 'column_to_ring', 'line_to_column'):
@@ -166,6 +260,23 @@ def stacked_draw(seed, n=6, room=None, radius=0.9, half_height=1.0, stacked=0.5,
     ceiling), each set safe under the cylinder rule; about ``stacked`` of the points are put
     directly above or below a point drawn before (same x, y; ``2 h + gap`` apart), the rest
     uniformly. Goals are assigned by Hungarian assignment (least total squared distance).
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the draw.
+    n : int, optional
+        Number of drones.
+    room : formation_core.model.Room, optional
+        The room (default ``Room()``).
+    radius : float, optional
+        Cylinder radius r, m.
+    half_height : float, optional
+        Cylinder half-height h, m.
+    stacked : float, optional
+        Fraction of the points put above or below an earlier one.
+    gap : float, optional
+        Vertical gap between stacked cylinders, m.
 
     Returns
     -------

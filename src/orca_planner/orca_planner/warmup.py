@@ -46,6 +46,13 @@ def warm():
 
 
 def main(argv=None):
+    """Plan the warm-up switches and print the time taken and the compile-cache counts.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments; none are used.
+    """
     seconds = warm()
     hits, misses = cache_counts()
     print(f'orca_planner warm-up: {seconds:.1f} s, {hits} compiled functions loaded from the '

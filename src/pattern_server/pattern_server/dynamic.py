@@ -163,7 +163,15 @@ def rest_to_rest(distance, v_max, a_max, j_max, duration=None):
 
 
 def sample_times(duration, dt=SMOOTH_DT):
-    """Sample times ``k * dt`` from 0 to the first multiple of dt at or after ``duration``."""
+    """Sample times ``k * dt`` from 0 to the first multiple of dt at or after ``duration``.
+
+    Parameters
+    ----------
+    duration : float
+        Length of the motion, s.
+    dt : float, optional
+        Sample period, s, positive.
+    """
     dt = positive('dt', dt)
     count = max(0, math.ceil(duration / dt - 1e-9))
     return dt * np.arange(count + 1)
@@ -239,6 +247,11 @@ class Reference:
 def peaks(reference):
     """Largest horizontal/vertical speed and acceleration over a reference.
 
+    Parameters
+    ----------
+    reference : Reference
+        The sampled team reference.
+
     Returns
     -------
     dict
@@ -252,7 +265,17 @@ def peaks(reference):
 
 
 def check_limits(reference, limits=Limits(), slack=1e-9):
-    """Raise ``ValueError`` naming the first translational limit the reference exceeds."""
+    """Raise ``ValueError`` naming the first translational limit the reference exceeds.
+
+    Parameters
+    ----------
+    reference : Reference
+        The sampled team reference.
+    limits : formation_core.model.Limits, optional
+        Speed (m/s) and acceleration (m/s^2) limits, horizontal and vertical.
+    slack : float, optional
+        Relative and absolute tolerance on each limit.
+    """
     found = peaks(reference)
     for key, limit, unit in (('max_speed_h', limits.v_h, 'm/s'),
                              ('max_speed_v', limits.v_v, 'm/s'),

@@ -58,6 +58,13 @@ _OPTIONS = ('tol', 'max_iter', 'search')
 class InfeasiblePattern(ValueError):
     """A shape that cannot host the team as asked.
 
+    Parameters
+    ----------
+    message : str
+        Why the shape cannot host the team.
+    n, scale, max_n, min_scale, max_scale
+        Kept as the attributes of the same names.
+
     Attributes
     ----------
     n : int
@@ -586,6 +593,21 @@ def min_safe_scale(points, yaw=0.0, tilt=0.0, radius=FLIGHT_RADIUS, half_height=
 def max_room_scale(points, room, center=ROOM_CENTER, yaw=0.0, tilt=0.0,
                    radius=FLIGHT_RADIUS):
     """Largest scale whose placed points keep the vehicle inside the room (``Room.fits``).
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 2)
+        Pattern-frame points (u, v), m, at scale 1.
+    room : formation_core.model.Room
+        The room.
+    center : array_like, shape (3,), optional
+        World position of the pattern origin, m (default the room centre).
+    yaw : float, optional
+        Rotation about the vertical axis, rad.
+    tilt : float, optional
+        Tilt of the pattern plane about its u axis, rad.
+    radius : float, optional
+        Vehicle radius kept from the walls, m.
 
     Returns
     -------

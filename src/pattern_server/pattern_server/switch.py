@@ -88,7 +88,31 @@ class Settings:
 
 @dataclass(frozen=True)
 class Request:
-    """The fields of a SwitchFormation request (see the .srv for units)."""
+    """The fields of a SwitchFormation request (see the .srv for units).
+
+    Attributes
+    ----------
+    pattern : str
+        Pattern name (one of ``PATTERNS``).
+    polygon : numpy.ndarray, shape (k, 3)
+        Vertices (x, y) in the pattern plane, m, for ``pattern == 'polygon'``; z ignored.
+    scale : float
+        Pattern size multiplier; 0 = the pattern's default.
+    center : tuple of 3 floats
+        Formation centre, m, world ENU; (0, 0, 0) = the room centre.
+    yaw : float
+        Rotation of the pattern about the vertical axis, rad.
+    tilt : float
+        Tilt of the pattern plane about its x axis, rad.
+    assignment : str
+        ``'hungarian'`` or ``'labelled'``; empty = hungarian.
+    arrival_time : float
+        Requested transition time, s; 0 = as fast as possible.
+    angle : float
+        Rotation patterns: angle to turn, rad (0 = default).
+    duration : float
+        Dynamic patterns: length of the motion, s (0 = default).
+    """
 
     pattern: str
     polygon: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
@@ -161,6 +185,11 @@ def _check_finite(request):
 
 def validate(request):
     """Refuse a request whose fields are malformed (before looking at the team).
+
+    Parameters
+    ----------
+    request : Request
+        The request's fields.
 
     Returns
     -------
