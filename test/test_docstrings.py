@@ -89,8 +89,6 @@ TODO = {
     'mavlink_bridge.link',
     'mavlink_bridge.params',
     'mavlink_bridge.stream',
-    'spline_smoother.cnubs',
-    'spline_smoother.smoother',
 }
 
 _SECTION = re.compile(r'^(?P<indent>[ \t]*)(?P<title>[A-Z][A-Za-z ]*)\n(?P=indent)-{3,}[ \t]*$',

@@ -116,13 +116,26 @@ def jerk_gram(knots):
     """Exact jerk Gram matrix ``G[i, j] = integral N_i'''(t) N_j'''(t) dt`` (s^-5).
 
     ``c^T G c`` is the jerk energy of the spline with control points ``c`` on one axis.
+
+    Parameters
+    ----------
+    knots : array_like
+        Knot vector of the cubic spline, s.
     """
     _, _, d3, spans = derivative_matrices(knots)
     return d3.T @ (spans[:, None] * d3)
 
 
 def basis_matrix(knots, times):
-    """``H[k, i] = N_i(t_k)``: the B-spline basis at the fit times (Eq. 16's H)."""
+    """``H[k, i] = N_i(t_k)``: the B-spline basis at the fit times (Eq. 16's H).
+
+    Parameters
+    ----------
+    knots : array_like
+        Knot vector of the cubic spline, s.
+    times : array_like, shape (k,)
+        Fit times ``t_k``, s.
+    """
     knots = np.asarray(knots, dtype=float)
     m = len(knots) - DEGREE - 1
     return BSplineCurve(knots, np.eye(m), DEGREE).evaluate(np.asarray(times, dtype=float))
@@ -133,6 +146,11 @@ def polygon_normals(sides):
 
     The polygon ``{v : |n_k . v| <= rho cos(pi / sides)}`` is inscribed in the disc of radius
     rho: its vertices lie on the circle, so staying inside it keeps the norm below rho.
+
+    Parameters
+    ----------
+    sides : int
+        Number of sides of the polygon, even and at least 4.
     """
     if int(sides) != sides or sides < 4 or sides % 2:
         raise ValueError(f'polygon_sides must be an even integer >= 4, got {sides!r}')
@@ -318,6 +336,11 @@ class CnubsProblem:
 
     def violation(self, control_points):
         """Largest excess of the derivative control points over the TRUE (unshrunk) bounds.
+
+        Parameters
+        ----------
+        control_points : numpy.ndarray, shape (m, 3)
+            Control points of the fitted spline, m, world ENU.
 
         Returns
         -------

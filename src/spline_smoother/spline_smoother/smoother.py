@@ -46,7 +46,17 @@ MANEUVER_ROUNDS = 4
 
 
 class SmoothingError(ValueError):
-    """The plan could not be made safe and flyable; ``check`` holds the last report."""
+    """The plan could not be made safe and flyable; ``check`` holds the last report.
+
+    Parameters
+    ----------
+    message : str
+        Why the plan was refused.
+    check : dict, optional
+        The plan checker's last report (kept as :attr:`check`).
+    notes : iterable of str, optional
+        What the smoother tried (slow-downs), kept as the list :attr:`notes`.
+    """
 
     def __init__(self, message, check=None, notes=()):
         super().__init__(message)
@@ -161,6 +171,7 @@ class SmoothResult:
 
     @property
     def duration(self):
+        """Length of the plan, s: the last plan time minus the first."""
         return float(self.plan_times[-1] - self.plan_times[0])
 
 
@@ -432,6 +443,17 @@ def minimum_time_scale(times, positions, limits, polygon_sides=POLYGON_SIDES):
     from its first step (what ORCA does) is shorter than that: it is slowed before fitting
     instead of after an infeasible QP.
 
+    Parameters
+    ----------
+    times : numpy.ndarray, shape (l,)
+        Nominal sample times, s.
+    positions : numpy.ndarray, shape (l, n, 3)
+        Nominal positions, m, world ENU.
+    limits : formation_core.model.Limits
+        Horizontal and vertical speed (m/s) and acceleration (m/s^2) limits.
+    polygon_sides : int, optional
+        Sides of the polygon that bounds the horizontal speed and acceleration.
+
     Returns
     -------
     float
@@ -456,6 +478,15 @@ def actuator_caps(limits, actuator, gravity=GRAVITY):
     With ``|a_z| <= a_v`` and ``|a_xy| <= a_h`` the tilt is at most ``atan(a_h / (g - a_v))``
     and the specific thrust within ``[g - a_v, hypot(a_h, g + a_v)]``.
 
+    Parameters
+    ----------
+    limits : formation_core.model.Limits
+        Horizontal and vertical speed (m/s) and acceleration (m/s^2) limits.
+    actuator : formation_core.flatness.ActuatorLimits
+        Tilt (rad) and specific thrust (m/s^2) limits of the airframe.
+    gravity : float, optional
+        Gravitational acceleration, m/s^2.
+
     Returns
     -------
     a_h, a_v : float
@@ -468,7 +499,17 @@ def actuator_caps(limits, actuator, gravity=GRAVITY):
 
 
 def actuator_implied(limits, actuator, gravity=GRAVITY):
-    """True when the acceleration bounds alone keep tilt and thrust inside ``actuator``."""
+    """True when the acceleration bounds alone keep tilt and thrust inside ``actuator``.
+
+    Parameters
+    ----------
+    limits : formation_core.model.Limits
+        Horizontal and vertical speed (m/s) and acceleration (m/s^2) limits.
+    actuator : formation_core.flatness.ActuatorLimits
+        Tilt (rad) and specific thrust (m/s^2) limits of the airframe.
+    gravity : float, optional
+        Gravitational acceleration, m/s^2.
+    """
     return actuator_caps(limits, actuator, gravity) == (limits.a_h, limits.a_v)
 
 
