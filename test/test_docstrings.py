@@ -48,12 +48,6 @@ PENDING = {
 # test_excluded_modules_still_needed fails once one of them is complete, so it is removed here
 # and checked from then on.
 TODO = {
-    'flight_sim.autopilot',
-    'flight_sim.battery',
-    'flight_sim.dynamics',
-    'flight_sim.params',
-    'flight_sim.simulator',
-    'flight_sim.vehicle',
     'formation_testing.isolation',
     'formation_testing.processes',
     'formation_testing.pytest_plugin',

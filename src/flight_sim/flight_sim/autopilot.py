@@ -218,6 +218,11 @@ class ControlTargets:
     :meth:`flight_sim.dynamics.TeamDynamics.step`. ``heading`` is the vehicles' yaw (ENU, rad,
     from east counter-clockwise), advanced by :func:`steer`; ``yaw_mode`` says how (``YAW_*``)
     with ``yaw_goal`` (rad) and ``yaw_rate`` (rad/s, counter-clockwise).
+
+    Parameters
+    ----------
+    n : int
+        Number of vehicles (rows).
     """
 
     def __init__(self, n):
@@ -340,7 +345,25 @@ def steer(targets, dt, config):
 
 @dataclass
 class Echo:
-    """The last target a vehicle accepted, as ``POSITION_TARGET_LOCAL_NED`` reports it."""
+    """The last target a vehicle accepted, as ``POSITION_TARGET_LOCAL_NED`` reports it.
+
+    Attributes
+    ----------
+    frame : int
+        ``MAV_FRAME`` of the target.
+    type_mask : int
+        ``POSITION_TARGET_TYPEMASK`` bits of the target.
+    position : tuple of 3 floats
+        Target position, m, local NED.
+    velocity : tuple of 3 floats
+        Target velocity, m/s, local NED.
+    acceleration : tuple of 3 floats
+        Target acceleration, m/s^2, local NED.
+    yaw : float
+        Target yaw, rad (NED: from north, clockwise).
+    yaw_rate : float
+        Target yaw rate, rad/s.
+    """
 
     frame: int
     type_mask: int
@@ -448,25 +471,49 @@ class Autopilot:
 
     def position_ok(self, now):
         """The EKF has a position: its own source ``ready_delay`` after start, or external
-        positions that are not older than the outage timeout."""
+        positions that are not older than the outage timeout.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         if not self.external_nav:
             return self._warm(now)
         return self.ext_nav_last is not None and self.position_lost_since is None
 
     def local_position_valid(self, now):
         """LOCAL_POSITION_NED is sent: always with an own source, once external positions were
-        fused for an indoor vehicle (then also through an outage, dead-reckoned)."""
+        fused for an indoor vehicle (then also through an outage, dead-reckoned).
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s (unused: the answer depends on what was fused).
+        """
         return not self.external_nav or self.ext_nav_last is not None
 
     def ready(self, now):
-        """The EKF is ready for a takeoff: a position, and (ArduPilot indoors) an origin."""
+        """The EKF is ready for a takeoff: a position, and (ArduPilot indoors) an origin.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         if not (self._warm(now) and self.position_ok(now)):
             return False
         return not (self.external_nav and self.kind == mav.AUTOPILOT_ARDUPILOT
                     and self.origin is None)
 
     def prearm_failure(self, now):
-        """The first failing pre-arm check as the autopilot words it, or None when passing."""
+        """The first failing pre-arm check as the autopilot words it, or None when passing.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         if self.kind == mav.AUTOPILOT_PX4:
             if self.mode == 'OFFBOARD' and not self.armed:
                 return 'Preflight Fail: Offboard mode needs a hold mode to arm'
@@ -486,7 +533,13 @@ class Autopilot:
         return self.kind == mav.AUTOPILOT_PX4 or self.params.get('ARMING_CHECK', 1) != 0
 
     def prearm_passing(self, now):
-        """The SYS_STATUS prearm bit: healthy when armed or the checks pass."""
+        """The SYS_STATUS prearm bit: healthy when armed or the checks pass.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         return self.armed or self.prearm_failure(now) is None
 
     def ekf_flags(self, now):
@@ -495,6 +548,11 @@ class Autopilot:
         Own source: constant-position mode (0x80) before ``ready_delay``, position flags after.
         Indoors (as observed on SITL): 0x00a7 before the first external position (0x08 and
         0x10 set already), 0x033f while fused, 0x0025 after an outage.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
         """
         base = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_VELOCITY_VERT
                 | mavlink.EKF_POS_VERT_ABS)
@@ -510,14 +568,26 @@ class Autopilot:
         return fused if self._warm(now) else base | mav.EKF_FORBIDDEN
 
     def gps_fix(self, now):
-        """``GPS_RAW_INT.fix_type``: 0 without a GPS (indoors), else 3D once ready."""
+        """``GPS_RAW_INT.fix_type``: 0 without a GPS (indoors), else 3D once ready.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         if self.external_nav:
             return mavlink.GPS_FIX_TYPE_NO_GPS
         return mav.GPS_FIX_REQUIRED if self._warm(now) else mavlink.GPS_FIX_TYPE_NO_FIX
 
     def home_known(self, now):
         """HOME_POSITION is sent: indoors on ArduPilot once the origin is set, else once the
-        EKF has a position."""
+        EKF has a position.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         if self.external_nav and self.kind == mav.AUTOPILOT_ARDUPILOT:
             return self.origin is not None
         return self._warm(now) and self.position_ok(now)
@@ -531,6 +601,9 @@ class Autopilot:
 
     @property
     def in_setpoint_control(self):
+        """True while the vehicle flies the external setpoints (its controller is in setpoint
+        control).
+        """
         return self.control == 'setpoint'
 
     # --- target helpers -----------------------------------------------------------------
@@ -599,7 +672,13 @@ class Autopilot:
         return UNSUPPORTED
 
     def run_prearm_checks(self, now):
-        """``MAV_CMD_RUN_PREARM_CHECKS``: report the failing check (ArduPilot's PreArm text)."""
+        """``MAV_CMD_RUN_PREARM_CHECKS``: report the failing check (ArduPilot's PreArm text).
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         if self.armed:
             return TEMPORARILY_REJECTED
         failure = self.prearm_failure(now) if self.prearm_checks_enabled() else None
@@ -609,6 +688,18 @@ class Autopilot:
         return ACCEPTED
 
     def arm(self, now):
+        """Arm the motors (``MAV_CMD_COMPONENT_ARM_DISARM`` with param1 = 1); returns a
+        ``MAV_RESULT``.
+
+        Refused (``FAILED``) in a mode that cannot arm; PX4 (``DENIED``) and an indoor
+        ArduPilot with its checks on (``FAILED``) refuse while a pre-arm check fails, with
+        the autopilot's STATUSTEXT.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         if self.armed:
             return ACCEPTED
         if self.mode in _NO_ARMING:
@@ -633,6 +724,18 @@ class Autopilot:
         return ACCEPTED
 
     def disarm(self, force=False, now=None):
+        """Disarm the motors; returns a ``MAV_RESULT``.
+
+        In flight only when forced (then the motors stop and it falls). PX4 returns to the
+        mode asked for last.
+
+        Parameters
+        ----------
+        force : bool, optional
+            Disarm even in flight (param2 = 21196).
+        now : float, optional
+            Simulation time, s (unused).
+        """
         if not self.armed:
             return ACCEPTED
         if self.landed_state != ON_GROUND and not force:
@@ -650,6 +753,21 @@ class Autopilot:
         return ACCEPTED
 
     def set_mode(self, name, now, position, velocity):
+        """Switch to the flight mode ``name``; returns a ``MAV_RESULT``.
+
+        ``FAILED`` for a mode this autopilot does not have, ``DENIED`` for PX4's TAKEOFF
+        and for OFFBOARD without a recent setpoint stream.
+
+        Parameters
+        ----------
+        name : str or None
+            Mode name (None: a request that decoded to no mode).
+        now : float
+            Simulation time, s.
+        position, velocity : numpy.ndarray, shape (3,)
+            The vehicle's state, m and m/s, world ENU (where a hold or a landing
+            starts).
+        """
         modes = ARDUPILOT_MODES if self.kind == mav.AUTOPILOT_ARDUPILOT else PX4_MODES
         if name is None or name not in modes:
             self._say(f'Mode change failed: {name or "unknown mode"} not available',
@@ -681,6 +799,22 @@ class Autopilot:
                 self.control = 'rtl'
 
     def takeoff(self, altitude, now, position):
+        """Take off (``MAV_CMD_NAV_TAKEOFF``); returns a ``MAV_RESULT``.
+
+        Refused (``FAILED``, with a STATUSTEXT) unless armed, on the ground, with the EKF
+        ready and, on ArduPilot, in GUIDED; then it climbs at the takeoff speed to the
+        height.
+
+        Parameters
+        ----------
+        altitude : float
+            The command's param7. ArduPilot: height above home, m; PX4: altitude, m
+            AMSL (NaN: ``MIS_TAKEOFF_ALT`` above home).
+        now : float
+            Simulation time, s.
+        position : numpy.ndarray, shape (3,)
+            The vehicle's position, m, world ENU.
+        """
         if self.kind == mav.AUTOPILOT_PX4:
             height = (self.params.get('MIS_TAKEOFF_ALT', self.config.takeoff_altitude)
                       if not math.isfinite(altitude) else altitude - self.config.home_amsl)
@@ -720,6 +854,15 @@ class Autopilot:
         return ACCEPTED
 
     def land(self, now, position, velocity):
+        """Land where it is (``MAV_CMD_NAV_LAND``: mode LAND); returns ``ACCEPTED``.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s (unused).
+        position, velocity : numpy.ndarray, shape (3,)
+            The vehicle's state, m and m/s, world ENU, from which the descent starts.
+        """
         if self.mode != 'LAND':
             self.mode = 'LAND'
             self._start_landing(position, velocity)
@@ -745,6 +888,15 @@ class Autopilot:
     # --- setpoints ----------------------------------------------------------------------
     def setpoint(self, msg, now, position, velocity):
         """Read one ``SET_POSITION_TARGET_LOCAL_NED`` (already addressed to this vehicle).
+
+        Parameters
+        ----------
+        msg : pymavlink message
+            The ``SET_POSITION_TARGET_LOCAL_NED`` (local NED).
+        now : float
+            Simulation time, s.
+        position, velocity : numpy.ndarray, shape (3,)
+            The vehicle's state, m and m/s, world ENU.
 
         Returns
         -------
@@ -876,6 +1028,15 @@ class Autopilot:
         """``SET_GPS_GLOBAL_ORIGIN`` (degE7, degE7, mm AMSL): no ACK; lost while the EKF
         starts, ignored once an origin exists (ArduPilot cannot move it).
 
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        latitude, longitude : int
+            Origin, degE7.
+        altitude : int
+            Origin altitude, mm AMSL.
+
         Returns
         -------
         bool
@@ -894,7 +1055,16 @@ class Autopilot:
         return True
 
     def gcs_heartbeat(self, now, sysid):
-        """A HEARTBEAT of a ground station (type GCS) with system id ``sysid``."""
+        """A HEARTBEAT of a ground station (type GCS) with system id ``sysid``.
+
+        Parameters
+        ----------
+        now : float
+            Arrival time, s.
+        sysid : int
+            MAVLink system id of the ground station (ArduPilot counts only
+            ``MAV_GCS_SYSID``'s).
+        """
         if self.kind == mav.AUTOPILOT_ARDUPILOT and \
                 sysid != int(self.params.get('MAV_GCS_SYSID', 255)):
             return

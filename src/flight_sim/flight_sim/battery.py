@@ -49,7 +49,13 @@ class BatteryConfig:
 
 
 class Battery:
-    """The battery of one vehicle."""
+    """The battery of one vehicle.
+
+    Parameters
+    ----------
+    config : BatteryConfig, optional
+        Cells, endurance, start charge and voltages.
+    """
 
     def __init__(self, config=BatteryConfig()):
         self.config = config
@@ -57,7 +63,15 @@ class Battery:
         self.loaded = False
 
     def drain(self, seconds, motors):
-        """Run ``seconds`` with the motors on (``motors``) or off."""
+        """Run ``seconds`` with the motors on (``motors``) or off.
+
+        Parameters
+        ----------
+        seconds : float
+            Time run, s.
+        motors : bool
+            The motors are on (only then the charge drops).
+        """
         self.loaded = bool(motors)
         if motors and seconds > 0.0:
             self.charge = max(0.0, self.charge - seconds / self.config.endurance)

@@ -162,5 +162,11 @@ class TeamDynamics:
         self.acceleration[resting] = 0.0
 
     def on_floor(self, tolerance=0.02):
-        """Which drones touch the floor (within ``tolerance`` m)."""
+        """Which drones touch the floor (within ``tolerance`` m).
+
+        Parameters
+        ----------
+        tolerance : float, optional
+            Height above the floor that still counts as touching, m.
+        """
         return self.position[:, 2] <= self.ground + tolerance

@@ -29,6 +29,15 @@ class ParamSpec:
 
     Like the real autopilots, a PARAM_SET is checked against the type only (a documented
     range is not enforced on the wire).
+
+    Attributes
+    ----------
+    name : str
+        Parameter name, at most 16 characters.
+    param_type : int
+        ``MAV_PARAM_TYPE`` of the value.
+    default : float
+        Value at boot.
     """
 
     name: str
@@ -44,6 +53,13 @@ def ardupilot_params(guid_timeout=3.0, external_nav=False):
     count), ``FS_EKF_ACTION`` (1 Land when the mode needs a position, 2 AltHold, 3 Land),
     ``ARMING_CHECK`` (0: pre-arm checks off). Reported: the EKF3 source set of an indoor
     vehicle (``external_nav``) or of one with GPS.
+
+    Parameters
+    ----------
+    guid_timeout : float, optional
+        Default of ``GUID_TIMEOUT``, s.
+    external_nav : bool, optional
+        Indoor vehicle: the EKF3 sources are external navigation, not GPS.
     """
     indoor = bool(external_nav)
     return [
@@ -74,6 +90,15 @@ def px4_params(offboard_loss_timeout=1.0, takeoff_altitude=2.5, external_nav=Fal
     ``NAV_DLL_ACT`` (0 off, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm), ``COM_DL_LOSS_T``
     (s), ``MIS_TAKEOFF_ALT`` (m, the height of a takeoff without an altitude). Reported: the
     EKF2 aiding sources (external vision or GPS).
+
+    Parameters
+    ----------
+    offboard_loss_timeout : float, optional
+        Default of ``COM_OF_LOSS_T``, s.
+    takeoff_altitude : float, optional
+        Default of ``MIS_TAKEOFF_ALT``, m above home.
+    external_nav : bool, optional
+        Indoor vehicle: the EKF2 aids with external vision, not GPS.
     """
     indoor = bool(external_nav)
     return [
@@ -118,11 +143,24 @@ class ParameterTable:
         return self.values[name]
 
     def spec(self, name):
-        """The :class:`ParamSpec` of ``name`` (``KeyError`` if there is none)."""
+        """The :class:`ParamSpec` of ``name`` (``KeyError`` if there is none).
+
+        Parameters
+        ----------
+        name : str
+            Parameter name.
+        """
         return self.specs[self.index[name]]
 
     def set(self, name, value):
         """Set ``name`` to ``value`` (rounded for integer types).
+
+        Parameters
+        ----------
+        name : str
+            Parameter name.
+        value : float
+            New value.
 
         Returns
         -------
@@ -142,4 +180,13 @@ class ParameterTable:
         return None
 
     def get(self, name, default=math.nan):
+        """The value of ``name``, or ``default`` when there is no such parameter.
+
+        Parameters
+        ----------
+        name : str
+            Parameter name.
+        default : float, optional
+            Returned for an unknown name.
+        """
         return self.values.get(name, default)

@@ -26,6 +26,17 @@ MAX_GAP = 0.5
 def default_homes(n, spacing=2.0, columns=3, origin=(1.5, 1.5, 0.0)):
     """Start positions on the floor: rows of ``columns`` drones, ``spacing`` m apart.
 
+    Parameters
+    ----------
+    n : int
+        Number of drones.
+    spacing : float, optional
+        Distance between neighbours, m.
+    columns : int, optional
+        Drones per row (along x).
+    origin : tuple of 3 floats, optional
+        Home of drone 0, m, world ENU.
+
     Returns
     -------
     numpy.ndarray, shape (n, 3)
@@ -104,7 +115,14 @@ class TeamPhysics:
         return self.targets.heading
 
     def advance(self, now):
-        """Integrate up to ``now`` and let every autopilot's logic react."""
+        """Integrate up to ``now`` and let every autopilot's logic react.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s; at most ``MAX_GAP`` s since the last call are
+            integrated.
+        """
         elapsed = now - self.time
         if elapsed > 0.0:
             self.integrate(min(elapsed, MAX_GAP))
@@ -114,7 +132,13 @@ class TeamPhysics:
             autopilot.update(now, self.position[i], self.velocity[i], bool(floor[i]))
 
     def integrate(self, duration):
-        """Run controllers and dynamics for ``duration`` seconds in sub-steps."""
+        """Run controllers and dynamics for ``duration`` seconds in sub-steps.
+
+        Parameters
+        ----------
+        duration : float
+            Time to integrate, s, cut into sub-steps of at most ``max_step``.
+        """
         steps = max(1, math.ceil(duration / self.max_step - 1e-9))
         dt = duration / steps
         targets = self.targets
@@ -218,7 +242,13 @@ class TeamSimulator:
             vehicle.close()
 
     def receive(self, now):
-        """Handle what arrived on every link (without blocking)."""
+        """Handle what arrived on every link (without blocking).
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         waiting = self.vehicles
         fds = [v.fileno for v in self.vehicles]
         if all(fd is not None for fd in fds):
@@ -230,7 +260,13 @@ class TeamSimulator:
             vehicle.receive(now, self.position[i].copy(), self.velocity[i].copy())
 
     def step(self, now):
-        """Receive, integrate up to ``now``, update the autopilots, send due telemetry."""
+        """Receive, integrate up to ``now``, update the autopilots, send due telemetry.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         self.receive(now)
         self.physics.advance(now)
         physics = self.physics

@@ -107,9 +107,18 @@ class SimVehicle:
         return getattr(self.connection, 'fd', None)
 
     def close(self):
+        """Close the vehicle's MAVLink connection."""
         self.connection.close()
 
     def boot_ms(self, now):
+        """Milliseconds since the vehicle booted at ``now``, wrapped to 32 bits
+        (``time_boot_ms``).
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         return int(max(0.0, now - self.start) * 1000.0) & 0xFFFFFFFF
 
     # --- receiving ----------------------------------------------------------------------
@@ -304,7 +313,13 @@ class SimVehicle:
 
     def origin(self, now):
         """The EKF origin (degE7, degE7, mm AMSL): set by the ground station indoors, the
-        GPS's reference point once ready otherwise; None while there is none."""
+        GPS's reference point once ready otherwise; None while there is none.
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         autopilot = self.autopilot
         if autopilot.origin is None and not autopilot.external_nav and autopilot.ready(now):
             lat, lon, _ = self._geodetic(autopilot.home)
