@@ -80,9 +80,6 @@ TODO = {
     'ground_station.report',
     'ground_station.show',
     'ground_station.supervisor',
-    'mavlink_bridge.link',
-    'mavlink_bridge.params',
-    'mavlink_bridge.stream',
 }
 
 _SECTION = re.compile(r'^(?P<indent>[ \t]*)(?P<title>[A-Z][A-Za-z ]*)\n(?P=indent)-{3,}[ \t]*$',

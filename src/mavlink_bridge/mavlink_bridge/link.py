@@ -197,7 +197,17 @@ class LinkConfig:
 
 @dataclass(frozen=True)
 class CommandResult:
-    """How a command ended: ``success``, the ``MAV_RESULT`` (None without an ACK), text."""
+    """How a command ended: ``success``, the ``MAV_RESULT`` (None without an ACK), text.
+
+    Attributes
+    ----------
+    success : bool
+        The vehicle accepted the command.
+    result : int or None
+        The ``MAV_RESULT`` of its COMMAND_ACK; None when no ACK came.
+    message : str
+        What happened, for the service reply.
+    """
 
     success: bool
     result: int
@@ -205,7 +215,23 @@ class CommandResult:
 
 
 class PendingCommand:
-    """A COMMAND_LONG waiting for its COMMAND_ACK."""
+    """A COMMAND_LONG waiting for its COMMAND_ACK.
+
+    Parameters
+    ----------
+    command : int
+        ``MAV_CMD`` value.
+    params : sequence of float
+        Its parameters, padded with zeros to seven.
+    now : float
+        Time it is first sent, s.
+    timeout : float
+        Time from the first send to giving up, s.
+    retries : int
+        Resends within the timeout (the sends are ``timeout / (retries + 1)`` apart).
+    on_done : callable
+        Called with a :class:`CommandResult` when the command ends.
+    """
 
     def __init__(self, command, params, now, timeout, retries, on_done):
         self.command = int(command)
@@ -220,12 +246,29 @@ class PendingCommand:
 
     @property
     def name(self):
+        """The command's ``MAV_CMD`` name, e.g. ``COMPONENT_ARM_DISARM``."""
         return mav.command_name(self.command)
 
 
 @dataclass
 class Telemetry:
-    """The vehicle's latest telemetry, world ENU / FLU."""
+    """The vehicle's latest telemetry, world ENU / FLU.
+
+    Attributes
+    ----------
+    stamp : float or None
+        Receipt time of the last LOCAL_POSITION_NED, s.
+    position : numpy.ndarray, shape (3,), or None
+        Position, m, world ENU.
+    velocity : numpy.ndarray, shape (3,), or None
+        Velocity, m/s, world ENU.
+    attitude : tuple of 3 floats or None
+        Roll, pitch, yaw of the FLU body in ENU, rad.
+    rates : numpy.ndarray, shape (3,), or None
+        FLU body rates, rad/s.
+    boot_ms : int
+        The vehicle's ``time_boot_ms`` of the last LOCAL_POSITION_NED, ms.
+    """
 
     stamp: float = None            # receipt time of LOCAL_POSITION_NED, s
     position: np.ndarray = None     # m
@@ -348,7 +391,13 @@ class VehicleLink:
 
     # --- configuration and connection ----------------------------------------------------
     def configure(self, config):
-        """Take new settings (timeouts, rates); ids, URL and key stay as they are."""
+        """Take new settings (timeouts, rates); ids, URL and key stay as they are.
+
+        Parameters
+        ----------
+        config : LinkConfig
+            The new settings.
+        """
         config = replace(config, own_sysid=self.config.own_sysid,
                          own_compid=self.config.own_compid, signing_key=self.config.signing_key)
         self.config = config
@@ -356,7 +405,13 @@ class VehicleLink:
                               config.tick_period)
 
     def open(self, now):
-        """Open the connection: UDP at once (errors raise), TCP/serial from a thread."""
+        """Open the connection: UDP at once (errors raise), TCP/serial from a thread.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         self._start = now if self._start is None else self._start
         if self.url.datagram:
             try:
@@ -455,10 +510,14 @@ class VehicleLink:
 
     @property
     def setpoint_mode(self):
+        """True when connected and the vehicle is in the mode that takes setpoints
+        (GUIDED/OFFBOARD).
+        """
         return self.connected and self.mode == self.setpoint_mode_name
 
     @property
     def in_air(self):
+        """True when the last EXTENDED_SYS_STATE says the vehicle is in the air."""
         return self.landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
 
     @property
@@ -480,12 +539,19 @@ class VehicleLink:
             or (self.in_air and not self.takeoff_done))
 
     def stream_required(self, now):
-        """PX4 needs a setpoint stream in OFFBOARD and before switching to it."""
+        """PX4 needs a setpoint stream in OFFBOARD and before switching to it.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         return (self.connected and self.autopilot == mav.AUTOPILOT_PX4
                 and (self.mode == 'OFFBOARD' or now < self.prestream_until))
 
     @property
     def prearm_reported(self):
+        """True when the vehicle's SYS_STATUS reports its prearm state."""
         return self.prearm is not None
 
     def _readiness(self, now):
@@ -532,6 +598,11 @@ class VehicleLink:
     def ready(self, now):
         """Ready to arm and take off through this bridge (see :meth:`_readiness`).
 
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+
         Returns
         -------
         bool or None
@@ -549,7 +620,13 @@ class VehicleLink:
         return True
 
     def readiness_text(self, now):
-        """Why the vehicle is not (known to be) ready, for messages."""
+        """Why the vehicle is not (known to be) ready, for messages.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         if not self.connected:
             return 'not connected'
         problems, missing = self._readiness(now)
@@ -560,10 +637,23 @@ class VehicleLink:
         return ', '.join(problems) or 'ready'
 
     def heartbeat_age(self, now):
+        """Seconds since the vehicle's last HEARTBEAT at ``now`` (``inf`` before the first).
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         return math.inf if self.last_heartbeat is None else now - self.last_heartbeat
 
     def refuse_command(self, now):
-        """Why no command can be sent now, or None."""
+        """Why no command can be sent now, or None.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         if self.connection is None:
             return f'link {self.url} is not open'
         if not self.connected:
@@ -575,7 +665,13 @@ class VehicleLink:
 
     # --- receiving ----------------------------------------------------------------------
     def poll(self, now):
-        """Read and handle everything waiting on the connection (never blocks)."""
+        """Read and handle everything waiting on the connection (never blocks).
+
+        Parameters
+        ----------
+        now : float
+            Current time, s (the receipt time of what is read).
+        """
         self._check_opening(now)
         if self.connection is None:
             return
@@ -1042,13 +1138,34 @@ class VehicleLink:
         return True
 
     def reject_pose(self, why, now):
-        """Count and report a position that must not be forwarded."""
+        """Count and report a position that must not be forwarded.
+
+        Parameters
+        ----------
+        why : str
+            Why the position was refused.
+        now : float
+            Current time, s.
+        """
         self.counts['poses_rejected'] += 1
         self._report('pose_rejected', 'warn', f'position not forwarded '
                      f'({self.counts["poses_rejected"]} so far): {why}', now)
 
     def command(self, command, params, now, on_done, timeout=None):
         """Send a COMMAND_LONG and call ``on_done(CommandResult)`` when it ends.
+
+        Parameters
+        ----------
+        command : int
+            ``MAV_CMD`` value; one of each may wait for its ACK at a time.
+        params : sequence of float
+            Up to seven parameters.
+        now : float
+            Current time, s.
+        on_done : callable
+            Called with a :class:`CommandResult` when the command ends.
+        timeout : float, optional
+            Time to wait for the ACK, s; None or 0: ``command_timeout`` of the config.
 
         Returns
         -------
@@ -1076,6 +1193,13 @@ class VehicleLink:
     def offer_setpoint(self, acceleration_enu, now):
         """A controller setpoint (finite ENU kinematic acceleration, m/s^2): sent if accepted.
 
+        Parameters
+        ----------
+        acceleration_enu : array_like, shape (3,)
+            Kinematic acceleration, m/s^2, world ENU; sent as local NED.
+        now : float
+            Current time, s.
+
         Returns
         -------
         bool
@@ -1088,7 +1212,15 @@ class VehicleLink:
         return self._send_acceleration(acceleration, now)
 
     def reject_setpoint(self, why, now):
-        """Count and report a setpoint that must not be sent."""
+        """Count and report a setpoint that must not be sent.
+
+        Parameters
+        ----------
+        why : str
+            Why the setpoint was refused.
+        now : float
+            Current time, s.
+        """
         self.counts['setpoints_rejected'] += 1
         self._report('rejected', 'warn', f'setpoint rejected, not sent '
                      f'({self.counts["setpoints_rejected"]} so far): {why}', now)
@@ -1097,7 +1229,13 @@ class VehicleLink:
         return int((now - (self._start or now)) * 1000.0) & 0xFFFFFFFF
 
     def target_yaw(self, now):
-        """The yaw of the next target, rad, NED (from north, clockwise), or None."""
+        """The yaw of the next target, rad, NED (from north, clockwise), or None.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         if self.heading is None:
             self._report('heading', 'warn', 'no ATTITUDE from the vehicle yet: setpoints '
                          'leave the heading to the autopilot', now)
@@ -1128,12 +1266,24 @@ class VehicleLink:
         return sent
 
     def send_brake(self, now):
-        """Send the brake (a zero velocity on the held heading) now; False when not sent."""
+        """Send the brake (a zero velocity on the held heading) now; False when not sent.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         return self._send_brake(now)
 
     # --- time -----------------------------------------------------------------------------
     def tick(self, now):
-        """Heartbeat, link loss, command retries and timeouts, the setpoint stream."""
+        """Heartbeat, link loss, command retries and timeouts, the setpoint stream.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         self._check_opening(now)
         if self.connected and self.heartbeat_age(now) > self.config.link_timeout:
             self._lose_link()

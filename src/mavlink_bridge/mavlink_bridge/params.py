@@ -27,13 +27,45 @@ READ, SET, DONE, FAILED = 'read', 'set', 'done', 'failed'
 
 
 def same_value(a, b):
-    """Equal as a float32 parameter carries them."""
+    """Equal as a float32 parameter carries them.
+
+    Parameters
+    ----------
+    a, b : float
+        The two values (``b`` sets the scale of the tolerance).
+    """
     return abs(float(a) - float(b)) <= 1e-4 * max(1.0, abs(float(b)))
 
 
 @dataclass
 class Entry:
-    """One wanted parameter and where it is in the protocol."""
+    """One wanted parameter and where it is in the protocol.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The names to try, in order.
+    value : float
+        What the bridge wants.
+    name_index : int
+        Index in ``names`` of the name being tried.
+    state : str
+        ``READ``, ``SET``, ``DONE`` or ``FAILED``.
+    tries : int
+        Sends of the current read or set so far.
+    next_send : float
+        Time of the next resend, s.
+    original : float or None
+        The vehicle's value before the bridge changed it.
+    current : float or None
+        The last value read.
+    param_type : int or None
+        ``MAV_PARAM_TYPE`` the vehicle reported.
+    changed : bool
+        The bridge set it (so it restores it).
+    why : str
+        Why it failed, for the report; empty otherwise.
+    """
 
     names: tuple                 # the names to try, in order
     value: float                 # what the bridge wants
@@ -49,6 +81,7 @@ class Entry:
 
     @property
     def name(self):
+        """The name being tried (``names[name_index]``)."""
         return self.names[self.name_index]
 
 
@@ -93,6 +126,7 @@ class ParameterSession:
     # --- progress -----------------------------------------------------------------------
     @property
     def finished(self):
+        """True when every parameter is done or failed."""
         return all(e.state in (DONE, FAILED) for e in self.entries)
 
     @property
@@ -134,6 +168,11 @@ class ParameterSession:
     def due(self, now):
         """What to send now.
 
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+
         Returns
         -------
         list of tuple
@@ -167,6 +206,17 @@ class ParameterSession:
 
     def on_value(self, name, value, param_type, now):
         """A PARAM_VALUE from the vehicle (already decoded to a number).
+
+        Parameters
+        ----------
+        name : str
+            Parameter name.
+        value : float
+            Its value, decoded.
+        param_type : int
+            ``MAV_PARAM_TYPE``.
+        now : float
+            Receipt time, s.
 
         Returns
         -------

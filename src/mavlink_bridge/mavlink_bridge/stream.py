@@ -45,7 +45,17 @@ class SetpointStream:
         self.holding = False
 
     def configure(self, setpoint_timeout, min_rate, tick=0.0):
-        """Change the timeout (s), the floor rate (Hz) and the caller's tick period (s)."""
+        """Change the timeout (s), the floor rate (Hz) and the caller's tick period (s).
+
+        Parameters
+        ----------
+        setpoint_timeout : float
+            Age after which a setpoint is no longer repeated, s, positive.
+        min_rate : float
+            Lowest rate at which something is sent, Hz, at least 2.
+        tick : float, optional
+            Period of the caller's tick, s, non-negative.
+        """
         if not math.isfinite(setpoint_timeout) or setpoint_timeout <= 0.0:
             raise ValueError(f'setpoint_timeout must be > 0 s, got {setpoint_timeout}')
         if not math.isfinite(min_rate) or min_rate < 2.0:
@@ -82,12 +92,28 @@ class SetpointStream:
         return True
 
     def fresh(self, now):
-        """The last setpoint is younger than ``setpoint_timeout``."""
+        """The last setpoint is younger than ``setpoint_timeout``.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         return (self.last_setpoint is not None
                 and now - self.last_setpoint[0] <= self.setpoint_timeout)
 
     def due(self, now, accepting, stream_required=False):
         """What to send at ``now`` to keep the stream alive, if anything.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        accepting : bool
+            The vehicle acts on setpoints now.
+        stream_required : bool, optional
+            The autopilot needs a stream even so (PX4 in OFFBOARD and before switching
+            to it).
 
         Returns
         -------
@@ -113,5 +139,11 @@ class SetpointStream:
         return None
 
     def sent(self, now):
-        """Record that something went out at ``now``."""
+        """Record that something went out at ``now``.
+
+        Parameters
+        ----------
+        now : float
+            Time it went out, s.
+        """
         self.last_sent = now
