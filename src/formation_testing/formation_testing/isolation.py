@@ -22,7 +22,13 @@ _held = {}
 
 
 def claim_domain_id(first=1, last=100):
-    """Lock and return a free ROS domain id; ``RuntimeError`` when all are taken."""
+    """Lock and return a free ROS domain id; ``RuntimeError`` when all are taken.
+
+    Parameters
+    ----------
+    first, last : int, optional
+        The range of ROS domain ids to choose from, inclusive.
+    """
     if 'fd' in _held:
         return _held['id']
     count = last - first + 1
@@ -136,7 +142,13 @@ def free_udp_port():
 
 
 def free_udp_ports(count):
-    """``count`` distinct free UDP ports on 127.0.0.1."""
+    """``count`` distinct free UDP ports on 127.0.0.1.
+
+    Parameters
+    ----------
+    count : int
+        How many ports.
+    """
     sockets = []
     try:
         for _ in range(count):

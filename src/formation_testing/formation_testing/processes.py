@@ -31,6 +31,17 @@ class ProcessGroup:
         or, with ``log`` (a path), written to that file: use it for long-running processes,
         whose output would otherwise fill the pipe and stall them. The child gets SIGTERM if
         this process dies first (Linux ``PR_SET_PDEATHSIG``), so no node outlives its owner.
+
+        Parameters
+        ----------
+        args : sequence of str
+            The command line.
+        env : dict, optional
+            Variables set on top of this process's environment.
+        log : str or os.PathLike, optional
+            File the output is appended to instead of being captured.
+        **kwargs
+            Passed on to :class:`subprocess.Popen`.
         """
         full_env = dict(os.environ)
         full_env.update(env or {})
@@ -49,7 +60,15 @@ class ProcessGroup:
 
     @staticmethod
     def stop(process, timeout=5.0):
-        """SIGINT the process group, wait up to ``timeout``, then SIGKILL; return (out, err)."""
+        """SIGINT the process group, wait up to ``timeout``, then SIGKILL; return (out, err).
+
+        Parameters
+        ----------
+        process : subprocess.Popen
+            A process started by :meth:`start`.
+        timeout : float, optional
+            How long to wait after SIGINT, and again after SIGKILL, s.
+        """
         if process.poll() is None:
             try:
                 os.killpg(process.pid, signal.SIGINT)
@@ -65,7 +84,13 @@ class ProcessGroup:
             return process.communicate(timeout=timeout)
 
     def stop_all(self, timeout=5.0):
-        """Stop every process still running."""
+        """Stop every process still running.
+
+        Parameters
+        ----------
+        timeout : float, optional
+            Time for all of them together, s (at least 0.5 s each).
+        """
         deadline = time.monotonic() + timeout
         for process in self.processes:
             self.stop(process, max(0.5, deadline - time.monotonic()))

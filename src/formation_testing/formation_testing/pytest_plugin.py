@@ -31,6 +31,15 @@ from formation_testing.processes import ProcessGroup
 
 
 def pytest_configure(config):
+    """Claim a free ROS domain for this run (:func:`formation_testing.isolation.isolate`).
+
+    Also keeps the terminal's stderr for the backstop of :func:`pytest_runtest_protocol`.
+
+    Parameters
+    ----------
+    config : pytest.Config
+        The run's configuration; the domain id and the stderr are kept in its stash.
+    """
     domain = isolate()
     config.stash[_DOMAIN_KEY] = domain
     # the terminal's stderr, kept before output capturing takes fd 2 over
@@ -38,6 +47,13 @@ def pytest_configure(config):
 
 
 def pytest_unconfigure(config):
+    """Close the terminal stderr kept by :func:`pytest_configure`.
+
+    Parameters
+    ----------
+    config : pytest.Config
+        The run's configuration.
+    """
     stderr = config.stash.get(_STDERR_KEY, None)
     if stderr is not None:
         stderr.close()
@@ -52,6 +68,13 @@ def pytest_runtest_protocol(item, nextitem):
     and then the run would hang until CI kills it. ``BACKSTOP`` seconds after the test's own
     timeout, faulthandler prints every thread's stack to the terminal and exits with status 1.
     ``BACKSTOP`` is the ini option ``timeout_backstop`` (default 120 s).
+
+    Parameters
+    ----------
+    item : pytest.Item
+        The test about to run.
+    nextitem : pytest.Item or None
+        The test after it (unused).
     """
     marker = item.get_closest_marker('timeout')
     if marker and marker.args:
@@ -69,6 +92,13 @@ def pytest_runtest_protocol(item, nextitem):
 
 
 def pytest_addoption(parser):
+    """Declare the ini option ``timeout_backstop`` (s, default 120).
+
+    Parameters
+    ----------
+    parser : pytest.Parser
+        pytest's option parser.
+    """
     parser.addini('timeout_backstop', "s beyond a test's timeout before the run is ended "
                   "with every thread's stack printed (a hang inside C code)", default='120')
 
@@ -81,6 +111,13 @@ def _ini_float(config, name):
 
 
 def pytest_report_header(config):
+    """The header line naming the run's ROS domain id and discovery range.
+
+    Parameters
+    ----------
+    config : pytest.Config
+        The run's configuration.
+    """
     return f'ROS 2 isolation: ROS_DOMAIN_ID={config.stash[_DOMAIN_KEY]}, discovery LOCALHOST'
 
 

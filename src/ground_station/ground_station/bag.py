@@ -366,6 +366,19 @@ class Bag:
     ``complete`` (False when the recorder did not close it), ``warnings`` (one line each),
     ``topics`` (name -> :class:`TopicInfo`), ``start`` and ``end`` (ns, first and last receive
     time; 0 when empty), ``message_count``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The bag (a directory with ``metadata.yaml``, or a file).
+    storage : str
+        ``'mcap'`` or ``'sqlite3'``.
+    sources : list
+        The open readers of its storage files; their topics are merged.
+    warnings : list of str
+        What was wrong reading it; a bag with warnings is not ``complete``.
+    workdir : tempfile.TemporaryDirectory, optional
+        Scratch directory, removed by :meth:`close`.
     """
 
     def __init__(self, path, storage, sources, warnings, workdir=None):
@@ -409,7 +422,13 @@ class Bag:
         return (self.end - self.start) * 1e-9
 
     def check_topics(self, topics):
-        """Return ``topics`` as a list, or raise :class:`BagError` naming one the bag lacks."""
+        """Return ``topics`` as a list, or raise :class:`BagError` naming one the bag lacks.
+
+        Parameters
+        ----------
+        topics : iterable of str
+            Topic names.
+        """
         topics = list(topics)
         for name in topics:
             if name not in self.topics:
@@ -467,10 +486,19 @@ class Bag:
         return store
 
     def decode(self, data, msgtype):
-        """Deserialize one CDR payload of type ``msgtype`` (a rosbags message object)."""
+        """Deserialize one CDR payload of type ``msgtype`` (a rosbags message object).
+
+        Parameters
+        ----------
+        data : bytes
+            The CDR payload.
+        msgtype : str
+            ROS message type, e.g. ``'geometry_msgs/msg/PoseStamped'``.
+        """
         return self.typestore.deserialize_cdr(data, msgtype)
 
     def close(self):
+        """Close the readers and remove the scratch directory."""
         for source in self.sources:
             source.close()
         self.sources = []

@@ -21,12 +21,25 @@ class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line (``--help`` shows the usage)."""
 
     def error(self, message):
+        """Exit with status 2 and the usage error on one line.
+
+        Parameters
+        ----------
+        message : str
+            argparse's message; its whitespace is collapsed.
+        """
         self.exit(2, f'{self.prog}: error: {" ".join(message.split())} (see --help)\n')
 
 
 def build_parser(only=None):
     """The ``formation`` parser; with ``only`` (a subcommand), the other subcommands' modules
-    are not imported (their parsers are empty placeholders)."""
+    are not imported (their parsers are empty placeholders).
+
+    Parameters
+    ----------
+    only : str, optional
+        The one subcommand whose module is imported.
+    """
     parser = OneLineParser(
         prog='formation',
         description='Ground station for indoor quadrotor formation flight.')
@@ -44,6 +57,17 @@ def build_parser(only=None):
 
 
 def main(argv=None):
+    """The ``formation`` command: parse ``argv`` and run the subcommand.
+
+    Returns the exit status: the subcommand's, 2 for a usage error or no subcommand, 130 when
+    interrupted, 1 with one line on stderr for a :class:`CommandError`, ``ValueError`` or
+    ``OSError``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments; ``sys.argv[1:]`` when None.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
     # import only the subcommand that runs (an in-flight command must start fast)
     parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)

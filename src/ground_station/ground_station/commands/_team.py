@@ -18,6 +18,15 @@ SERVICES = {'hold': 'HOLD', 'land': 'LAND', 'emergency': 'EMERGENCY_LAND',
 
 
 def add_common(parser, timeout):
+    """Add ``--timeout`` and ``--discovery`` to a team command's parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    timeout : float
+        Default of ``--timeout``, s.
+    """
     parser.add_argument('--timeout', type=float, default=timeout,
                         help='how long to wait for the answer (s, default %(default)g)')
     parser.add_argument('--discovery', type=float, default=5.0,
@@ -80,6 +89,15 @@ def team_answer(op, args, **fields):
     The way ``formation OP`` goes (its socket, else its ROS service, else for land and
     emergency with ``--config`` the bridge); the operator console calls the same. Raises
     :class:`CommandError` when no supervisor answers at all or in time.
+
+    Parameters
+    ----------
+    op : str
+        The supervisor operation, e.g. ``'land'``.
+    args : argparse.Namespace
+        The command's arguments (``timeout``, ``discovery``, ``config``).
+    **fields
+        The request's fields.
     """
     try:
         answer = request(op, wait=args.timeout + 5.0, **fields)
@@ -99,7 +117,17 @@ def team_answer(op, args, **fields):
 
 
 def run_team_command(op, args, **fields):
-    """Run ``op`` through the supervisor; print the answer; return the exit status."""
+    """Run ``op`` through the supervisor; print the answer; return the exit status.
+
+    Parameters
+    ----------
+    op : str
+        The supervisor operation.
+    args : argparse.Namespace
+        The command's arguments.
+    **fields
+        The request's fields.
+    """
     answer = team_answer(op, args, **fields)
     if not answer.get('ok'):
         failed = answer.get('failed') or []

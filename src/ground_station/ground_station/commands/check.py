@@ -23,6 +23,13 @@ HELP = 'check a plan file over continuous time (exit status 1 when unsafe)'
 
 
 def add_arguments(parser):
+    """Add the options of ``formation check`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('plan', metavar='PLAN', help='plan file (formation-plan/1 JSON)')
     parser.add_argument('--dt', type=float, default=0.05,
                         help='initial sampling step of the separation search, s (default '
@@ -39,7 +46,15 @@ def add_arguments(parser):
 
 
 def plan_room(plan, room=None):
-    """``(room, source)``: ``room`` when given, else the plan file's, else ``Room()``."""
+    """``(room, source)``: ``room`` when given, else the plan file's, else ``Room()``.
+
+    Parameters
+    ----------
+    plan : formation_core.planfile.Plan
+        The loaded plan.
+    room : formation_core.model.Room, optional
+        The room given on the command line (``--room``).
+    """
     if room is not None:
         return room, '--room'
     if plan.room is not None:
@@ -49,7 +64,13 @@ def plan_room(plan, room=None):
 
 def endpoints(plan):
     """``(starts, goals)`` from the nominal paths in ``plan.drones`` order, or ``(None, None)``
-    when the file has none; :class:`CommandError` when they do not match the trajectories."""
+    when the file has none; :class:`CommandError` when they do not match the trajectories.
+
+    Parameters
+    ----------
+    plan : formation_core.planfile.Plan
+        The loaded plan.
+    """
     if not plan.nominal:
         return None, None
     names = [path.drone for path in plan.nominal]
@@ -73,6 +94,17 @@ def check_plan_file(plan, dt=0.05, room=None, require_hover=True):
 
     ``room`` overrides the plan file's (see :func:`plan_room`); the report also holds
     ``room`` (the bounds checked, m) and ``room_source``.
+
+    Parameters
+    ----------
+    plan : formation_core.planfile.Plan
+        The loaded plan.
+    dt : float, optional
+        Initial sampling step of the separation search, s.
+    room : formation_core.model.Room, optional
+        Overrides the plan file's room.
+    require_hover : bool, optional
+        Count trajectories that do not start and end hovering as unsafe.
     """
     starts, goals = endpoints(plan)
     room, source = plan_room(plan, room)
@@ -95,7 +127,17 @@ def _yes(flag):
 
 
 def table(plan, report, source):
-    """The report as lines of text."""
+    """The report as lines of text.
+
+    Parameters
+    ----------
+    plan : formation_core.planfile.Plan
+        The loaded plan.
+    report : dict
+        Its report from :func:`check_plan_file`.
+    source : str
+        The plan file's name, for the first line.
+    """
     radius, half = plan.vehicle.radius, plan.vehicle.half_height
     limits = plan.limits
     x0, x1, y0, y1, z0, z1 = report['room']
@@ -142,6 +184,17 @@ def table(plan, report, source):
 
 
 def run(args):
+    """``formation check``: check a plan file: print its report; exit status 0 when the plan is
+    safe, 1 when not.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     plan = read_plan(args.plan)
     if not math.isfinite(args.dt) or args.dt <= 0:
         raise ValueError(f'--dt must be positive, got {args.dt}')

@@ -5,6 +5,13 @@ HELP = ('serve the operator console: a live view of the team and its commands in
 
 
 def add_arguments(parser):
+    """Add the options of ``formation console`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('--config', required=True, help='team config (drones, vehicle, room)')
     parser.add_argument('--port', type=int, default=8080, help='TCP port (default %(default)d)')
     parser.add_argument('--host', default='127.0.0.1',
@@ -12,6 +19,17 @@ def add_arguments(parser):
 
 
 def run(args):
+    """``formation console``: serve the operator console of a team config until interrupted;
+    returns 0.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     import asyncio
 
     from formation_core.team import load_team

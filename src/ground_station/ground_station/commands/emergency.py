@@ -4,6 +4,13 @@ HELP = 'emergency land: hold, then land every drone at once where it is (no colu
 
 
 def add_arguments(parser):
+    """Add the options of ``formation emergency`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     from ground_station.commands._team import add_common
     parser.add_argument('--reason', default='', help='said in the hold and the logs')
     parser.add_argument('--config', help='team config: without a supervisor, land these drones '
@@ -12,5 +19,16 @@ def add_arguments(parser):
 
 
 def run(args):
+    """``formation emergency``: ask the supervisor for an emergency landing of the team; returns 0
+    when it complied.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from ground_station.commands._team import run_team_command
     return run_team_command('emergency', args, reason=args.reason)

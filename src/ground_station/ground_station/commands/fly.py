@@ -8,6 +8,13 @@ HELP = ('fly a real team: pre-flight check, take off, switch through the pattern
 
 
 def add_arguments(parser):
+    """Add the options of ``formation fly`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     from ground_station.preflight import MIN_BATTERY
     parser.add_argument('--config', required=True,
                         help='team config with real: true (see config/real_team.example.yaml)')
@@ -31,6 +38,17 @@ def add_arguments(parser):
 
 
 def run(args):
+    """``formation fly``: fly a real team through its patterns and print the report; returns 0
+    when every switch flew.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from ground_station.show import Fly, ShowError
     try:
         fly = Fly(args.config, args.runs_dir, args.altitude, args.sequence,

@@ -4,6 +4,13 @@ HELP = 'land the team (a team hold first; a drone above another is not landed: i
 
 
 def add_arguments(parser):
+    """Add the options of ``formation land`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     from ground_station.commands._team import add_common
     parser.add_argument('--reason', default='', help='said in the hold and the logs')
     parser.add_argument('--config', help='team config: without a supervisor, land these drones '
@@ -12,5 +19,15 @@ def add_arguments(parser):
 
 
 def run(args):
+    """``formation land``: ask the supervisor to land the team; returns 0 when it complied.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from ground_station.commands._team import run_team_command
     return run_team_command('land', args, reason=args.reason)

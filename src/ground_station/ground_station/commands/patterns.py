@@ -9,10 +9,27 @@ HELP = 'list the patterns pattern_server offers'
 
 
 def add_arguments(parser):
+    """Add the options of ``formation patterns`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('--timeout', type=float, default=10.0, help='seconds to wait')
 
 
 def run(args):
+    """``formation patterns``: list pattern_server's patterns; returns 0.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from formation_testing.harness import RosHarness
     with RosHarness() as ros:
         try:

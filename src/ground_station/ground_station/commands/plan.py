@@ -26,7 +26,13 @@ PATTERN_KEYS = ('scale', 'tilt', 'yaw', 'x', 'y', 'z')
 
 
 def parse_room(text):
-    """``x0,x1,y0,y1,z0,z1`` (m) as a Room, for argparse."""
+    """``x0,x1,y0,y1,z0,z1`` (m) as a Room, for argparse.
+
+    Parameters
+    ----------
+    text : str
+        ``x0,x1,y0,y1,z0,z1``, m, world ENU.
+    """
     try:
         values = [float(v) for v in text.split(',')]
         return Room.from_bounds(values)
@@ -55,6 +61,13 @@ def _count(text):
 
 
 def add_arguments(parser):
+    """Add the options of ``formation plan`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     limits, vehicle, room = Limits(), Vehicle(), Room()
     source = parser.add_argument_group('where from and where to (CSV files or patterns)')
     source.add_argument('--starts', metavar='S.csv',
@@ -96,7 +109,15 @@ def add_arguments(parser):
 
 
 def parse_pattern(text, keys=PATTERN_KEYS):
-    """``NAME[:key=value,...]`` as ``(name, {key: number})`` for ``key`` in ``keys``."""
+    """``NAME[:key=value,...]`` as ``(name, {key: number})`` for ``key`` in ``keys``.
+
+    Parameters
+    ----------
+    text : str
+        The pattern spec.
+    keys : iterable of str, optional
+        The keys allowed.
+    """
     name, _, rest = text.partition(':')
     name = name.strip()
     if not name:
@@ -119,7 +140,21 @@ def parse_pattern(text, keys=PATTERN_KEYS):
 
 
 def pattern_goals(text, n, radius, half_height, room):
-    """Positions of pattern ``text`` for ``n`` drones (pattern_server.shapes.static_goals)."""
+    """Positions of pattern ``text`` for ``n`` drones (pattern_server.shapes.static_goals).
+
+    Parameters
+    ----------
+    text : str
+        The pattern spec ``NAME[:key=value,...]`` (angles in degrees, lengths in m).
+    n : int
+        Number of drones.
+    radius : float
+        Vehicle radius, m.
+    half_height : float
+        Vehicle half-height, m.
+    room : formation_core.model.Room
+        The room the goals must fit in.
+    """
     try:
         from pattern_server.shapes import static_goals
     except ImportError:
@@ -173,7 +208,18 @@ def _sources(args):
 
 
 def assign_goals(starts, goals, method):
-    """Goals reordered so that drone i flies to row i (pattern_server.assignment.assign)."""
+    """Goals reordered so that drone i flies to row i (pattern_server.assignment.assign).
+
+    Parameters
+    ----------
+    starts : numpy.ndarray, shape (n, 3)
+        Start positions, m, world ENU.
+    goals : numpy.ndarray, shape (n, 3)
+        Goal positions, m, world ENU.
+    method : str
+        ``'labelled'`` (keep the order) or an assignment method of pattern_server, e.g.
+        ``'hungarian'``.
+    """
     if method == 'labelled':
         return goals
     try:
@@ -186,7 +232,19 @@ def assign_goals(starts, goals, method):
 
 
 def nominal_paths(starts, goals, names, args):
-    """The ORCA nominal plan: ``(times, positions (l, n, 3))``."""
+    """The ORCA nominal plan: ``(times, positions (l, n, 3))``.
+
+    Parameters
+    ----------
+    starts : numpy.ndarray, shape (n, 3)
+        Start positions, m, world ENU.
+    goals : numpy.ndarray, shape (n, 3)
+        Assigned goal positions, m, world ENU.
+    names : sequence of str
+        Drone names, for the planner's messages.
+    args : argparse.Namespace
+        The options (vehicle, limits, ``dt``, ``seed``, room).
+    """
     try:
         from orca_planner.orca import plan as orca_plan
     except ImportError:
@@ -203,6 +261,16 @@ def nominal_paths(starts, goals, names, args):
 
 
 def run(args):
+    """``formation plan``: plan a switch offline and write the plan file; returns 0.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from spline_smoother.smoother import SmoothingError, smooth_plan
 
     names, starts, goals, info = _sources(args)

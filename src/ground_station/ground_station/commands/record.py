@@ -8,6 +8,13 @@ HELP = 'record the show (plans, poses, ground truth, setpoints, tracking, MAVLin
 
 
 def add_arguments(parser):
+    """Add the options of ``formation record`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('-o', '--output', default='',
                         help='bag directory to create (default flight_<date>_<time>)')
     parser.add_argument('--storage', choices=sorted(STORAGES), default='mcap',
@@ -29,7 +36,13 @@ def add_arguments(parser):
 
 
 def drone_names(text):
-    """``--drones`` as a list of names: a count or comma-separated names."""
+    """``--drones`` as a list of names: a count or comma-separated names.
+
+    Parameters
+    ----------
+    text : str
+        ``N`` (``drone_0`` .. ``drone_N-1``) or ``name,name,...``.
+    """
     text = text.strip()
     if text.isdigit():
         return [f'drone_{i}' for i in range(int(text))]
@@ -40,6 +53,17 @@ def drone_names(text):
 
 
 def run(args):
+    """``formation record``: record the team to a bag until interrupted or ``--duration``; returns
+    0.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import SingleThreadedExecutor

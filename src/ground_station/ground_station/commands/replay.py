@@ -28,6 +28,13 @@ REPLAY_DOMAIN = 101
 
 
 def add_arguments(parser):
+    """Add the options of ``formation replay`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('bag', help='bag directory, or its .mcap / .db3 file')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='speed factor (default 1.0; 2 plays twice as fast)')
@@ -59,7 +66,15 @@ def add_arguments(parser):
 
 
 def replay_domain(args, live):
-    """The domain id to publish into; CommandError when it would be the live one."""
+    """The domain id to publish into; CommandError when it would be the live one.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options (``live``, ``domain``).
+    live : int
+        The live ROS domain id.
+    """
     from ground_station.cli import CommandError
     if args.live:
         if args.domain is not None and args.domain != live:
@@ -81,6 +96,11 @@ def armed_drones(discovery):
     """Drones of the live domain that are armed or cannot be told apart from armed.
 
     Returns ``(armed, how)``: a list of ``'name (why)'`` and where the answer came from.
+
+    Parameters
+    ----------
+    discovery : float
+        Without a supervisor: how long to listen to ROS for vehicle states, s.
     """
     from ground_station.operator import NoSupervisor, request
     try:
@@ -131,6 +151,16 @@ def armed_drones(discovery):
 
 
 def run(args):
+    """``formation replay``: replay a bag into a ROS domain; returns 0.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 

@@ -8,6 +8,13 @@ HELP = 'write the flight report of a bag: PNG figures and a text summary'
 
 
 def add_arguments(parser):
+    """Add the options of ``formation report`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('bag', help='bag directory, or its .mcap / .db3 file')
     parser.add_argument('-o', '--output', required=True, metavar='DIR',
                         help='directory for the PNGs, summary.txt and summary.json')
@@ -31,6 +38,16 @@ def add_arguments(parser):
 
 
 def run(args):
+    """``formation report``: write a bag's flight report and print its summary; returns 0.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from ground_station.bag import open_bag
     from ground_station.report import make_report
 

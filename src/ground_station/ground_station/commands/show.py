@@ -6,6 +6,13 @@ HELP = 'fly the simulated show: take off, switch through the patterns, land, rep
 
 
 def add_arguments(parser):
+    """Add the options of ``formation show`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     from ground_station.show import SEQUENCE
     parser.add_argument('--config', default='config/show.yaml',
                         help='team config with a home for every drone')
@@ -19,6 +26,13 @@ def add_arguments(parser):
 
 
 def add_skip(parser):
+    """Add ``--skip NODE...`` (nodes another host runs) to a parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('--skip', nargs='+', default=[], metavar='NODE',
                         help='nodes not to start here: another host runs them with their run '
                         'scripts and the same config (its network section), e.g. '
@@ -27,6 +41,17 @@ def add_skip(parser):
 
 
 def run(args):
+    """``formation show``: run the simulated show and print the report; returns 0 when every
+    switch flew.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from ground_station.show import Show, ShowError
     try:
         show = Show(args.config, args.runs_dir, args.altitude, args.sequence,
@@ -38,7 +63,17 @@ def run(args):
 
 def report_result(command, show, result):
     """Print the report and the tally of a run of ``show`` (a Show or a Fly); raise
-    :class:`CommandError` when it stopped early or a switch was refused."""
+    :class:`CommandError` when it stopped early or a switch was refused.
+
+    Parameters
+    ----------
+    command : str
+        ``'show'`` or ``'fly'``, for the messages.
+    show : ground_station.show.Show
+        The show (or Fly) that ran.
+    result : ground_station.show.ShowResult
+        What its run returned.
+    """
     print(result.report.rstrip())
     flown = sum(step.flown for step in result.steps)
     print(f'{command}: {flown} of {len(show.sequence)} switches flown; bag {result.bag}; run '

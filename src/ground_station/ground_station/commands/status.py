@@ -20,6 +20,13 @@ _STATE = re.compile(r'^/([A-Za-z][A-Za-z0-9_]*)/(mavlink/state|tracking)$')
 
 
 def add_arguments(parser):
+    """Add the options of ``formation status`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('--config', help='team config: list every drone, even silent ones')
     parser.add_argument('--wait', type=float, default=5.0,
                         help='without a supervisor: listen at most this long (s); it prints '
@@ -50,7 +57,13 @@ def _clock(stamp):
 
 
 def format_status(status):
-    """The lines ``formation status`` prints for a status dict (the supervisor's form)."""
+    """The lines ``formation status`` prints for a status dict (the supervisor's form).
+
+    Parameters
+    ----------
+    status : dict
+        The status: ``drones`` (one dict per drone) and the plan and hold fields.
+    """
     lines = []
     drones = status['drones']
     if not drones:
@@ -123,7 +136,15 @@ def _latched_pending(subscription, received):
 
 
 def listen(configured, wait):
-    """The status dict from ROS topics (no supervisor on this machine)."""
+    """The status dict from ROS topics (no supervisor on this machine).
+
+    Parameters
+    ----------
+    configured : sequence of str
+        Drones of the team config, listed even when silent.
+    wait : float
+        Longest time to listen, s.
+    """
     from formation_core import topics
     from formation_core.conversions import stamp_seconds
     from formation_msgs.msg import (TeamHealth, TeamHold, TrackingStatus, TrajectorySet,
@@ -222,6 +243,17 @@ def listen(configured, wait):
 
 
 def run(args):
+    """``formation status``: print the team status (from the supervisor, else from ROS topics);
+    returns 0.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from ground_station.operator import NoSupervisor, request
     configured = []
     if args.config:

@@ -33,6 +33,13 @@ def _polygon(text):
 
 
 def add_arguments(parser):
+    """Add the options of ``formation switch`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('pattern', help='pattern name (formation patterns shows them), or '
                         'polygon with --polygon')
     parser.add_argument('--polygon', help='custom polygon vertices "x,y;x,y;..." (m)')
@@ -53,7 +60,13 @@ def add_arguments(parser):
 
 
 def request_fields(args):
-    """The SwitchFormation request fields for parsed ``args``, as plain values."""
+    """The SwitchFormation request fields for parsed ``args``, as plain values.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments` (angles in degrees, converted to rad).
+    """
     for name in ('scale', 'yaw', 'tilt', 'arrival_time', 'angle', 'duration'):
         if not math.isfinite(getattr(args, name)):
             raise CommandError(f'--{name.replace("_", "-")} must be a finite number')
@@ -69,7 +82,13 @@ def request_fields(args):
 
 
 def build_request(args):
-    """The SwitchFormation request for parsed ``args``."""
+    """The SwitchFormation request for parsed ``args``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from formation_msgs.srv import SwitchFormation
     from geometry_msgs.msg import Point
     fields = request_fields(args)
@@ -105,6 +124,11 @@ def switch_answer(args):
 
     Through the supervisor's socket, else ``/formation/switch`` through ROS; the operator
     console calls the same. ``CommandError`` on a bad option or no answer in time.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments` (``timeout`` among them, s).
     """
     from ground_station.operator import NoSupervisor, request
     fields = request_fields(args)
@@ -118,6 +142,17 @@ def switch_answer(args):
 
 
 def run(args):
+    """``formation switch``: ask for a formation switch and print the answer; returns 0 when
+    accepted.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     answer = switch_answer(args)
     if not answer['ok']:
         raise CommandError(f'refused: {answer["message"]}')

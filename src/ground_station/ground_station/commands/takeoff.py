@@ -6,6 +6,13 @@ HELP = 'take the team off to a height and wait until every drone hovers acceptin
 
 
 def add_arguments(parser):
+    """Add the options of ``formation takeoff`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     from ground_station.commands._team import add_common
     parser.add_argument('--height', type=float, default=2.0,
                         help='takeoff height above each home (m, default %(default)g)')
@@ -15,7 +22,13 @@ def add_arguments(parser):
 
 
 def fields(args):
-    """The takeoff request fields of parsed ``args`` (``CommandError`` on a bad value)."""
+    """The takeoff request fields of parsed ``args`` (``CommandError`` on a bad value).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options (``height`` m, ``stagger`` s, ``timeout`` s).
+    """
     from ground_station.cli import CommandError
     if not (math.isfinite(args.height) and args.height > 0):
         raise CommandError(f'--height must be a finite height > 0 m, got {args.height}')
@@ -25,5 +38,15 @@ def fields(args):
 
 
 def run(args):
+    """``formation takeoff``: ask the supervisor to take the team off; returns 0 when it complied.
+
+    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
+    :func:`ground_station.cli.main` prints on one line with exit status 1.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of :func:`add_arguments`.
+    """
     from ground_station.commands._team import run_team_command
     return run_team_command('takeoff', args, **fields(args))
