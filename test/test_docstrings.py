@@ -48,13 +48,7 @@ PENDING = {
 # test_excluded_modules_still_needed fails once one of them is complete, so it is removed here
 # and checked from then on.
 TODO = {
-    'ground_station.console',
-    'ground_station.console_server',
-    'ground_station.flight',
     'ground_station.launch',
-    'ground_station.markers',
-    'ground_station.operator',
-    'ground_station.preflight',
     'ground_station.recording',
     'ground_station.report',
     'ground_station.show',

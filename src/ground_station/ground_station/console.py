@@ -26,7 +26,13 @@ HISTORY_LENGTH = 50
 
 
 def airborne(row):
-    """True when the supervisor's row says the vehicle is off the ground (or unknown)."""
+    """True when the supervisor's row says the vehicle is off the ground (or unknown).
+
+    Parameters
+    ----------
+    row : dict
+        One drone's row of the supervisor's status (its ``landed`` field).
+    """
     return row.get('landed') not in (None, 'ground')
 
 
@@ -110,6 +116,8 @@ def sample_curves(curves, count=PATH_SAMPLES):
     ----------
     curves : dict
         drone -> :class:`formation_core.bspline.BSplineCurve` (world ENU, m).
+    count : int, optional
+        Samples per curve.
 
     Returns
     -------
@@ -131,7 +139,14 @@ def _finite(value):
 def json_safe(value):
     """``value`` with every non-finite float replaced by None (JSON has no inf or NaN, and a
     browser's ``JSON.parse`` refuses Python's ``Infinity``: a plan with no overlapping pair
-    has an infinite minimum separation)."""
+    has an infinite minimum separation).
+
+    Parameters
+    ----------
+    value : object
+        A float, dict, list or tuple of these (converted recursively), or anything else
+        (kept).
+    """
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
@@ -165,11 +180,39 @@ class ConsoleState:
 
     # inputs --------------------------------------------------------------------------------
     def set_status(self, status, error=''):
+        """Keep the supervisor's latest status, or why there is none.
+
+        Parameters
+        ----------
+        status : dict or None
+            The supervisor's status (as ``formation status`` gets it); None when
+            unavailable.
+        error : str, optional
+            Why there is no status, shown on the page.
+        """
         with self.lock:
             self.status, self.status_error = status, error
 
     def set_plan(self, switch_id, pattern, start, duration, min_separation, safe, curves):
-        """A TrajectorySet arrived (``curves``: drone -> BSplineCurve)."""
+        """A TrajectorySet arrived (``curves``: drone -> BSplineCurve).
+
+        Parameters
+        ----------
+        switch_id : int
+            The switch the plan answers.
+        pattern : str
+            Its pattern name.
+        start : float
+            Start time of the plan, s.
+        duration : float
+            Its length, s.
+        min_separation : float
+            Minimum horizontal separation of the plan, m (inf: no overlapping pair).
+        safe : bool
+            The plan check passed.
+        curves : dict
+            Drone name -> :class:`formation_core.bspline.BSplineCurve` (m, world ENU).
+        """
         paths = sample_curves(curves)
         entry = {'switch_id': int(switch_id), 'pattern': pattern, 'start': float(start),
                  'duration': float(duration), 'min_separation': _finite(min_separation),
@@ -182,23 +225,56 @@ class ConsoleState:
             del self.history[:-HISTORY_LENGTH]
 
     def set_goals(self, switch_id, pattern, goals):
-        """A FormationGoals arrived (``goals``: drone -> (x, y, z))."""
+        """A FormationGoals arrived (``goals``: drone -> (x, y, z)).
+
+        Parameters
+        ----------
+        switch_id : int
+            The switch the goals are for.
+        pattern : str
+            Its pattern name.
+        goals : dict
+            Drone name -> goal (x, y, z), m, world ENU.
+        """
         with self.lock:
             self.goals = {'switch_id': int(switch_id), 'pattern': pattern,
                           'goals': {n: [round(float(v), 3) for v in g]
                                     for n, g in goals.items()}}
 
     def set_patterns(self, patterns):
-        """pattern_server's patterns: list of (name, kind, description)."""
+        """pattern_server's patterns: list of (name, kind, description).
+
+        Parameters
+        ----------
+        patterns : iterable of (str, str, str)
+            Name, kind (static or dynamic) and description of each pattern.
+        """
         with self.lock:
             self.patterns = [{'name': n, 'kind': k, 'description': d} for n, k, d in patterns]
 
     def begin(self, op):
+        """Note that command ``op`` was sent (the page shows it as waiting).
+
+        Parameters
+        ----------
+        op : str
+            The command, e.g. ``'switch'``.
+        """
         with self.lock:
             self.pending[op] = time.time()
 
     def end(self, op, request, answer):
-        """A command was answered: log it for every tab; returns the log entry."""
+        """A command was answered: log it for every tab; returns the log entry.
+
+        Parameters
+        ----------
+        op : str
+            The command.
+        request : dict
+            Its request fields.
+        answer : dict
+            The answer (``ok``, ``message``, ``failed`` and the switch fields).
+        """
         with self.lock:
             self.pending.pop(op, None)
             self.event_id += 1

@@ -44,7 +44,15 @@ class _Parser(argparse.ArgumentParser):
 
 
 def command_args(command, argv):
-    """``formation COMMAND ARGV`` parsed by that subcommand's own parser: (module, args)."""
+    """``formation COMMAND ARGV`` parsed by that subcommand's own parser: (module, args).
+
+    Parameters
+    ----------
+    command : str
+        A ``formation`` subcommand name.
+    argv : sequence
+        Its command-line arguments (turned into strings).
+    """
     module = importlib.import_module(f'ground_station.commands.{command}')
     parser = _Parser(prog=f'formation {command}', add_help=False)
     module.add_arguments(parser)
@@ -116,7 +124,19 @@ def static_directory():
 
 
 class Console:
-    """The web server and its loops (see the module docstring)."""
+    """The web server and its loops (see the module docstring).
+
+    Parameters
+    ----------
+    team : formation_core.team.Team
+        The team config.
+    config : str or os.PathLike
+        Path of the team config, passed on to the commands.
+    static : str
+        Directory of the page's files (:func:`static_directory`).
+    state : ground_station.console.ConsoleState, optional
+        The state to show; a new one for ``team`` by default.
+    """
 
     def __init__(self, team, config, static, state=None):
         self.team, self.config, self.static = team, str(config), static
@@ -141,18 +161,50 @@ class Console:
 
     # HTTP ----------------------------------------------------------------------------------
     async def index(self, _request):
+        """``GET /``: the page (``index.html``), not cached.
+
+        Parameters
+        ----------
+        _request : aiohttp.web.Request
+            The request (unused).
+        """
         return web.FileResponse(self.files['index.html'], headers={'Cache-Control': 'no-cache'})
 
     async def static_file(self, http_request):
+        """``GET /<name>``: one of the page's files, not cached; 404 for any other name.
+
+        Parameters
+        ----------
+        http_request : aiohttp.web.Request
+            The request; ``match_info['name']`` is the file.
+        """
         path = self.files.get(http_request.match_info['name'])
         if path is None:
             raise web.HTTPNotFound()
         return web.FileResponse(path, headers={'Cache-Control': 'no-cache'})
 
     async def api_state(self, _request):
+        """``GET /api/state``: the state snapshot as JSON.
+
+        Parameters
+        ----------
+        _request : aiohttp.web.Request
+            The request (unused).
+        """
         return web.json_response(self.state.snapshot())
 
     async def api_command(self, http_request):
+        """``POST /api/command``: run the command of the JSON body (``op`` and its fields).
+
+        The command runs in a worker; the answer (or the error, one line) is logged for
+        every tab and returned as JSON; a body that is not JSON or names no known ``op``
+        gets a 400.
+
+        Parameters
+        ----------
+        http_request : aiohttp.web.Request
+            The request.
+        """
         try:
             body = await http_request.json()
         except ValueError:
@@ -178,6 +230,14 @@ class Console:
         return web.json_response(json_safe(event))
 
     async def websocket(self, http_request):
+        """``GET /ws``: a WebSocket that receives the state snapshot now and at every
+        broadcast.
+
+        Parameters
+        ----------
+        http_request : aiohttp.web.Request
+            The upgrade request.
+        """
         ws = web.WebSocketResponse(heartbeat=10.0)
         await ws.prepare(http_request)
         self.sockets.add(ws)
@@ -192,6 +252,10 @@ class Console:
 
     # the loops -----------------------------------------------------------------------------
     async def broadcast(self):
+        """Send the state snapshot to every open WebSocket, one broadcast at a time.
+
+        A socket that fails or takes longer than ``SEND_TIMEOUT`` s is closed and dropped.
+        """
         if not self.sockets:
             return
         if self.sending is None:
@@ -215,6 +279,14 @@ class Console:
             self.state.set_status(None, f'the supervisor did not answer: {error}')
 
     async def ticker(self, stop):
+        """Poll the supervisor's status and broadcast, ``RATE`` times a second, until ``stop``
+        is set.
+
+        Parameters
+        ----------
+        stop : asyncio.Event
+            Set to end the loop.
+        """
         loop = asyncio.get_running_loop()
         period = 1.0 / RATE
         while not stop.is_set():
@@ -227,7 +299,17 @@ class Console:
                 pass
 
     async def serve(self, host, port, ros_args=None):
-        """Serve until SIGINT or SIGTERM; ``OSError`` when the address cannot be bound."""
+        """Serve until SIGINT or SIGTERM; ``OSError`` when the address cannot be bound.
+
+        Parameters
+        ----------
+        host : str
+            Address to listen on.
+        port : int
+            TCP port (0: any free one).
+        ros_args : list of str, optional
+            ROS arguments for the console's node.
+        """
         runner = web.AppRunner(self.app, handle_signals=False, access_log=None)
         await runner.setup()
         site = web.TCPSite(runner, host, port, shutdown_timeout=1.0)

@@ -33,13 +33,32 @@ DRONE_TOPICS = (topics.uwb_pose, topics.ground_truth, topics.setpoint_accel, top
 
 @dataclass
 class Series:
-    """Samples ``values[k]`` at times ``t[k]`` (s since the bag start), sorted, unique."""
+    """Samples ``values[k]`` at times ``t[k]`` (s since the bag start), sorted, unique.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (k,)
+        Sample times, s since the bag start, increasing.
+    values : numpy.ndarray, shape (k, width)
+        The samples.
+    """
 
     t: np.ndarray
     values: np.ndarray
 
     @classmethod
     def build(cls, times, values, width):
+        """A :class:`Series` of samples in any order: sorted by time, repeated times dropped.
+
+        Parameters
+        ----------
+        times : array_like, shape (k,)
+            Sample times, s since the bag start.
+        values : array_like
+            The samples, reshaped to (k, width).
+        width : int
+            Columns per sample.
+        """
         times = np.asarray(times, dtype=float)
         values = np.asarray(values, dtype=float).reshape(len(times), width)
         order = np.argsort(times, kind='stable')
@@ -55,7 +74,26 @@ class Series:
 class TrajectoryRecord:
     """One recorded TrajectorySet: received at ``received`` and starting at ``start`` (both s
     since the bag start), its curves by drone (``formation_core.bspline.BSplineCurve``, time
-    in s from ``start``), ``duration``, ``switch_id``, ``pattern`` and its plan check."""
+    in s from ``start``), ``duration``, ``switch_id``, ``pattern`` and its plan check.
+
+    Attributes
+    ----------
+    received : float
+        Receive time, s since the bag start.
+    start : float
+        Start time of the set (its header stamp), s since the bag start.
+    curves : dict
+        Drone name -> :class:`formation_core.bspline.BSplineCurve` (m, world ENU; time in s
+        from ``start``), for its well-formed trajectories.
+    duration : float
+        Length of the set, s.
+    switch_id : int
+        The switch it answers.
+    pattern : str
+        Its pattern name.
+    check : object
+        The plan checker's figures (the formation_msgs/PlanCheck message of the set).
+    """
 
     received: float
     start: float
@@ -68,7 +106,24 @@ class TrajectoryRecord:
 
 @dataclass
 class DroneFlight:
-    """What the bag holds about one drone."""
+    """What the bag holds about one drone.
+
+    Attributes
+    ----------
+    name : str
+        The drone.
+    source : str
+        Where ``position`` comes from: ``'ground truth'``, ``'MAVLink odometry'`` or ``'UWB
+        pose'`` (empty when none).
+    position : Series or None
+        Position, m, world ENU.
+    velocity : Series or None
+        Velocity, m/s, world ENU (differentiated from a pose source).
+    setpoint : Series or None
+        Acceleration setpoint, m/s^2, world ENU.
+    tracking_error : Series or None
+        Norm of the tracking position error, m.
+    """
 
     name: str
     source: str = ''
@@ -83,7 +138,29 @@ class Flight:
     """A recorded flight: ``drones`` (name -> :class:`DroneFlight`, in team order),
     ``trajectories`` (:class:`TrajectoryRecord` in receive order), ``plans`` (recorded
     NominalPlan radius, half-height, switch id), ``counts`` per topic, and the bag's
-    ``path``, ``start`` (ns), ``duration`` (s), ``complete`` flag and ``warnings``."""
+    ``path``, ``start`` (ns), ``duration`` (s), ``complete`` flag and ``warnings``.
+
+    Attributes
+    ----------
+    path : str
+        The bag.
+    start : int
+        First receive time of the bag, ns.
+    duration : float
+        Length of the bag, s.
+    complete : bool
+        The recorder closed the bag.
+    warnings : list of str
+        What was wrong reading it.
+    counts : dict
+        Topic -> messages.
+    drones : dict
+        Drone name -> :class:`DroneFlight`, in team order.
+    trajectories : list of TrajectoryRecord
+        In receive order.
+    plans : list of (float, float, int)
+        Recorded NominalPlan radius (m), half-height (m) and switch id.
+    """
 
     path: str
     start: int
@@ -97,6 +174,7 @@ class Flight:
 
     @property
     def names(self):
+        """Drone names in team order."""
         return list(self.drones)
 
 
@@ -110,7 +188,13 @@ _TEMPLATES = [_template(f) for f in DRONE_TOPICS]
 
 
 def drones_in(names):
-    """Drone names that have at least one per-drone topic among topic ``names``."""
+    """Drone names that have at least one per-drone topic among topic ``names``.
+
+    Parameters
+    ----------
+    names : iterable of str
+        Topic names.
+    """
     found = set()
     for name in names:
         for template in _TEMPLATES:

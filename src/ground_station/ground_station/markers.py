@@ -142,6 +142,19 @@ def plan_held(hold_switch_id, hold_stamp, plan_switch_id, plan_start, plan_durat
     A hold covers every switch up to its ``switch_id``; one ordered after the plan ended
     stopped nothing. Arguments are None when there is no hold or no plan (then False).
     Times in seconds on one clock.
+
+    Parameters
+    ----------
+    hold_switch_id : int or None
+        The hold's switch id.
+    hold_stamp : float or None
+        When the hold was ordered, s.
+    plan_switch_id : int or None
+        The plan's switch id.
+    plan_start : float or None
+        Start of the plan, s.
+    plan_duration : float or None
+        Length of the plan, s.
     """
     if hold_switch_id is None or plan_switch_id is None:
         return False
@@ -175,6 +188,13 @@ def path_times(curve, dt):
     """Sample times of a drawn path: ``start, start + dt, ...`` and the end, s.
 
     At most :data:`MAX_PATH_POINTS` (``dt`` grows for a long trajectory).
+
+    Parameters
+    ----------
+    curve : formation_core.bspline.BSplineCurve
+        The trajectory.
+    dt : float
+        Wanted spacing of the samples, s, positive.
     """
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f'path_dt must be a positive number of seconds, got {dt!r}')
@@ -186,7 +206,13 @@ def path_times(curve, dt):
 
 
 def room_edges(room):
-    """The 12 edges of the room box as 24 points (pairs), m."""
+    """The 12 edges of the room box as 24 points (pairs), m.
+
+    Parameters
+    ----------
+    room : formation_core.model.Room
+        The room, m, world ENU.
+    """
     x0, x1, y0, y1, z0, z1 = room.bounds
     corners = np.array([[x, y, z] for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)])
     # corner index bits: x = 1, y = 2, z = 4; an edge joins corners one bit apart
@@ -342,7 +368,13 @@ def conflict_pairs(placed, radii, half_heights):
 
 
 def keys(specs):
-    """The ``(ns, id)`` keys of ``specs``, as a set."""
+    """The ``(ns, id)`` keys of ``specs``, as a set.
+
+    Parameters
+    ----------
+    specs : iterable of MarkerSpec
+        The marker specs.
+    """
     return {spec.key for spec in specs}
 
 

@@ -35,6 +35,17 @@ def domain_id():
 def request(op, wait=10.0, domain=None, **fields):
     """Send one request to the supervisor and return its answer (a dict with ``ok``).
 
+    Parameters
+    ----------
+    op : str
+        The operation, e.g. ``'status'`` or ``'switch'``.
+    wait : float, optional
+        Time to wait for the answer, s.
+    domain : int, optional
+        ROS domain id of the supervisor; the environment's (:func:`domain_id`) by default.
+    **fields
+        The request's fields.
+
     Raises
     ------
     NoSupervisor

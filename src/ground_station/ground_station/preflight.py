@@ -32,7 +32,15 @@ FLOOR_TOLERANCE = 0.3
 
 @dataclass(frozen=True)
 class Problem:
-    """Why one drone may not take off."""
+    """Why one drone may not take off.
+
+    Attributes
+    ----------
+    drone : str
+        The drone.
+    reason : str
+        Why it may not take off.
+    """
 
     drone: str
     reason: str
@@ -95,7 +103,17 @@ def check_drone(name, state, position, room, min_battery=MIN_BATTERY, min_voltag
 
 def inside(position, room, floor=FLOOR_TOLERANCE):
     """Whether ``position`` (m, world ENU) is in ``room``, up to ``floor`` below its floor
-    (a drone standing on the floor reads a few centimetres under it through UWB noise)."""
+    (a drone standing on the floor reads a few centimetres under it through UWB noise).
+
+    Parameters
+    ----------
+    position : sequence of 3 floats
+        Position, m, world ENU.
+    room : formation_core.model.Room
+        The flight volume.
+    floor : float, optional
+        How far below the floor still counts as inside, m.
+    """
     x, y, z = (float(v) for v in position)
     if not all(math.isfinite(v) for v in (x, y, z)):
         return False
@@ -109,6 +127,25 @@ def check_team(names, states, positions, room, min_battery=MIN_BATTERY, min_volt
 
     ``states`` and ``positions`` (and the ages) are dicts by drone name; a missing entry is
     "none received".
+
+    Parameters
+    ----------
+    names : sequence of str
+        The drones, in team order.
+    states : dict
+        Drone name -> last bridge state (formation_msgs/VehicleState).
+    positions : dict
+        Drone name -> last UWB position, m, world ENU.
+    room : formation_core.model.Room
+        The flight volume.
+    min_battery : float, optional
+        Lowest charge to take off with, percent.
+    min_voltage : float, optional
+        Lowest pack voltage, V; 0: not checked.
+    state_ages, position_ages : dict, optional
+        Drone name -> age of its state and position, s (missing: 0).
+    max_age : float, optional
+        Oldest state or position that counts, s.
     """
     state_ages, position_ages = state_ages or {}, position_ages or {}
     problems = []
@@ -122,5 +159,11 @@ def check_team(names, states, positions, room, min_battery=MIN_BATTERY, min_volt
 
 
 def summary(problems):
-    """One line for the operator: every drone that may not take off and why."""
+    """One line for the operator: every drone that may not take off and why.
+
+    Parameters
+    ----------
+    problems : sequence of Problem
+        The problems of :func:`check_team`.
+    """
     return 'pre-flight check failed: ' + '; '.join(str(p) for p in problems)
