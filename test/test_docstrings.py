@@ -48,9 +48,6 @@ PENDING = {
 # test_excluded_modules_still_needed fails once one of them is complete, so it is removed here
 # and checked from then on.
 TODO = {
-    'ground_station.launch',
-    'ground_station.recording',
-    'ground_station.report',
     'ground_station.show',
     'ground_station.supervisor',
 }

@@ -74,6 +74,11 @@ def sim_port(url):
     """The UDP port of a bridge URL (``udpout:HOST:PORT`` / ``udpin:HOST:PORT``).
 
     Parsed by ``formation_core.mavlink.parse_url`` (``ValueError`` naming a bad URL).
+
+    Parameters
+    ----------
+    url : str
+        The bridge's MAVLink URL.
     """
     from formation_core.mavlink import parse_url    # pymavlink: only when a team is launched
     link = parse_url(url)
@@ -83,7 +88,15 @@ def sim_port(url):
 
 
 def team_values(team, drone=None):
-    """Every team-derived parameter value, by parameter name (None: not given)."""
+    """Every team-derived parameter value, by parameter name (None: not given).
+
+    Parameters
+    ----------
+    team : formation_core.team.Team
+        The team config.
+    drone : str, optional
+        The drone of a per-drone node (rpt_controller): adds its ``drone`` value.
+    """
     forwarded = any(d.position_source != 'vehicle' for d in team.drones)
     values = {
         'drones': team.names,
@@ -114,6 +127,17 @@ def node_parameters(node, team, drone=None, extra=None):
 
     Team-derived values first, then the config's ``parameters.<node>`` section, then
     ``extra`` (what the caller passes on the command line).
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+    team : formation_core.team.Team
+        The team config.
+    drone : str, optional
+        The drone, required for rpt_controller.
+    extra : dict, optional
+        Parameters given by the caller; they win.
     """
     if node not in NODES:
         raise ValueError(f'unknown node {node!r} (known: {", ".join(NODES)})')
@@ -183,7 +207,17 @@ def network_environment(team, environ=None):
 
 def apply_network(team, environ=None, values=None):
     """Set :func:`network_environment` (or ``values``, one it returned) in ``environ``
-    (default ``os.environ``); return ``environ``."""
+    (default ``os.environ``); return ``environ``.
+
+    Parameters
+    ----------
+    team : formation_core.team.Team
+        The team config (its ``network`` section).
+    environ : dict, optional
+        The environment to change; ``os.environ`` by default.
+    values : dict, optional
+        What :func:`network_environment` returned (None values are removed).
+    """
     environ = os.environ if environ is None else environ
     values = network_environment(team, environ) if values is None else values
     for name, value in values.items():
@@ -195,7 +229,19 @@ def apply_network(team, environ=None, values=None):
 
 
 def write_parameters_file(directory, node, parameters, tag=''):
-    """Write ``parameters`` as a ROS 2 parameters file; return its path."""
+    """Write ``parameters`` as a ROS 2 parameters file; return its path.
+
+    Parameters
+    ----------
+    directory : str
+        Where the file goes (created if needed).
+    node : str
+        The node; the file is ``<node>[_<tag>].yaml``.
+    parameters : dict
+        Parameter name -> value.
+    tag : str, optional
+        Suffix of the file name (the drone of a per-drone node).
+    """
     os.makedirs(directory, exist_ok=True)
     path = os.path.join(directory, f'{node}{"_" + tag if tag else ""}.yaml')
     with open(path, 'w', encoding='utf-8') as stream:
@@ -204,7 +250,17 @@ def write_parameters_file(directory, node, parameters, tag=''):
 
 
 def command(node, parameters_file, ros_args=()):
-    """The command that starts ``node``: ``ros2 run`` where it exists, else the executable."""
+    """The command that starts ``node``: ``ros2 run`` where it exists, else the executable.
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+    parameters_file : str
+        Its parameters file.
+    ros_args : sequence of str, optional
+        More ``--ros-args`` arguments.
+    """
     package, name = NODES[node]
     tail = ['--ros-args', '--params-file', parameters_file, *ros_args]
     if shutil.which('ros2'):
@@ -213,7 +269,24 @@ def command(node, parameters_file, ros_args=()):
 
 
 def prepare(node, config, drone=None, output=None, parameters_dir=None, ros_args=()):
-    """Load the config, write the parameters file and return the command to run."""
+    """Load the config, write the parameters file and return the command to run.
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+    config : str or os.PathLike
+        The team config YAML.
+    drone : str, optional
+        The drone, for rpt_controller.
+    output : str, optional
+        Bag directory, for the recorder.
+    parameters_dir : str, optional
+        Where the parameters file goes (default a per-user directory under the temp
+        directory).
+    ros_args : sequence of str, optional
+        More ``--ros-args`` arguments.
+    """
     team = load_team(config)
     extra = {'output': output} if output else {}
     parameters = node_parameters(node, team, drone, extra)
@@ -228,7 +301,17 @@ def prepare(node, config, drone=None, output=None, parameters_dir=None, ros_args
 
 def uwb_remaps(node, team, drone=None):
     """``-r`` arguments that point ``node``'s UWB subscriptions at the config's ``uwb_topic``
-    (only for drones whose topic is not the default ``/<drone>/uwb/pose``)."""
+    (only for drones whose topic is not the default ``/<drone>/uwb/pose``).
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+    team : formation_core.team.Team
+        The team config.
+    drone : str, optional
+        Only this drone's remap (a per-drone node).
+    """
     if node not in UWB_SUBSCRIBERS:
         return []
     remaps = []
@@ -240,6 +323,7 @@ def uwb_remaps(node, team, drone=None):
 
 
 def build_parser():
+    """The ``launch`` parser: ``NODE CONFIG [--drone] [--output] [--params-dir] [--dry-run]``."""
     parser = argparse.ArgumentParser(
         prog='launch', description='Start one ground-station node from the team config.')
     parser.add_argument('node', help=f'one of: {", ".join(NODES)}')
@@ -253,6 +337,17 @@ def build_parser():
 
 
 def main(argv=None):
+    """Start one node from the team config: exec it with its parameters file and network.
+
+    Returns 1 with one line on stderr for a bad config or node, 0 after ``--dry-run`` (the
+    command and environment printed); otherwise the process becomes the node.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments (``--ros-args`` and what follows go to the node);
+        ``sys.argv[1:]`` when None.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args = []
     if '--ros-args' in argv:

@@ -104,7 +104,13 @@ def default_topics(drones=DEFAULT_DRONES):
 
 
 def known_topic(name):
-    """The :class:`TopicSpec` of a topic of :func:`default_topics` (any drone), or ``None``."""
+    """The :class:`TopicSpec` of a topic of :func:`default_topics` (any drone), or ``None``.
+
+    Parameters
+    ----------
+    name : str
+        Absolute topic name, e.g. ``/drone_0/uwb/pose``.
+    """
     parts = name.split('/')
     drones = [parts[1]] if len(parts) > 2 and parts[1] else []
     for spec in default_topics(drones):
@@ -118,7 +124,13 @@ _TYPE = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/(?:msg/)?([A-Z][A-Za-z0-9]*)$')
 
 
 def normalize_type(msgtype):
-    """``pkg/Type`` or ``pkg/msg/Type`` as ``pkg/msg/Type``; ``ValueError`` otherwise."""
+    """``pkg/Type`` or ``pkg/msg/Type`` as ``pkg/msg/Type``; ``ValueError`` otherwise.
+
+    Parameters
+    ----------
+    msgtype : str
+        A ROS message type.
+    """
     match = _TYPE.match(msgtype.strip())
     if not match:
         raise ValueError(f'bad message type {msgtype!r}: expected pkg/msg/Type')
@@ -130,6 +142,11 @@ def parse_topic_entry(entry):
 
     ``QOS`` is one of :data:`QOS_NAMES`; without it the recorder adopts the QoS the topic's
     publishers offer (``auto``). Relative names get a leading ``/``.
+
+    Parameters
+    ----------
+    entry : str
+        ``TOPIC:TYPE[:QOS]``.
 
     Raises
     ------
@@ -153,7 +170,13 @@ def parse_topic_entry(entry):
 
 
 def merge_topics(specs):
-    """Drop repeated topic names (the first entry wins); ``ValueError`` on a type clash."""
+    """Drop repeated topic names (the first entry wins); ``ValueError`` on a type clash.
+
+    Parameters
+    ----------
+    specs : iterable of TopicSpec
+        The topics, in order of precedence.
+    """
     seen = {}
     for spec in specs:
         have = seen.get(spec.name)
@@ -308,7 +331,17 @@ class BagWriter:
         self.counts[name] = 0
 
     def write(self, name, timestamp, data):
-        """Write one CDR payload received on ``name`` at ``timestamp`` (ns)."""
+        """Write one CDR payload received on ``name`` at ``timestamp`` (ns).
+
+        Parameters
+        ----------
+        name : str
+            Topic name (one of the writer's topics).
+        timestamp : int
+            Receive time, ns.
+        data : bytes
+            The CDR payload.
+        """
         self.writer.write(self.connections[name], int(timestamp), data)
         self.counts[name] += 1
 
@@ -318,6 +351,13 @@ class BagWriter:
         The same bag as :meth:`write` for each row; for MCAP (uncompressed) in one go
         (:func:`_write_mcap`), several times cheaper per message: the recorder's drain writes
         everything a subscription holds with one call.
+
+        Parameters
+        ----------
+        name : str
+            Topic name (one of the writer's topics).
+        rows : sequence of (bytes, int)
+            CDR payloads and their receive times, ns, in order.
         """
         if not rows:
             return
@@ -334,10 +374,12 @@ class BagWriter:
 
     @property
     def message_count(self):
+        """Messages written so far, on every topic."""
         return sum(self.counts.values())
 
     @property
     def is_open(self):
+        """True while the bag is open for writing."""
         return self.writer.storage is not None
 
     def flush(self):

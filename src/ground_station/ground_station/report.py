@@ -52,7 +52,25 @@ PLOT_POINTS = 4000
 class Episode:
     """A contiguous stretch where a check failed: ``what`` (e.g. ``horizontal speed``),
     ``who`` (drone or pair), ``source`` (actual, reference, setpoint, separation),
-    ``start``/``end`` (s), and the ``worst`` value against ``limit`` at ``worst_time``."""
+    ``start``/``end`` (s), and the ``worst`` value against ``limit`` at ``worst_time``.
+
+    Attributes
+    ----------
+    what : str
+        The quantity checked, e.g. ``'horizontal speed'``.
+    who : str
+        The drone, or the pair ``'a-b'``.
+    source : str
+        ``'actual'``, ``'reference'``, ``'setpoint'`` or ``'separation'``.
+    start, end : float
+        First and last failing sample, s since the bag start.
+    worst : float
+        Worst value of the stretch (m, m/s or m/s^2).
+    limit : float
+        The limit it is judged against, same unit.
+    worst_time : float
+        When the worst value occurred, s since the bag start.
+    """
 
     what: str
     who: str
@@ -64,6 +82,7 @@ class Episode:
     worst_time: float
 
     def line(self):
+        """The episode as one line of the text summary, with units."""
         relation = '<' if self.source == 'separation' else '>'
         unit = 'm' if self.source == 'separation' else \
             ('m/s' if 'speed' in self.what else 'm/s^2')
@@ -74,7 +93,58 @@ class Episode:
 
 @dataclass
 class Analysis:
-    """Figures of merit of one flight (times in s since the bag start)."""
+    """Figures of merit of one flight (times in s since the bag start).
+
+    Attributes
+    ----------
+    radius, half_height : float
+        Vehicle cylinder checked, m.
+    vehicle_source : str
+        Where the cylinder came from: ``'options'``, the recorded plans, or the default
+        Vehicle().
+    limits : formation_core.model.Limits
+        Speed (m/s) and acceleration (m/s^2) limits checked.
+    tolerance : float
+        Relative slack on the measured speeds and accelerations.
+    airborne_height : float
+        Height at or below which a drone counts as landed, m.
+    grid : numpy.ndarray or None
+        Common time grid of the separation check, s.
+    min_separation_curve : numpy.ndarray or None
+        Minimum horizontal distance of the vertically overlapping airborne pairs on
+        ``grid``, m (inf where none overlap).
+    min_separation : float
+        Its minimum, m.
+    min_pair : tuple of 2 str or None
+        The pair at the minimum.
+    min_time : float
+        Time of the minimum, s.
+    conflicts : list of Episode
+        Stretches where a pair broke the cylinder rule.
+    references : dict
+        Drone -> reference positions at its position samples, m.
+    errors : dict
+        Drone -> reference minus actual position at those samples, m.
+    worst_error : float
+        Largest tracking error inside the formation window, m.
+    worst_error_drone : str
+        Whose it was.
+    worst_error_time : float
+        When, s.
+    worst_reported_error : float
+        Largest tracking error the controllers reported inside the window, m.
+    violations : list of Episode
+        Reference and setpoint stretches beyond the limits.
+    exceedances : list of Episode
+        Measured speed and acceleration stretches beyond the limits (with ``tolerance``).
+    motion : dict
+        Drone -> ``{source: (times, {order: values})}`` for ``actual``, ``reference`` and
+        ``setpoint``.
+    window : tuple of 2 floats
+        The formation window (:func:`formation_window`), s.
+    command_limits : tuple of 2 floats
+        Largest horizontal and vertical setpoint the controllers may send, m/s^2.
+    """
 
     radius: float
     half_height: float
@@ -102,6 +172,7 @@ class Analysis:
 
     @property
     def safety_distance(self):
+        """Horizontal distance below which two overlapping drones conflict: ``2 radius``, m."""
         return 2.0 * self.radius
 
 
@@ -111,6 +182,11 @@ def formation_window(flight):
     Formation flight: tracking errors and measured speeds and accelerations are judged inside
     it. Before it the autopilots take off and after it they land, flying their own profiles,
     which the team's limits do not govern. Without any TrajectorySet, the whole flight.
+
+    Parameters
+    ----------
+    flight : ground_station.flight.Flight
+        The recorded flight.
     """
     if not flight.trajectories:
         return (-math.inf, math.inf)
@@ -132,6 +208,8 @@ def episodes(times, values, limit, what, who, source, below=False):
     limit : float
     what, who, source : str
         Labels copied into every :class:`Episode`.
+    below : bool, optional
+        Look for values below ``limit`` instead of above.
 
     Returns
     -------
@@ -176,6 +254,17 @@ def reference_at(flight, drone, t, derivative=0):
 
     The set in force at ``t`` is the last TrajectorySet received at or before ``t``; it is
     evaluated at ``t - start`` (before its start it holds its first point).
+
+    Parameters
+    ----------
+    flight : ground_station.flight.Flight
+        The recorded flight.
+    drone : str
+        The drone.
+    t : array_like, shape (k,)
+        Times, s since the bag start.
+    derivative : int, optional
+        0 position (m), 1 velocity (m/s), 2 acceleration (m/s^2); world ENU.
     """
     t = np.asarray(t, dtype=float)
     out = np.full((len(t), 3), np.nan)
@@ -415,7 +504,15 @@ def analyze(flight, radius=None, half_height=None, limits=None, tolerance=0.1,
 
 # text --------------------------------------------------------------------------------------
 def summary_dict(flight, analysis):
-    """The summary as plain data (what ``summary.json`` holds)."""
+    """The summary as plain data (what ``summary.json`` holds).
+
+    Parameters
+    ----------
+    flight : ground_station.flight.Flight
+        The recorded flight.
+    analysis : Analysis
+        Its figures (:func:`analyze`).
+    """
     def number(value):
         return None if value is None or not math.isfinite(value) else round(float(value), 6)
     return {
@@ -474,7 +571,15 @@ def _kind_counts(flight):
 
 
 def summary_text(flight, analysis):
-    """The short text summary (a few lines) of a flight report."""
+    """The short text summary (a few lines) of a flight report.
+
+    Parameters
+    ----------
+    flight : ground_station.flight.Flight
+        The recorded flight.
+    analysis : Analysis
+        Its figures (:func:`analyze`).
+    """
     counts = flight.counts
     lines = [f'flight report: {flight.path}']
     state = 'complete' if flight.complete else 'INCOMPLETE (recorder did not close the bag)'
@@ -703,6 +808,17 @@ def write_figures(flight, analysis, directory, drones=None):
 
     ``trajectories.png`` and ``separation.png`` for the team; ``tracking_<drone>.png`` and
     ``motion_<drone>.png`` for each of ``drones`` (default: all) that has actual positions.
+
+    Parameters
+    ----------
+    flight : ground_station.flight.Flight
+        The recorded flight.
+    analysis : Analysis
+        Its figures (:func:`analyze`).
+    directory : str or os.PathLike
+        Where the PNGs go (created if needed).
+    drones : sequence of str, optional
+        Drones that get their own figures; ``ValueError`` for one not in the bag.
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -721,6 +837,17 @@ def make_report(bag, directory, drones=None, **options):
 
     Writes the PNGs of :func:`write_figures`, ``summary.txt`` and ``summary.json``. ``options``
     go to :func:`analyze`. Returns ``(flight, analysis, files)``.
+
+    Parameters
+    ----------
+    bag : str, os.PathLike or ground_station.bag.Bag
+        The bag, or one already open (then it is not closed here).
+    directory : str or os.PathLike
+        Where the report goes.
+    drones : sequence of str, optional
+        Drones that get their own figures (default: all).
+    **options
+        Keyword arguments of :func:`analyze` (vehicle, limits, tolerance, airborne height).
     """
     from ground_station.bag import open_bag
     from ground_station.flight import load_flight
