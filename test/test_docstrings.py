@@ -38,19 +38,12 @@ SRC = TOP / 'src'
 # Modules being rewritten on another branch (issue 17, the one separation rule and plan check):
 # not edited on this branch, so not checked yet. orca_planner.checks, rewritten there too, is
 # complete already and is checked. After that branch is merged, remove these entries;
-# test_excluded_modules_still_needed fails once an entry is complete or gone.
+# test_pending_modules_still_pending fails once an entry is complete or gone.
 PENDING = {
     'formation_core.separation',
     'spline_smoother.check',
 }
 
-# Modules whose docstrings are not complete yet (issue 17): each one left is a known gap, and
-# test_excluded_modules_still_needed fails once one of them is complete, so it is removed here
-# and checked from then on.
-TODO = {
-    'ground_station.show',
-    'ground_station.supervisor',
-}
 
 _SECTION = re.compile(r'^(?P<indent>[ \t]*)(?P<title>[A-Z][A-Za-z ]*)\n(?P=indent)-{3,}[ \t]*$',
                       re.MULTILINE)
@@ -333,17 +326,16 @@ def test_checker_reports_missing():
     assert problems == ['m:documented: missing parameters y', 'm:bare: no docstring']
 
 
-@pytest.mark.parametrize('module_name', [m for m in MODULES if m not in PENDING | TODO])
+@pytest.mark.parametrize('module_name', [m for m in MODULES if m not in PENDING])
 def test_docstrings(module_name):
     problems = problems_of(module_name)
     assert not problems, 'undocumented definitions:\n' + '\n'.join(problems)
 
 
-@pytest.mark.parametrize('module_name, where', [(m, 'PENDING') for m in sorted(PENDING)]
-                         + [(m, 'TODO') for m in sorted(TODO)])
-def test_excluded_modules_still_needed(module_name, where):
+@pytest.mark.parametrize('module_name', sorted(PENDING))
+def test_pending_modules_still_pending(module_name):
     # an exclusion that is no longer needed is removed, so the module is checked again
     if module_name not in MODULES:
-        pytest.fail(f'{module_name} is no longer a pure module: remove it from {where}')
+        pytest.fail(f'{module_name} is no longer a pure module: remove it from PENDING')
     if not problems_of(module_name):
-        pytest.fail(f'{module_name} is fully documented now: remove it from {where}')
+        pytest.fail(f'{module_name} is fully documented now: remove it from PENDING')

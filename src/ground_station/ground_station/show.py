@@ -55,7 +55,25 @@ class PreflightError(ShowError):
 
 @dataclass
 class StepResult:
-    """One switch of the show."""
+    """One switch of the show.
+
+    Attributes
+    ----------
+    pattern : str
+        The step's pattern name.
+    accepted : bool
+        The switch was accepted.
+    message : str
+        pattern_server's answer.
+    switch_id : int
+        Id of the switch (0: refused before one was given).
+    duration : float
+        Planned length of the switch, s.
+    min_separation : float
+        Planned minimum horizontal separation, m.
+    flown : bool
+        The switch was flown to its end.
+    """
 
     pattern: str
     accepted: bool
@@ -68,7 +86,23 @@ class StepResult:
 
 @dataclass
 class ShowResult:
-    """What the show did."""
+    """What the show did.
+
+    Attributes
+    ----------
+    run_dir : pathlib.Path
+        The run's directory (``<runs_dir>/<timestamp>``).
+    bag : pathlib.Path
+        The recorded bag.
+    steps : list of StepResult
+        The switches, in order.
+    report : str
+        The report's text summary (empty when none was made).
+    error : str
+        Why the run stopped early; empty when it did not.
+    refused : bool
+        The pre-flight check refused the flight: nothing took off.
+    """
 
     run_dir: Path
     bag: Path
@@ -108,6 +142,8 @@ class Show:
         (``rpt_controller_drone_3``). The show still waits for them over DDS.
 
     :class:`Fly` is the same run on a real team: no simulator, a pre-flight check.
+    settle : float
+        Time to wait after a switch's trajectories end before the next step, s.
     """
 
     #: the prefix of the progress lines
@@ -153,7 +189,13 @@ class Show:
     # processes -------------------------------------------------------------------------
     @staticmethod
     def script(node):
-        """``$FORMATION_ROOT/scripts/<node>``, the node's run script (it may be missing)."""
+        """``$FORMATION_ROOT/scripts/<node>``, the node's run script (it may be missing).
+
+        Parameters
+        ----------
+        node : str
+            Node name.
+        """
         return Path(os.environ.get('FORMATION_ROOT', '.')) / 'scripts' / node
 
     def command(self, node, drone, parameters):
@@ -162,6 +204,15 @@ class Show:
         Without an executable run script (installed without the repository), the command
         the script would end in, from the same launch layer (:func:`ground_station.launch.
         prepare`); :meth:`start_processes` says which one each process got.
+
+        Parameters
+        ----------
+        node : str
+            Node name.
+        drone : str or None
+            Its drone, for a per-drone node.
+        parameters : str
+            Directory for the parameters file (launch layer only).
         """
         from ground_station.launch import prepare
         script = self.script(node)
@@ -185,9 +236,23 @@ class Show:
 
     @staticmethod
     def label(node, drone):
+        """The process label of ``node``: ``<node>_<drone>`` for a per-drone node, else the
+        node.
+
+        Parameters
+        ----------
+        node : str
+            Node name.
+        drone : str or None
+            Its drone.
+        """
         return f'{node}_{drone}' if drone else node
 
     def start_processes(self):
+        """Start every node of :meth:`nodes` not skipped, each logging to ``<run_dir>/logs``.
+
+        The config's network section is applied to this process and its children first.
+        """
         from formation_testing.processes import ProcessGroup
         from ground_station.launch import apply_network
         # the config's network section: this process's own ROS session and every child
@@ -228,6 +293,9 @@ class Show:
                  f'their scripts/ run script (logs in {logs})')
 
     def check_processes(self):
+        """Raise :class:`ShowError` when a node process has exited (a viewer's exit is only
+        reported).
+        """
         dead = [label for label, p in self.named.items() if p.poll() is not None]
         for label in [label for label in dead if label in VIEWERS]:
             # a view of the team only: its end must not end a flight (said once)
@@ -281,6 +349,9 @@ class Show:
 
     # ROS side --------------------------------------------------------------------------
     def connect(self):
+        """Open the ROS session: subscriptions to every drone's vehicle state, ground truth
+        and the trajectories.
+        """
         from formation_msgs.msg import TeamHealth, TrajectorySet, VehicleState
         from formation_testing.harness import RosHarness
         from nav_msgs.msg import Odometry
@@ -306,6 +377,19 @@ class Show:
         self.health = self.ros.collect(TeamHealth, topics.HEALTH, LATCHED)
 
     def wait(self, predicate, timeout, what):
+        """Spin until ``predicate()`` holds, checking the node processes every second.
+
+        :class:`ShowError` after ``timeout`` s, or when a node exits.
+
+        Parameters
+        ----------
+        predicate : callable
+            Called without arguments; True ends the wait.
+        timeout : float
+            Longest wait, s.
+        what : str
+            What is waited for, for the error message.
+        """
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.ros.spin_until(predicate, timeout=min(1.0, deadline - time.monotonic())):
@@ -314,6 +398,19 @@ class Show:
         raise ShowError(f'timed out after {timeout:.0f} s waiting for {what}')
 
     def call(self, srv_type, name, request, timeout):
+        """Call a ROS service; :class:`ShowError` when it does not answer.
+
+        Parameters
+        ----------
+        srv_type : type
+            The service type.
+        name : str
+            The service name.
+        request : object
+            The request message.
+        timeout : float
+            Longest wait for the answer, s.
+        """
         try:
             return self.ros.call(srv_type, name, request, timeout=timeout)
         except AssertionError as error:
@@ -340,6 +437,9 @@ class Show:
                   'the supervisor to report every drone healthy')
 
     def take_off(self):
+        """Take the team off to ``altitude`` and wait until every drone hovers accepting
+        setpoints.
+        """
         from formation_msgs.msg import VehicleState
         from formation_msgs.srv import TeamTakeoff
         self.before_takeoff()
@@ -355,7 +455,13 @@ class Show:
         self.say(f'{self.name}: team airborne at {self.altitude:.1f} m')
 
     def request(self, step):
-        """The SwitchFormation request of a show step ``NAME[:key=value,...]``."""
+        """The SwitchFormation request of a show step ``NAME[:key=value,...]``.
+
+        Parameters
+        ----------
+        step : str
+            The step, e.g. ``'circle:scale=1.2'`` (angles in degrees, lengths in m).
+        """
         from formation_msgs.srv import SwitchFormation
         from geometry_msgs.msg import Point
         from ground_station.commands.plan import parse_pattern
@@ -372,6 +478,14 @@ class Show:
         return request
 
     def switch(self, step):
+        """Ask for the switch of ``step`` and wait until it is flown; returns its
+        :class:`StepResult`.
+
+        Parameters
+        ----------
+        step : str
+            The step, ``NAME[:key=value,...]``.
+        """
         from formation_msgs.srv import SwitchFormation
         pattern = step.partition(':')[0]
         request = self.request(step)
@@ -394,6 +508,7 @@ class Show:
         return step
 
     def land(self):
+        """Land the team, wait until every drone is on the ground, then disarm each."""
         from formation_msgs.msg import VehicleState
         from formation_msgs.srv import TeamCommand
         from std_srvs.srv import SetBool
@@ -410,6 +525,12 @@ class Show:
 
     # the whole show ----------------------------------------------------------------------
     def run(self):
+        """Run the show: start the nodes, take off, switch through ``sequence``, land, report.
+
+        Returns the :class:`ShowResult`; a :class:`ShowError` on the way ends the run early
+        (in ``error``). The nodes are stopped whatever happens; the report is written
+        unless the pre-flight check refused the flight.
+        """
         from ground_station.report import make_report
         result = ShowResult(self.run_dir, self.run_dir / 'flight')
         try:
@@ -491,6 +612,9 @@ class Fly(Show):
         self._init(runs_dir, altitude, sequence, say, settle, skip)
 
     def connect(self):
+        """The show's ROS session, plus each drone's UWB pose and the arrival times of its
+        vehicle states (for the pre-flight check).
+        """
         from formation_msgs.msg import VehicleState
         from geometry_msgs.msg import PoseStamped
         from rclpy.qos import qos_profile_sensor_data

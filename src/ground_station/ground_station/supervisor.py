@@ -98,7 +98,31 @@ class WatchdogConfig:
 
 @dataclass
 class VehicleReport:
-    """What the bridge last said about one vehicle (VehicleState, converted)."""
+    """What the bridge last said about one vehicle (VehicleState, converted).
+
+    Attributes
+    ----------
+    connected : bool
+        A heartbeat arrived within the link-loss timeout.
+    armed : bool
+        The vehicle is armed.
+    mode : str
+        Its flight mode name.
+    landed_state : int
+        ``LANDED_STATE_*`` of formation_msgs/VehicleState.
+    accepting : bool
+        The bridge forwards acceleration setpoints now.
+    ready : bool
+        The bridge would arm it now.
+    not_ready_reason : str
+        Why not; empty when ready.
+    battery_voltage : float
+        Pack voltage, V; NaN when unknown.
+    battery_remaining : int
+        Charge, percent; -1 when unknown.
+    message : str
+        The bridge's last notable event.
+    """
 
     connected: bool = False
     armed: bool = False
@@ -114,7 +138,27 @@ class VehicleReport:
 
 @dataclass
 class TrackingReport:
-    """What the controller last said (TrackingStatus, converted)."""
+    """What the controller last said (TrackingStatus, converted).
+
+    Attributes
+    ----------
+    state : int
+        ``STATE_*`` of formation_msgs/TrackingStatus.
+    switch_id : int
+        Switch of the trajectory being tracked (0: none).
+    error : float
+        Norm of the position error, m.
+    s_dot : float
+        Virtual-time rate (1: real time).
+    stale_pose : bool
+        The controller's pose is stale or invalid.
+    acting : bool
+        The vehicle acts on the controller's setpoints.
+    hold_id : int
+        The newest team hold the controller obeys (0: none).
+    refused_switch_id : int
+        The last trajectory the controller refused to fly (0: none).
+    """
 
     state: int = 0
     switch_id: int = 0
@@ -128,7 +172,24 @@ class TrackingReport:
 
 @dataclass
 class DroneRecord:
-    """Everything heard about one drone, with the receipt times (s; None: never)."""
+    """Everything heard about one drone, with the receipt times (s; None: never).
+
+    Attributes
+    ----------
+    name : str
+        The drone.
+    tracking_time, pose_time, odom_time, state_time : float or None
+        Receipt time of its last TrackingStatus, UWB pose, MAVLink odometry and
+        VehicleState, s.
+    tracking : TrackingReport or None
+        Its last tracking status.
+    vehicle : VehicleReport or None
+        Its last vehicle state.
+    position : numpy.ndarray, shape (3,), or None
+        Its last UWB position, m, world ENU.
+    recent : list of (float, numpy.ndarray)
+        The poses of the last second (receipt time s, position m), for a robust position.
+    """
 
     name: str
     tracking_time: float = None
@@ -142,7 +203,13 @@ class DroneRecord:
     recent: list = field(default_factory=list)
 
     def robust_position(self, window=0.5):
-        """Per-axis median of the poses of the last ``window`` s (None: no pose)."""
+        """Per-axis median of the poses of the last ``window`` s (None: no pose).
+
+        Parameters
+        ----------
+        window : float, optional
+            Length of the window before the newest pose, s.
+        """
         if not self.recent:
             return None if self.position is None else np.array(self.position)
         newest = self.recent[-1][0]
@@ -152,7 +219,27 @@ class DroneRecord:
 
 @dataclass(frozen=True)
 class Health:
-    """One drone's health at one instant (the fields of formation_msgs/DroneHealth)."""
+    """One drone's health at one instant (the fields of formation_msgs/DroneHealth).
+
+    Attributes
+    ----------
+    drone : str
+        The drone.
+    healthy : bool
+        Every stream is alive and the link is up.
+    controller_ok : bool
+        Its TrackingStatus arrives within ``controller_timeout``.
+    pose_ok : bool
+        Its UWB pose arrives within ``pose_timeout`` and the controller finds it fresh.
+    link_ok : bool
+        The bridge reports the link up and its telemetry is within ``link_timeout``.
+    flying : bool
+        The autopilot reports it in the air (or taking off or landing).
+    controller_age, pose_age, link_age, state_age : float
+        Seconds since the last message of each stream (inf: never heard).
+    problem : str
+        What is wrong, one line; empty when healthy.
+    """
 
     drone: str
     healthy: bool
@@ -169,7 +256,21 @@ class Health:
 
 @dataclass(frozen=True)
 class HoldOrder:
-    """A team hold to publish (the fields of formation_msgs/TeamHold but the mode)."""
+    """A team hold to publish (the fields of formation_msgs/TeamHold but the mode).
+
+    Attributes
+    ----------
+    hold_id : int
+        Id of the hold, increasing.
+    stamp : float
+        When it is ordered, s.
+    switch_id : int
+        Every switch up to this one is stopped or cancelled.
+    reason : str
+        Why, one line.
+    drones : tuple of str
+        The drones that caused it (empty: the team).
+    """
 
     hold_id: int
     stamp: float
@@ -180,7 +281,27 @@ class HoldOrder:
 
 @dataclass
 class PlanRecord:
-    """A switch the supervisor knows of."""
+    """A switch the supervisor knows of.
+
+    Attributes
+    ----------
+    switch_id : int
+        The switch.
+    pattern : str
+        Its pattern name.
+    goals_time : float or None
+        When its goals were first heard of, s.
+    start : float or None
+        Start time of its trajectories, s.
+    duration : float or None
+        Their length, s.
+    min_separation : float
+        Planned minimum horizontal separation, m.
+    first_points : dict or None
+        Drone -> first point of its trajectory, m, world ENU.
+    refused : str
+        Why the plan gate refused its trajectories; empty when it did not.
+    """
 
     switch_id: int
     pattern: str = ''
@@ -228,11 +349,33 @@ class Watchdog:
         return self.drones.get(name)
 
     def on_tracking(self, name, now, report):
+        """A TrackingStatus of drone ``name`` arrived (ignored for a drone not in the team).
+
+        Parameters
+        ----------
+        name : str
+            The drone.
+        now : float
+            Receipt time, s.
+        report : TrackingReport
+            The status.
+        """
         record = self._record(name)
         if record is not None:
             record.tracking_time, record.tracking = now, report
 
     def on_pose(self, name, now, position):
+        """A UWB position of drone ``name`` arrived (a non-finite one is ignored).
+
+        Parameters
+        ----------
+        name : str
+            The drone.
+        now : float
+            Receipt time, s.
+        position : array_like, shape (3,)
+            Position, m, world ENU.
+        """
         record = self._record(name)
         position = np.asarray(position, dtype=float)
         if record is None or not np.all(np.isfinite(position)):
@@ -243,29 +386,72 @@ class Watchdog:
             record.recent.pop(0)
 
     def on_odom(self, name, now):
+        """The bridge's telemetry (MAVLink odometry) of drone ``name`` arrived.
+
+        Parameters
+        ----------
+        name : str
+            The drone.
+        now : float
+            Receipt time, s.
+        """
         record = self._record(name)
         if record is not None:
             record.odom_time = now
 
     def on_vehicle_state(self, name, now, report):
+        """A VehicleState of drone ``name`` arrived.
+
+        Parameters
+        ----------
+        name : str
+            The drone.
+        now : float
+            Receipt time, s.
+        report : VehicleReport
+            The state.
+        """
         record = self._record(name)
         if record is not None:
             record.state_time, record.vehicle = now, report
 
     def plan(self, switch_id):
-        """The :class:`PlanRecord` of ``switch_id`` (made when first heard of)."""
+        """The :class:`PlanRecord` of ``switch_id`` (made when first heard of).
+
+        Parameters
+        ----------
+        switch_id : int
+            The switch.
+        """
         switch_id = int(switch_id)
         if switch_id not in self.plans:
             self.plans[switch_id] = PlanRecord(switch_id)
         return self.plans[switch_id]
 
     def on_goals(self, switch_id, now, pattern=''):
+        """The goals of a switch arrived (the first time counts).
+
+        Parameters
+        ----------
+        switch_id : int
+            The switch.
+        now : float
+            Receipt time, s.
+        pattern : str, optional
+            Its pattern name.
+        """
         plan = self.plan(switch_id)
         plan.goals_time = now if plan.goals_time is None else plan.goals_time
         plan.pattern = pattern or plan.pattern
 
     def on_switch_id(self, switch_id):
-        """A switch id seen anywhere (plan status, tracking): holds must cover it."""
+        """A switch id seen anywhere (plan status, tracking): holds must cover it.
+
+        Parameters
+        ----------
+        switch_id : int
+            The switch id (0: none, ignored).
+        """
         if switch_id:
             self.plan(switch_id)
 
@@ -274,7 +460,22 @@ class Watchdog:
         """A trajectory set arrived; returns the :class:`HoldOrder` if the plan gate refuses
         it, else None.
 
-        ``first_points``: drone -> first point of its trajectory (m).
+        Parameters
+        ----------
+        switch_id : int
+            The switch the set answers.
+        now : float
+            Receipt time, s.
+        start : float
+            Start time of the set, s.
+        duration : float
+            Its length, s.
+        first_points : dict
+            Drone -> first point of its trajectory, m, world ENU.
+        pattern : str, optional
+            Its pattern name.
+        min_separation : float, optional
+            Planned minimum horizontal separation, m.
         """
         plan = self.plan(switch_id)
         new = plan.first_points is None
@@ -294,11 +495,23 @@ class Watchdog:
 
     # judgement -----------------------------------------------------------------------------
     def covered(self, switch_id):
-        """True when a hold already stopped or cancelled ``switch_id``."""
+        """True when a hold already stopped or cancelled ``switch_id``.
+
+        Parameters
+        ----------
+        switch_id : int
+            The switch.
+        """
         return self.last_hold is not None and switch_id <= self.last_hold.switch_id
 
     def gate(self, plan):
-        """Why the trajectory set of ``plan`` must not be flown, or None."""
+        """Why the trajectory set of ``plan`` must not be flown, or None.
+
+        Parameters
+        ----------
+        plan : PlanRecord
+            The switch whose trajectories arrived.
+        """
         missing = [n for n in self.names if n not in plan.first_points]
         if missing:
             return f'no trajectory for {", ".join(missing)}'
@@ -341,7 +554,15 @@ class Watchdog:
             or vehicle.accepting
 
     def judge(self, name, now):
-        """The :class:`Health` of drone ``name`` at ``now``."""
+        """The :class:`Health` of drone ``name`` at ``now``.
+
+        Parameters
+        ----------
+        name : str
+            The drone.
+        now : float
+            Current time, s.
+        """
         config = self.config
         record = self.drones[name]
         in_grace = now - self.started < config.grace
@@ -392,7 +613,13 @@ class Watchdog:
                       controller_age, pose_age, link_age, state_age, problem)
 
     def update(self, now):
-        """Judge every drone at ``now``; return the :class:`HoldOrder` to publish, or None."""
+        """Judge every drone at ``now``; return the :class:`HoldOrder` to publish, or None.
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
         self.health = {name: self.judge(name, now) for name in self.names}
         in_grace = now - self.started < self.config.grace
         flying = self.flying()
@@ -431,7 +658,17 @@ class Watchdog:
         return '; '.join(f'{n}: {self.health[n].problem}' for n in names)
 
     def order(self, now, reason, drones=()):
-        """Make the next :class:`HoldOrder`, covering every switch heard of so far."""
+        """Make the next :class:`HoldOrder`, covering every switch heard of so far.
+
+        Parameters
+        ----------
+        now : float
+            Time of the hold, s.
+        reason : str
+            Why, one line.
+        drones : iterable of str, optional
+            The drones that caused it.
+        """
         self.hold_id += 1
         self.last_hold = HoldOrder(self.hold_id, float(now), self.newest_switch(), reason,
                                    tuple(drones))
@@ -458,6 +695,8 @@ def stacked_pairs(positions, names, radius, clearance=0.0):
     radius : float
         Vehicle radius, m: two drones closer than ``2 * radius + clearance`` horizontally
         share a column.
+    clearance : float, optional
+        Extra horizontal distance that still counts as sharing a column, m.
 
     Returns
     -------
