@@ -65,10 +65,8 @@ def positive(name, value, unit=''):
 
     Parameters
     ----------
-    name, value : str, object
-        The argument's name (for the message) and its value.
-    unit : str, optional
-        Appended to the rule in the message (e.g. ``' (s)'``).
+    name, value, unit
+        As :func:`number`.
     """
     return _real(name, value, lambda v: v > 0.0, 'positive and finite', unit)
 
@@ -78,10 +76,8 @@ def non_negative(name, value, unit=''):
 
     Parameters
     ----------
-    name, value : str, object
-        The argument's name (for the message) and its value.
-    unit : str, optional
-        Appended to the rule in the message (e.g. ``' (s)'``).
+    name, value, unit
+        As :func:`number`.
     """
     return _real(name, value, lambda v: v >= 0.0, 'non-negative and finite', unit)
 
@@ -91,12 +87,10 @@ def in_range(name, value, low, high, unit=''):
 
     Parameters
     ----------
-    name, value : str, object
-        The argument's name (for the message) and its value.
+    name, value, unit
+        As :func:`number`.
     low, high : float
         The closed interval the value must lie in.
-    unit : str, optional
-        Appended to the rule in the message (e.g. ``' (s)'``).
     """
     return _real(name, value, lambda v: low <= v <= high, f'in [{low}, {high}]', unit)
 

@@ -510,20 +510,8 @@ def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, 
 
     Parameters
     ----------
-    starts, goals : array_like, shape (n, 3)
-        Current positions and assigned goals, m, world ENU.
-    radius : float
-        Cylinder radius r of every drone, m.
-    half_height : float
-        Cylinder half-height h (downwash), m.
-    v_h, v_v : float
-        Horizontal speed norm and vertical speed limits, m/s.
-    dt : float
-        Planner step and sample spacing, s.
-    tau : float
-        Time horizon of the velocity obstacles, s.
-    seed : int
-        Seed of the preferred-velocity perturbation.
+    starts, goals, radius, half_height, v_h, v_v, dt, tau, seed
+        As :func:`plan` (m, m/s, s, world ENU).
     time_limit : float, optional
         Plan time allowed, s (default ``3 T + 30`` with T the straight-line time).
     arrival_time : float

@@ -54,14 +54,9 @@ def check_design(omega_n, zeta, eps, k_i):
 
     Parameters
     ----------
-    omega_n : float
-        Natural frequency, rad/s.
-    zeta : float
-        Damping ratio.
-    eps : float
-        Settling-time scale.
-    k_i : float
-        Integral pole, rad/s.
+    omega_n, zeta, eps, k_i : float
+        The design, as :func:`gains`: natural frequency (rad/s), damping ratio,
+        settling-time scale and integral pole (rad/s).
     """
     for name, value in (('omega_n', omega_n), ('zeta', zeta), ('eps', eps), ('k_i', k_i)):
         positive(name, value)
@@ -122,14 +117,9 @@ def characteristic_polynomial(omega_n, zeta, eps, k_i):
 
     Parameters
     ----------
-    omega_n : float
-        Natural frequency, rad/s.
-    zeta : float
-        Damping ratio.
-    eps : float
-        Settling-time scale (the paper flies ``eps = 1``).
-    k_i : float
-        Integral pole, rad/s.
+    omega_n, zeta, eps, k_i : float
+        The design, as :func:`gains`: natural frequency (rad/s), damping ratio,
+        settling-time scale and integral pole (rad/s).
 
     Returns
     -------
@@ -147,14 +137,9 @@ def desired_poles(omega_n, zeta, eps, k_i):
 
     Parameters
     ----------
-    omega_n : float
-        Natural frequency, rad/s.
-    zeta : float
-        Damping ratio.
-    eps : float
-        Settling-time scale; the poles are divided by it.
-    k_i : float
-        Integral pole, rad/s.
+    omega_n, zeta, eps, k_i : float
+        The design, as :func:`gains`: natural frequency (rad/s), damping ratio,
+        settling-time scale and integral pole (rad/s).
     """
     check_design(omega_n, zeta, eps, k_i)
     pair = np.roots([1.0, 2.0 * zeta * omega_n, omega_n ** 2]).astype(complex)
@@ -262,14 +247,9 @@ def discrete_gains(omega_n, zeta, eps, k_i, dt):
 
     Parameters
     ----------
-    omega_n : float
-        Natural frequency, rad/s.
-    zeta : float
-        Damping ratio.
-    eps : float
-        Settling-time scale.
-    k_i : float
-        Integral pole, rad/s.
+    omega_n, zeta, eps, k_i : float
+        The design, as :func:`gains`: natural frequency (rad/s), damping ratio,
+        settling-time scale and integral pole (rad/s).
     dt : float
         Sample time, s.
 
@@ -298,14 +278,9 @@ def loop_transfer(omega_n, zeta, eps, k_i, inner_lag=0.0):
 
     Parameters
     ----------
-    omega_n : float
-        Natural frequency, rad/s.
-    zeta : float
-        Damping ratio.
-    eps : float
-        Settling-time scale.
-    k_i : float
-        Integral pole, rad/s.
+    omega_n, zeta, eps, k_i : float
+        The design, as :func:`gains`: natural frequency (rad/s), damping ratio,
+        settling-time scale and integral pole (rad/s).
     inner_lag : float, optional
         Inner-loop time constant ``tau``, s, non-negative (0: no inner loop).
 
@@ -403,14 +378,9 @@ def discrete_loop(omega_n, zeta, eps, k_i, dt, inner_lag=0.0, estimator_gain=Non
         :class:`rpt_controller.estimator.PoseFilter` does when given the commands).
     delay_steps : int
         Whole samples of transport delay between the plant and the controller.
-    omega_n : float
-        Natural frequency, rad/s.
-    zeta : float
-        Damping ratio.
-    eps : float
-        Settling-time scale.
-    k_i : float
-        Integral pole, rad/s.
+    omega_n, zeta, eps, k_i : float
+        The design, as :func:`gains`: natural frequency (rad/s), damping ratio,
+        settling-time scale and integral pole (rad/s).
 
     Returns
     -------

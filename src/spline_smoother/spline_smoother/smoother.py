@@ -503,12 +503,8 @@ def actuator_implied(limits, actuator, gravity=GRAVITY):
 
     Parameters
     ----------
-    limits : formation_core.model.Limits
-        Horizontal and vertical speed (m/s) and acceleration (m/s^2) limits.
-    actuator : formation_core.flatness.ActuatorLimits
-        Tilt (rad) and specific thrust (m/s^2) limits of the airframe.
-    gravity : float, optional
-        Gravitational acceleration, m/s^2.
+    limits, actuator, gravity
+        As :func:`actuator_caps`.
     """
     return actuator_caps(limits, actuator, gravity) == (limits.a_h, limits.a_v)
 

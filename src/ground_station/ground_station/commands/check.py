@@ -187,13 +187,11 @@ def run(args):
     """``formation check``: check a plan file: print its report; exit status 0 when the plan is
     safe, 1 when not.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: PLAN (the plan file), ``dt`` (s), ``room``, ``require_hover`` and
+        ``json``.
     """
     plan = read_plan(args.plan)
     if not math.isfinite(args.dt) or args.dt <= 0:

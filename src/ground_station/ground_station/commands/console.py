@@ -22,13 +22,10 @@ def run(args):
     """``formation console``: serve the operator console of a team config until interrupted;
     returns 0.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``config`` (team config YAML), ``host`` and ``port`` (0..65535).
     """
     import asyncio
 

@@ -41,13 +41,12 @@ def run(args):
     """``formation fly``: fly a real team through its patterns and print the report; returns 0
     when every switch flew.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``config``, ``runs_dir``, ``altitude`` (m), ``sequence``,
+        ``min_battery`` (percent), ``min_voltage`` (V), ``preflight_timeout`` (s) and
+        ``skip``.
     """
     from ground_station.show import Fly, ShowError
     try:

@@ -19,13 +19,10 @@ def add_arguments(parser):
 def run(args):
     """``formation hold``: ask the supervisor for a team hold; returns 0 when it complied.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``reason``, ``timeout`` and ``discovery`` (s).
     """
     from ground_station.commands._team import run_team_command
     return run_team_command('hold', args, reason=args.reason)

@@ -21,13 +21,11 @@ def add_arguments(parser):
 def run(args):
     """``formation land``: ask the supervisor to land the team; returns 0 when it complied.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``reason``, ``config`` (for landing through the bridge without a
+        supervisor), ``timeout`` and ``discovery`` (s).
     """
     from ground_station.commands._team import run_team_command
     return run_team_command('land', args, reason=args.reason)

@@ -22,13 +22,10 @@ def add_arguments(parser):
 def run(args):
     """``formation patterns``: list pattern_server's patterns; returns 0.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``timeout``: how long to wait for pattern_server, s.
     """
     from formation_testing.harness import RosHarness
     with RosHarness() as ros:

@@ -263,13 +263,12 @@ def nominal_paths(starts, goals, names, args):
 def run(args):
     """``formation plan``: plan a switch offline and write the plan file; returns 0.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: the starts and goals (CSV files or patterns), ``drones``,
+        ``assign``, the vehicle (m), the limits (m/s, m/s^2), ``room``, ``dt`` (s),
+        ``seed``, ``out`` and ``progress``.
     """
     from spline_smoother.smoother import SmoothingError, smooth_plan
 

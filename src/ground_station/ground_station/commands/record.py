@@ -56,13 +56,11 @@ def run(args):
     """``formation record``: record the team to a bag until interrupted or ``--duration``; returns
     0.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``output``, ``storage``, ``drones`` or ``team``, ``topic`` entries,
+        ``no_default_topics``, ``duration`` and ``flush_period`` (s).
     """
     import rclpy
     from rclpy.exceptions import ParameterException

@@ -153,13 +153,11 @@ def armed_drones(discovery):
 def run(args):
     """``formation replay``: replay a bag into a ROS domain; returns 0.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: the bag, ``rate``, ``topics``, ``loop``, ``start``, ``duration``
+        and ``delay`` (s), ``clock``, ``domain``, ``live`` and ``discovery`` (s).
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions

@@ -40,13 +40,11 @@ def add_arguments(parser):
 def run(args):
     """``formation report``: write a bag's flight report and print its summary; returns 0.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: the bag, ``output``, the vehicle (m), ``team``, ``tolerance``,
+        ``airborne_height`` (m) and ``drones``.
     """
     from ground_station.bag import open_bag
     from ground_station.report import make_report

@@ -44,13 +44,11 @@ def run(args):
     """``formation show``: run the simulated show and print the report; returns 0 when every
     switch flew.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``config``, ``runs_dir``, ``altitude`` (m), ``sequence`` and
+        ``skip``.
     """
     from ground_station.show import Show, ShowError
     try:

@@ -246,13 +246,10 @@ def run(args):
     """``formation status``: print the team status (from the supervisor, else from ROS topics);
     returns 0.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``config``, ``wait`` (s) and ``ros``.
     """
     from ground_station.operator import NoSupervisor, request
     configured = []

@@ -145,13 +145,12 @@ def run(args):
     """``formation switch``: ask for a formation switch and print the answer; returns 0 when
     accepted.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: the pattern, ``polygon``, ``scale``, ``center`` (m), ``yaw``,
+        ``tilt`` and ``angle`` (deg), ``assign``, ``arrival_time``, ``duration`` and
+        ``timeout`` (s).
     """
     answer = switch_answer(args)
     if not answer['ok']:

@@ -40,13 +40,10 @@ def fields(args):
 def run(args):
     """``formation takeoff``: ask the supervisor to take the team off; returns 0 when it complied.
 
-    Errors are raised as ``CommandError`` (or ``ValueError``/``OSError``), which
-    :func:`ground_station.cli.main` prints on one line with exit status 1.
-
     Parameters
     ----------
     args : argparse.Namespace
-        The options of :func:`add_arguments`.
+        Parsed options: ``height`` (m), ``stagger``, ``timeout`` and ``discovery`` (s).
     """
     from ground_station.commands._team import run_team_command
     return run_team_command('takeoff', args, **fields(args))
