@@ -11,7 +11,8 @@ modules are found by walking ``src/``, so a new module is covered without editin
 
 Rules:
 
-- functions, classes, methods, static and class methods and properties need a docstring;
+- functions (decorated ones too: numba dispatchers, pytest fixtures), classes, methods, static
+  and class methods and properties need a docstring;
 - every parameter but ``self``/``cls`` is named in ``Parameters``; ``*args``/``**kwargs`` may be
   written with or without their stars;
 - a class documents its ``__init__`` parameters in its own docstring (numpydoc) or in the
@@ -271,6 +272,12 @@ def problems_of(module_name):
             _check_class(obj, label, problems)
         elif inspect.isfunction(obj):
             _check_function(obj, label, problems)
+        elif callable(obj):
+            # a decorated function: a numba dispatcher (py_func), a pytest fixture or a
+            # functools.wraps wrapper (__wrapped__)
+            inner = getattr(obj, 'py_func', None) or inspect.unwrap(obj)
+            if inspect.isfunction(inner):
+                _check_function(inner, label, problems)
     return problems
 
 

@@ -127,6 +127,9 @@ _STDERR_KEY = pytest.StashKey[object]()
 
 @pytest.fixture
 def ros():
+    """Fixture: a :class:`~formation_testing.harness.RosHarness` (its own rclpy context), closed
+    after the test.
+    """
     harness = RosHarness()
     try:
         yield harness
@@ -136,6 +139,9 @@ def ros():
 
 @pytest.fixture
 def processes():
+    """Fixture: a :class:`~formation_testing.processes.ProcessGroup`; every process still running
+    is stopped after the test.
+    """
     group = ProcessGroup()
     try:
         yield group
@@ -145,4 +151,5 @@ def processes():
 
 @pytest.fixture
 def udp_port():
+    """Fixture: a UDP port on 127.0.0.1 that nothing is bound to when the test starts."""
     return free_udp_port()
