@@ -63,7 +63,10 @@ def number(name, value, unit=''):
 def positive(name, value, unit=''):
     """``value`` as a float; ``ValueError`` naming ``name`` unless ``0 < value < inf``.
 
-    Parameters as :func:`number`.
+    Parameters
+    ----------
+    name, value, unit
+        As :func:`number`.
     """
     return _real(name, value, lambda v: v > 0.0, 'positive and finite', unit)
 
@@ -71,7 +74,10 @@ def positive(name, value, unit=''):
 def non_negative(name, value, unit=''):
     """``value`` as a float; ``ValueError`` naming ``name`` unless ``0 <= value < inf``.
 
-    Parameters as :func:`number`.
+    Parameters
+    ----------
+    name, value, unit
+        As :func:`number`.
     """
     return _real(name, value, lambda v: v >= 0.0, 'non-negative and finite', unit)
 
@@ -79,7 +85,12 @@ def non_negative(name, value, unit=''):
 def in_range(name, value, low, high, unit=''):
     """``value`` as a float; ``ValueError`` naming ``name`` unless ``low <= value <= high``.
 
-    ``low, high`` (float) are the closed interval; the others as :func:`number`.
+    Parameters
+    ----------
+    name, value, unit
+        As :func:`number`.
+    low, high : float
+        The closed interval the value must lie in.
     """
     return _real(name, value, lambda v: low <= v <= high, f'in [{low}, {high}]', unit)
 

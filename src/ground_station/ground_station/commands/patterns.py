@@ -9,10 +9,24 @@ HELP = 'list the patterns pattern_server offers'
 
 
 def add_arguments(parser):
+    """Add the options of ``formation patterns`` to its parser.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
     parser.add_argument('--timeout', type=float, default=10.0, help='seconds to wait')
 
 
 def run(args):
+    """``formation patterns``: list pattern_server's patterns; returns 0.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed options: ``timeout``: how long to wait for pattern_server, s.
+    """
     from formation_testing.harness import RosHarness
     with RosHarness() as ros:
         try:
