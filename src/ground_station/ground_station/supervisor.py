@@ -199,6 +199,9 @@ class DroneRecord:
         Its last UWB position, m, world ENU.
     recent : list of (float, numpy.ndarray)
         The poses of the last second (receipt time s, position m), for a robust position.
+    setpoints : collections.deque of float
+        Receipt times of the controller's setpoints of the last second, s (for
+        ``min_setpoint_rate``).
     """
 
     name: str
@@ -398,7 +401,15 @@ class Watchdog:
             record.recent.pop(0)
 
     def on_setpoint(self, name, now):
-        """A setpoint of drone ``name``'s controller was received at ``now``, s."""
+        """A setpoint of drone ``name``'s controller arrived (for ``min_setpoint_rate``).
+
+        Parameters
+        ----------
+        name : str
+            The drone.
+        now : float
+            Receipt time, s.
+        """
         record = self._record(name)
         if record is None:
             return
