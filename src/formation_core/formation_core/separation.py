@@ -5,16 +5,67 @@ drones i and j *conflict* when their horizontal distance is below ``r_i + r_j`` 
 vertical distance is below ``h_i + h_j``: side by side too close, or one in the other's
 downwash. Positions are in metres, world frame (ENU, z up).
 
-This module is the one implementation of that rule; planners, checkers and the pattern server
-import it.
+This module is the one implementation of that rule and of the pieces its evaluators share;
+planners, checkers and the pattern server import it:
+
+* the rule itself (:func:`in_conflict`, :func:`conflict_mask` at samples) and the record of a
+  broken rule (:class:`Conflict`: a pair, its time, its horizontal and vertical distance);
+* the one pair search (:func:`candidate_pairs`, a k-d tree over points, and
+  :func:`box_pairs` over the bounding boxes of motion segments);
+* the one root solver (:func:`quadratic_roots`, :func:`cubic_roots`) and the open intervals
+  where a quadratic or a linear distance is below a threshold (:func:`quadratic_below`,
+  :func:`linear_abs_below`), with which the continuous-time evaluators find when a pair
+  crosses ``r_i + r_j`` or ``h_i + h_j``.
+
+The continuous-time evaluators are ``orca_planner.checks`` (piecewise-linear paths, exact)
+and ``spline_smoother.checks`` (B-splines, branch and bound on proven bounds); both return
+:class:`Conflict` records from ``conflicts(...)`` and a float from
+``min_horizontal_separation(...)``, like the sampled functions here.
 """
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 
+@dataclass(frozen=True)
+class Conflict:
+    """A pair of drones breaking the cylinder rule at one instant.
+
+    Parameters
+    ----------
+    i : int
+        First drone of the pair (index into the team), ``i < j``.
+    j : int
+        Second drone of the pair.
+    t : float
+        When, s.
+    horizontal : float
+        Horizontal distance of the pair at ``t``, m.
+    vertical : float
+        Vertical distance of the pair at ``t``, m.
+    """
+
+    i: int
+    j: int
+    t: float
+    horizontal: float
+    vertical: float
+
+    @property
+    def pair(self):
+        """The pair ``(i, j)``."""
+        return (self.i, self.j)
+
+
 def pair_indices(n):
     """All unordered pairs ``i < j`` of ``n`` drones.
+
+    Parameters
+    ----------
+    n : int
+        Number of drones.
 
     Returns
     -------
@@ -25,18 +76,24 @@ def pair_indices(n):
     return np.triu_indices(int(n), k=1)
 
 
-def candidate_pairs(points, reach):
-    """Pairs whose horizontal distance is at most ``reach``, found with a k-d tree.
+def candidate_pairs(points, reach, vertical_reach=None):
+    """Pairs that may be within ``reach`` horizontally, found with a k-d tree.
 
-    Use it to avoid the O(n^2) pair list for large teams: pairs farther apart than the largest
-    ``r_i + r_j`` cannot conflict.
+    The one pair search of the project. Use it to avoid the O(n^2) pair list for large
+    teams: pairs farther apart than the largest ``r_i + r_j`` cannot conflict.
 
     Parameters
     ----------
     points : array_like, shape (n, 2) or (n, 3)
-        Positions, m; only x and y are used.
+        Positions, m.
     reach : float
-        Horizontal search radius, m.
+        Horizontal search radius, m. Without ``vertical_reach`` the pairs are exactly those
+        at most ``reach`` apart horizontally (only x and y are used).
+    vertical_reach : float, optional
+        Vertical search distance, m (needs ``points`` of shape (n, 3)). The pairs are then
+        those with ``|dx|, |dy| <= reach`` and ``|dz| <= vertical_reach`` (a box, so a
+        superset of the pairs within ``reach`` horizontally and ``vertical_reach``
+        vertically).
 
     Returns
     -------
@@ -50,13 +107,53 @@ def candidate_pairs(points, reach):
     if len(points) < 2:
         empty = np.zeros(0, dtype=int)
         return empty, empty.copy()
-    pairs = cKDTree(points[:, :2]).query_pairs(float(reach), output_type='ndarray')
+    if vertical_reach is None:
+        pairs = cKDTree(points[:, :2]).query_pairs(float(reach), output_type='ndarray')
+    else:
+        if points.shape[1] != 3 or not np.all(np.isfinite(points[:, 2])):
+            raise ValueError('a vertical reach needs finite points of shape (n, 3)')
+        scale = np.array([1.0, 1.0, float(reach) / float(vertical_reach)])
+        pairs = cKDTree(points * scale).query_pairs(float(reach), p=np.inf,
+                                                    output_type='ndarray')
     if len(pairs) == 0:
         empty = np.zeros(0, dtype=int)
         return empty, empty.copy()
     pairs = np.sort(pairs, axis=1)
     pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
     return pairs[:, 0], pairs[:, 1]
+
+
+def box_pairs(low, high, reach, vertical_reach):
+    """Pairs whose axis-aligned boxes may come within ``reach`` and ``vertical_reach``.
+
+    The pair search over motion segments: each drone's box bounds where it is over a time
+    window (for straight segments the box of their end points). One k-d tree query
+    (:func:`candidate_pairs`) on the box centres, widened by the largest horizontal
+    half-diagonal, then the exact vertical gap of the boxes.
+
+    Parameters
+    ----------
+    low : array_like, shape (n, 3)
+        Lower corners of the boxes, m.
+    high : array_like, shape (n, 3)
+        Upper corners of the boxes, m.
+    reach : float
+        Horizontal distance of interest, m: no pair left out comes within it.
+    vertical_reach : float
+        Vertical distance of interest, m: no pair left out comes closer than it vertically.
+
+    Returns
+    -------
+    i, j : numpy.ndarray of int, with ``i < j``, sorted
+    """
+    low = np.asarray(low, dtype=float)
+    high = np.asarray(high, dtype=float)
+    centre, half = 0.5 * (low + high), 0.5 * (high - low)
+    extent = np.hypot(half[:, 0], half[:, 1])
+    widen = 2.0 * float(extent.max()) if len(extent) else 0.0
+    i, j = candidate_pairs(centre, float(reach) + widen)
+    near = np.abs(centre[i, 2] - centre[j, 2]) < float(vertical_reach) + half[i, 2] + half[j, 2]
+    return i[near], j[near]
 
 
 def pair_distances(positions, pairs=None):
@@ -89,8 +186,10 @@ def in_conflict(horizontal, vertical, radius_sum, half_height_sum):
 
     Parameters
     ----------
-    horizontal, vertical : array_like
-        Horizontal and vertical distances, m.
+    horizontal : array_like
+        Horizontal distances, m.
+    vertical : array_like
+        Vertical distances, m.
     radius_sum : float or array_like
         ``r_i + r_j``, m (broadcast against the distances).
     half_height_sum : float or array_like
@@ -107,6 +206,192 @@ def in_conflict(horizontal, vertical, radius_sum, half_height_sum):
     return (horizontal < radius_sum) & (vertical < half_height_sum)
 
 
+def conflict_depth(horizontal, vertical, radius_sum, half_height_sum):
+    """How deep a pair is in conflict: positive inside the cylinder rule, larger deeper.
+
+    ``min(a, b) + 1e-3 (a + b)`` with the relative penetrations
+    ``a = (radius_sum - horizontal) / radius_sum`` and
+    ``b = (half_height_sum - vertical) / half_height_sum`` (the small sum picks the closest
+    approach where the smaller penetration is constant). The evaluators report a conflict at
+    the instant where it is deepest.
+
+    Parameters
+    ----------
+    horizontal : array_like
+        Horizontal distances, m.
+    vertical : array_like
+        Vertical distances, m.
+    radius_sum : float
+        ``r_i + r_j``, m.
+    half_height_sum : float
+        ``h_i + h_j``, m.
+
+    Returns
+    -------
+    numpy.ndarray or float
+    """
+    a = (radius_sum - horizontal) / radius_sum
+    b = (half_height_sum - vertical) / half_height_sum
+    return np.minimum(a, b) + 1e-3 * (a + b)
+
+
+def quadratic_roots(a, b, c, rtol=1e-12):
+    """Real roots of ``a u^2 + b u + c``, row-wise, numerically stable.
+
+    The project's one quadratic solver (with :func:`cubic_roots`, which falls back on it).
+
+    Parameters
+    ----------
+    a : array_like, shape (N,)
+        Coefficients of ``u^2``.
+    b : array_like, shape (N,)
+        Coefficients of ``u``.
+    c : array_like, shape (N,)
+        Constant terms.
+    rtol : float
+        A row with ``|a| <= rtol * max(|a|, |b|, |c|)`` is solved as linear.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 2)
+        The roots, NaN where there is none; a linear row has its one root in column 0, a
+        quadratic row with a double root has it twice.
+    """
+    a, b, c = (np.asarray(x, dtype=float) for x in (a, b, c))
+    roots = np.full(a.shape + (2,), np.nan)
+    linear = _linear_rows(a, b, c, rtol)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        lin = linear & (np.abs(b) > 0)
+        roots[lin, 0] = -c[lin] / b[lin]
+        disc = b * b - 4 * a * c
+        ok = ~linear & (disc >= 0)
+        sq = np.sqrt(np.where(ok, disc, 0.0))
+        # numerically stable pair of roots
+        qq = -0.5 * (b + np.copysign(sq, b))
+        r1 = np.where(qq != 0, qq / np.where(a != 0, a, 1.0), 0.0)
+        r2 = np.where(qq != 0, c / np.where(qq != 0, qq, 1.0), 0.0)
+        roots[ok, 0] = r1[ok]
+        roots[ok, 1] = r2[ok]
+    return roots
+
+
+def _linear_rows(a, b, c, rtol):
+    scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(c))
+    return np.abs(a) <= rtol * np.maximum(scale, 1e-300)
+
+
+def cubic_roots(c3, c2, c1, c0):
+    """Real roots of ``c3 u^3 + c2 u^2 + c1 u + c0``, row-wise (companion eigenvalues).
+
+    Parameters
+    ----------
+    c3 : array_like, shape (N,)
+        Coefficients of ``u^3``; rows where it is negligible go to :func:`quadratic_roots`.
+    c2 : array_like, shape (N,)
+        Coefficients of ``u^2``.
+    c1 : array_like, shape (N,)
+        Coefficients of ``u``.
+    c0 : array_like, shape (N,)
+        Constant terms.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        The real roots, NaN where there is none.
+    """
+    c3, c2, c1, c0 = (np.asarray(x, dtype=float) for x in (c3, c2, c1, c0))
+    n = len(c3)
+    roots = np.full((n, 3), np.nan)
+    scale = np.max(np.abs(np.stack([c3, c2, c1, c0])), axis=0)
+    cubic = np.abs(c3) > 1e-9 * np.maximum(scale, 1e-300)
+    if np.any(cubic):
+        idx = np.flatnonzero(cubic)
+        companion = np.zeros((len(idx), 3, 3))
+        companion[:, 0, :] = -np.stack([c2[idx], c1[idx], c0[idx]], axis=1) / c3[idx, None]
+        companion[:, 1, 0] = 1.0
+        companion[:, 2, 1] = 1.0
+        values = np.linalg.eigvals(companion)
+        real = np.abs(values.imag) <= 1e-7 * np.maximum(1.0, np.abs(values.real))
+        roots[idx] = np.where(real, values.real, np.nan)
+    if np.any(~cubic):
+        idx = np.flatnonzero(~cubic)
+        roots[idx, :2] = quadratic_roots(c2[idx], c1[idx], c0[idx])
+    return roots
+
+
+def quadratic_below(a, b, c, limit):
+    """Open interval of s in [0, 1] where ``a s^2 + b s + c < limit`` (``a >= 0``), row-wise.
+
+    With ``a, b, c`` the squared horizontal distance of a pair moving linearly over an
+    interval (s its fraction) and ``limit = (r_i + r_j)^2``: where the pair breaks the
+    horizontal part of the rule. The roots come from :func:`quadratic_roots`.
+
+    Parameters
+    ----------
+    a : array_like, shape (N,)
+        Coefficients of ``s^2``, >= 0.
+    b : array_like, shape (N,)
+        Coefficients of ``s``.
+    c : array_like, shape (N,)
+        Constant terms.
+    limit : float
+        The threshold.
+
+    Returns
+    -------
+    lo, hi : numpy.ndarray, shape (N,)
+        The interval, clipped to [0, 1]; ``lo >= hi`` where there is none.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    c = np.asarray(c, dtype=float) - limit
+    roots = quadratic_roots(a, b, c, rtol=1e-15)
+    linear = _linear_rows(a, b, c, 1e-15)
+    found = ~linear & np.isfinite(roots[:, 1])
+    lo = np.where(found, np.fmin(roots[:, 0], roots[:, 1]), np.inf)
+    hi = np.where(found, np.fmax(roots[:, 0], roots[:, 1]), -np.inf)
+    # (nearly) constant relative horizontal motion: linear b s + c < 0
+    cross = roots[:, 0]
+    lo = np.where(linear & (b > 0.0), -np.inf, lo)
+    hi = np.where(linear & (b > 0.0), cross, hi)
+    lo = np.where(linear & (b < 0.0), cross, lo)
+    hi = np.where(linear & (b < 0.0), np.inf, hi)
+    always = linear & (b == 0.0) & (c < 0.0)
+    lo = np.where(always, -np.inf, lo)
+    hi = np.where(always, np.inf, hi)
+    return np.maximum(lo, 0.0), np.minimum(hi, 1.0)
+
+
+def linear_abs_below(e, f, limit):
+    """Open interval of s in [0, 1] where ``|e + f s| < limit``, row-wise.
+
+    With ``e + f s`` the vertical offset of a pair moving linearly and
+    ``limit = h_i + h_j``: where the pair breaks the vertical part of the rule.
+
+    Parameters
+    ----------
+    e : array_like, shape (N,)
+        Offsets at s = 0.
+    f : array_like, shape (N,)
+        Their change over the interval.
+    limit : float
+        The threshold, > 0.
+
+    Returns
+    -------
+    lo, hi : numpy.ndarray, shape (N,)
+        The interval, clipped to [0, 1]; ``lo >= hi`` where there is none.
+    """
+    e, f = np.asarray(e, dtype=float), np.asarray(f, dtype=float)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        r1 = (-limit - e) / f
+        r2 = (limit - e) / f
+    moving = f != 0.0
+    inside = np.abs(e) < limit
+    lo = np.where(moving, np.minimum(r1, r2), np.where(inside, -np.inf, np.inf))
+    hi = np.where(moving, np.maximum(r1, r2), np.where(inside, np.inf, -np.inf))
+    return np.maximum(lo, 0.0), np.minimum(hi, 1.0)
+
+
 def _pair_sums(values, name, n, i, j):
     values = np.asarray(values, dtype=float)
     if values.ndim == 0:
@@ -120,8 +405,11 @@ def _pair_sums(values, name, n, i, j):
     return values[i] + values[j]
 
 
-def conflicts(positions, radius, half_height, pairs=None):
-    """Evaluate the cylinder rule for drone pairs at every leading index (time).
+def conflict_mask(positions, radius, half_height, pairs=None):
+    """Evaluate the cylinder rule for drone pairs at every leading index (time), at samples.
+
+    Between samples nothing is claimed: the continuous-time evaluators are
+    ``orca_planner.checks.conflicts`` and ``spline_smoother.checks.conflicts``.
 
     Parameters
     ----------
@@ -162,6 +450,7 @@ def min_horizontal_separation(positions, half_height, pairs=None):
         Cylinder half-heights, m. Pairs with vertical distance at least ``h_i + h_j`` are
         ignored: they cannot conflict however close they are in plan view.
     pairs : tuple of two int arrays, optional
+        Pairs to examine; all pairs when omitted.
 
     Returns
     -------
@@ -181,13 +470,27 @@ def min_horizontal_separation(positions, half_height, pairs=None):
 
 
 def is_safe(points, radius, half_height):
-    """True when no pair of one configuration (n, 3) conflicts; uses a k-d tree for large n."""
+    """True when no pair of one configuration conflicts; uses a k-d tree for large n.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 3)
+        Positions, m.
+    radius : float or array_like of shape (n,)
+        Cylinder radius of every drone, m.
+    half_height : float or array_like of shape (n,)
+        Cylinder half-height of every drone, m.
+
+    Returns
+    -------
+    bool
+    """
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f'points must have shape (n, 3), got {points.shape}')
     reach = 2.0 * float(np.max(radius))
     pairs = candidate_pairs(points, reach)
-    conflict, _, _ = conflicts(points, radius, half_height, pairs)
+    conflict, _, _ = conflict_mask(points, radius, half_height, pairs)
     return not bool(np.any(conflict))
 
 
@@ -206,8 +509,10 @@ def close_starts(points, radius, half_height, start_radius):
     ----------
     points : array_like, shape (n, 3)
         Start positions, m.
-    radius, half_height : float
-        Planning cylinder, m.
+    radius : float
+        Planning cylinder radius, m.
+    half_height : float
+        Planning cylinder half-height, m.
     start_radius : float
         Physical radius, m (at most ``radius``).
 
@@ -234,5 +539,17 @@ def start_allowance(start_horizontal, slack=0.0):
     """The horizontal distance a close start pair must keep until it is clear, m.
 
     Its start distance, less ``slack`` (a checker's tolerance) and :data:`START_TOLERANCE`.
+
+    Parameters
+    ----------
+    start_horizontal : array_like
+        Horizontal distance of the pair at the start, m.
+    slack : float
+        The checker's tolerance, m.
+
+    Returns
+    -------
+    numpy.ndarray
+        m.
     """
     return np.asarray(start_horizontal, dtype=float) - float(slack) - START_TOLERANCE

@@ -27,7 +27,7 @@ def _brute_force(positions, radius, half_height):
 ])
 def test_rule_on_one_pair(offset, expected):
     points = np.array([[3.0, 3.0, 3.0], np.add([3.0, 3.0, 3.0], offset)])
-    conflict, i, j = separation.conflicts(points, 0.75, 1.0)
+    conflict, i, j = separation.conflict_mask(points, 0.75, 1.0)
     assert conflict.tolist() == [expected]
     assert (i.tolist(), j.tolist()) == ([0], [1])
 
@@ -37,7 +37,7 @@ def test_vectorized_over_times_matches_brute_force():
     positions = rng.uniform(0, 5, size=(40, 9, 3))
     radius = rng.uniform(0.3, 1.0, 9)
     half_height = rng.uniform(0.5, 1.2, 9)
-    conflict, _, _ = separation.conflicts(positions, radius, half_height)
+    conflict, _, _ = separation.conflict_mask(positions, radius, half_height)
     assert conflict.shape == (40, 36)
     np.testing.assert_array_equal(conflict, _brute_force(positions, radius, half_height))
 
@@ -45,18 +45,18 @@ def test_vectorized_over_times_matches_brute_force():
 def test_symmetric_in_the_pair():
     rng = np.random.default_rng(2)
     points = rng.uniform(0, 4, size=(12, 3))
-    forward, i, j = separation.conflicts(points, 0.75, 1.0)
-    backward, _, _ = separation.conflicts(points, 0.75, 1.0, pairs=(j, i))
+    forward, i, j = separation.conflict_mask(points, 0.75, 1.0)
+    backward, _, _ = separation.conflict_mask(points, 0.75, 1.0, pairs=(j, i))
     np.testing.assert_array_equal(forward, backward)
 
 
 def test_candidate_pairs_find_every_conflict():
     rng = np.random.default_rng(3)
     points = rng.uniform(0, 30, size=(600, 3))
-    all_conflicts, i, j = separation.conflicts(points, 0.75, 1.0)
+    all_conflicts, i, j = separation.conflict_mask(points, 0.75, 1.0)
     expected = {(a, b) for a, b, c in zip(i, j, all_conflicts) if c}
     ci, cj = separation.candidate_pairs(points, 1.5)
-    near, ni, nj = separation.conflicts(points, 0.75, 1.0, pairs=(ci, cj))
+    near, ni, nj = separation.conflict_mask(points, 0.75, 1.0, pairs=(ci, cj))
     assert {(a, b) for a, b, c in zip(ni, nj, near) if c} == expected
     assert len(ci) < len(i) / 50
     assert np.all(ci < cj)
@@ -76,9 +76,9 @@ def test_is_safe():
 
 
 @pytest.mark.parametrize(('call', 'message'), [
-    (lambda: separation.conflicts(np.zeros((3, 2)), 0.75, 1.0), 'shape'),
-    (lambda: separation.conflicts(np.zeros((3, 3)), [0.75, 0.75], 1.0), 'radius'),
-    (lambda: separation.conflicts(np.zeros((3, 3)), 0.75, -1.0), 'half_height'),
+    (lambda: separation.conflict_mask(np.zeros((3, 2)), 0.75, 1.0), 'shape'),
+    (lambda: separation.conflict_mask(np.zeros((3, 3)), [0.75, 0.75], 1.0), 'radius'),
+    (lambda: separation.conflict_mask(np.zeros((3, 3)), 0.75, -1.0), 'half_height'),
     (lambda: separation.candidate_pairs(np.full((3, 3), np.nan), 1.0), 'NaN'),
     (lambda: separation.pair_indices(-1), 'non-negative'),
 ])

@@ -317,7 +317,7 @@ def team_markers(names, positions, health=None, radius=0.75, half_height=1.0,
 
 
 def conflict_pairs(placed, radii, half_heights):
-    """The pairs closer than the safety distance: ``separation.conflicts`` on the positions.
+    """The pairs closer than the safety distance: ``separation.conflict_mask`` on the positions.
 
     Parameters
     ----------
@@ -337,7 +337,7 @@ def conflict_pairs(placed, radii, half_heights):
     h = np.array([half_heights[name] for _, name, _ in placed])
     # only pairs within the largest reach can conflict (a k-d tree, for large teams)
     pairs = separation.candidate_pairs(points, 2.0 * float(np.max(r)))
-    conflict, i, j = separation.conflicts(points, r, h, pairs)
+    conflict, i, j = separation.conflict_mask(points, r, h, pairs)
     return [(placed[a][1], placed[b][1]) for a, b in zip(i[conflict], j[conflict])]
 
 

@@ -8,7 +8,7 @@ short summary, :func:`make_report` does all three for a bag path.
   horizontal distance over the pairs whose vertical extents overlap
   (``formation_core.separation.min_horizontal_separation``) against the safety distance
   ``2 r``, and every episode where a pair breaks the cylinder rule
-  (``separation.conflicts``). Drones below ``airborne_height`` count as landed.
+  (``separation.conflict_mask``). Drones below ``airborne_height`` count as landed.
 - Tracking (Fig. 13): the reference is the TrajectorySet in force (the last one received),
   evaluated with ``formation_core.bspline`` at each actual sample's time minus the set's start
   stamp; error = reference - actual.
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from formation_core.model import Limits, Vehicle
-from formation_core.separation import conflicts, in_conflict, min_horizontal_separation, \
+from formation_core.separation import conflict_mask, in_conflict, min_horizontal_separation, \
     pair_distances, pair_indices
 
 #: Relative slack for the reference against its limits (QP solver tolerance).
@@ -280,8 +280,8 @@ def _separation(flight, analysis):
 
     # the episodes of the pairs that broke the rule, one pair at a time
     for a, b in zip(first[broken].tolist(), second[broken].tolist()):
-        conflict, _, _ = conflicts(positions, analysis.radius, analysis.half_height,
-                                   pairs=([a], [b]))
+        conflict, _, _ = conflict_mask(positions, analysis.radius, analysis.half_height,
+                                       pairs=([a], [b]))
         bad = conflict[:, 0] & airborne[:, a] & airborne[:, b]
         if not np.any(bad):
             continue

@@ -25,7 +25,7 @@ from flight_sim.flight_sim_node import FlightSim
 from formation_core import topics
 from formation_core.conversions import curve_from_msg, points_array, stamp_seconds
 from formation_core.model import Limits, Room
-from formation_core.separation import conflicts
+from formation_core.separation import conflict_mask
 from formation_msgs.msg import FormationGoals, TrajectorySet, VehicleState
 from formation_msgs.srv import SwitchFormation, Takeoff
 from formation_testing.harness import latched_qos
@@ -144,7 +144,7 @@ def test_one_switch_with_every_node_in_one_process(ros):
     assert len(grid) > 50 * (flown.duration + 2.0)
     airborne = np.all(positions[:, :, 2] > 0.5, axis=1)
     assert np.sum(airborne) > 50 * flown.duration
-    conflict, _, _ = conflicts(positions[airborne], RADIUS, HALF_HEIGHT)
+    conflict, _, _ = conflict_mask(positions[airborne], RADIUS, HALF_HEIGHT)
     assert not conflict.any(), 'a pair broke the cylinder rule in flight'
     assert np.all(Room().fits(positions[airborne], RADIUS))
     # the references (the flown trajectories) within the team's limits, over continuous time

@@ -47,7 +47,7 @@ import yaml
 from formation_core import topics
 from formation_core.conversions import points_array, stamp_seconds
 from formation_core.model import Room
-from formation_core.separation import conflicts
+from formation_core.separation import conflict_mask
 from formation_msgs.msg import (FormationGoals, NominalPlan, TeamHealth, TeamHold,
                                 TrajectorySet)
 from formation_testing.harness import latched_qos
@@ -307,7 +307,7 @@ def judge(team, start, what):
     """The safety rules of the issue over the ground truth since ``start``."""
     grid, positions = grid_positions(team.truth.flight(start), NAMES)
     assert len(grid) > 50, f'{what}: too little ground truth ({len(grid)} samples)'
-    conflict, i, j = conflicts(positions, RADIUS, HALF_HEIGHT)
+    conflict, i, j = conflict_mask(positions, RADIUS, HALF_HEIGHT)
     if conflict.any():
         k, pair = np.argwhere(conflict)[0]
         a, b = NAMES[i[pair]], NAMES[j[pair]]

@@ -246,7 +246,7 @@ def test_plotted_series_are_thinned_with_every_extreme_and_gap_kept():
 def test_separation_in_blocks_equals_instant_by_instant(monkeypatch):
     """The vectorised separation (a block of instants at a time) gives the curve and the
     conflicts of the per-instant minimum over the airborne drones."""
-    from formation_core.separation import conflicts, min_horizontal_separation, pair_indices
+    from formation_core.separation import conflict_mask, min_horizontal_separation, pair_indices
     from ground_station import report
     rng = np.random.default_rng(11)
     centres = rng.uniform(0.0, 6.0, (6, 3))
@@ -264,7 +264,7 @@ def test_separation_in_blocks_equals_instant_by_instant(monkeypatch):
         [(c.who, c.start, c.end) for c in whole.conflicts]
     grid, positions = report.grid_positions(flight, flight.names)
     airborne = positions[:, :, 2] > whole.airborne_height
-    conflict, _, _ = conflicts(positions, whole.radius, whole.half_height)
+    conflict, _, _ = conflict_mask(positions, whole.radius, whole.half_height)
     first, second = pair_indices(6)
     bad = conflict & airborne[:, first] & airborne[:, second]
     expected_pairs = {f'd{a}-d{b}' for a, b, hit in zip(first, second, np.any(bad, axis=0))

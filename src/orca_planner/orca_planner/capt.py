@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from formation_core.assignment import assign
+from formation_core.model import NOMINAL_DT
 from formation_core.validate import positive
 from orca_planner import checks, orca
 
@@ -46,7 +47,9 @@ def separation_condition(starts, goals, radius):
     return True
 
 
-def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25):
+def plan(starts, goals, radius=orca.VEHICLE.radius,
+         half_height=orca.VEHICLE.half_height, v_h=orca.LIMITS.v_h, v_v=orca.LIMITS.v_v,
+         dt=NOMINAL_DT):
     """Synchronized straight lines from ``starts`` to ``goals`` (no collision avoidance).
 
     Every drone moves at constant velocity ``(g_i - p_i) / T`` and all arrive at
@@ -58,7 +61,8 @@ def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25):
     starts, goals : array_like, shape (n, 3)
         m, world frame.
     radius, half_height : float
-        Vehicle cylinder, m (checked against the starts and goals only).
+        Vehicle cylinder, m (checked against the starts and goals only; default
+        ``formation_core.model.Vehicle()``).
     v_h, v_v : float
         Horizontal and vertical speed limits, m/s.
     dt : float

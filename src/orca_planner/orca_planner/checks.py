@@ -14,7 +14,6 @@ Units: metres, seconds; world frame (ENU, z up).
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from formation_core import separation
 from formation_core.validate import positive
@@ -57,71 +56,19 @@ def check_plan_arrays(times, positions):
     return times, positions
 
 
-def _roots_below(a, b, c, limit):
-    """Open interval of s in [0, 1] where ``a s^2 + b s + c < limit`` (a >= 0), vectorized.
-
-    Returns ``lo, hi`` with ``lo >= hi`` where there is none.
-    """
-    c = c - limit
-    lo = np.full(a.shape, np.inf)
-    hi = np.full(a.shape, -np.inf)
-    quadratic = a > 1e-15 * np.maximum(1.0, np.abs(c))
-    disc = b * b - 4.0 * a * c
-    ok = quadratic & (disc > 0.0)
-    root = np.sqrt(np.where(ok, disc, 0.0))
-    # numerically stable roots
-    q = -0.5 * (b + np.copysign(root, b))
-    with np.errstate(divide='ignore', invalid='ignore'):
-        r1 = np.where(ok, q / np.where(a > 0, a, 1.0), np.inf)
-        r2 = np.where(ok & (q != 0.0), c / np.where(q != 0.0, q, 1.0), r1)
-    lo = np.where(ok, np.minimum(r1, r2), lo)
-    hi = np.where(ok, np.maximum(r1, r2), hi)
-    # (nearly) constant relative horizontal motion: linear b s + c < 0
-    linear = ~quadratic
-    with np.errstate(divide='ignore', invalid='ignore'):
-        cross = -c / np.where(b != 0.0, b, 1.0)
-    lo = np.where(linear & (b > 0.0), -np.inf, lo)
-    hi = np.where(linear & (b > 0.0), cross, hi)
-    lo = np.where(linear & (b < 0.0), cross, lo)
-    hi = np.where(linear & (b < 0.0), np.inf, hi)
-    always = linear & (b == 0.0) & (c < 0.0)
-    lo = np.where(always, -np.inf, lo)
-    hi = np.where(always, np.inf, hi)
-    return np.maximum(lo, 0.0), np.minimum(hi, 1.0)
-
-
-def _abs_below(e, f, limit):
-    """Open interval of s in [0, 1] where ``|e + f s| < limit``, vectorized."""
-    with np.errstate(divide='ignore', invalid='ignore'):
-        r1 = (-limit - e) / f
-        r2 = (limit - e) / f
-    moving = f != 0.0
-    inside = np.abs(e) < limit
-    lo = np.where(moving, np.minimum(r1, r2), np.where(inside, -np.inf, np.inf))
-    hi = np.where(moving, np.maximum(r1, r2), np.where(inside, np.inf, -np.inf))
-    return np.maximum(lo, 0.0), np.minimum(hi, 1.0)
-
-
-def _depth(dh, dv, r_sum, h_sum):
-    a = (r_sum - dh) / r_sum
-    b = (h_sum - dv) / h_sum
-    return np.minimum(a, b) + 1e-3 * (a + b)
-
-
 def _deepest(d0, dd, lo, hi, r_sum, h_sum):
     """Where in ``[lo, hi]`` the pair is deepest in conflict, vectorized.
 
-    The depth is ``min(a, b) + 1e-3 (a + b)`` with the relative penetrations
-    ``a = (r_sum - d_h) / r_sum`` and ``b = (h_sum - d_v) / h_sum`` (the small sum picks the
-    closest approach where the smaller penetration is constant). It is concave in s, the
+    The depth is :func:`formation_core.separation.conflict_depth`. It is concave in s, the
     distances being norms of affine functions of s, so a golden-section search finds its
-    maximum, which lies inside the conflict (both positive).
+    maximum, which lies inside the conflict (both penetrations positive).
     """
     golden = 0.5 * (math.sqrt(5.0) - 1.0)
 
     def depth(s):
         d = d0 + dd * s[:, None]
-        return _depth(np.hypot(d[:, 0], d[:, 1]), np.abs(d[:, 2]), r_sum, h_sum)
+        return separation.conflict_depth(np.hypot(d[:, 0], d[:, 1]), np.abs(d[:, 2]), r_sum,
+                                         h_sum)
 
     a, b = lo.copy(), hi.copy()
     x1, x2 = b - golden * (b - a), a + golden * (b - a)
@@ -168,9 +115,9 @@ def conflicts(times, positions, radius, half_height, start_radius=None):
 
     Returns
     -------
-    list of tuple
-        ``(i, j, t, horizontal_distance, vertical_distance)`` with ``i < j``, one per pair and
-        continuous conflict, at the time ``t`` (s) where that conflict is deepest (the smaller of
+    list of formation_core.separation.Conflict
+        One per pair and continuous conflict, with ``i < j``, at the time ``t`` (s) where that
+        conflict is deepest (:func:`formation_core.separation.conflict_depth`: the smaller of
         the relative penetrations ``(2 r - d_h) / 2 r`` and ``(2 h - d_v) / 2 h`` largest),
         with the distances (m) at that time; sorted by time. Empty means the plan is safe.
     """
@@ -181,8 +128,7 @@ def conflicts(times, positions, radius, half_height, start_radius=None):
     if n < 2:
         return []
     if count == 1:
-        return [(i, j, float(times[0]), dh, dv) for i, j, dh, dv in
-                point_conflicts(positions[0], radius, half_height)]
+        return point_conflicts(positions[0], radius, half_height, float(times[0]))
     found = []
     for start in range(0, count - 1, _CHUNK):
         stop = min(start + _CHUNK, count - 1)
@@ -196,7 +142,8 @@ def conflicts(times, positions, radius, half_height, start_radius=None):
 
 def _listed(episodes):
     episodes = sorted(episodes, key=lambda e: (e['t'], e['pair']))
-    return [(e['pair'][0], e['pair'][1], float(e['t']), e['dh'], e['dv']) for e in episodes]
+    return [separation.Conflict(e['pair'][0], e['pair'][1], float(e['t']), e['dh'], e['dv'])
+            for e in episodes]
 
 
 def _start_rule(episodes, times, positions, radius, half_height, start_radius):
@@ -221,27 +168,23 @@ def _start_rule(episodes, times, positions, radius, half_height, start_radius):
         # are checked, the rule held there being weaker than the normal one
         last = episode['k_end'] + 2
         allowed = float(separation.start_allowance(close[pair]))
-        for _, _, t, dh, dv in conflicts(times[:last], positions[:last, list(pair)],
-                                         0.5 * allowed, half_height):
-            kept.append(dict(pair=pair, t=t, dh=dh, dv=dv))
+        for found in conflicts(times[:last], positions[:last, list(pair)], 0.5 * allowed,
+                               half_height):
+            kept.append(dict(pair=pair, t=found.t, dh=found.horizontal, dv=found.vertical))
     return kept
 
 
 def _chunk_pairs(positions, start, stop, reach_h, reach_v):
     """Pairs that may come within ``reach_h`` horizontally and ``reach_v`` vertically.
 
-    Over the intervals ``start .. stop - 1``, found with one k-d tree query on the centres of
-    the drones' bounding boxes over those intervals. Yields blocks ``(i, j, k, d0, dd)`` of at
+    Over the intervals ``start .. stop - 1``, found with one query of
+    :func:`formation_core.separation.box_pairs` on the drones' bounding boxes over those
+    intervals. Yields blocks ``(i, j, k, d0, dd)`` of at
     most about ``_BLOCK`` rows (memory stays bounded when drones move far between samples):
     pair, interval, relative position ``p_j - p_i`` at its start and its change over it.
     """
     window = positions[start:stop + 1]
-    low, high = window.min(axis=0), window.max(axis=0)
-    centre, half = 0.5 * (low + high), 0.5 * (high - low)
-    extent = np.hypot(half[:, 0], half[:, 1])
-    i, j = separation.candidate_pairs(centre, reach_h + 2.0 * float(extent.max()))
-    near = np.abs(centre[i, 2] - centre[j, 2]) < reach_v + half[i, 2] + half[j, 2]
-    i, j = i[near], j[near]
+    i, j = separation.box_pairs(window.min(axis=0), window.max(axis=0), reach_h, reach_v)
     step = max(1, _BLOCK // (stop - start))
     for first in range(0, len(i), step):
         bi, bj = i[first:first + step], j[first:first + step]
@@ -264,8 +207,8 @@ def _block_conflicts(i, j, k, d0, dd, r_sum, h_sum):
     a = dd[:, 0] ** 2 + dd[:, 1] ** 2
     b = 2.0 * (d0[:, 0] * dd[:, 0] + d0[:, 1] * dd[:, 1])
     c = d0[:, 0] ** 2 + d0[:, 1] ** 2
-    lo_h, hi_h = _roots_below(a, b, c, r_sum * r_sum)
-    lo_v, hi_v = _abs_below(d0[:, 2], dd[:, 2], h_sum)
+    lo_h, hi_h = separation.quadratic_below(a, b, c, r_sum * r_sum)
+    lo_v, hi_v = separation.linear_abs_below(d0[:, 2], dd[:, 2], h_sum)
     lo, hi = np.maximum(lo_h, lo_v), np.minimum(hi_h, hi_v)
     hit = lo < hi
     if not np.any(hit):
@@ -286,7 +229,7 @@ def _merge(found, times, positions, r_sum, h_sum):
         point = positions[k] + worst * (positions[k + 1] - positions[k])
         dh, dv = separation.pair_distances(point, ([i], [j]))
         dh, dv = float(dh[0]), float(dv[0])
-        depth = _depth(dh, dv, r_sum, h_sum)
+        depth = separation.conflict_depth(dh, dv, r_sum, h_sum)
         last = episodes[-1] if episodes else None
         if last is not None and last['pair'] == (i, j) and last['k_end'] == k - 1 \
                 and last['open_end'] and lo <= 0.0:
@@ -300,20 +243,24 @@ def _merge(found, times, positions, r_sum, h_sum):
     return [e for e in episodes if bool(separation.in_conflict(e['dh'], e['dv'], r_sum, h_sum))]
 
 
-def point_conflicts(points, radius, half_height):
+def point_conflicts(points, radius, half_height, t=0.0):
     """Pairs of one configuration that break the cylinder rule (k-d tree, O(n log n)).
 
     Parameters
     ----------
     points : array_like, shape (n, 3)
         Positions, m.
-    radius, half_height : float
-        Cylinder radius and half-height of every drone, m.
+    radius : float
+        Cylinder radius of every drone, m.
+    half_height : float
+        Cylinder half-height of every drone, m.
+    t : float
+        The time of the configuration, s (copied into the records).
 
     Returns
     -------
-    list of tuple
-        ``(i, j, horizontal_distance, vertical_distance)`` with ``i < j``, sorted.
+    list of formation_core.separation.Conflict
+        With ``i < j``, sorted by pair.
     """
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3:
@@ -321,18 +268,21 @@ def point_conflicts(points, radius, half_height):
     r = positive('radius', radius)
     positive('half_height', half_height)
     pairs = separation.candidate_pairs(points, 2.0 * r)
-    conflict, i, j = separation.conflicts(points, radius, half_height, pairs)
+    conflict, i, j = separation.conflict_mask(points, radius, half_height, pairs)
     dh, dv = separation.pair_distances(points, (i[conflict], j[conflict]))
-    return list(zip(i[conflict].tolist(), j[conflict].tolist(), dh.tolist(), dv.tolist()))
+    return [separation.Conflict(a, b, float(t), h, v) for a, b, h, v in
+            zip(i[conflict].tolist(), j[conflict].tolist(), dh.tolist(), dv.tolist())]
 
 
-def min_horizontal_separation(times, positions, half_height, reach):
+def min_horizontal_separation(times, positions, half_height, reach=math.inf):
     """Smallest horizontal distance, over continuous time, of vertically overlapping pairs.
 
     Exact for piecewise-linear motion, like :func:`conflicts`: in every interval the
     horizontal distance is minimised over the times at which the pair overlaps vertically
     (``|z_i - z_j| < 2 * half_height``). Only pairs that come within ``reach`` are examined
-    (k-d tree), so the answer is exact when it is at most ``reach``.
+    (k-d tree), so the answer is exact when it is at most ``reach``. The sampled
+    counterpart is :func:`formation_core.separation.min_horizontal_separation`; use
+    :func:`closest_approach` for the pair and the time.
 
     Parameters
     ----------
@@ -343,30 +293,51 @@ def min_horizontal_separation(times, positions, half_height, reach):
     half_height : float
         Cylinder half-height h of every drone, m.
     reach : float
-        Horizontal distance beyond which pairs are not examined, m.
+        Horizontal distance beyond which pairs are not examined, m (default: all pairs).
 
     Returns
     -------
-    distance : float
+    float
         m; ``inf`` when no vertically overlapping pair comes within ``reach``.
-    i, j : int
-        The pair (-1, -1 when none).
-    t : float
-        When, s (nan when none).
+    """
+    found = closest_approach(times, positions, half_height, reach)
+    return math.inf if found is None else found.horizontal
+
+
+def closest_approach(times, positions, half_height, reach=math.inf):
+    """Where :func:`min_horizontal_separation` is attained: the pair, the time, the distances.
+
+    Parameters
+    ----------
+    times : array_like, shape (T,)
+        Sample times, s.
+    positions : array_like, shape (T, n, 3)
+        Positions, m.
+    half_height : float
+        Cylinder half-height h of every drone, m.
+    reach : float
+        Horizontal distance beyond which pairs are not examined, m (default: all pairs).
+
+    Returns
+    -------
+    formation_core.separation.Conflict or None
+        The closest vertically overlapping pair at that instant (a record of the same form
+        as a conflict, whether or not it breaks the rule), None when no vertically
+        overlapping pair comes within ``reach``.
     """
     times, positions = check_plan_arrays(times, positions)
     h_sum = 2.0 * positive('half_height', half_height)
     reach = positive('reach', reach)
-    best = (math.inf, -1, -1, math.nan)
+    best = (math.inf, -1, -1, math.nan, math.nan)
     if positions.shape[1] < 2:
-        return best
+        return None
     if len(times) == 1:
         times = np.array([times[0], times[0] + 1.0])
         positions = np.concatenate([positions, positions])
     for start in range(0, len(times) - 1, _CHUNK):
         stop = min(start + _CHUNK, len(times) - 1)
         for i, j, k, d0, dd in _chunk_pairs(positions, start, stop, reach, h_sum):
-            lo, hi = _abs_below(d0[:, 2], dd[:, 2], h_sum)
+            lo, hi = separation.linear_abs_below(d0[:, 2], dd[:, 2], h_sum)
             a = dd[:, 0] ** 2 + dd[:, 1] ** 2
             b = 2.0 * (d0[:, 0] * dd[:, 0] + d0[:, 1] * dd[:, 1])
             vertex = -b / (2.0 * np.where(a > 0.0, a, 1.0))
@@ -378,8 +349,10 @@ def min_horizontal_separation(times, positions, half_height, reach):
             p = int(np.argmin(dist))
             if dist[p] < best[0] and dist[p] <= reach:
                 t = times[k[p]] + s[p] * (times[k[p] + 1] - times[k[p]])
-                best = (float(dist[p]), int(i[p]), int(j[p]), float(t))
-    return best
+                best = (float(dist[p]), int(i[p]), int(j[p]), float(t), abs(float(d[p, 2])))
+    if best[1] < 0:
+        return None
+    return separation.Conflict(best[1], best[2], best[3], best[0], best[4])
 
 
 def check_endpoints(starts, goals, radius, half_height, names=None, start_radius=None):
@@ -436,7 +409,7 @@ def check_endpoints(starts, goals, radius, half_height, names=None, start_radius
     for label, points, r in (('starts', starts, keep), ('goals', goals, radius)):
         found = point_conflicts(points, r, half_height)
         if found:
-            i, j, dh, dv = found[0]
+            i, j, dh, dv = found[0].i, found[0].j, found[0].horizontal, found[0].vertical
             raise ValueError(
                 f'{label} of {names[i]} and {names[j]} are closer than the vehicles allow: '
                 f'{dh:.3f} m apart horizontally (needs {2 * r:.3f} m) while '
@@ -475,12 +448,12 @@ def stacked_closing(positions, radius, half_height):
         moved = np.abs(after[:, 2] - now[:, 2]) > 1e-9
         if not np.any(moved):
             continue
-        pairs = cKDTree(now[:, :2]).query_pairs(2.0 * radius, output_type='ndarray')
-        if len(pairs) == 0:
+        first, second = separation.candidate_pairs(now, 2.0 * radius)
+        if len(first) == 0:
             continue
         # both orders: (i, j) is i closing in on j
-        i = np.concatenate([pairs[:, 0], pairs[:, 1]])
-        j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        i = np.concatenate([first, second])
+        j = np.concatenate([second, first])
         horizontal = np.hypot(*(now[i, :2] - now[j, :2]).T)
         before = np.abs(now[i, 2] - now[j, 2])
         later = np.abs(after[i, 2] - after[j, 2])

@@ -35,12 +35,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from formation_core import separation
-from formation_core.model import Room
+from formation_core.model import NOMINAL_DT, Limits, Room, Vehicle
 from formation_core.validate import non_negative, positive
 from orca_planner import checks, core
 
 #: Default time horizon of the velocity obstacles, s.
 DEFAULT_TAU = 2.0
+#: The library's default vehicle and limits (as the nodes': ``formation_core.model``).
+VEHICLE, LIMITS = Vehicle(), Limits()
 #: Default extra clearance the planner keeps on top of ``2 r`` and ``2 h``, m.
 DEFAULT_MARGIN = 0.01
 #: Default largest magnitude of the random perturbation of the preferred velocity, m/s.
@@ -350,7 +352,8 @@ def _simulate(start_h, goal_h, z_start, z_goal, steps_v, cfg):
 
 
 def _unsafe(found, names, margin):
-    i, j, t, dh, dv = found[0]
+    first = found[0]
+    i, j, t, dh, dv = first.i, first.j, first.t, first.horizontal, first.vertical
     return PlanningError(
         f'no collision-free plan: {names[i]} and {names[j]} still come {dh:.3f} m apart '
         f'horizontally and {dv:.3f} m vertically at t = {t:.2f} s with a margin of '
@@ -455,11 +458,12 @@ def _walls(room, radius, starts, goals, names, start_radius):
     return walls
 
 
-def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
-                  tau=DEFAULT_TAU, seed=0, *, time_limit=None, arrival_time=0.0,
-                  pref_speed=None, margin=DEFAULT_MARGIN, perturbation=DEFAULT_PERTURBATION,
-                  bias=DEFAULT_BIAS, goal_tolerance=DEFAULT_GOAL_TOLERANCE, names=None,
-                  room=None, start_radius=None):
+def plan_detailed(starts, goals, radius=VEHICLE.radius, half_height=VEHICLE.half_height,
+                  v_h=LIMITS.v_h, v_v=LIMITS.v_v, dt=NOMINAL_DT, tau=DEFAULT_TAU, seed=0, *,
+                  time_limit=None, arrival_time=0.0, pref_speed=None, margin=DEFAULT_MARGIN,
+                  perturbation=DEFAULT_PERTURBATION, bias=DEFAULT_BIAS,
+                  goal_tolerance=DEFAULT_GOAL_TOLERANCE, names=None, room=None,
+                  start_radius=None):
     """:func:`plan`, returning a :class:`PlanResult` (the plan and how it was made).
 
     Parameters are those of :func:`plan`; ``names`` (one string per drone) only changes how
@@ -573,8 +577,8 @@ def _attempts(starts, goals, radius, half_height, v_h, v_v, dt, tau, seed, time_
                         failure.time)
 
 
-def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
-         tau=DEFAULT_TAU, seed=0, **options):
+def plan(starts, goals, radius=VEHICLE.radius, half_height=VEHICLE.half_height,
+         v_h=LIMITS.v_h, v_v=LIMITS.v_v, dt=NOMINAL_DT, tau=DEFAULT_TAU, seed=0, **options):
     """Collision-free nominal paths from ``starts`` to ``goals`` (Algorithms 1-3, Eq. 9).
 
     Parameters
@@ -584,7 +588,8 @@ def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
         ``starts[i]`` to ``goals[i]``. Starts must be distinct and neither set may break the
         cylinder rule.
     radius : float
-        Cylinder radius r of every drone, m (the paper's virtual radius, 1 m).
+        Cylinder radius r of every drone, m (default ``formation_core.model.Vehicle()``:
+        0.75 m, the radius flown in the room; the paper's studies use 1 m).
     half_height : float
         Cylinder half-height h (downwash), m: two drones need ``2 h`` of vertical clearance to
         pass over each other.

@@ -173,7 +173,8 @@ class OrcaPlannerNode(Node):
         found = checks.conflicts(times, positions, radius, half_height,
                                  min(self.value('start_radius'), radius))
         if found:
-            i, j, t, dh, dv = found[0]
+            i, j, t = found[0].i, found[0].j, found[0].t
+            dh, dv = found[0].horizontal, found[0].vertical
             part = 'transition' if t <= result.transition_duration else 'dynamic reference'
             raise RejectedGoals(
                 f'unsafe plan: {names[i]} and {names[j]} conflict at t = {t:.2f} s in the '
@@ -190,8 +191,8 @@ class OrcaPlannerNode(Node):
         plan_msg.header.frame_id = topics.WORLD_FRAME
         plan_msg.paths = [NominalPath(drone=name, dt=float(dt), points=point_msgs(positions[:, i]))
                           for i, name in enumerate(names)]
-        separation, _, _, _ = checks.min_horizontal_separation(times, positions, half_height,
-                                                               4.0 * radius)
+        separation = checks.min_horizontal_separation(times, positions, half_height,
+                                                      4.0 * radius)
         summary = (f'{len(names)} drones, transition {result.transition_duration:.2f} s'
                    + (f' + reference {times[-1] - result.transition_duration:.2f} s'
                       if references is not None else '')

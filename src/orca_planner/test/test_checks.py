@@ -20,11 +20,10 @@ def test_crossing_between_samples_is_found():
     assert separation.is_safe(positions[0], 1.0, 1.0)
     assert separation.is_safe(positions[1], 1.0, 1.0)
     assert len(found) == 1
-    i, j, t, dh, dv = found[0]
-    assert (i, j) == (0, 1)
-    assert t == pytest.approx(0.5, abs=1e-6)
-    assert dh == pytest.approx(0.0, abs=1e-5)
-    assert dv == pytest.approx(0.5)
+    assert found[0].pair == (0, 1)
+    assert found[0].t == pytest.approx(0.5, abs=1e-6)
+    assert found[0].horizontal == pytest.approx(0.0, abs=1e-5)
+    assert found[0].vertical == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize('height, expected', [
@@ -50,10 +49,9 @@ def test_vertical_crossing_with_horizontal_overlap():
     times, positions = two_drone_plan([0, 0, 0], [0, 0, 4], [0.5, 0, 4], [0.5, 0, 0], 4.0)
     found = checks.conflicts(times, positions, 1.0, 1.0)
     assert len(found) == 1
-    _, _, t, dh, dv = found[0]
-    assert t == pytest.approx(2.0, abs=1e-6)
-    assert dh == pytest.approx(0.5)
-    assert dv == pytest.approx(0.0, abs=1e-6)
+    assert found[0].t == pytest.approx(2.0, abs=1e-6)
+    assert found[0].horizontal == pytest.approx(0.5)
+    assert found[0].vertical == pytest.approx(0.0, abs=1e-6)
 
 
 def test_a_conflict_across_samples_is_reported_once():
@@ -65,12 +63,12 @@ def test_a_conflict_across_samples_is_reported_once():
     positions[:, 1, 1] = 1.0
     found = checks.conflicts(times, positions, 1.0, 1.0)
     assert len(found) == 1
-    assert found[0][3] == pytest.approx(1.0)
+    assert found[0].horizontal == pytest.approx(1.0)
     # two separate episodes are two entries
     positions[4:7, 1, 2] = 5.0
     found = checks.conflicts(times, positions, 1.0, 1.0)
     assert len(found) == 2
-    assert found[0][2] < found[1][2]
+    assert found[0].t < found[1].t
 
 
 def dense_conflict_pairs(times, positions, radius, half_height, per_interval=200):
@@ -79,7 +77,7 @@ def dense_conflict_pairs(times, positions, radius, half_height, per_interval=200
     n = positions.shape[1]
     sampled = np.stack([np.stack([np.interp(fine, times, positions[:, i, d]) for d in range(3)],
                                  axis=-1) for i in range(n)], axis=1)
-    conflict, i, j = separation.conflicts(sampled, radius, half_height)
+    conflict, i, j = separation.conflict_mask(sampled, radius, half_height)
     hit = conflict.any(axis=0)
     return set(zip(i[hit].tolist(), j[hit].tolist()))
 
@@ -95,9 +93,10 @@ def test_exact_check_agrees_with_dense_sampling(seed):
     positions[0] = rng.uniform(0, 8, (n, 3))
     positions[1:] += positions[0]
     found = checks.conflicts(times, positions, 0.6, 0.5)
-    exact_pairs = {(i, j) for i, j, *_ in found}
+    exact_pairs = {c.pair for c in found}
     assert dense_conflict_pairs(times, positions, 0.6, 0.5) <= exact_pairs
-    for i, j, t, dh, dv in found:
+    for c in found:
+        i, j, t, dh, dv = c.i, c.j, c.t, c.horizontal, c.vertical
         k = np.searchsorted(times, t, side='right') - 1
         k = min(k, len(times) - 2)
         f = (t - times[k]) / (times[k + 1] - times[k])
@@ -132,13 +131,15 @@ def test_bad_vehicle_is_rejected():
 
 def test_min_horizontal_separation_is_exact_between_samples():
     times, positions = two_drone_plan([-5, 0, 0], [5, 0, 0], [5, 3, 1], [-5, 3, 1])
-    distance, i, j, t = checks.min_horizontal_separation(times, positions, 1.0, 10.0)
-    assert distance == pytest.approx(3.0)
-    assert (i, j) == (0, 1)
-    assert t == pytest.approx(0.5)
+    assert checks.min_horizontal_separation(times, positions, 1.0, 10.0) == pytest.approx(3.0)
+    closest = checks.closest_approach(times, positions, 1.0, 10.0)
+    assert closest.pair == (0, 1)
+    assert closest.t == pytest.approx(0.5)
+    assert closest.horizontal == pytest.approx(3.0) and closest.vertical == pytest.approx(1.0)
     # vertically clear pairs do not count
     positions[:, 1, 2] = 5.0
-    assert checks.min_horizontal_separation(times, positions, 1.0, 10.0)[0] == np.inf
+    assert checks.min_horizontal_separation(times, positions, 1.0, 10.0) == np.inf
+    assert checks.closest_approach(times, positions, 1.0, 10.0) is None
 
 
 def test_endpoint_checks_name_the_drones():
@@ -171,5 +172,6 @@ def test_straight_lines_give_the_same_conflicts_however_they_are_sampled():
     sampled = checks.conflicts(times, positions, 1.0, 1.0)
     ends = checks.conflicts(times[[0, -1]], positions[[0, -1]], 1.0, 1.0)
     assert len(sampled) == 2
-    assert [(i, j) for i, j, *_ in sampled] == [(i, j) for i, j, *_ in ends]
-    np.testing.assert_allclose([c[2:] for c in sampled], [c[2:] for c in ends], atol=1e-6)
+    assert [c.pair for c in sampled] == [c.pair for c in ends]
+    np.testing.assert_allclose([(c.t, c.horizontal, c.vertical) for c in sampled],
+                               [(c.t, c.horizontal, c.vertical) for c in ends], atol=1e-6)

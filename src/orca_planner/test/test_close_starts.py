@@ -41,7 +41,7 @@ def test_close_starts_plan_apart_and_never_come_closer():
     # the plan is verified under the start rule, and the normal rule sees the start
     assert checks.conflicts(times, positions, RADIUS, HALF_HEIGHT, START_RADIUS) == []
     plain = checks.conflicts(times, positions, RADIUS, HALF_HEIGHT)
-    assert [(i, j) for i, j, *_ in plain] == [(0, 1)] and plain[0][2] < 0.25
+    assert [c.pair for c in plain] == [(0, 1)] and plain[0].t < 0.25
     # never closer than it started; clear of the planning distance within a few steps
     dh = horizontal(positions, 0, 1)
     clear = int(np.argmax(dh >= 2.0 * RADIUS))
@@ -85,16 +85,16 @@ def test_the_checker_holds_a_close_pair_to_its_start_distance_until_clear():
     assert found(1.8, 1.8, 2.1, 3.0) == []          # held, then apart
     assert found(1.8, 2.5, 2.5) == []
     closer = found(1.8, 1.7, 2.5)                   # closer than it started
-    assert len(closer) == 1 and closer[0][:2] == (0, 1)
-    assert closer[0][2] == pytest.approx(0.25) and closer[0][3] == pytest.approx(1.7)
+    assert len(closer) == 1 and closer[0].pair == (0, 1)
+    assert closer[0].t == pytest.approx(0.25) and closer[0].horizontal == pytest.approx(1.7)
     # clear, then back inside the planning distance: the normal rule
     again = found(1.8, 2.5, 1.9, 2.5)
-    assert len(again) == 1 and again[0][2] == pytest.approx(0.5)
-    assert again[0][3] == pytest.approx(1.9)
+    assert len(again) == 1 and again[0].t == pytest.approx(0.5)
+    assert again[0].horizontal == pytest.approx(1.9)
     # never clear: a conflict at the end of the plan
     never = found(1.8, 1.9, 1.95)
-    assert len(never) == 1 and never[0][2] == pytest.approx(0.5)
+    assert len(never) == 1 and never[0].t == pytest.approx(0.5)
     # without the start rule every one of them conflicts at the start
-    assert checks.conflicts(*pair_plan(1.8, 2.5, 2.5), RADIUS, HALF_HEIGHT)[0][2] < 0.25
+    assert checks.conflicts(*pair_plan(1.8, 2.5, 2.5), RADIUS, HALF_HEIGHT)[0].t < 0.25
     # a start inside the physical distance gets no allowance
     assert len(found(1.4, 2.5, 2.5)) == 1

@@ -66,7 +66,7 @@ def test_drones_swapping_at_one_altitude_avoid_each_other(n):
     assert_well_formed(times, positions, starts, goals)
     # same altitude: they always overlap vertically, so they must never come within 2 r
     assert checks.conflicts(times, positions, RADIUS, HALF_HEIGHT) == []
-    separation, _, _, _ = checks.min_horizontal_separation(times, positions, HALF_HEIGHT, 10.0)
+    separation = checks.min_horizontal_separation(times, positions, HALF_HEIGHT, 10.0)
     assert separation >= 2 * RADIUS
     np.testing.assert_array_equal(positions[..., 2], 2.0)
     # no straight lines: every drone swerves
@@ -108,7 +108,7 @@ def test_capt_conflicts_in_the_vertical_where_orca_does_not():
     times, positions = capt.plan(starts, goals, RADIUS, HALF_HEIGHT)
     found = checks.conflicts(times, positions, RADIUS, HALF_HEIGHT)
     assert len(found) == 1
-    _, _, _, dh, dv = found[0]
+    dh, dv = found[0].horizontal, found[0].vertical
     assert dh < 2 * RADIUS and dv < 2 * HALF_HEIGHT
     assert np.min(np.linalg.norm(positions[:, 0] - positions[:, 1], axis=1)) > 2 * RADIUS
     times, positions = orca.plan(starts, goals, RADIUS, HALF_HEIGHT)
@@ -202,7 +202,7 @@ def test_a_single_drone_flies_straight():
 
 def test_arrival_time_slows_the_transition_down():
     starts, goals = scenarios.swap(2)
-    result = orca.plan_detailed(starts, goals, arrival_time=20.0)
+    result = orca.plan_detailed(starts, goals, RADIUS, HALF_HEIGHT, arrival_time=20.0)
     assert result.transition_duration >= 20.0
     assert checks.conflicts(result.times, result.positions, RADIUS, HALF_HEIGHT) == []
     step = np.diff(result.positions, axis=0)

@@ -370,7 +370,7 @@ def _conflict(positions, names, vehicle):
         positions = positions[None]
     for k, sample in enumerate(positions):
         if not separation.is_safe(sample, vehicle.radius, vehicle.half_height):
-            bad, i, j = separation.conflicts(sample, vehicle.radius, vehicle.half_height)
+            bad, i, j = separation.conflict_mask(sample, vehicle.radius, vehicle.half_height)
             first = int(np.flatnonzero(bad)[0])
             return k, names[i[first]], names[j[first]]
     return None

@@ -3,7 +3,7 @@ import math
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.flatness import ActuatorLimits, thrust_attitude, tilt
 from formation_core.model import Limits, Room
-from formation_core.separation import conflicts
+from formation_core.separation import conflict_mask
 import numpy as np
 import pytest
 from scipy.interpolate import BSpline
@@ -41,7 +41,7 @@ def test_finds_a_conflict_between_nominal_samples():
     b = _linear([5.125 + d, -5.125, 2.0], [0.0, 1.0, 0.0])
     samples = np.arange(0, 10.0001, 0.25)
     positions = np.stack([a(samples), b(samples)], axis=1)
-    assert not np.any(conflicts(positions, 0.05, 1.0)[0])        # fixed step misses it
+    assert not np.any(conflict_mask(positions, 0.05, 1.0)[0])        # fixed step misses it
     for dt in (0.25, check.CHECK_DT):
         report = check.check_plan([a, b], 0.05, 1.0, Limits(2, 2, 1, 1), dt=dt)
         assert not report['safe']
