@@ -29,7 +29,7 @@ import numpy as np
 from formation_core.bspline import BSplineCurve
 from formation_core.model import Limits
 from formation_core.separation import pair_indices, pair_distances
-from spline_smoother import check, cnubs
+from spline_smoother import checks, cnubs
 from spline_smoother.smoother import SmootherOptions, _Team, smooth_plan
 
 RADIUS, HALF_HEIGHT, SPACING, DT = 1.0, 1.0, 3.0, 0.25
@@ -132,17 +132,17 @@ def main():
         peer = fit_peer(times, positions, limits, result.plan_times)
         curves = [BSplineCurve(c.knots, c.control_points) for c in result.curves]
         started = time.perf_counter()
-        report = check.check_plan(curves, RADIUS, HALF_HEIGHT, limits)
+        report = checks.check_plan(curves, RADIUS, HALF_HEIGHT, limits)
         checking = time.perf_counter() - started
         if n <= args.peer_max:
             sampled, worst = check_peer(curves)
             peer_check = f'{sampled:.3f} | {sampled / checking:.1f}'
-            assert worst >= report['min_horizontal_separation'] - check.TOLERANCE - 1e-9
+            assert worst >= report.min_horizontal_separation - checks.TOLERANCE - 1e-9
         else:
             peer_check = '- | -'
         print(f'{n} | {times[-1]:.2f} | {result.duration:.2f} | {total:.3f} | {ours:.3f} | '
               f'{peer:.3f} | {peer / ours:.1f} | {checking:.3f} | {peer_check} | '
-              f'{report["min_horizontal_separation"]:.3f} | {result.rounds}')
+              f'{report.min_horizontal_separation:.3f} | {result.rounds}')
 
 
 if __name__ == '__main__':

@@ -11,7 +11,7 @@
    plan time, piecewise linear, shared by every drone) and the team is re-fitted. A warp shared
    by everyone keeps the sequence of configurations of the nominal plan, hence its
    separation; only the speed changes.
-3. Local refinement (Algorithm 4): the plan checker (:mod:`spline_smoother.check`) is run over
+3. Local refinement (Algorithm 4): the plan checker (:mod:`spline_smoother.checks`) is run over
    continuous time. For every conflicting pair, the conflict window (padded) of both drones is
    pulled toward the nominal path: their fit weights there are multiplied by ``refine_gain``
    and the window gets knots twice as dense, and only the control points whose support meets
@@ -31,9 +31,9 @@ import numpy as np
 
 from formation_core.bspline import BSplineCurve
 from formation_core.flatness import GRAVITY, ActuatorLimits
-from formation_core.model import Limits, Room
+from formation_core.model import Limits, Room, Vehicle
 
-from spline_smoother import check as checker
+from spline_smoother import checks as checker
 from spline_smoother.cnubs import (DEGREE, JERK_WEIGHT, KNOT_INTERVAL, POLYGON_SIDES,
                                    CnubsProblem, InfeasibleError, cnubs_knots)
 
@@ -79,9 +79,6 @@ class SmootherOptions:
     separation_margin : float
         Clearance beyond the cylinder rule that refinement's side-keeping constraints ask
         for, m.
-    nominal_tolerance : float
-        Depth of a conflict of the nominal plan itself that is still accepted (a planner
-        holding pairs exactly at the cylinder distance ends a hair inside it), m.
     min_knot_interval : float
         Densest knot spacing local refinement may reach, s.
     time_scale_step : float
@@ -103,7 +100,6 @@ class SmootherOptions:
     refine_gain: float = 10.0
     refine_pad: float = 1.0
     separation_margin: float = 0.01
-    nominal_tolerance: float = 0.01
     min_knot_interval: float = 0.125
     time_scale_step: float = 1.15
     max_time_scale: float = 4.0
@@ -116,8 +112,7 @@ class SmootherOptions:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0:
                 raise ValueError(f'{name} must be positive, got {value!r}')
-        for name in ('jerk_weight', 'fit_weight', 'refine_pad', 'separation_margin',
-                     'nominal_tolerance'):
+        for name in ('jerk_weight', 'fit_weight', 'refine_pad', 'separation_margin'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f'{name} must be >= 0, got {value!r}')
@@ -139,8 +134,8 @@ class SmoothResult:
     ----------
     curves : list of BSplineCurve
         One checked trajectory per drone (times from 0 s at the plan start).
-    check : dict
-        The plan checker's report (``check['safe']`` is True).
+    check : spline_smoother.checks.PlanReport
+        The plan checker's report (``check.safe`` is True).
     plan_times : numpy.ndarray, shape (l,)
         Plan time of every nominal sample, s (the time warp; ``nominal_times`` scaled where
         maneuvers were slowed down).
@@ -472,7 +467,12 @@ def actuator_implied(limits, actuator, gravity=GRAVITY):
     return actuator_caps(limits, actuator, gravity) == (limits.a_h, limits.a_v)
 
 
-def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
+#: The library's default vehicle (as the nodes': ``formation_core.model.Vehicle()``).
+VEHICLE = Vehicle()
+
+
+def smooth_plan(times, positions, limits=Limits(), radius=VEHICLE.radius,
+                half_height=VEHICLE.half_height,
                 actuator=ActuatorLimits(), room=None, names=None, options=SmootherOptions(),
                 progress=None, start_radius=None):
     """Smooth, check and refine a team's nominal plan.
@@ -485,8 +485,11 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
         Nominal waypoints of every drone, m, world ENU.
     limits : formation_core.model.Limits
         Speed and acceleration bounds (horizontal norm, vertical magnitude).
-    radius, half_height : float
-        Vehicle cylinder the plan must keep apart, m.
+    radius : float
+        Cylinder radius the plan must keep apart, m (default
+        ``formation_core.model.Vehicle().radius``, 0.75 m).
+    half_height : float
+        Cylinder half-height, m (default ``Vehicle().half_height``).
     actuator : formation_core.flatness.ActuatorLimits or None
         Tilt and thrust limits checked with a fixed yaw; None skips the flatness check.
     room : formation_core.model.Room, optional
@@ -494,12 +497,13 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
     names : sequence of str, optional
         Drone names for messages.
     options : SmootherOptions
+        Tuning.
     progress : callable, optional
         ``progress(stage, done, total)``, for a progress bar.
     start_radius : float, optional
         Physical radius, m: a pair starting inside the planning distance but at least
         ``2 start_radius`` apart horizontally must keep its start distance until it is clear
-        of the planning distance (:func:`spline_smoother.check.separation`); default none.
+        of the planning distance (:func:`spline_smoother.checks.separation`); default none.
 
     Returns
     -------
@@ -522,10 +526,8 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
         raise ValueError(f'{len(names)} drone names for {n} nominal paths')
     if room is not None and not isinstance(room, Room):
         room = Room.from_bounds(room)
-    nominal = checker.check_nominal(times, positions, radius, half_height, room, names,
-                                    options.nominal_tolerance, start_radius)
-    if not nominal['safe']:
-        raise SmoothingError(f'plan refused: {nominal["message"]}', nominal)
+    # the nominal plan was checked by its owner (orca_planner.checks, exact); what is checked
+    # here, and only published when it passes, is the B-spline plan that will be flown
     team = _Team(times, positions, limits, options, progress)
 
     def check():
@@ -576,8 +578,8 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
         report = check()
         if progress is not None:
             total = options.refine_rounds + 1
-            progress('check', total if report['safe'] else round_index + 1, total)
-        if report['safe']:
+            progress('check', total if report.safe else round_index + 1, total)
+        if report.safe:
             return SmoothResult(list(team.curves), report, team.plan_times,
                                 float(np.max(team.rate)), round_index, team.notes)
         if round_index == options.refine_rounds:
@@ -606,7 +608,7 @@ def smooth_plan(times, positions, limits=Limits(), radius=1.0, half_height=1.0,
             team.notes.append(f'round {round_index + 1}: slowed {sum(slowed)} conflict '
                               f'windows to x{np.max(team.rate):.3g}')
             fit_feasible()
-    raise SmoothingError(f'plan refused: {report["message"]}', report, team.notes)
+    raise SmoothingError(f'plan refused: {report.message}', report, team.notes)
 
 
 def _merge(windows):
@@ -624,12 +626,12 @@ def _merge(windows):
 def _refinement_work(report, pad):
     """(drone, plan-time window, partners, pairs) to refine, from a failed check."""
     per_drone = {}
-    for conflict in report['conflicts']:
-        a, b = conflict['pair_index']
-        start, end = conflict['start'] - pad, conflict['end'] + pad
+    for window in report.windows:
+        a, b = window.pair
+        start, end = window.start - pad, window.end + pad
         for drone, partner in ((a, b), (b, a)):
             per_drone.setdefault(drone, []).append((start, end, {partner}, {(a, b)}))
-    for drone in report.get('outside_room', []):
+    for drone in report.outside_room:
         per_drone.setdefault(drone, []).append((-math.inf, math.inf, set(), {('room', drone)}))
     work = []
     for drone in sorted(per_drone):

@@ -130,18 +130,28 @@ def nominal_from_msg(msg):
 
 
 def check_to_msg(report):
-    """The plan checker's dict as formation_msgs/PlanCheck."""
-    pair = report.get('worst_pair') or ['', '']
-    worst_time = report.get('worst_time', 0.0)
+    """The plan checker's report as formation_msgs/PlanCheck.
+
+    Parameters
+    ----------
+    report : spline_smoother.checks.PlanReport
+        What :func:`spline_smoother.checks.check_plan` returned.
+
+    Returns
+    -------
+    formation_msgs.msg.PlanCheck
+    """
+    pair = report.worst_pair or ['', '']
+    worst_time = report.worst_time
     return PlanCheck(
-        safe=bool(report['safe']),
-        min_horizontal_separation=float(report['min_horizontal_separation']),
+        safe=bool(report.safe),
+        min_horizontal_separation=float(report.min_horizontal_separation),
         worst_pair_a=pair[0], worst_pair_b=pair[1],
         worst_time=float(worst_time) if math.isfinite(worst_time) else 0.0,
-        max_speed_h=float(report['max_speed_h']), max_speed_v=float(report['max_speed_v']),
-        max_accel_h=float(report['max_accel_h']), max_accel_v=float(report['max_accel_v']),
-        radius=float(report['radius']), half_height=float(report['half_height']),
-        message=report.get('message', ''))
+        max_speed_h=float(report.max_speed_h), max_speed_v=float(report.max_speed_v),
+        max_accel_h=float(report.max_accel_h), max_accel_v=float(report.max_accel_v),
+        radius=float(report.radius), half_height=float(report.half_height),
+        message=report.message)
 
 
 class SplineSmoother(Node):
@@ -238,10 +248,10 @@ class SplineSmoother(Node):
         self.trajectory_publisher.publish(out)
         check = result.check
         summary = (f'{len(names)} trajectories, {result.duration:.2f} s, min horizontal '
-                   f'separation {check["min_horizontal_separation"]:.3f} m')
-        if check['worst_pair']:
-            summary += (f' ({check["worst_pair"][0]}/{check["worst_pair"][1]} at '
-                        f'{check["worst_time"]:.2f} s)')
+                   f'separation {check.min_horizontal_separation:.3f} m')
+        if check.worst_pair:
+            summary += (f' ({check.worst_pair[0]}/{check.worst_pair[1]} at '
+                        f'{check.worst_time:.2f} s)')
         if result.time_scale > 1:
             summary += f', maneuvers slowed up to x{result.time_scale:.3g}'
         if result.rounds:

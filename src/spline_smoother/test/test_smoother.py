@@ -4,8 +4,9 @@ from formation_core.bspline import BSplineCurve
 from formation_core.flatness import ActuatorLimits
 from formation_core.model import Limits, Room
 import numpy as np
+from orca_planner import checks as orca_checks
 import pytest
-from spline_smoother import check, cnubs
+from spline_smoother import checks, cnubs
 from spline_smoother.smoother import SmootherOptions, SmoothingError, smooth_plan
 
 
@@ -41,10 +42,10 @@ def _bounds_hold(curves, limits):
 def test_team_of_straight_lines():
     times, positions = _lanes()
     result = smooth_plan(times, positions, Limits(), 1.0, 1.0, room=Room())
-    assert result.check['safe'] and result.check['synchronized']
+    assert result.check.safe and result.check.synchronized
     # the smoother's own outputs must hover at both ends: required, not only reported
-    assert result.check['hover_required'] and result.check['hover_ends']
-    assert result.check['min_horizontal_separation'] == pytest.approx(2.5, abs=1e-3)
+    assert result.check.hover_required and result.check.hover_ends
+    assert result.check.min_horizontal_separation == pytest.approx(2.5, abs=1e-3)
     assert result.duration >= 10.0
     for drone, curve in enumerate(result.curves):
         np.testing.assert_allclose(curve(0.0), positions[0, drone], atol=1e-12)
@@ -58,17 +59,17 @@ def test_refinement_removes_a_conflict_introduced_by_smoothing():
     options = SmootherOptions(jerk_weight=5.0)       # smooth enough to cut the corner
     plain = [BSplineCurve(*cnubs.fit(times, positions[:, d], 1, 1, 0.5, 0.5, jerk_weight=5.0))
              for d in range(2)]
-    before = check.check_plan(plain, 1.0, 1.0, Limits(), Room())
-    assert not before['safe'] and before['min_horizontal_separation'] < 1.95
-    assert check.check_nominal(times, positions, 1.0, 1.0, tolerance=1e-6)['safe']
+    before = checks.check_plan(plain, 1.0, 1.0, Limits(), Room())
+    assert not before.safe and before.min_horizontal_separation < 1.95
+    assert orca_checks.conflicts(times, positions, 1.0, 1.0) == []
 
     result = smooth_plan(times, positions, Limits(), 1.0, 1.0, room=Room(), options=options)
-    assert result.check['safe'] and result.rounds >= 1
-    assert result.check['min_horizontal_separation'] >= 2.0
+    assert result.check.safe and result.rounds >= 1
+    assert result.check.min_horizontal_separation >= 2.0
     assert result.time_scale == 1.0                  # fixed by refinement, not by slowing
     _bounds_hold(result.curves, Limits())
     # the rest is unchanged: before the padded conflict window the curve is the plain fit
-    window_start = before['conflicts'][0]['start'] - options.refine_pad
+    window_start = before.windows[0].start - options.refine_pad
     if result.rounds == 1 and window_start > 0.5:
         early = np.linspace(0, window_start - 0.5, 50)
         np.testing.assert_allclose(result.curves[0](early), plain[0](early), atol=1e-9)
@@ -79,17 +80,17 @@ def test_refinement_fails_loudly_when_out_of_rounds():
     with pytest.raises(SmoothingError, match='drone_0 and drone_1') as caught:
         smooth_plan(times, positions, Limits(), 1.0, 1.0, room=Room(),
                     options=SmootherOptions(jerk_weight=5.0, refine_rounds=0))
-    assert caught.value.check['safe'] is False
+    assert caught.value.check.safe is False
     report = caught.value.check
-    assert 0.0 < report['worst_time'] < 12.0
-    assert f't = {report["worst_time"]:.3f} s' in str(caught.value)
+    assert 0.0 < report.worst_time < 12.0
+    assert f't = {report.worst_time:.3f} s' in str(caught.value)
 
 
 def test_nominal_at_full_speed_is_slowed_down():
     """ORCA flies at v_h from the first step; hover ends need more time: time scaling."""
     times, positions = _lanes(n=3, dx=10.0)       # exactly 1 m/s for 10 s
     result = smooth_plan(times, positions, Limits(), 1.0, 1.0)
-    assert result.check['safe'] and result.time_scale > 1.0
+    assert result.check.safe and result.time_scale > 1.0
     assert result.duration > 10.0
     assert result.plan_times[-1] == pytest.approx(result.duration)
     _bounds_hold(result.curves, Limits())
@@ -99,16 +100,18 @@ def test_thrust_and_tilt_limits_slow_the_maneuver():
     times, positions = _lanes(n=2, dx=6.0, duration=8.0)
     actuator = ActuatorLimits(max_tilt=math.radians(2.0))
     plain = smooth_plan(times, positions, Limits(), 1.0, 1.0, actuator=None)
-    assert check.actuator_extremes(plain.curves[0])['max_tilt'] > actuator.max_tilt
+    assert checks.actuator_extremes(plain.curves[0])['max_tilt'] > actuator.max_tilt
     result = smooth_plan(times, positions, Limits(), 1.0, 1.0, actuator=actuator)
-    assert result.check['actuator_ok'] and result.check['max_tilt'] <= actuator.max_tilt
+    assert result.check.actuator_ok and result.check.max_tilt <= actuator.max_tilt
     assert result.time_scale > plain.time_scale
 
 
 def test_a_conflicting_nominal_plan_is_refused():
+    # the planner checks its own nominal plan; a conflicting one handed to the smoother
+    # still ends in a refusal, since the B-splines fitted to it conflict too
     times, positions = _lanes(n=2)
     positions[:, 1, 1] = positions[:, 0, 1] + 1.0           # lanes 1 m apart, radius 1
-    with pytest.raises(SmoothingError, match='nominal plan itself conflicts'):
+    with pytest.raises(SmoothingError, match='plan refused: drone_0 and drone_1 are 1.000 m'):
         smooth_plan(times, positions, Limits(), 1.0, 1.0)
 
 

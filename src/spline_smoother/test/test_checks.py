@@ -1,13 +1,15 @@
 import math
 
+from formation_core import separation
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.flatness import ActuatorLimits, thrust_attitude, tilt
 from formation_core.model import Limits, Room
 from formation_core.separation import conflict_mask
 import numpy as np
+from orca_planner import checks as orca_checks
 import pytest
 from scipy.interpolate import BSpline
-from spline_smoother import check, cnubs
+from spline_smoother import checks, cnubs
 
 
 def _linear(start, velocity, duration=10.0, segments=10):
@@ -42,55 +44,55 @@ def test_finds_a_conflict_between_nominal_samples():
     samples = np.arange(0, 10.0001, 0.25)
     positions = np.stack([a(samples), b(samples)], axis=1)
     assert not np.any(conflict_mask(positions, 0.05, 1.0)[0])        # fixed step misses it
-    for dt in (0.25, check.CHECK_DT):
-        report = check.check_plan([a, b], 0.05, 1.0, Limits(2, 2, 1, 1), dt=dt)
-        assert not report['safe']
-        assert report['worst_pair'] == ['drone_0', 'drone_1']
-        assert report['worst_time'] == pytest.approx(5.125 + d / 2, abs=2e-3)
-        assert report['min_horizontal_separation'] == pytest.approx(d / math.sqrt(2),
-                                                                    abs=1e-3)
-        assert report['conflicts'][0]['start'] <= 5.145 <= report['conflicts'][0]['end']
-        assert 'drone_0 and drone_1' in report['message'] and '5.14' in report['message']
+    for dt in (0.25, checks.CHECK_DT):
+        report = checks.check_plan([a, b], 0.05, 1.0, Limits(2, 2, 1, 1), dt=dt)
+        assert not report.safe
+        assert report.worst_pair == ['drone_0', 'drone_1']
+        assert report.worst_time == pytest.approx(5.125 + d / 2, abs=2e-3)
+        assert report.min_horizontal_separation == pytest.approx(d / math.sqrt(2),
+                                                                 abs=1e-3)
+        assert report.windows[0].start <= 5.145 <= report.windows[0].end
+        assert 'drone_0 and drone_1' in report.message and '5.14' in report.message
 
 
 def test_clear_pass_is_safe_and_minimum_is_exact():
     d = 3.0
     a = _linear([0.0, 0.0, 2.0], [1.0, 0.0, 0.0])
     b = _linear([5.125 + d, -5.125, 2.0], [0.0, 1.0, 0.0])
-    report = check.check_plan([a, b], 1.0, 1.0, Limits(2, 2, 1, 1))
-    assert report['separation_ok'] and report['conflicts'] == []
-    assert report['min_horizontal_separation'] == pytest.approx(d / math.sqrt(2), abs=1e-3)
-    assert report['separation_bound'] >= d / math.sqrt(2) - 1e-3 - 1e-9
-    assert report['worst_time'] == pytest.approx(5.125 + d / 2, abs=0.01)
+    report = checks.check_plan([a, b], 1.0, 1.0, Limits(2, 2, 1, 1))
+    assert report.separation_ok and report.conflicts == []
+    assert report.min_horizontal_separation == pytest.approx(d / math.sqrt(2), abs=1e-3)
+    assert report.separation_bound >= d / math.sqrt(2) - 1e-3 - 1e-9
+    assert report.worst_time == pytest.approx(5.125 + d / 2, abs=0.01)
     # constant speed: no hover at the ends, reported but not a safety failure by default
-    assert report['safe'] and not report['hover_ends'] and not report['hover_required']
-    assert report['failures'] == [] and report['message'] == ''
+    assert report.safe and not report.hover_ends and not report.hover_required
+    assert report.failures == [] and report.message == ''
 
 
 def test_hover_ends_count_only_when_required():
     moving = _linear([0.0, 0.0, 2.0], [1.0, 0.0, 0.0])
     hovering = _hover_line([3.0, 8.0, 2.0], [5.0, 8.0, 3.0])
     for curve, hover in ((moving, False), (hovering, True)):
-        free = check.check_plan([curve], 1.0, 1.0, Limits(2, 2, 1, 1))
-        strict = check.check_plan([curve], 1.0, 1.0, Limits(2, 2, 1, 1), require_hover=True)
-        assert free['hover_ends'] is hover and strict['hover_ends'] is hover
-        assert free['safe'] and not free['hover_required'] and strict['hover_required']
-        assert strict['safe'] is hover
-        assert strict['message'] == ('' if hover else 'drone_0 does not start and end hovering')
+        free = checks.check_plan([curve], 1.0, 1.0, Limits(2, 2, 1, 1))
+        strict = checks.check_plan([curve], 1.0, 1.0, Limits(2, 2, 1, 1), require_hover=True)
+        assert free.hover_ends is hover and strict.hover_ends is hover
+        assert free.safe and not free.hover_required and strict.hover_required
+        assert strict.safe is hover
+        assert strict.message == ('' if hover else 'drone_0 does not start and end hovering')
 
 
 @pytest.mark.parametrize(('height', 'safe'), [(4.1, True), (3.9, False)])
 def test_downwash_is_the_vertical_extent(height, safe):
     still = _hover_line([3.0, 8.0, 2.0], [3.0, 8.0, 2.0], duration=12.0)
     over = _hover_line([3.0, 4.0, height], [3.0, 12.0, height], duration=12.0)
-    report = check.check_plan([still, over], 0.75, 1.0, Limits())
-    assert report['safe'] is safe
+    report = checks.check_plan([still, over], 0.75, 1.0, Limits())
+    assert report.safe is safe
     if safe:
-        assert report['min_horizontal_separation'] == math.inf
-        assert report['worst_pair'] is None
+        assert report.min_horizontal_separation == math.inf
+        assert report.worst_pair is None
     else:
-        assert report['min_horizontal_separation'] == pytest.approx(0.0, abs=1e-3)
-        assert report['worst_time'] == pytest.approx(6.0, abs=0.01)
+        assert report.min_horizontal_separation == pytest.approx(0.0, abs=1e-3)
+        assert report.worst_time == pytest.approx(6.0, abs=0.01)
 
 
 @pytest.mark.parametrize('seed', range(3))
@@ -100,7 +102,7 @@ def test_peaks_are_exact(seed):
     v, a = curve.evaluate(t, 1), curve.evaluate(t, 2)
     sampled = {'speed_h': np.hypot(v[:, 0], v[:, 1]).max(), 'speed_v': np.abs(v[:, 2]).max(),
                'accel_h': np.hypot(a[:, 0], a[:, 1]).max(), 'accel_v': np.abs(a[:, 2]).max()}
-    extremes = check.curve_extremes(curve)
+    extremes = checks.curve_extremes(curve)
     for key, value in sampled.items():
         assert value <= extremes[key] + 1e-9
         assert extremes[key] - value <= 1e-3
@@ -112,7 +114,7 @@ def test_peaks_are_exact(seed):
 @pytest.mark.parametrize('seed', range(3))
 def test_minimum_separation_against_dense_sampling(seed):
     curves = [_random_curve(seed * 3 + k) for k in range(3)]
-    report = check.check_plan(curves, 0.3, 1.0, Limits(9, 9, 9, 9))
+    report = checks.check_plan(curves, 0.3, 1.0, Limits(9, 9, 9, 9))
     t = np.arange(0, 10.0, 2e-4)
     positions = np.stack([c(t) for c in curves], axis=1)
     dense = math.inf
@@ -121,35 +123,35 @@ def test_minimum_separation_against_dense_sampling(seed):
         overlap = np.abs(delta[:, 2]) < 2.0
         if np.any(overlap):
             dense = min(dense, np.hypot(delta[overlap, 0], delta[overlap, 1]).min())
-    got = report['min_horizontal_separation']
-    assert got <= dense + check.TOLERANCE + 1e-9
+    got = report.min_horizontal_separation
+    assert got <= dense + checks.TOLERANCE + 1e-9
     assert got >= dense - 1e-3
-    assert report['separation_bound'] <= got
+    assert report.separation_bound <= got
 
 
 def test_room_limits_goals_and_timing():
     inside = _hover_line([2.0, 2.0, 2.0], [5.0, 8.0, 3.0])
     outside = _hover_line([2.0, 12.0, 2.0], [6.6, 12.0, 2.0])   # 6.6 + 0.75 > 7
-    report = check.check_plan([inside, outside], 0.75, 1.0, Limits(), Room(),
-                              names=['a', 'b'])
-    assert report['room_ok'] is False and report['outside_room'] == [1]
-    assert not report['safe'] and 'b leaves the room' in report['message']
+    report = checks.check_plan([inside, outside], 0.75, 1.0, Limits(), Room(),
+                               names=['a', 'b'])
+    assert report.room_ok is False and report.outside_room == [1]
+    assert not report.safe and 'b leaves the room' in report.message
 
-    report = check.check_plan([inside], 0.75, 1.0, Limits(v_h=0.5), Room())
-    assert not report['limits_ok'] and 'speed h' in report['message']
+    report = checks.check_plan([inside], 0.75, 1.0, Limits(v_h=0.5), Room())
+    assert not report.limits_ok and 'speed h' in report.message
 
-    report = check.check_plan([inside], 0.75, 1.0, Limits(), Room(),
-                              starts=[[2.0, 2.0, 2.0]], goals=[[5.0, 8.0, 2.0]])
-    assert report['start_reached'] and report['goal_reached'] is False
-    assert 'from its goal' in report['message']
+    report = checks.check_plan([inside], 0.75, 1.0, Limits(), Room(),
+                               starts=[[2.0, 2.0, 2.0]], goals=[[5.0, 8.0, 2.0]])
+    assert report.start_reached and report.goal_reached is False
+    assert 'from its goal' in report.message
 
     late = _hover_line([2.0, 14.0, 2.0], [5.0, 14.0, 3.0], duration=12.0)
-    report = check.check_plan([inside, late], 0.75, 1.0, Limits(), Room())
-    assert not report['synchronized'] and not report['safe']
+    report = checks.check_plan([inside, late], 0.75, 1.0, Limits(), Room())
+    assert not report.synchronized and not report.safe
 
-    report = check.check_plan([inside, _hover_line([5, 14, 2], [2, 14, 3])], 0.75, 1.0,
-                              Limits(), Room())
-    assert report['safe'] and report['message'] == '' and report['failures'] == []
+    report = checks.check_plan([inside, _hover_line([5, 14, 2], [2, 14, 3])], 0.75, 1.0,
+                               Limits(), Room())
+    assert report.safe and report.message == '' and report.failures == []
 
 
 def test_actuator_extremes_are_exact():
@@ -157,16 +159,17 @@ def test_actuator_extremes_are_exact():
     t = np.linspace(0, 10.0, 100001)
     a = curve.evaluate(t, 2)
     thrust = thrust_attitude(a)[0]
-    stats = check.actuator_extremes(curve)
+    stats = checks.actuator_extremes(curve)
     assert stats['max_tilt'] == pytest.approx(tilt(a).max(), abs=1e-6)
     assert stats['max_thrust'] == pytest.approx(thrust.max(), abs=1e-6)
     assert stats['min_thrust'] == pytest.approx(thrust.min(), abs=1e-6)
-    report = check.check_plan([curve], 0.75, 1.0, Limits(9, 9, 9, 9),
-                              actuator=ActuatorLimits(max_tilt=stats['max_tilt'] - 0.01))
-    assert report['actuator_ok'] is False and not report['safe']
+    report = checks.check_plan([curve], 0.75, 1.0, Limits(9, 9, 9, 9),
+                               actuator=ActuatorLimits(max_tilt=stats['max_tilt'] - 0.01))
+    assert report.actuator_ok is False and not report.safe
 
 
-def test_nominal_check_tolerates_a_hair_not_more():
+def test_nominal_paths_are_checked_as_the_planner_checks_them():
+    # the same rule and the same record as orca_planner.checks on degree-1 curves
     times = np.arange(0, 4.01, 0.25)
     still = np.tile([3.0, 8.0, 2.0], (len(times), 1))
 
@@ -174,11 +177,14 @@ def test_nominal_check_tolerates_a_hair_not_more():
         moving = np.column_stack([3.0 + gap + 0 * times, 4.0 + 2 * times, 2.0 + 0 * times])
         return np.stack([still, moving], axis=1)
 
-    assert check.check_nominal(times, passing(1.995), 1.0, 1.0)['safe']
-    report = check.check_nominal(times, passing(1.9), 1.0, 1.0)
-    assert not report['safe'] and 'nominal plan itself conflicts' in report['message']
-    report = check.check_nominal(times, passing(2.5) + [3.0, 0, 0], 1.0, 1.0, Room())
-    assert not report['safe'] and 'leaves the room' in report['message']
+    for gap in (1.9, 1.995, 2.0, 2.5):
+        positions = passing(gap)
+        exact = orca_checks.conflicts(times, positions, 1.0, 1.0)
+        found = checks.conflicts(checks.nominal_curves(times, positions), 1.0, 1.0)
+        assert [c.pair for c in found] == [c.pair for c in exact], gap
+        for ours, theirs in zip(found, exact):
+            assert ours.horizontal == pytest.approx(theirs.horizontal, abs=1e-6)
+            assert separation.in_conflict(ours.horizontal, ours.vertical, 2.0, 2.0)
 
 
 def _scipy(curve):
@@ -192,52 +198,52 @@ def _as_dict(curve, name):
 
 def test_scipy_splines_and_plan_file_dicts_are_checked_like_curves():
     curves = [_random_curve(seed) for seed in range(3)]
-    reference = check.check_plan(curves, 0.3, 1.0, Limits(9, 9, 9, 9), Room())
+    reference = checks.check_plan(curves, 0.3, 1.0, Limits(9, 9, 9, 9), Room())
     keys = ('safe', 'min_horizontal_separation', 'worst_time', 'max_speed_h', 'max_speed_v',
             'max_accel_h', 'max_accel_v', 'room_ok', 'hover_ends')
     for form in ([_scipy(c) for c in curves], [_as_dict(c, f'drone_{i}') for i, c in
                                                enumerate(curves)]):
-        report = check.check_plan(form, 0.3, 1.0, Limits(9, 9, 9, 9), Room())
+        report = checks.check_plan(form, 0.3, 1.0, Limits(9, 9, 9, 9), Room())
         for key in keys:
-            assert report[key] == reference[key], key
+            assert getattr(report, key) == getattr(reference, key), key
     # scipy allows more coefficients than len(t) - k - 1; the extra ones are not part of it
     padded = BSpline(curves[0].knots, np.vstack([curves[0].control_points, [[50, 50, 50]]]),
                      3)
-    np.testing.assert_array_equal(check.as_curves([padded])[0].control_points,
+    np.testing.assert_array_equal(checks.as_curves([padded])[0].control_points,
                                   curves[0].control_points)
     # plan-file dicts name their drones; the degree defaults to 3 like the tuple form
     named = [_as_dict(c, name) for c, name in zip(curves, 'abc')]
     del named[1]['degree']
-    report = check.check_plan(named, 0.3, 1.0, Limits(9, 9, 9, 9))
-    assert set(report['worst_pair']) <= set('abc')
+    report = checks.check_plan(named, 0.3, 1.0, Limits(9, 9, 9, 9))
+    assert set(report.worst_pair) <= set('abc')
 
 
 def test_scipy_and_dict_trajectories_find_the_same_conflict():
     a = _linear([0.0, 0.0, 2.0], [1.0, 0.0, 0.0])
     b = _linear([5.165, -5.125, 2.0], [0.0, 1.0, 0.0])
     for form in ([_scipy(a), _scipy(b)], [_as_dict(a, 'a'), _as_dict(b, 'b')]):
-        report = check.check_plan(form, 0.05, 1.0, Limits(2, 2, 1, 1))
-        assert not report['safe']
-        assert report['worst_time'] == pytest.approx(5.145, abs=2e-3)
+        report = checks.check_plan(form, 0.05, 1.0, Limits(2, 2, 1, 1))
+        assert not report.safe
+        assert report.worst_time == pytest.approx(5.145, abs=2e-3)
 
 
 def test_bad_input():
     curve = _random_curve(0)
     with pytest.raises(ValueError, match='radius'):
-        check.check_plan([curve], 0.0, 1.0, Limits())
+        checks.check_plan([curve], 0.0, 1.0, Limits())
     with pytest.raises(ValueError, match='no trajectories'):
-        check.check_plan([], 1.0, 1.0, Limits())
+        checks.check_plan([], 1.0, 1.0, Limits())
     with pytest.raises(ValueError, match='trajectory 0'):
-        check.check_plan([([0, 1], [[0, 0, 0]], 3)], 1.0, 1.0, Limits())
+        checks.check_plan([([0, 1], [[0, 0, 0]], 3)], 1.0, 1.0, Limits())
     with pytest.raises(ValueError, match='names'):
-        check.check_plan([curve], 1.0, 1.0, Limits(), names=['a', 'b'])
+        checks.check_plan([curve], 1.0, 1.0, Limits(), names=['a', 'b'])
     with pytest.raises(ValueError, match="trajectory 0: missing field 'knots'"):
-        check.check_plan([{'control_points': [[0, 0, 0]] * 4}], 1.0, 1.0, Limits())
+        checks.check_plan([{'control_points': [[0, 0, 0]] * 4}], 1.0, 1.0, Limits())
     with pytest.raises(ValueError, match='trajectory 0: .*knots'):
-        check.check_plan([{'knots': [0, 1], 'control_points': [[0, 0, 0]] * 4}], 1.0, 1.0,
-                         Limits())
+        checks.check_plan([{'knots': [0, 1], 'control_points': [[0, 0, 0]] * 4}], 1.0, 1.0,
+                          Limits())
     with pytest.raises(ValueError, match='one trajectory per drone'):
-        check.check_plan(_scipy(curve), 1.0, 1.0, Limits())
+        checks.check_plan(_scipy(curve), 1.0, 1.0, Limits())
     with pytest.raises(ValueError, match=r'trajectory 0: control points must be \[x, y, z\]'):
-        check.check_plan([BSpline(curve.knots, curve.control_points[:, 0], 3)], 1.0, 1.0,
-                         Limits())
+        checks.check_plan([BSpline(curve.knots, curve.control_points[:, 0], 3)], 1.0, 1.0,
+                          Limits())

@@ -14,24 +14,30 @@ Everything here is exact or a proven bound, never a sample-only verdict:
   vertically) are bisected, branch-and-bound style, until they are cleared or an instant of
   conflict is found. The reported ``min_horizontal_separation`` is attained at
   ``worst_time`` and is within ``tolerance`` of the true minimum over continuous time;
-  ``safe`` is decided from the rigorous lower bound, never from samples alone;
+  ``safe`` is decided from the rigorous lower bound, never from samples alone. The pair
+  search and the root solver are :mod:`formation_core.separation`'s, and conflicts are
+  reported as its :class:`~formation_core.separation.Conflict` records (the deepest instant
+  of each conflicting pair the search evaluated);
 * thrust and tilt (optional): the acceleration is linear between knots, so the peak tilt and
   thrust are at the knots and the minimum thrust is the distance of a segment to the origin.
 
-Times are seconds from the trajectory start, distances metres, world ENU. No clock is read.
+The piecewise-linear nominal plan is checked, exactly, by its owner (``orca_planner.checks``);
+this module checks the flown B-splines. Times are seconds from the trajectory start, distances
+metres, world ENU. No clock is read.
 """
 
+from dataclasses import asdict, dataclass
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from formation_core import flatness
 from formation_core.bspline import BSplineCurve
 from formation_core.model import Limits, Room
 from formation_core.planfile import curve_from_dict
-from formation_core.separation import (close_starts, in_conflict, pair_distances,
-                                       start_allowance)
+from formation_core.separation import (Conflict, candidate_pairs, close_starts,
+                                       conflict_depth, cubic_roots, in_conflict,
+                                       pair_distances, quadratic_roots, start_allowance)
 
 #: Sampling step of the separation check before bisection, s (the smoothed-trajectory rate).
 CHECK_DT = 0.05
@@ -45,6 +51,215 @@ POSITION_TOLERANCE = 1e-6
 MAX_DEPTH = 48
 #: Beyond this many open (pair, interval) items only safety is refined, not the minimum.
 MAX_ITEMS = 200_000
+
+
+@dataclass(frozen=True)
+class PairWindow:
+    """The time window of one pair's conflict, or of a pair the search could not decide.
+
+    Parameters
+    ----------
+    i : int
+        First drone of the pair (team index), ``i < j``.
+    j : int
+        Second drone of the pair.
+    start : float
+        Start of the window, s.
+    end : float
+        End of the window, s.
+    undecided : bool
+        True when no instant of conflict was found but separation could not be proven
+        either (within :data:`EPS` of the boundary after :data:`MAX_DEPTH` bisections).
+    """
+
+    i: int
+    j: int
+    start: float
+    end: float
+    undecided: bool = False
+
+    @property
+    def pair(self):
+        """The pair ``(i, j)``."""
+        return (self.i, self.j)
+
+
+@dataclass(frozen=True)
+class SeparationReport:
+    """The cylinder-rule part of a plan check (:func:`separation`).
+
+    Parameters
+    ----------
+    separation_ok : bool
+        The rule is proven to hold over continuous time.
+    min_horizontal_separation : float
+        Smallest horizontal distance of a vertically overlapping pair, m (inf when no pair
+        ever overlaps vertically), within ``tolerance`` of the true minimum when sharpened.
+    separation_bound : float
+        A proven lower bound of it, m.
+    worst_pair : list of str or None
+        Names of the pair attaining the minimum.
+    worst_pair_index : list of int or None
+        Its indices.
+    worst_time : float
+        When it is attained, s (nan when none).
+    worst_vertical : float
+        The pair's vertical distance then, m.
+    conflicts : list of formation_core.separation.Conflict
+        One per conflicting pair: the deepest instant of conflict the search evaluated.
+    windows : list of PairWindow
+        The time window of every conflicting or undecided pair.
+    message : str
+        Empty when the rule holds, else why not.
+    names : list of str
+        The drone names the indices refer to.
+    """
+
+    separation_ok: bool
+    min_horizontal_separation: float
+    separation_bound: float
+    worst_pair: list
+    worst_pair_index: list
+    worst_time: float
+    worst_vertical: float
+    conflicts: list
+    windows: list
+    message: str
+    names: list
+
+
+#: The fields :class:`PlanReport` takes from :class:`SeparationReport`.
+_SEPARATION_FIELDS = ('separation_ok', 'min_horizontal_separation', 'separation_bound',
+                      'worst_pair', 'worst_pair_index', 'worst_time', 'worst_vertical',
+                      'conflicts', 'windows', 'names')
+
+
+@dataclass
+class PlanReport:
+    """What :func:`check_plan` found: the verdict and every figure behind it.
+
+    Parameters
+    ----------
+    safe : bool
+        Every check passed.
+    message : str
+        Empty when safe, else the first failure.
+    failures : list of str
+        All of them.
+    separation_ok : bool
+        The cylinder rule holds over continuous time (:class:`SeparationReport`).
+    min_horizontal_separation : float
+        m, over instants where the pair overlaps vertically; inf when no pair ever does.
+    separation_bound : float
+        A proven lower bound of it, m.
+    worst_pair : list of str or None
+        Names of the pair attaining the minimum.
+    worst_pair_index : list of int or None
+        Its indices.
+    worst_time : float
+        When, s.
+    worst_vertical : float
+        The pair's vertical distance then, m.
+    conflicts : list of formation_core.separation.Conflict
+        The deepest instant found of every conflicting pair.
+    windows : list of PairWindow
+        The time windows of the conflicting and undecided pairs (what refinement works on).
+    names : list of str
+        Drone names, in trajectory order.
+    max_speed_h : float
+        Exact peak horizontal speed norm, m/s.
+    max_speed_v : float
+        Exact peak vertical speed magnitude, m/s.
+    max_accel_h : float
+        Exact peak horizontal acceleration norm, m/s^2.
+    max_accel_v : float
+        Exact peak vertical acceleration magnitude, m/s^2.
+    limits_ok : bool
+        The four peaks are within the limits.
+    room_ok : bool or None
+        Every trajectory stays in the room (None without a room).
+    outside_room : list of int
+        Indices of the trajectories that leave it.
+    start_reached : bool or None
+        Every trajectory starts at its start (None when not given).
+    goal_reached : bool or None
+        Every trajectory ends at its goal (None when not given).
+    hover_ends : bool
+        Every trajectory starts and ends at rest.
+    hover_required : bool
+        Whether ``hover_ends`` counts toward ``safe``.
+    synchronized : bool
+        All trajectories share one start and end time.
+    duration : float
+        s.
+    radius : float
+        The cylinder radius checked, m.
+    half_height : float
+        The cylinder half-height checked, m.
+    max_tilt : float or None
+        Peak tilt, rad (with an actuator only).
+    min_thrust : float or None
+        Minimum specific thrust, m/s^2 (with an actuator only).
+    max_thrust : float or None
+        Maximum specific thrust, m/s^2 (with an actuator only).
+    actuator_ok : bool or None
+        Tilt and thrust within the actuator limits (None without an actuator).
+    """
+
+    safe: bool
+    message: str
+    failures: list
+    separation_ok: bool
+    min_horizontal_separation: float
+    separation_bound: float
+    worst_pair: list
+    worst_pair_index: list
+    worst_time: float
+    worst_vertical: float
+    conflicts: list
+    windows: list
+    names: list
+    max_speed_h: float
+    max_speed_v: float
+    max_accel_h: float
+    max_accel_v: float
+    limits_ok: bool
+    room_ok: bool
+    outside_room: list
+    start_reached: bool
+    goal_reached: bool
+    hover_ends: bool
+    hover_required: bool
+    synchronized: bool
+    duration: float
+    radius: float
+    half_height: float
+    max_tilt: float = None
+    min_thrust: float = None
+    max_thrust: float = None
+    actuator_ok: bool = None
+
+    def as_dict(self):
+        """The report as the plan file's ``check`` mapping (plain JSON-able values).
+
+        The conflicts are listed per pair as ``pair`` (names), ``pair_index``, ``start`` and
+        ``end`` (s), with ``undecided`` where so; the actuator figures only when checked.
+
+        Returns
+        -------
+        dict
+        """
+        out = {key: value for key, value in asdict(self).items()
+               if key not in ('conflicts', 'windows', 'names')}
+        out['conflicts'] = [
+            dict({'pair': [self.names[w.i], self.names[w.j]], 'pair_index': [w.i, w.j],
+                  'start': float(w.start), 'end': float(w.end)},
+                 **({'undecided': True} if w.undecided else {}))
+            for w in self.windows]
+        if self.actuator_ok is None:
+            for key in ('max_tilt', 'min_thrust', 'max_thrust', 'actuator_ok'):
+                del out[key]
+        return out
 
 
 def _as_curve(item):
@@ -89,50 +304,6 @@ def as_curves(trajectories):
     if not curves:
         raise ValueError('no trajectories to check')
     return curves
-
-
-def _quadratic_roots(a, b, c):
-    """Real roots of ``a u^2 + b u + c`` row-wise: (N, 2) with NaN where there is none."""
-    a, b, c = (np.asarray(x, dtype=float) for x in (a, b, c))
-    roots = np.full(a.shape + (2,), np.nan)
-    scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(c))
-    linear = np.abs(a) <= 1e-12 * np.maximum(scale, 1e-300)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        lin = linear & (np.abs(b) > 0)
-        roots[lin, 0] = -c[lin] / b[lin]
-        quad = ~linear
-        disc = b * b - 4 * a * c
-        ok = quad & (disc >= 0)
-        sq = np.sqrt(np.where(ok, disc, 0.0))
-        # numerically stable pair of roots
-        qq = -0.5 * (b + np.copysign(sq, b))
-        r1 = np.where(qq != 0, qq / np.where(a != 0, a, 1.0), 0.0)
-        r2 = np.where(qq != 0, c / np.where(qq != 0, qq, 1.0), 0.0)
-        roots[ok, 0] = r1[ok]
-        roots[ok, 1] = r2[ok]
-    return roots
-
-
-def _cubic_roots(c3, c2, c1, c0):
-    """Real roots of ``c3 u^3 + c2 u^2 + c1 u + c0`` row-wise: (N, 3), NaN where none."""
-    c3, c2, c1, c0 = (np.asarray(x, dtype=float) for x in (c3, c2, c1, c0))
-    n = len(c3)
-    roots = np.full((n, 3), np.nan)
-    scale = np.max(np.abs(np.stack([c3, c2, c1, c0])), axis=0)
-    cubic = np.abs(c3) > 1e-9 * np.maximum(scale, 1e-300)
-    if np.any(cubic):
-        idx = np.flatnonzero(cubic)
-        companion = np.zeros((len(idx), 3, 3))
-        companion[:, 0, :] = -np.stack([c2[idx], c1[idx], c0[idx]], axis=1) / c3[idx, None]
-        companion[:, 1, 0] = 1.0
-        companion[:, 2, 1] = 1.0
-        values = np.linalg.eigvals(companion)
-        real = np.abs(values.imag) <= 1e-7 * np.maximum(1.0, np.abs(values.real))
-        roots[idx] = np.where(real, values.real, np.nan)
-    if np.any(~cubic):
-        idx = np.flatnonzero(~cubic)
-        roots[idx, :2] = _quadratic_roots(c2[idx], c1[idx], c0[idx])
-    return roots
 
 
 def _inside(roots, lengths):
@@ -193,12 +364,12 @@ def _row_extremes(lengths, p, v, a, j):
     """Candidate instants and values of the peaks on every span row (see curve_extremes)."""
     zeros = np.zeros_like(lengths)
     # vertical speed: ends and the vertex of the parabola v + a u + j u^2 / 2
-    vertex = _inside(_quadratic_roots(zeros, j[:, 2], a[:, 2])[:, :1], lengths)
+    vertex = _inside(quadratic_roots(zeros, j[:, 2], a[:, 2])[:, :1], lengths)
     # horizontal speed^2: derivative is the cubic (A u^2 + B u + C) . (2 A u + B)
     big_a, big_b, big_c = j[:, :2] / 2, a[:, :2], v[:, :2]
-    crit = _inside(_cubic_roots(2 * np.sum(big_a * big_a, 1), 3 * np.sum(big_a * big_b, 1),
-                                np.sum(big_b * big_b, 1) + 2 * np.sum(big_a * big_c, 1),
-                                np.sum(big_b * big_c, 1)), lengths)
+    crit = _inside(cubic_roots(2 * np.sum(big_a * big_a, 1), 3 * np.sum(big_a * big_b, 1),
+                               np.sum(big_b * big_b, 1) + 2 * np.sum(big_a * big_c, 1),
+                               np.sum(big_b * big_c, 1)), lengths)
     cand_h = np.column_stack([zeros, lengths, crit])
     vel_h = (big_c[:, None] + big_b[:, None] * cand_h[..., None]
              + big_a[:, None] * cand_h[..., None] ** 2)
@@ -214,7 +385,7 @@ def _row_extremes(lengths, p, v, a, j):
     # position extremes per axis: ends and the roots of the velocity
     low, high = np.empty((len(lengths), 3)), np.empty((len(lengths), 3))
     for axis in range(3):
-        crit_p = _inside(_quadratic_roots(j[:, axis] / 2, a[:, axis], v[:, axis]), lengths)
+        crit_p = _inside(quadratic_roots(j[:, axis] / 2, a[:, axis], v[:, axis]), lengths)
         cand = np.column_stack([zeros, lengths, crit_p])
         pos = (p[:, None, axis] + v[:, None, axis] * cand + a[:, None, axis] * cand ** 2 / 2
                + j[:, None, axis] * cand ** 3 / 6)
@@ -338,13 +509,10 @@ def _evaluate_pairs(curves, drones, times):
 def _candidates(positions, reach_h, reach_z):
     """(interval, i, j) of every pair within reach at either end of each sample interval."""
     samples, n = positions.shape[:2]
-    scale = np.array([1.0, 1.0, reach_h / reach_z])
     codes = []
     for k in range(samples):
-        pairs = cKDTree(positions[k] * scale).query_pairs(reach_h, p=np.inf,
-                                                          output_type='ndarray')
-        codes.append(np.sort(np.minimum(pairs[:, 0], pairs[:, 1]).astype(np.int64) * n
-                             + np.maximum(pairs[:, 0], pairs[:, 1])))
+        first, second = candidate_pairs(positions[k], reach_h, reach_z)
+        codes.append(first.astype(np.int64) * n + second)
     found = []
     for k in range(samples - 1):
         both = np.union1d(codes[k], codes[k + 1])
@@ -396,12 +564,24 @@ def _separation(curves, times, positions, local_h, local_v, r_sum, h_sum, reach,
         width = tb - ta
         low_h = np.maximum(0.5 * (dh_a + dh_b - vh * width), 0.0)
         low_z = np.maximum(0.5 * (dz_a + dz_b - vz * width), 0.0)
-        hit = in_conflict(dh_a, dz_a, r_sum, h_sum) | in_conflict(dh_b, dz_b, r_sum, h_sum)
+        hit_a = in_conflict(dh_a, dz_a, r_sum, h_sum)
+        hit_b = in_conflict(dh_b, dz_b, r_sum, h_sum)
+        hit = hit_a | hit_b
+        if np.any(hit):
+            deep_a = np.where(hit_a, conflict_depth(dh_a, dz_a, r_sum, h_sum), -np.inf)
+            deep_b = np.where(hit_b, conflict_depth(dh_b, dz_b, r_sum, h_sum), -np.inf)
         for index in np.flatnonzero(hit):
             key = (int(i[index]), int(j[index]))
-            window = conflicts.setdefault(key, [ta[index], tb[index]])
+            window = conflicts.setdefault(key, [ta[index], tb[index], None])
             window[0] = min(window[0], ta[index])
             window[1] = max(window[1], tb[index])
+            at_b = deep_b[index] > deep_a[index]
+            deepest = (float(deep_b[index] if at_b else deep_a[index]),
+                       float(tb[index] if at_b else ta[index]),
+                       float(dh_b[index] if at_b else dh_a[index]),
+                       float(dz_b[index] if at_b else dz_a[index]))
+            if window[2] is None or deepest[0] > window[2][0]:
+                window[2] = deepest
         relevant = low_z < h_sum - EPS
         unsafe_maybe = relevant & ~hit & (low_h < r_sum - EPS)
         improve = relevant & (low_h < best['value'] - tolerance)
@@ -518,19 +698,7 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
 
     Returns
     -------
-    dict
-        ``safe`` (bool: every check passed), ``message`` (empty when safe, else the first
-        failure), ``failures`` (all of them), ``min_horizontal_separation`` (m, over instants
-        where the pair overlaps vertically; inf when no pair ever does), ``separation_bound``
-        (a proven lower bound of it), ``worst_pair`` (names), ``worst_pair_index``,
-        ``worst_time`` (s) and ``worst_vertical`` (m), ``conflicts`` (per conflicting pair: names,
-        indices and the time window), ``max_speed_h``, ``max_speed_v``, ``max_accel_h``,
-        ``max_accel_v`` (exact peaks), ``limits_ok``, ``room_ok`` (None without a room),
-        ``outside_room`` (indices), ``start_reached``, ``goal_reached`` (None when not
-        given), ``hover_ends`` (every trajectory starts and ends at rest), ``hover_required``,
-        ``synchronized``, ``duration`` (s), ``radius``, ``half_height``, ``separation_ok``,
-        and with ``actuator``: ``max_tilt`` (rad), ``min_thrust``, ``max_thrust`` (m/s^2),
-        ``actuator_ok``.
+    PlanReport
     """
     curves = as_curves(trajectories)
     n = len(curves)
@@ -601,43 +769,32 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
     # separation -----------------------------------------------------------------------
     sep = separation(curves, radius, half_height, names, dt, tolerance, extremes,
                      start_radius=start_radius)
-    if not sep['separation_ok']:
-        failures.insert(0, sep['message'])
+    if not sep.separation_ok:
+        failures.insert(0, sep.message)
 
-    result = {
-        'safe': not failures,
-        'message': failures[0] if failures else '',
-        'failures': failures,
-        **{key: value for key, value in sep.items() if key != 'message'},
-        **report,
-        'limits_ok': limits_ok,
-        'room_ok': room_ok,
-        'outside_room': outside,
-        'start_reached': start_reached,
-        'goal_reached': goal_reached,
-        'hover_ends': hover,
-        'hover_required': bool(require_hover),
-        'synchronized': synchronized,
-        'duration': float(end - begin),
-        'radius': float(radius),
-        'half_height': float(half_height),
-    }
+    actuator_figures = {}
     if actuator is not None:
         stats = [actuator_extremes(curve) for curve in curves]
-        result['max_tilt'] = max(s['max_tilt'] for s in stats)
-        result['min_thrust'] = min(s['min_thrust'] for s in stats)
-        result['max_thrust'] = max(s['max_thrust'] for s in stats)
-        ok = (result['max_tilt'] <= actuator.max_tilt + 1e-12
-              and result['min_thrust'] >= actuator.thrust_min - 1e-12
-              and result['max_thrust'] <= actuator.thrust_max + 1e-12)
-        result['actuator_ok'] = ok
+        actuator_figures = dict(max_tilt=max(s['max_tilt'] for s in stats),
+                                min_thrust=min(s['min_thrust'] for s in stats),
+                                max_thrust=max(s['max_thrust'] for s in stats))
+        ok = (actuator_figures['max_tilt'] <= actuator.max_tilt + 1e-12
+              and actuator_figures['min_thrust'] >= actuator.thrust_min - 1e-12
+              and actuator_figures['max_thrust'] <= actuator.thrust_max + 1e-12)
+        actuator_figures['actuator_ok'] = ok
         if not ok:
-            failures.append(f'tilt {math.degrees(result["max_tilt"]):.1f} deg or thrust '
-                            f'[{result["min_thrust"]:.2f}, {result["max_thrust"]:.2f}] m/s^2 '
+            failures.append(f'tilt {math.degrees(actuator_figures["max_tilt"]):.1f} deg or '
+                            f'thrust [{actuator_figures["min_thrust"]:.2f}, '
+                            f'{actuator_figures["max_thrust"]:.2f}] m/s^2 '
                             'outside the actuator limits')
-            result['safe'] = False
-            result['message'] = failures[0]
-    return result
+    return PlanReport(
+        safe=not failures, message=failures[0] if failures else '', failures=failures,
+        **{key: getattr(sep, key) for key in _SEPARATION_FIELDS}, **report,
+        limits_ok=limits_ok, room_ok=room_ok, outside_room=outside,
+        start_reached=start_reached, goal_reached=goal_reached, hover_ends=hover,
+        hover_required=bool(require_hover), synchronized=synchronized,
+        duration=float(end - begin), radius=float(radius), half_height=float(half_height),
+        **actuator_figures)
 
 
 def _grid(begin, end, dt):
@@ -687,7 +844,8 @@ def _close_pair(curves, extremes, pair, start_h, r_sum, h_sum, begin, end, dt, t
     best = {'value': math.inf, 'pair': None, 'time': math.nan, 'vertical': math.nan}
     conflicts, undecided, bound, message = {}, [], math.inf, ''
     if clear is None:
-        conflicts[pair] = [begin, end]
+        dh, dz = _pair_dist(curves[a](begin)[None], curves[b](begin)[None])
+        conflicts[pair] = [begin, end, (0.0, float(begin), float(dh[0]), float(dz[0]))]
         message = (f'start inside the planning distance ({start_h:.3f} m apart horizontally) '
                    'and never clear it')
     for first, last, need in parts:
@@ -700,9 +858,11 @@ def _close_pair(curves, extremes, pair, start_h, r_sum, h_sum, begin, end, dt, t
             tolerance, sharpen)
         if part_best['value'] < best['value']:
             best = dict(part_best, pair=pair)
-        for (t0, t1) in part_conflicts.values():
-            window = conflicts.setdefault(pair, [t0, t1])
+        for (t0, t1, deepest) in part_conflicts.values():
+            window = conflicts.setdefault(pair, [t0, t1, deepest])
             window[0], window[1] = min(window[0], t0), max(window[1], t1)
+            if deepest[0] > window[2][0]:
+                window[2] = deepest
         undecided += [(a, b, t0, t1, low) for _, _, t0, t1, low in part_undecided]
         bound = min(bound, part_bound)
         if not message and (part_conflicts or part_undecided or part_bound < need - EPS):
@@ -750,10 +910,7 @@ def separation(trajectories, radius, half_height, names=None, dt=CHECK_DT, toler
 
     Returns
     -------
-    dict
-        ``separation_ok``, ``min_horizontal_separation``, ``separation_bound``,
-        ``worst_pair``, ``worst_pair_index``, ``worst_time``, ``worst_vertical``,
-        ``conflicts`` and ``message`` (as in :func:`check_plan`).
+    SeparationReport
     """
     curves = as_curves(trajectories)
     n = len(curves)
@@ -799,14 +956,13 @@ def separation(trajectories, radius, half_height, names=None, dt=CHECK_DT, toler
         if not pair_ok and ok:
             close_message = f'{names[pair[0]]} and {names[pair[1]]} {pair_message}'
         ok = ok and pair_ok
-    conflict_list = []
-    for (a, b), (t0, t1) in sorted(conflicts.items(), key=lambda item: item[1][0]):
-        conflict_list.append({'pair': [names[a], names[b]], 'pair_index': [a, b],
-                              'start': float(t0), 'end': float(t1)})
+    windows, records = [], []
+    for (a, b), (t0, t1, deepest) in sorted(conflicts.items(), key=lambda item: item[1][0]):
+        windows.append(PairWindow(a, b, float(t0), float(t1)))
+        records.append(Conflict(a, b, deepest[1], deepest[2], deepest[3]))
     for a, b, t0, t1, _ in undecided:
         if (a, b) not in conflicts:
-            conflict_list.append({'pair': [names[a], names[b]], 'pair_index': [a, b],
-                                  'start': t0, 'end': t1, 'undecided': True})
+            windows.append(PairWindow(a, b, t0, t1, undecided=True))
     message = close_message
     if not ok and not message:
         if main_best['pair'] is not None and main_best['value'] < r_sum:
@@ -817,57 +973,100 @@ def separation(trajectories, radius, half_height, names=None, dt=CHECK_DT, toler
         else:
             message = ('separation could not be proven (a pair stays within '
                        f'{EPS:g} m of the cylinder boundary)')
-    return {
-        'separation_ok': ok,
-        'min_horizontal_separation': float(best['value']),
-        'separation_bound': float(bound),
-        'worst_pair': None if best['pair'] is None else [names[k] for k in best['pair']],
-        'worst_pair_index': None if best['pair'] is None else list(best['pair']),
-        'worst_time': float(best['time']),
-        'worst_vertical': float(best['vertical']),
-        'conflicts': conflict_list,
-        'message': message,
-    }
+    return SeparationReport(
+        separation_ok=ok, min_horizontal_separation=float(best['value']),
+        separation_bound=float(bound),
+        worst_pair=None if best['pair'] is None else [names[k] for k in best['pair']],
+        worst_pair_index=None if best['pair'] is None else list(best['pair']),
+        worst_time=float(best['time']), worst_vertical=float(best['vertical']),
+        conflicts=sorted(records, key=lambda c: (c.t, c.pair)), windows=windows,
+        message=message, names=names)
+
+
+def conflicts(trajectories, radius, half_height, start_radius=None, dt=CHECK_DT):
+    """Every pair of B-spline trajectories that breaks the cylinder rule, over continuous time.
+
+    The B-spline counterpart of ``orca_planner.checks.conflicts`` (same rule, same record):
+    the branch and bound of :func:`separation`, safety only (the minimum is not sharpened).
+
+    Parameters
+    ----------
+    trajectories : sequence
+        Any form :func:`as_curves` accepts, one per drone.
+    radius : float
+        Cylinder radius r of every drone, m.
+    half_height : float
+        Cylinder half-height h of every drone, m.
+    start_radius : float, optional
+        Physical radius, m: the start rule of close start pairs (:func:`separation`).
+    dt : float
+        Initial sampling step of the search, s.
+
+    Returns
+    -------
+    list of formation_core.separation.Conflict
+        One per conflicting pair, at the deepest instant of conflict the search evaluated,
+        sorted by time; empty when the rule is proven to hold. A pair the search can neither
+        clear nor catch in conflict (within :data:`EPS` of the boundary) is listed at the
+        start of its window with the distances there.
+    """
+    curves = as_curves(trajectories)
+    report = separation(curves, radius, half_height, dt=dt, sharpen=False,
+                        start_radius=start_radius)
+    found = list(report.conflicts)
+    listed = {c.pair for c in found}
+    for window in report.windows:
+        if window.undecided and window.pair not in listed:
+            dh, dz = _pair_dist(curves[window.i](window.start)[None],
+                                curves[window.j](window.start)[None])
+            found.append(Conflict(window.i, window.j, window.start, float(dh[0]),
+                                  float(dz[0])))
+            listed.add(window.pair)
+    return sorted(found, key=lambda c: (c.t, c.pair))
+
+
+def min_horizontal_separation(trajectories, half_height, dt=CHECK_DT, tolerance=TOLERANCE):
+    """Smallest horizontal distance, over continuous time, of vertically overlapping pairs.
+
+    The B-spline counterpart of ``orca_planner.checks.min_horizontal_separation`` and of the
+    sampled :func:`formation_core.separation.min_horizontal_separation`.
+
+    Parameters
+    ----------
+    trajectories : sequence
+        Any form :func:`as_curves` accepts, one per drone.
+    half_height : float
+        Cylinder half-height h of every drone, m: pairs at least ``2 h`` apart vertically
+        do not count.
+    dt : float
+        Initial sampling step of the search, s.
+    tolerance : float
+        Accuracy of the result, m.
+
+    Returns
+    -------
+    float
+        m, within ``tolerance``; inf when no pair ever overlaps vertically.
+    """
+    report = separation(trajectories, EPS, half_height, dt=dt, tolerance=tolerance)
+    return report.min_horizontal_separation
 
 
 def nominal_curves(times, positions):
-    """Nominal paths (linear between samples) as degree-1 BSplineCurves, one per drone."""
+    """Nominal paths (linear between samples) as degree-1 BSplineCurves, one per drone.
+
+    Parameters
+    ----------
+    times : array_like, shape (T,)
+        Sample times, s.
+    positions : array_like, shape (T, n, 3)
+        Positions, m.
+
+    Returns
+    -------
+    list of BSplineCurve
+    """
     times = np.asarray(times, dtype=float)
     positions = np.asarray(positions, dtype=float)
     knots = np.concatenate([[times[0]], times, [times[-1]]])
     return [BSplineCurve(knots, positions[:, drone], 1) for drone in range(positions.shape[1])]
-
-
-def check_nominal(times, positions, radius, half_height, room=None, names=None,
-                  tolerance=0.01, start_radius=None):
-    """Is a nominal plan (linear between samples) safe, up to ``tolerance`` metres?
-
-    ``start_radius`` (m, optional) applies the start rule of close start pairs
-    (:func:`separation`).
-
-    A planner that keeps pairs exactly at ``2 radius`` may end a hair inside it; such a plan
-    is accepted here (smoothing refinement restores the full distance), a deeper conflict or
-    a waypoint outside the room is not.
-
-    Returns
-    -------
-    dict
-        ``safe``, ``message`` and the :func:`separation` figures.
-    """
-    curves = nominal_curves(times, positions)
-    n = len(curves)
-    names = [f'drone_{index}' for index in range(n)] if names is None else list(names)
-    result = separation(curves, radius, half_height, names,
-                        tolerance=min(TOLERANCE, tolerance / 2), slack=tolerance, sharpen=False,
-                        start_radius=start_radius)
-    result['safe'] = result['separation_ok']
-    if not result['safe']:
-        result['message'] = 'the nominal plan itself conflicts: ' + result['message']
-    if room is not None and result['safe']:
-        inside = room.fits(np.asarray(positions, dtype=float), radius)
-        if not np.all(inside):
-            step, drone = np.argwhere(~inside)[0]
-            result['safe'] = False
-            result['message'] = (f'the nominal path of {names[drone]} leaves the room at '
-                                 f'{np.round(positions[step, drone], 2).tolist()} m')
-    return result
