@@ -131,8 +131,8 @@ def real_plan_figures():
     errors = np.array([_errors(log) for log in logs])
     flown = min_horizontal_separation(np.stack([log['position'] for log in logs], axis=1),
                                       1.0)
-    print(f'- duration {result.duration:.1f} s, safe {result.check["safe"]}, planned minimum '
-          f'horizontal separation {result.check["min_horizontal_separation"]:.2f} m')
+    print(f'- duration {result.duration:.1f} s, safe {result.check.safe}, planned minimum '
+          f'horizontal separation {result.check.min_horizontal_separation:.2f} m')
     print(f'- tracking error per drone: peak {errors[:, 0].min():.2f}-{errors[:, 0].max():.2f}'
           f' m, rms {errors[:, 1].min():.2f}-{errors[:, 1].max():.2f} m; commands within '
           f'limits: {all(_command_ok(log, config.limits) for log in logs)}')

@@ -43,7 +43,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rpt_controller.rpt import CommandLimits
 from rpt_controller.rpt_controller_node import RptController
-from spline_smoother.check import curve_extremes
+from spline_smoother.checks import curve_extremes
 from spline_smoother.smoother_node import SplineSmoother
 from std_srvs.srv import SetBool, Trigger
 import yaml

@@ -27,7 +27,7 @@ def good_plan(tmp_path_factory):
     result = smooth_plan(times, positions, Limits(), 1.0, 1.0, room=Room(), names=names)
     plan = Plan(names, result.curves, Vehicle(1.0, 1.0), Limits(), result.duration,
                 [NominalPath(name, 0.25, positions[:, i]) for i, name in enumerate(names)],
-                result.check, Room())
+                result.check.as_dict(), Room())
     path = tmp_path_factory.mktemp('plans') / 'good.json'
     write_plan(path, plan)
     return path

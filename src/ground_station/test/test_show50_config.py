@@ -46,6 +46,6 @@ def test_every_switch_of_show50_plans_and_passes_the_check():
                                  room=team.room)
         result = smooth_plan(np.asarray(times), np.asarray(paths), team.limits, vehicle.radius,
                              vehicle.half_height, ActuatorLimits(), team.room, team.names)
-        assert result.check['safe'], (step, result.check['message'])
-        assert result.check['min_horizontal_separation'] >= 2 * vehicle.radius - 1e-6, step
+        assert result.check.safe, (step, result.check.message)
+        assert result.check.min_horizontal_separation >= 2 * vehicle.radius - 1e-6, step
         positions = switch.goals

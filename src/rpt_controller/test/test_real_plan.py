@@ -28,7 +28,7 @@ def planned():
     starts, goals = scenarios.circle_to_pentagram()
     times, positions = orca.plan(starts, goals, radius=RADIUS, half_height=HALF_HEIGHT)
     result = smooth_plan(times, positions, Limits(), radius=RADIUS, half_height=HALF_HEIGHT)
-    assert result.check['safe']
+    assert result.check.safe
     return starts, goals, result
 
 
@@ -73,7 +73,7 @@ def test_the_flown_team_keeps_its_distance(planned, flown):
     _, _, result = planned
     _, logs = flown
     positions = np.stack([log['position'] for log in logs], axis=1)      # (T, n, 3)
-    planned_separation = result.check['min_horizontal_separation']
+    planned_separation = result.check.min_horizontal_separation
     flown_separation = min_horizontal_separation(positions, HALF_HEIGHT)
     worst_error = max(np.linalg.norm(log['error'][log['time'] >= 1.0], axis=1).max()
                       for log in logs)

@@ -17,7 +17,7 @@ from formation_core.planfile import json_value, read_plan
 
 from ground_station.cli import CommandError
 from ground_station.commands.plan import parse_room
-from spline_smoother.check import check_plan
+from spline_smoother.checks import check_plan
 
 HELP = 'check a plan file over continuous time (exit status 1 when unsafe)'
 
@@ -71,14 +71,15 @@ def endpoints(plan):
 def check_plan_file(plan, dt=0.05, room=None, require_hover=True):
     """The checker's report for a loaded :class:`formation_core.planfile.Plan`.
 
-    ``room`` overrides the plan file's (see :func:`plan_room`); the report also holds
+    ``room`` overrides the plan file's (see :func:`plan_room`). The report is the plan-file
+    form of :class:`spline_smoother.checks.PlanReport` (``PlanReport.as_dict``) and also holds
     ``room`` (the bounds checked, m) and ``room_source``.
     """
     starts, goals = endpoints(plan)
     room, source = plan_room(plan, room)
     report = check_plan(plan.trajectories, plan.vehicle.radius, plan.vehicle.half_height,
                         plan.limits, room, plan.drones, starts, goals, plan.actuator, dt,
-                        require_hover=require_hover)
+                        require_hover=require_hover).as_dict()
     report['room'] = list(room.bounds)
     report['room_source'] = source
     end = max(curve.end for curve in plan.trajectories)

@@ -235,7 +235,7 @@ def run(args):
                  'notes': result.notes, 'nominal_plan_times': result.plan_times})
     plan = Plan(names, result.curves, vehicle, limits, result.duration,
                 [NominalPath(name, args.dt, positions[:, i]) for i, name in enumerate(names)],
-                result.check, args.room, actuator, info)
+                result.check.as_dict(), args.room, actuator, info)
     directory = os.path.dirname(os.path.abspath(args.out))
     if not os.path.isdir(directory):
         raise CommandError(f'cannot write {args.out}: no directory {directory}')
@@ -243,6 +243,6 @@ def run(args):
     check = result.check
     print(f'wrote {args.out}: {len(names)} drones, {result.duration:.2f} s '
           f'(nominal {times[-1] - times[0]:.2f} s), min horizontal separation '
-          f'{check["min_horizontal_separation"]:.3f} m, peak speed {check["max_speed_h"]:.2f} '
-          f'm/s horizontal, {check["max_speed_v"]:.2f} m/s vertical')
+          f'{check.min_horizontal_separation:.3f} m, peak speed {check.max_speed_h:.2f} '
+          f'm/s horizontal, {check.max_speed_v:.2f} m/s vertical')
     return 0
