@@ -207,13 +207,14 @@ def in_conflict(horizontal, vertical, radius_sum, half_height_sum):
 
 
 def conflict_depth(horizontal, vertical, radius_sum, half_height_sum):
-    """How deep a pair is in conflict: positive inside the cylinder rule, larger deeper.
+    """How deep a pair is in conflict: larger deeper (an order, not the rule itself).
 
     ``min(a, b) + 1e-3 (a + b)`` with the relative penetrations
     ``a = (radius_sum - horizontal) / radius_sum`` and
     ``b = (half_height_sum - vertical) / half_height_sum`` (the small sum picks the closest
     approach where the smaller penetration is constant). The evaluators report a conflict at
-    the instant where it is deepest.
+    the instant where it is deepest; whether a pair conflicts is :func:`in_conflict`'s to
+    say (near the boundary the small sum can make the depth positive outside).
 
     Parameters
     ----------

@@ -85,3 +85,109 @@ def test_is_safe():
 def test_bad_input(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+# ---------------------------------------------------------------------------------------
+# the pieces the continuous-time evaluators share (issue 17)
+
+def test_conflict_record():
+    found = separation.Conflict(1, 4, 2.5, 0.8, 0.3)
+    assert found.pair == (1, 4)
+    assert (found.t, found.horizontal, found.vertical) == (2.5, 0.8, 0.3)
+    with pytest.raises(AttributeError):
+        found.t = 3.0               # frozen: a record, not a work area
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_quadratic_and_cubic_roots_match_numpy(seed):
+    rng = np.random.default_rng(seed)
+    coefficients = rng.normal(size=(200, 4))
+    roots = separation.quadratic_roots(*coefficients[:, :3].T)
+    for (a, b, c), pair in zip(coefficients[:, :3], roots):
+        expected = sorted(r.real for r in np.roots([a, b, c]) if abs(r.imag) < 1e-12)
+        assert sorted(pair[np.isfinite(pair)]) == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    cubic = separation.cubic_roots(*coefficients.T)
+    for row, found in zip(coefficients, cubic):
+        expected = sorted(r.real for r in np.roots(row) if abs(r.imag) < 1e-7)
+        assert sorted(found[np.isfinite(found)]) == pytest.approx(expected, rel=1e-6, abs=1e-6)
+
+
+@pytest.mark.parametrize(('a', 'b', 'c', 'expected'), [
+    (0.0, 2.0, -1.0, [0.5]),          # linear
+    (0.0, 0.0, 1.0, []),              # constant: no root
+    (1.0, 0.0, 1.0, []),              # no real root
+    (1.0, -2.0, 1.0, [1.0, 1.0]),     # double root
+    (1e-300, 1.0, -0.5, [0.5]),       # negligible u^2: solved as linear
+])
+def test_quadratic_roots_degenerate_rows(a, b, c, expected):
+    roots = separation.quadratic_roots([a], [b], [c])[0]
+    assert sorted(roots[np.isfinite(roots)]) == pytest.approx(expected)
+
+
+def _dense_interval(values, limit, s):
+    inside = s[values < limit]
+    return (inside.min(), inside.max()) if len(inside) else None
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_below_intervals_agree_with_dense_sampling(seed):
+    # the horizontal (quadratic) and vertical (|linear|) parts of the rule over an interval
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0.0, 1.0, 4001)
+    d0 = rng.normal(scale=2.0, size=(120, 3))
+    dd = rng.normal(scale=3.0, size=(120, 3))
+    dd[:20] = 0.0                              # no relative motion
+    dd[20:40, :2] = 0.0
+    a = dd[:, 0] ** 2 + dd[:, 1] ** 2
+    b = 2.0 * (d0[:, 0] * dd[:, 0] + d0[:, 1] * dd[:, 1])
+    c = d0[:, 0] ** 2 + d0[:, 1] ** 2
+    lo_h, hi_h = separation.quadratic_below(a, b, c, 1.5 ** 2)
+    lo_v, hi_v = separation.linear_abs_below(d0[:, 2], dd[:, 2], 1.0)
+    for k in range(len(a)):
+        d = d0[k] + s[:, None] * dd[k]
+        for (lo, hi), values, limit in (((lo_h[k], hi_h[k]), np.hypot(d[:, 0], d[:, 1]), 1.5),
+                                        ((lo_v[k], hi_v[k]), np.abs(d[:, 2]), 1.0)):
+            dense = _dense_interval(values, limit, s)
+            if dense is None:
+                assert lo >= hi - 1e-3, k    # at most a touch the grid cannot resolve
+            else:
+                assert lo <= dense[0] + 1e-12 and dense[1] <= hi + 1e-12, k
+                assert dense[0] - lo <= 1e-3 and hi - dense[1] <= 1e-3, k
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_candidate_pairs_with_a_vertical_reach_keep_every_close_pair(seed):
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(0, 20, size=(300, 3))
+    i, j = separation.pair_indices(len(points))
+    horizontal, vertical = separation.pair_distances(points, (i, j))
+    close = {(a, b) for a, b, h, v in zip(i, j, horizontal, vertical) if h <= 2.0 and v <= 1.0}
+    found = set(zip(*separation.candidate_pairs(points, 2.0, 1.0)))
+    assert close <= found
+    assert len(found) < len(i) / 20
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_box_pairs_keep_every_pair_of_segments_that_comes_close(seed):
+    # straight segments from a to b: no pair left out comes within reach at any instant
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(0, 25, size=(120, 3))
+    end = start + rng.normal(scale=2.0, size=(120, 3))
+    s = np.linspace(0, 1, 101)[:, None, None]
+    positions = start + s * (end - start)
+    i, j = separation.pair_indices(len(start))
+    horizontal, vertical = separation.pair_distances(positions, (i, j))
+    close = (horizontal < 2.0) & (vertical < 2.0)
+    expected = {(a, b) for a, b, hit in zip(i, j, close.any(axis=0)) if hit}
+    found = set(zip(*separation.box_pairs(np.minimum(start, end), np.maximum(start, end), 2.0,
+                                          2.0)))
+    assert expected <= found
+
+
+def test_conflict_depth_grows_with_the_smaller_penetration():
+    # (horizontal, vertical) pairs, each deeper than the one before for the rule 2 m / 2 m
+    horizontal = np.array([3.0, 1.9, 1.0, 1.0, 0.5])
+    vertical = np.array([3.0, 0.0, 1.5, 0.5, 0.5])
+    depth = separation.conflict_depth(horizontal, vertical, 2.0, 2.0)
+    assert np.all(np.diff(depth) > 0)
+    assert depth[0] < 0 < depth[1]

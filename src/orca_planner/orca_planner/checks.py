@@ -327,6 +327,9 @@ def closest_approach(times, positions, half_height, reach=math.inf):
     """
     times, positions = check_plan_arrays(times, positions)
     h_sum = 2.0 * positive('half_height', half_height)
+    if reach == math.inf:
+        # every pair: no two drones are farther apart than the plan's horizontal extent
+        reach = float(np.hypot(*np.ptp(positions[..., :2].reshape(-1, 2), axis=0))) + 1.0
     reach = positive('reach', reach)
     best = (math.inf, -1, -1, math.nan, math.nan)
     if positions.shape[1] < 2:

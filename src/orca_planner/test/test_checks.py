@@ -132,6 +132,7 @@ def test_bad_vehicle_is_rejected():
 def test_min_horizontal_separation_is_exact_between_samples():
     times, positions = two_drone_plan([-5, 0, 0], [5, 0, 0], [5, 3, 1], [-5, 3, 1])
     assert checks.min_horizontal_separation(times, positions, 1.0, 10.0) == pytest.approx(3.0)
+    assert checks.min_horizontal_separation(times, positions, 1.0) == pytest.approx(3.0)
     closest = checks.closest_approach(times, positions, 1.0, 10.0)
     assert closest.pair == (0, 1)
     assert closest.t == pytest.approx(0.5)

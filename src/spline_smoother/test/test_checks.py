@@ -247,3 +247,48 @@ def test_bad_input():
     with pytest.raises(ValueError, match=r'trajectory 0: control points must be \[x, y, z\]'):
         checks.check_plan([BSpline(curve.knots, curve.control_points[:, 0], 3)], 1.0, 1.0,
                           Limits())
+
+
+def _dense_pairs(curves, radius, half_height, count=20001):
+    t = np.linspace(curves[0].start, curves[0].end, count)
+    positions = np.stack([curve(t) for curve in curves], axis=1)
+    conflict, i, j = conflict_mask(positions, radius, half_height)
+    hit = conflict.any(axis=0)
+    return set(zip(i[hit].tolist(), j[hit].tolist()))
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_every_conflict_dense_sampling_finds_is_found(seed):
+    # random cubic teams: the B-spline evaluator finds every pair that dense sampling (0.5 ms)
+    # catches, and each Conflict it reports really breaks the rule at its time
+    curves = [_random_curve(seed * 10 + k) for k in range(6)]
+    radius, half_height = 0.6, 0.8
+    found = checks.conflicts(curves, radius, half_height)
+    assert _dense_pairs(curves, radius, half_height) <= {c.pair for c in found}
+    for c in found:
+        dh, dv = separation.pair_distances(np.stack([curves[c.i](c.t), curves[c.j](c.t)]))
+        assert (float(dh[0]), float(dv[0])) == pytest.approx((c.horizontal, c.vertical),
+                                                             abs=1e-9)
+        assert separation.in_conflict(c.horizontal, c.vertical, 2 * radius, 2 * half_height)
+    report = checks.check_plan(curves, radius, half_height, Limits(9, 9, 9, 9))
+    # the same pairs (check_plan also sharpens the minimum, so it may evaluate deeper points)
+    assert {c.pair for c in report.conflicts} == {c.pair for c in found}
+    assert report.safe is (not found)
+    assert checks.min_horizontal_separation(curves, half_height) == pytest.approx(
+        report.min_horizontal_separation, abs=checks.TOLERANCE)
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_both_evaluators_agree_on_piecewise_linear_plans(seed):
+    # the same random nominal plan through orca_planner.checks (exact roots) and through the
+    # B-spline branch and bound on its degree-1 curves: the same conflicting pairs
+    rng = np.random.default_rng(seed)
+    n, count = 10, 9
+    times = np.cumsum(rng.uniform(0.2, 0.6, count))
+    positions = np.cumsum(rng.normal(0, 0.8, (count, n, 3)), axis=0) + rng.uniform(0, 8, (n, 3))
+    exact = orca_checks.conflicts(times, positions, 0.6, 0.5)
+    ours = checks.conflicts(checks.nominal_curves(times, positions), 0.6, 0.5)
+    assert {c.pair for c in ours} == {c.pair for c in exact}
+    assert orca_checks.min_horizontal_separation(times, positions, 0.5) == pytest.approx(
+        checks.min_horizontal_separation(checks.nominal_curves(times, positions), 0.5),
+        abs=checks.TOLERANCE)
