@@ -102,25 +102,61 @@ def candidate_pairs(points, reach, vertical_reach=None):
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] not in (2, 3):
         raise ValueError(f'points must have shape (n, 2) or (n, 3), got {points.shape}')
-    if not np.all(np.isfinite(points[:, :2])):
+    if vertical_reach is None:
+        points = points[:, :2]
+    elif points.shape[1] != 3:
+        raise ValueError('a vertical reach needs points of shape (n, 3)')
+    if not np.isfinite(points).all():
         raise ValueError('points contain NaN or infinite coordinates')
-    if len(points) < 2:
+    return _query(points, float(reach), None if vertical_reach is None
+                  else float(reach) / float(vertical_reach))
+
+
+def _query(points, reach, z_scale):
+    """The k-d tree query of :func:`candidate_pairs` on validated points."""
+    n = len(points)
+    if n < 2:
         empty = np.zeros(0, dtype=int)
         return empty, empty.copy()
-    if vertical_reach is None:
-        pairs = cKDTree(points[:, :2]).query_pairs(float(reach), output_type='ndarray')
+    if z_scale is None:
+        pairs = cKDTree(points).query_pairs(reach, output_type='ndarray')
     else:
-        if points.shape[1] != 3 or not np.all(np.isfinite(points[:, 2])):
-            raise ValueError('a vertical reach needs finite points of shape (n, 3)')
-        scale = np.array([1.0, 1.0, float(reach) / float(vertical_reach)])
-        pairs = cKDTree(points * scale).query_pairs(float(reach), p=np.inf,
-                                                    output_type='ndarray')
+        scaled = points.copy()
+        scaled[:, 2] *= z_scale
+        pairs = cKDTree(scaled).query_pairs(reach, p=np.inf, output_type='ndarray')
     if len(pairs) == 0:
         empty = np.zeros(0, dtype=int)
         return empty, empty.copy()
-    pairs = np.sort(pairs, axis=1)
-    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
-    return pairs[:, 0], pairs[:, 1]
+    # query_pairs gives i < j; sort by (i, j)
+    code = pairs[:, 0].astype(np.int64) * n + pairs[:, 1]
+    code.sort()
+    return np.divmod(code, n)
+
+
+def sample_pairs(positions, reach, vertical_reach):
+    """:func:`candidate_pairs` with a vertical reach at every sample of a plan.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, n, 3)
+        Positions at T samples, m.
+    reach : float
+        Horizontal search radius, m.
+    vertical_reach : float
+        Vertical search distance, m.
+
+    Returns
+    -------
+    list of (i, j)
+        One pair of int arrays per sample, as :func:`candidate_pairs` returns them.
+    """
+    positions = np.asarray(positions, dtype=float)
+    if positions.ndim != 3 or positions.shape[2] != 3:
+        raise ValueError(f'positions must have shape (T, n, 3), got {positions.shape}')
+    if not np.isfinite(positions).all():
+        raise ValueError('positions contain NaN or infinite coordinates')
+    z_scale = float(reach) / float(vertical_reach)
+    return [_query(points, float(reach), z_scale) for points in positions]
 
 
 def box_pairs(low, high, reach, vertical_reach):

@@ -35,9 +35,9 @@ from formation_core import flatness
 from formation_core.bspline import BSplineCurve
 from formation_core.model import Limits, Room
 from formation_core.planfile import curve_from_dict
-from formation_core.separation import (Conflict, candidate_pairs, close_starts,
-                                       conflict_depth, cubic_roots, in_conflict,
-                                       pair_distances, quadratic_roots, start_allowance)
+from formation_core.separation import (Conflict, close_starts, conflict_depth, cubic_roots,
+                                       in_conflict, pair_distances, quadratic_roots,
+                                       sample_pairs, start_allowance)
 
 #: Sampling step of the separation check before bisection, s (the smoothed-trajectory rate).
 CHECK_DT = 0.05
@@ -509,10 +509,8 @@ def _evaluate_pairs(curves, drones, times):
 def _candidates(positions, reach_h, reach_z):
     """(interval, i, j) of every pair within reach at either end of each sample interval."""
     samples, n = positions.shape[:2]
-    codes = []
-    for k in range(samples):
-        first, second = candidate_pairs(positions[k], reach_h, reach_z)
-        codes.append(first.astype(np.int64) * n + second)
+    codes = [first.astype(np.int64) * n + second
+             for first, second in sample_pairs(positions, reach_h, reach_z)]
     found = []
     for k in range(samples - 1):
         both = np.union1d(codes[k], codes[k + 1])
