@@ -26,6 +26,17 @@ def assignment(starts, goals):
     """CAPT's goal assignment: minimum sum of squared distances (Hungarian algorithm).
 
     ``goals[result[i]]`` is drone i's goal; see :func:`formation_core.assignment.assign`.
+
+    Parameters
+    ----------
+    starts : array_like, shape (n, 3)
+        Start positions, m.
+    goals : array_like, shape (n, 3)
+        Goal positions, m.
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (n,)
     """
     return assign(starts, goals, 'hungarian')
 

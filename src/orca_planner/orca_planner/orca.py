@@ -79,6 +79,15 @@ SIDESTEP = 1.0
 class PlanningError(RuntimeError):
     """The planner could not make a safe plan in time; the message names the drones.
 
+    Parameters
+    ----------
+    message : str
+        What failed, naming the drones.
+    drones : list of int
+        As the attribute.
+    time : float, optional
+        As the attribute.
+
     Attributes
     ----------
     drones : list of int
@@ -98,7 +107,7 @@ class PlanningError(RuntimeError):
 class PlanResult:
     """A plan and how it was made.
 
-    Attributes
+    Parameters
     ----------
     times : numpy.ndarray, shape (T,)
         Sample times ``k * dt``, s (Eq. 9).
@@ -207,6 +216,22 @@ def minimum_times(starts, goals, v_h, v_v):
     """Shortest straight-line transition time of each drone, s (Eq. 8 with separate limits).
 
     ``max(|g^H - p^H| / v_h, |g^V - p^V| / v_v)``.
+
+    Parameters
+    ----------
+    starts : array_like, shape (n, 3)
+        Start positions, m.
+    goals : array_like, shape (n, 3)
+        Goals, m.
+    v_h : float
+        Horizontal speed limit, m/s.
+    v_v : float
+        Vertical speed limit, m/s.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        s.
     """
     delta = np.asarray(goals, dtype=float) - np.asarray(starts, dtype=float)
     return np.maximum(np.hypot(delta[:, 0], delta[:, 1]) / v_h, np.abs(delta[:, 2]) / v_v)
@@ -220,6 +245,24 @@ def endpoint_slack(points, radius, half_height, reach, exclude=None):
     margin may not exceed ``max(d_h - 2 r, d_v - 2 h)`` of any pair there. Pairs more than
     ``2 r + reach`` apart horizontally, and the pairs ``exclude = (i, j)`` (close start
     pairs), are not examined.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 3)
+        The configuration, m.
+    radius : float
+        Cylinder radius r, m.
+    half_height : float
+        Cylinder half-height h, m.
+    reach : float
+        Largest margin of interest, m.
+    exclude : tuple of two int arrays, optional
+        Pairs ``(i, j)`` left out.
+
+    Returns
+    -------
+    float
+        m.
     """
     i, j = separation.candidate_pairs(points, 2.0 * radius + reach)
     if exclude is not None and len(exclude[0]):
@@ -236,6 +279,17 @@ def vertical_profile(z_start, z_goal, steps, total):
     """Algorithm 2 (modified to the team arrival): heights at steps ``0 .. total``, m.
 
     Uniform motion from ``z_start`` to ``z_goal`` over ``steps`` steps, then holding.
+
+    Parameters
+    ----------
+    z_start : array_like, shape (n,)
+        Start heights, m.
+    z_goal : array_like, shape (n,)
+        Goal heights, m.
+    steps : int or array_like of int
+        Steps the vertical motion takes (> 0).
+    total : int
+        Steps of the plan.
 
     Returns
     -------
@@ -466,8 +520,51 @@ def plan_detailed(starts, goals, radius=VEHICLE.radius, half_height=VEHICLE.half
                   start_radius=None):
     """:func:`plan`, returning a :class:`PlanResult` (the plan and how it was made).
 
-    Parameters are those of :func:`plan`; ``names`` (one string per drone) only changes how
-    drones are named in error messages (default ``drone <i>``).
+    Parameters
+    ----------
+    starts : array_like, shape (n, 3)
+        Current positions, m, world frame (ENU).
+    goals : array_like, shape (n, 3)
+        Assigned goals, m; drone i flies from ``starts[i]`` to ``goals[i]``.
+    radius : float
+        Cylinder radius r, m (default ``formation_core.model.Vehicle().radius``).
+    half_height : float
+        Cylinder half-height h, m (default ``Vehicle().half_height``).
+    v_h : float
+        Horizontal speed norm limit, m/s (default ``Limits().v_h``).
+    v_v : float
+        Vertical speed limit, m/s (default ``Limits().v_v``).
+    dt : float
+        Planner step and sample spacing, s.
+    tau : float
+        Time horizon of the velocity obstacles, s.
+    seed : int
+        Seed of the preferred-velocity perturbation.
+    time_limit : float, optional
+        s of plan time (default ``3 T + 30``, T the straight-line time).
+    arrival_time : float
+        Requested transition time, s (0: as fast as the limits allow).
+    pref_speed : float, optional
+        Preferred horizontal speed, m/s (default ``v_h``).
+    margin : float
+        Clearance kept on top of ``2 r`` and ``2 h``, m.
+    perturbation : float
+        Largest random vector added to the preferred velocity, m/s.
+    bias : float
+        Right-hand bias near neighbours, fraction of the speed.
+    goal_tolerance : float
+        Distance at which a goal counts as reached, m.
+    names : sequence of str, optional
+        Drone names for error messages only (default ``drone <i>``).
+    room : formation_core.model.Room or sequence of 6 floats, optional
+        Walls the cylinders stay inside (default none).
+    start_radius : float, optional
+        How close to a wall or (``2 start_radius``) to each other starts may be, m
+        (default ``radius``).
+
+    Returns
+    -------
+    PlanResult
     """
     radius = positive('radius', radius)
     half_height = positive('half_height', half_height)
@@ -602,7 +699,7 @@ def plan(starts, goals, radius=VEHICLE.radius, half_height=VEHICLE.half_height,
     seed : int
         Seed of the preferred-velocity perturbation: the same inputs and seed give the same
         plan.
-    **options
+    **options : keyword arguments
         Keyword-only refinements: ``time_limit`` (s of plan time; default ``3 T + 30`` with T
         the straight-line time), ``arrival_time`` (s, requested transition time, 0 = as fast
         as the limits allow), ``pref_speed`` (m/s, Algorithm 1's preferred horizontal speed,

@@ -287,6 +287,15 @@ def as_curves(trajectories):
     with ``knots``, ``control_points`` and ``degree`` (default 3; the plan-file trajectory
     form, other keys such as ``drone`` ignored); or a ``(knots, control_points[, degree])``
     tuple.
+
+    Parameters
+    ----------
+    trajectories : sequence
+        One trajectory per drone, in any of those forms.
+
+    Returns
+    -------
+    list of BSplineCurve
     """
     if isinstance(trajectories, dict) or all(hasattr(trajectories, n) for n in ('t', 'c', 'k')):
         raise ValueError('trajectories must be a sequence with one trajectory per drone')
@@ -394,7 +403,18 @@ def _row_extremes(lengths, p, v, a, j):
 
 
 def extremes_many(curves):
-    """:func:`curve_extremes` of every curve, vectorized over curves sharing their knots."""
+    """:func:`curve_extremes` of every curve, vectorized over curves sharing their knots.
+
+    Parameters
+    ----------
+    curves : list of BSplineCurve
+        The trajectories (degree 3 at most).
+
+    Returns
+    -------
+    list of dict
+        One :func:`curve_extremes` dict per curve.
+    """
     results = [None] * len(curves)
     for indices, starts, lengths, p, v, a, j in _grouped_pieces(curves):
         count, spans = len(indices), len(starts)
@@ -416,6 +436,11 @@ def extremes_many(curves):
 
 def curve_extremes(curve):
     """Exact peaks of one trajectory over its whole domain.
+
+    Parameters
+    ----------
+    curve : BSplineCurve
+        The trajectory (degree 3 at most), m over s.
 
     Returns
     -------
@@ -453,6 +478,13 @@ def actuator_extremes(curve, gravity=flatness.GRAVITY):
     The acceleration is piecewise linear with its vertices at the knots: tilt is
     quasi-convex and thrust ``|a + g e_z|`` convex, so their maxima are at the vertices; the
     minimum thrust is the distance from the origin to the thrust polyline.
+
+    Parameters
+    ----------
+    curve : BSplineCurve
+        A cubic trajectory, m over s.
+    gravity : float
+        m/s^2.
 
     Returns
     -------

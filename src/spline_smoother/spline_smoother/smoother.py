@@ -46,7 +46,17 @@ MANEUVER_ROUNDS = 4
 
 
 class SmoothingError(ValueError):
-    """The plan could not be made safe and flyable; ``check`` holds the last report."""
+    """The plan could not be made safe and flyable; ``check`` holds the last report.
+
+    Parameters
+    ----------
+    message : str
+        Why, for the operator.
+    check : spline_smoother.checks.PlanReport, optional
+        The checker's last report.
+    notes : sequence of str
+        What the smoother tried.
+    """
 
     def __init__(self, message, check=None, notes=()):
         super().__init__(message)
@@ -58,7 +68,7 @@ class SmoothingError(ValueError):
 class SmootherOptions:
     """Tuning of :func:`smooth_plan`.
 
-    Attributes
+    Parameters
     ----------
     jerk_weight : float
         w of Eq. 14 (s^5).
@@ -130,7 +140,7 @@ class SmootherOptions:
 class SmoothResult:
     """What :func:`smooth_plan` produced.
 
-    Attributes
+    Parameters
     ----------
     curves : list of BSplineCurve
         One checked trajectory per drone (times from 0 s at the plan start).
@@ -427,6 +437,17 @@ def minimum_time_scale(times, positions, limits, polygon_sides=POLYGON_SIDES):
     from its first step (what ORCA does) is shorter than that: it is slowed before fitting
     instead of after an infeasible QP.
 
+    Parameters
+    ----------
+    times : numpy.ndarray, shape (l,)
+        Nominal sample times, s.
+    positions : numpy.ndarray, shape (l, n, 3)
+        Nominal waypoints, m.
+    limits : formation_core.model.Limits
+        Speed and acceleration bounds.
+    polygon_sides : int
+        Sides of the polygon that bounds the horizontal speed norm.
+
     Returns
     -------
     float
@@ -451,6 +472,15 @@ def actuator_caps(limits, actuator, gravity=GRAVITY):
     With ``|a_z| <= a_v`` and ``|a_xy| <= a_h`` the tilt is at most ``atan(a_h / (g - a_v))``
     and the specific thrust within ``[g - a_v, hypot(a_h, g + a_v)]``.
 
+    Parameters
+    ----------
+    limits : formation_core.model.Limits
+        Speed and acceleration bounds.
+    actuator : formation_core.flatness.ActuatorLimits
+        Tilt and thrust limits.
+    gravity : float
+        m/s^2.
+
     Returns
     -------
     a_h, a_v : float
@@ -463,7 +493,21 @@ def actuator_caps(limits, actuator, gravity=GRAVITY):
 
 
 def actuator_implied(limits, actuator, gravity=GRAVITY):
-    """True when the acceleration bounds alone keep tilt and thrust inside ``actuator``."""
+    """True when the acceleration bounds alone keep tilt and thrust inside ``actuator``.
+
+    Parameters
+    ----------
+    limits : formation_core.model.Limits
+        Speed and acceleration bounds.
+    actuator : formation_core.flatness.ActuatorLimits
+        Tilt and thrust limits.
+    gravity : float
+        m/s^2.
+
+    Returns
+    -------
+    bool
+    """
     return actuator_caps(limits, actuator, gravity) == (limits.a_h, limits.a_v)
 
 
