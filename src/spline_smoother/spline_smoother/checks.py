@@ -26,7 +26,7 @@ this module checks the flown B-splines. Times are seconds from the trajectory st
 metres, world ENU. No clock is read.
 """
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 import math
 
 import numpy as np
@@ -128,15 +128,12 @@ class SeparationReport:
     names: list
 
 
-#: The fields :class:`PlanReport` takes from :class:`SeparationReport`.
-_SEPARATION_FIELDS = ('separation_ok', 'min_horizontal_separation', 'separation_bound',
-                      'worst_pair', 'worst_pair_index', 'worst_time', 'worst_vertical',
-                      'conflicts', 'windows', 'names')
-
-
-@dataclass
-class PlanReport:
+@dataclass(frozen=True)
+class PlanReport(SeparationReport):
     """What :func:`check_plan` found: the verdict and every figure behind it.
+
+    The :class:`SeparationReport` of the plan, its ``message`` the first failure of any
+    check, and the other checks' figures.
 
     Parameters
     ----------
@@ -207,18 +204,7 @@ class PlanReport:
     """
 
     safe: bool
-    message: str
     failures: list
-    separation_ok: bool
-    min_horizontal_separation: float
-    separation_bound: float
-    worst_pair: list
-    worst_pair_index: list
-    worst_time: float
-    worst_vertical: float
-    conflicts: list
-    windows: list
-    names: list
     max_speed_h: float
     max_speed_v: float
     max_accel_h: float
@@ -818,8 +804,9 @@ def check_plan(trajectories, radius, half_height, limits, room=None, names=None,
                             f'{actuator_figures["max_thrust"]:.2f}] m/s^2 '
                             'outside the actuator limits')
     return PlanReport(
-        safe=not failures, message=failures[0] if failures else '', failures=failures,
-        **{key: getattr(sep, key) for key in _SEPARATION_FIELDS}, **report,
+        **dict({f.name: getattr(sep, f.name) for f in fields(sep)},
+               message=failures[0] if failures else ''),
+        safe=not failures, failures=failures, **report,
         limits_ok=limits_ok, room_ok=room_ok, outside_room=outside,
         start_reached=start_reached, goal_reached=goal_reached, hover_ends=hover,
         hover_required=bool(require_hover), synchronized=synchronized,
