@@ -302,11 +302,7 @@ def quadratic_roots(a, b, c, rtol=1e-12):
         roots[lin, 0] = -c[lin] / b[lin]
         disc = b * b - 4 * a * c
         ok = ~linear & (disc >= 0)
-        sq = np.sqrt(np.where(ok, disc, 0.0))
-        # numerically stable pair of roots
-        qq = -0.5 * (b + np.copysign(sq, b))
-        r1 = np.where(qq != 0, qq / np.where(a != 0, a, 1.0), 0.0)
-        r2 = np.where(qq != 0, c / np.where(qq != 0, qq, 1.0), 0.0)
+        r1, r2 = _stable_roots(a, b, c, np.where(ok, disc, 0.0))
         roots[ok, 0] = r1[ok]
         roots[ok, 1] = r2[ok]
     return roots
@@ -315,6 +311,14 @@ def quadratic_roots(a, b, c, rtol=1e-12):
 def _linear_rows(a, b, c, rtol):
     scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(c))
     return np.abs(a) <= rtol * np.maximum(scale, 1e-300)
+
+
+def _stable_roots(a, b, c, disc):
+    """The two roots of ``a u^2 + b u + c`` from ``disc >= 0``, without cancellation."""
+    qq = -0.5 * (b + np.copysign(np.sqrt(disc), b))
+    r1 = np.where(qq != 0, qq / np.where(a != 0, a, 1.0), 0.0)
+    r2 = np.where(qq != 0, c / np.where(qq != 0, qq, 1.0), 0.0)
+    return r1, r2
 
 
 def cubic_roots(c3, c2, c1, c0):
@@ -361,7 +365,8 @@ def quadratic_below(a, b, c, limit):
 
     With ``a, b, c`` the squared horizontal distance of a pair moving linearly over an
     interval (s its fraction) and ``limit = (r_i + r_j)^2``: where the pair breaks the
-    horizontal part of the rule. The roots come from :func:`quadratic_roots`.
+    horizontal part of the rule. The roots are :func:`quadratic_roots`' (the same stable
+    formula, without its NaN bookkeeping).
 
     Parameters
     ----------
@@ -381,13 +386,15 @@ def quadratic_below(a, b, c, limit):
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     c = np.asarray(c, dtype=float) - limit
-    roots = quadratic_roots(a, b, c, rtol=1e-15)
     linear = _linear_rows(a, b, c, 1e-15)
-    found = ~linear & np.isfinite(roots[:, 1])
-    lo = np.where(found, np.fmin(roots[:, 0], roots[:, 1]), np.inf)
-    hi = np.where(found, np.fmax(roots[:, 0], roots[:, 1]), -np.inf)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        disc = b * b - 4.0 * a * c
+        found = ~linear & (disc > 0.0)
+        r1, r2 = _stable_roots(a, b, c, np.where(found, disc, 0.0))
+        cross = -c / np.where(b != 0.0, b, 1.0)
+    lo = np.where(found, np.minimum(r1, r2), np.inf)
+    hi = np.where(found, np.maximum(r1, r2), -np.inf)
     # (nearly) constant relative horizontal motion: linear b s + c < 0
-    cross = roots[:, 0]
     lo = np.where(linear & (b > 0.0), -np.inf, lo)
     hi = np.where(linear & (b > 0.0), cross, hi)
     lo = np.where(linear & (b < 0.0), cross, lo)
