@@ -36,15 +36,6 @@ import pytest
 TOP = pathlib.Path(__file__).resolve().parents[1]
 SRC = TOP / 'src'
 
-# Modules being rewritten on another branch (issue 17, the one separation rule and plan check):
-# not edited on this branch, so not checked yet. orca_planner.checks, rewritten there too, is
-# complete already and is checked. After that branch is merged, remove these entries;
-# test_pending_modules_still_pending fails once an entry is complete or gone.
-PENDING = {
-    'formation_core.separation',
-    'spline_smoother.check',
-}
-
 
 _SECTION = re.compile(r'^(?P<indent>[ \t]*)(?P<title>[A-Z][A-Za-z ]*)\n(?P=indent)-{3,}[ \t]*$',
                       re.MULTILINE)
@@ -333,16 +324,7 @@ def test_checker_reports_missing():
     assert problems == ['m:documented: missing parameters y', 'm:bare: no docstring']
 
 
-@pytest.mark.parametrize('module_name', [m for m in MODULES if m not in PENDING])
+@pytest.mark.parametrize('module_name', MODULES)
 def test_docstrings(module_name):
     problems = problems_of(module_name)
     assert not problems, 'undocumented definitions:\n' + '\n'.join(problems)
-
-
-@pytest.mark.parametrize('module_name', sorted(PENDING))
-def test_pending_modules_still_pending(module_name):
-    # an exclusion that is no longer needed is removed, so the module is checked again
-    if module_name not in MODULES:
-        pytest.fail(f'{module_name} is no longer a pure module: remove it from PENDING')
-    if not problems_of(module_name):
-        pytest.fail(f'{module_name} is fully documented now: remove it from PENDING')

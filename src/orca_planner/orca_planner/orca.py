@@ -35,12 +35,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from formation_core import separation
-from formation_core.model import Room
+from formation_core.model import NOMINAL_DT, Limits, Room, Vehicle
 from formation_core.validate import non_negative, positive
 from orca_planner import checks, core
 
 #: Default time horizon of the velocity obstacles, s.
 DEFAULT_TAU = 2.0
+#: The library's default vehicle and limits (as the nodes': ``formation_core.model``).
+VEHICLE, LIMITS = Vehicle(), Limits()
 #: Default extra clearance the planner keeps on top of ``2 r`` and ``2 h``, m.
 DEFAULT_MARGIN = 0.01
 #: Default largest magnitude of the random perturbation of the preferred velocity, m/s.
@@ -105,7 +107,7 @@ class PlanningError(RuntimeError):
 class PlanResult:
     """A plan and how it was made.
 
-    Attributes
+    Parameters
     ----------
     times : numpy.ndarray, shape (T,)
         Sample times ``k * dt``, s (Eq. 9).
@@ -223,6 +225,11 @@ def minimum_times(starts, goals, v_h, v_v):
         Horizontal speed limit, m/s.
     v_v : float
         Vertical speed limit, m/s.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        s.
     """
     delta = np.asarray(goals, dtype=float) - np.asarray(starts, dtype=float)
     return np.maximum(np.hypot(delta[:, 0], delta[:, 1]) / v_h, np.abs(delta[:, 2]) / v_v)
@@ -250,6 +257,11 @@ def endpoint_slack(points, radius, half_height, reach, exclude=None):
         horizontally are skipped.
     exclude : tuple of two int arrays, optional
         Pairs ``(i, j)`` left out (close start pairs); None: none.
+
+    Returns
+    -------
+    float
+        m.
     """
     i, j = separation.candidate_pairs(points, 2.0 * radius + reach)
     if exclude is not None and len(exclude[0]):
@@ -393,7 +405,8 @@ def _simulate(start_h, goal_h, z_start, z_goal, steps_v, cfg):
 
 
 def _unsafe(found, names, margin):
-    i, j, t, dh, dv = found[0]
+    first = found[0]
+    i, j, t, dh, dv = first.i, first.j, first.t, first.horizontal, first.vertical
     return PlanningError(
         f'no collision-free plan: {names[i]} and {names[j]} still come {dh:.3f} m apart '
         f'horizontally and {dv:.3f} m vertically at t = {t:.2f} s with a margin of '
@@ -498,40 +511,59 @@ def _walls(room, radius, starts, goals, names, start_radius):
     return walls
 
 
-def plan_detailed(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
-                  tau=DEFAULT_TAU, seed=0, *, time_limit=None, arrival_time=0.0,
-                  pref_speed=None, margin=DEFAULT_MARGIN, perturbation=DEFAULT_PERTURBATION,
-                  bias=DEFAULT_BIAS, goal_tolerance=DEFAULT_GOAL_TOLERANCE, names=None,
-                  room=None, start_radius=None):
+def plan_detailed(starts, goals, radius=VEHICLE.radius, half_height=VEHICLE.half_height,
+                  v_h=LIMITS.v_h, v_v=LIMITS.v_v, dt=NOMINAL_DT, tau=DEFAULT_TAU, seed=0, *,
+                  time_limit=None, arrival_time=0.0, pref_speed=None, margin=DEFAULT_MARGIN,
+                  perturbation=DEFAULT_PERTURBATION, bias=DEFAULT_BIAS,
+                  goal_tolerance=DEFAULT_GOAL_TOLERANCE, names=None, room=None,
+                  start_radius=None):
     """:func:`plan`, returning a :class:`PlanResult` (the plan and how it was made).
-
-    The parameters are those of :func:`plan` (its ``**options`` by name here); ``names`` only
-    changes how drones are named in error messages (default ``drone <i>``).
 
     Parameters
     ----------
-    starts, goals, radius, half_height, v_h, v_v, dt, tau, seed
-        As :func:`plan` (m, m/s, s, world ENU).
+    starts : array_like, shape (n, 3)
+        Current positions, m, world frame (ENU).
+    goals : array_like, shape (n, 3)
+        Assigned goals, m; drone i flies from ``starts[i]`` to ``goals[i]``.
+    radius : float
+        Cylinder radius r, m (default ``formation_core.model.Vehicle().radius``).
+    half_height : float
+        Cylinder half-height h, m (default ``Vehicle().half_height``).
+    v_h : float
+        Horizontal speed norm limit, m/s (default ``Limits().v_h``).
+    v_v : float
+        Vertical speed limit, m/s (default ``Limits().v_v``).
+    dt : float
+        Planner step and sample spacing, s.
+    tau : float
+        Time horizon of the velocity obstacles, s.
+    seed : int
+        Seed of the preferred-velocity perturbation.
     time_limit : float, optional
-        Plan time allowed, s (default ``3 T + 30`` with T the straight-line time).
+        s of plan time (default ``3 T + 30``, T the straight-line time).
     arrival_time : float
-        Requested transition time, s; 0 = as fast as the limits allow.
+        Requested transition time, s (0: as fast as the limits allow).
     pref_speed : float, optional
-        Preferred horizontal speed of Algorithm 1, m/s (default ``v_h``).
+        Preferred horizontal speed, m/s (default ``v_h``).
     margin : float
         Clearance kept on top of ``2 r`` and ``2 h``, m.
     perturbation : float
-        Largest random perturbation of the preferred velocity, m/s.
+        Largest random vector added to the preferred velocity, m/s.
     bias : float
         Right-hand bias near neighbours, fraction of the speed.
     goal_tolerance : float
-        Distance at which a drone counts as at its goal, m.
+        Distance at which a goal counts as reached, m.
     names : sequence of str, optional
-        Drone names for the error messages.
+        Drone names for error messages only (default ``drone <i>``).
     room : formation_core.model.Room or sequence of 6 floats, optional
-        Walls the drones' cylinders stay inside; None: no walls.
+        Walls the cylinders stay inside (default none).
     start_radius : float, optional
-        How close to a wall a start may be, m (default ``radius``).
+        How close to a wall or (``2 start_radius``) to each other starts may be, m
+        (default ``radius``).
+
+    Returns
+    -------
+    PlanResult
     """
     radius = positive('radius', radius)
     half_height = positive('half_height', half_height)
@@ -641,8 +673,8 @@ def _attempts(starts, goals, radius, half_height, v_h, v_v, dt, tau, seed, time_
                         failure.time)
 
 
-def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
-         tau=DEFAULT_TAU, seed=0, **options):
+def plan(starts, goals, radius=VEHICLE.radius, half_height=VEHICLE.half_height,
+         v_h=LIMITS.v_h, v_v=LIMITS.v_v, dt=NOMINAL_DT, tau=DEFAULT_TAU, seed=0, **options):
     """Collision-free nominal paths from ``starts`` to ``goals`` (Algorithms 1-3, Eq. 9).
 
     Parameters
@@ -652,7 +684,8 @@ def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
         ``starts[i]`` to ``goals[i]``. Starts must be distinct and neither set may break the
         cylinder rule.
     radius : float
-        Cylinder radius r of every drone, m (the paper's virtual radius, 1 m).
+        Cylinder radius r of every drone, m (default ``formation_core.model.Vehicle()``:
+        0.75 m, the radius flown in the room; the paper's studies use 1 m).
     half_height : float
         Cylinder half-height h (downwash), m: two drones need ``2 h`` of vertical clearance to
         pass over each other.
@@ -665,7 +698,7 @@ def plan(starts, goals, radius=1.0, half_height=1.0, v_h=1.0, v_v=0.5, dt=0.25,
     seed : int
         Seed of the preferred-velocity perturbation: the same inputs and seed give the same
         plan.
-    **options
+    **options : keyword arguments
         Keyword-only refinements: ``time_limit`` (s of plan time; default ``3 T + 30`` with T
         the straight-line time), ``arrival_time`` (s, requested transition time, 0 = as fast
         as the limits allow), ``pref_speed`` (m/s, Algorithm 1's preferred horizontal speed,
