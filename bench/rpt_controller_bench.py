@@ -38,7 +38,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from formation_core import ros, topics
+from formation_core import cdr, ros, topics
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.conversions import curve_to_msg, seconds_stamp
 from formation_msgs.msg import TrajectorySet
@@ -94,16 +94,15 @@ class Publisher(Node):
         self.create_timer(1.0 / POSE_RATE, self.tick)
 
     def tick(self):
-        t = self.get_clock().now().nanoseconds * 1e-9 - self.start
+        clock = self.get_clock()
+        t = clock.now().nanoseconds * 1e-9 - self.start
         truth = self.truth[min(max(int(t / 0.01), 0), len(self.truth) - 1)]
         noisy = truth + 0.1 * self.rng.standard_normal(truth.shape)
-        for publisher, (x, y, z) in zip(self.publishers_, noisy):
-            msg = PoseStamped()
-            msg.header.frame_id = topics.WORLD_FRAME
-            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, z
-            msg.pose.orientation.w = 1.0
-            msg.header.stamp = self.get_clock().now().to_msg()
-            publisher.publish(msg)
+        for publisher, position in zip(self.publishers_, noisy.tolist()):
+            # serialized (formation_core.cdr): a Python PoseStamped per pose would make this
+            # process, on the same cores, cost as much as the controllers it feeds
+            sec, nanosec = divmod(clock.now().nanoseconds, 1_000_000_000)
+            publisher.publish(cdr.pose_stamped(sec, nanosec, topics.WORLD_FRAME, position))
 
 
 def run_publisher(count):

@@ -18,13 +18,17 @@ in one process on one single-threaded executor (the peer), and the script prints
   and ``TeamTracker.step`` against N ``Tracker.on_pose`` and ``Tracker.step`` calls),
   microseconds per drone.
 
-With ``--callbacks`` the team controller is also run the former way (``take_in_timer false``:
-the executor calls one pose callback per message) before the default way (the 50 Hz timer takes
-every queued pose), in the same run, with the ratios.
+With ``--baseline`` the team controller is also run with ``serialized false`` (poses taken and
+setpoints and statuses published as rclpy message objects, the implementation before the CDR
+codec ``formation_core.cdr``) right before the default (serialized), in the same run, with the
+ratios; with ``--callbacks`` also the former way of ``take_in_timer false`` (the executor
+calls one pose callback per message, message objects). ``--repeat K`` measures the
+sequence K times (the ratios of each round printed, so the machine's load, which moves the
+absolute figures, shows). ``load avg`` is the 1-minute load average at the start of each run.
 
 Usage: ``tools/with_env python bench/team_controller.py [--seconds 10] [--sizes 10 50 100]
-[--no-peer] [--callbacks] [--no-step-costs]``. Figures depend on the machine and its load;
-the rpt_controller README records one run.
+[--no-peer] [--baseline] [--callbacks] [--repeat 1] [--no-step-costs]``. Figures depend on the
+machine and its load; the rpt_controller README records runs.
 """
 
 import argparse
@@ -77,10 +81,18 @@ def spin_while(executor, seconds, predicate=None):
         executor.spin_once(timeout_sec=0.05)
 
 
-def measure(count, seconds, kind, executor_kind='single', take_in_timer=True):
+#: the team controller's variants: label, take_in_timer, serialized
+VARIANTS = {'team': ('team_controller', True, True),
+            'objects': ('team_controller, serialized false', True, False),
+            'callbacks': ('team_controller, take_in_timer false, serialized false', False,
+                          False)}
+
+
+def measure(count, seconds, kind, executor_kind='single', take_in_timer=True,
+            serialized=True):
     """Run ``kind`` ('team' or 'nodes') for ``count`` drones on a single-threaded or events
-    executor (the team node taking its poses in the timer or one callback per message);
-    return the figures."""
+    executor (the team node taking its poses in the timer or one callback per message,
+    serialized or as message objects); return the figures."""
     publisher = subprocess.Popen([sys.executable, peer.__file__, '--publisher', str(count)],
                                  env=os.environ.copy())
     context = rclpy.context.Context()
@@ -95,7 +107,8 @@ def measure(count, seconds, kind, executor_kind='single', take_in_timer=True):
         if kind == 'team':
             nodes = [InstrumentedTeam(context=context, parameter_overrides=[
                 Parameter('drones', value=names),
-                Parameter('take_in_timer', value=take_in_timer)])]
+                Parameter('take_in_timer', value=take_in_timer),
+                Parameter('serialized', value=serialized)])]
             trackers = nodes[0].team.trackers
         else:
             nodes = [Instrumented(drone=name, context=context) for name in names]
@@ -170,6 +183,10 @@ def main(argv=None):
     parser.add_argument('--callbacks', action='store_true',
                         help='also the team controller with take_in_timer false (one pose '
                              'callback per message through the executor, the former way)')
+    parser.add_argument('--baseline', action='store_true',
+                        help='also the team controller with serialized false (message '
+                             'objects, the implementation before formation_core.cdr)')
+    parser.add_argument('--repeat', type=int, default=1, help='rounds of the whole sequence')
     parser.add_argument('--no-step-costs', action='store_true',
                         help='skip the cost of a tick without ROS')
     args = parser.parse_args(argv)
@@ -188,37 +205,47 @@ def main(argv=None):
           'setpoint rate per drone (Hz) | pose-to-setpoint median / p99 (ms) | samples | '
           'tracking |')
     print('| --- | --- | --- | --- | --- | --- | --- | --- | --- |')
-    ratios, taken = [], []
-    for count in args.sizes:
-        results = {}
-        kinds = (['callbacks'] if args.callbacks else []) + ['team']
-        for kind in kinds if args.no_peer else kinds + ['nodes']:
-            load = os.getloadavg()[0]
-            result = results[kind] = measure(count, args.seconds,
-                                             'team' if kind == 'callbacks' else kind,
-                                             args.executor, take_in_timer=kind == 'team')
-            label = {'team': 'team_controller',
-                     'callbacks': 'team_controller, take_in_timer false',
-                     'nodes': f'{count} rpt_controller nodes'}[kind]
-            print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
-                  f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
-                  f'{result["median"]:.1f} / {result["p99"]:.1f} | {result["samples"]} | '
-                  f'{result["tracking"]}/{count} |', flush=True)
-        if 'nodes' in results:
-            team, nodes = results['team'], results['nodes']
-            ratios.append((count, nodes['cpu'] / nodes['rate'] / (team['cpu'] / team['rate']),
-                           nodes['p99'] / team['p99'], team['rate'] / nodes['rate']))
-        if 'callbacks' in results:
-            team, old = results['team'], results['callbacks']
-            taken.append((count, old['cpu'] / old['rate'] / (team['cpu'] / team['rate']),
-                          old['p99'] / team['p99'], team['rate'] / old['rate']))
-    if taken:
+    ratios, against = [], []
+    kinds = (['callbacks'] if args.callbacks else []) + (['objects'] if args.baseline else []) \
+        + ['team'] + ([] if args.no_peer else ['nodes'])
+    for round_ in range(args.repeat):
+        for count in args.sizes:
+            results = {}
+            for kind in kinds:
+                load = os.getloadavg()[0]
+                if kind == 'nodes':
+                    label = f'{count} rpt_controller nodes'
+                    result = measure(count, args.seconds, 'nodes', args.executor)
+                else:
+                    label, take_in_timer, serialized = VARIANTS[kind]
+                    result = measure(count, args.seconds, 'team', args.executor,
+                                     take_in_timer=take_in_timer, serialized=serialized)
+                results[kind] = result
+                print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
+                      f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
+                      f'{result["median"]:.1f} / {result["p99"]:.1f} | {result["samples"]} | '
+                      f'{result["tracking"]}/{count} |', flush=True)
+            team = results['team']
+            if 'nodes' in results:
+                nodes = results['nodes']
+                ratios.append((count, nodes['cpu'] / nodes['rate'] / (team['cpu'] / team['rate']),
+                               nodes['p99'] / team['p99'], team['rate'] / nodes['rate']))
+            for kind in ('callbacks', 'objects'):
+                if kind in results:
+                    old = results[kind]
+                    against.append((round_ + 1, count, VARIANTS[kind][0],
+                                    old['cpu'] / old['rate'] / (team['cpu'] / team['rate']),
+                                    old['median'] / team['median'], old['p99'] / team['p99'],
+                                    team['rate'] / old['rate']))
+    if against:
         print()
-        print('| drones | CPU per setpoint, callbacks / take in timer | p99 latency, callbacks / '
-              'take in timer | setpoint rate, take in timer / callbacks |')
-        print('| --- | --- | --- | --- |')
-        for count, cpu, p99, rate in taken:
-            print(f'| {count} | {cpu:.1f} | {p99:.1f} | {rate:.1f} |')
+        print('| round | drones | against | CPU per setpoint, it / team_controller | '
+              'median latency, it / team_controller | p99 latency, it / team_controller | '
+              'setpoint rate, team_controller / it |')
+        print('| --- | --- | --- | --- | --- | --- | --- |')
+        for round_, count, label, cpu, median, p99, rate in against:
+            print(f'| {round_} | {count} | {label} | {cpu:.2f} | {median:.2f} | {p99:.2f} | '
+                  f'{rate:.2f} |')
     if ratios:
         print()
         print('| drones | CPU per setpoint, nodes / team | p99 latency, nodes / team | '

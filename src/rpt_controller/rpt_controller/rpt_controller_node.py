@@ -143,17 +143,23 @@ def pose_fix(msg, now):
     frame). A missing stamp, or one more than 0.5 s ahead of ``now`` (s), becomes ``now``
     (a source clock ahead of ours would hide staleness); ``warning`` then says so.
     """
-    if msg.header.frame_id not in ('', topics.WORLD_FRAME):
-        return None, None, (f'pose in frame {msg.header.frame_id!r}, not '
+    p = msg.pose.position
+    return fix_from(msg.header.frame_id, stamp_seconds(msg.header.stamp), (p.x, p.y, p.z), now)
+
+
+def fix_from(frame_id, stamp, position, now):
+    """:func:`pose_fix` of a pose's fields: ``frame_id``, ``stamp`` (s) and ``position``
+    (x, y, z) (the team controller reads them from the serialized pose)."""
+    if frame_id not in ('', topics.WORLD_FRAME):
+        return None, None, (f'pose in frame {frame_id!r}, not '
                             f'{topics.WORLD_FRAME!r}; ignored')
-    stamp, warning = stamp_seconds(msg.header.stamp), None
+    warning = None
     if stamp <= 0.0:
         stamp = now
     elif stamp > now + 0.5:
         warning = f'pose stamped {stamp - now:.2f} s in the future; using its arrival time'
         stamp = now
-    p = msg.pose.position
-    return stamp, np.array([p.x, p.y, p.z]), warning
+    return stamp, np.array(position, dtype=float), warning
 
 
 def setpoint_message(stamp, acceleration):
@@ -167,25 +173,29 @@ def setpoint_message(stamp, acceleration):
     return setpoint
 
 
+def tracking_fields(step, tracker):
+    """The TrackingStatus fields of a step of ``tracker`` after ``drone``, in message order:
+    state, switch_id, position_error (x, y, z), position_error_norm, virtual_time, s_dot,
+    saturated, stale_pose, acting, hold_id, refused_switch_id (Python types; the team
+    controller writes them serialized with ``formation_core.cdr.TrackingStatusWriter``)."""
+    e = step.position_error
+    error = (float(e[0]), float(e[1]), float(e[2]))
+    return (int(step.state), int(step.switch_id), error, float(np.linalg.norm(e)),
+            float(step.virtual_time), float(step.s_dot), bool(step.saturated),
+            bool(step.stale), bool(step.acting), int(tracker.hold_id),
+            int(tracker.refused_switch_id))
+
+
 def tracking_message(stamp, drone, step, tracker):
     """The TrackingStatus of a step of ``tracker`` (``drone``'s)."""
     status = TrackingStatus()
     status.header.stamp = stamp
     status.header.frame_id = topics.WORLD_FRAME
     status.drone = drone
-    status.state = step.state
-    status.switch_id = step.switch_id
-    e = step.position_error
-    status.position_error.x, status.position_error.y, status.position_error.z = \
-        float(e[0]), float(e[1]), float(e[2])
-    status.position_error_norm = float(np.linalg.norm(e))
-    status.virtual_time = float(step.virtual_time)
-    status.s_dot = float(step.s_dot)
-    status.saturated = bool(step.saturated)
-    status.stale_pose = bool(step.stale)
-    status.acting = bool(step.acting)
-    status.hold_id = int(tracker.hold_id)
-    status.refused_switch_id = int(tracker.refused_switch_id)
+    (status.state, status.switch_id, error, status.position_error_norm, status.virtual_time,
+     status.s_dot, status.saturated, status.stale_pose, status.acting, status.hold_id,
+     status.refused_switch_id) = tracking_fields(step, tracker)
+    status.position_error.x, status.position_error.y, status.position_error.z = error
     return status
 
 

@@ -39,6 +39,8 @@ import math
 import sys
 import time
 
+import numpy as np
+
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
@@ -46,14 +48,14 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from formation_core import ros, topics, validate
+from formation_core import cdr, ros, topics, validate
 from formation_core.conversions import seconds_stamp, stamp_seconds
 from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
 from geometry_msgs.msg import AccelStamped, PoseStamped
 
-from rpt_controller.rpt_controller_node import (config_from, log_events, PARAMETERS, pose_fix,
-                                                setpoint_message, tracking_message,
-                                                trajectory_for)
+from rpt_controller.rpt_controller_node import (config_from, fix_from, log_events, PARAMETERS,
+                                                pose_fix, setpoint_message, tracking_fields,
+                                                tracking_message, trajectory_for)
 from rpt_controller.team import TeamTracker
 
 
@@ -64,6 +66,8 @@ TEAM_PARAMETERS = {
                            'events (rclpy.experimental.EventsExecutor); read at start'),
     'take_in_timer': (True, 'the timer takes the poses and vehicle states (true) or the '
                             'executor calls one callback per message (false); read at start'),
+    'serialized': (True, 'poses taken and setpoints and statuses published as CDR bytes '
+                         '(formation_core.cdr) instead of message objects; read at start'),
 }
 EXECUTORS = ('single', 'events')
 SHARED = {name: value for name, value in PARAMETERS.items() if name != 'drone'}
@@ -79,12 +83,13 @@ TakenInTimer = ros.TakenInTimer
 
 
 def take_all(subscription, into):
-    """Append every message queued on ``subscription`` to the list ``into``, oldest first."""
-    handle, msg_type = subscription.handle, subscription.msg_type
-    taken = handle.take_message(msg_type, False)
+    """Append every message queued on ``subscription`` to the list ``into``, oldest first
+    (serialized, as bytes, when the subscription is ``raw``)."""
+    handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
+    taken = handle.take_message(msg_type, raw)
     while taken is not None:
         into.append(taken[0])
-        taken = handle.take_message(msg_type, False)
+        taken = handle.take_message(msg_type, raw)
 
 
 class TeamController(Node):
@@ -113,6 +118,7 @@ class TeamController(Node):
         self.status_rate = self._status_rate(self.get_parameter('status_rate').value)
         self.executor_kind = self.get_parameter('executor').value
         self.take_in_timer = self.get_parameter('take_in_timer').value
+        self.serialized = self.get_parameter('serialized').value
         if self.executor_kind not in EXECUTORS:
             raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, got '
                              f'{self.executor_kind!r}')
@@ -125,7 +131,7 @@ class TeamController(Node):
         quiet_sub = dict(event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         taken = dict(quiet_sub, callback_group=ros.TakenInTimer()) if self.take_in_timer \
             else quiet_sub
-        #: poses stored since the last tick, per drone
+        #: poses stored since the last tick, per drone (PoseStamped, or its CDR bytes)
         self.inbox = [[] for _ in drones]
         #: vehicle states taken by the timer, per drone (take_in_timer)
         self.state_inbox = [[] for _ in drones]
@@ -140,7 +146,7 @@ class TeamController(Node):
         for index, drone in enumerate(drones):
             self.pose_subscriptions.append(self.create_subscription(
                 PoseStamped, topics.uwb_pose(drone), self.inbox[index].append, sensor,
-                **taken))
+                raw=self.serialized, **taken))
             self.state_subscriptions.append(self.create_subscription(
                 VehicleState, topics.mavlink_state(drone),
                 lambda msg, index=index: self.on_vehicle_state(index, msg), state_qos,
@@ -155,6 +161,9 @@ class TeamController(Node):
         self.status_due = [None] * len(drones)
         #: stamp (s) of the newest fix each drone's last step used; the benchmark reads it
         self.last_fix_stamps = [None] * len(drones)
+        #: the serialized setpoints and statuses (``serialized``)
+        self.setpoint_writer = cdr.AccelStampedWriter(topics.WORLD_FRAME)
+        self.status_writers = [cdr.TrackingStatusWriter(topics.WORLD_FRAME, d) for d in drones]
         self.timer = self.create_timer(1.0 / self.team.config.rate, self.on_timer)
         self.get_logger().info(
             f'tracking {len(drones)} drones at {self.team.config.rate:g} Hz, status at '
@@ -178,10 +187,10 @@ class TeamController(Node):
                 if parameter.name == 'executor' and parameter.value != self.executor_kind:
                     return SetParametersResult(successful=False,
                                                reason='executor is read at start only')
-                if (parameter.name == 'take_in_timer'
-                        and parameter.value != self.take_in_timer):
-                    return SetParametersResult(successful=False,
-                                               reason='take_in_timer is read at start only')
+                for fixed in ('take_in_timer', 'serialized'):
+                    if parameter.name == fixed and parameter.value != getattr(self, fixed):
+                        return SetParametersResult(successful=False,
+                                                   reason=f'{fixed} is read at start only')
                 if parameter.name == 'status_rate':
                     status_rate = self._status_rate(parameter.value)
                 elif parameter.name in values:
@@ -261,7 +270,16 @@ class TeamController(Node):
                 messages = inbox[:]
                 del inbox[:len(messages)]
                 for msg in messages:
-                    stamp, position, warning = pose_fix(msg, now)
+                    if isinstance(msg, bytes):
+                        try:
+                            sec, nanosec, frame_id, position = cdr.read_pose_stamped(msg)
+                        except ValueError as error:
+                            self.warn_throttled('pose', 5.0, f'{drone}: bad pose: {error}')
+                            continue
+                        stamp, position, warning = fix_from(frame_id, sec + 1e-9 * nanosec,
+                                                            position, now)
+                    else:
+                        stamp, position, warning = pose_fix(msg, now)
                     if warning is not None:
                         self.warn_throttled('pose', 5.0, f'{drone}: {warning}')
                     if stamp is not None:
@@ -294,10 +312,15 @@ class TeamController(Node):
         period = 1.0 / self.status_rate
         due = self.status_due
         logger = self.get_logger()
+        serialized = self.serialized
+        if serialized:
+            setpoints = self.setpoint_writer.messages(
+                stamp.sec, stamp.nanosec, np.array([step.acceleration for step in steps]))
         for index, (drone, tracker, step) in enumerate(zip(self.drones, self.team.trackers,
                                                            steps)):
             self.last_fix_stamps[index] = tracker.filter.stamp
-            self.setpoint_publishers[index].publish(setpoint_message(stamp, step.acceleration))
+            self.setpoint_publishers[index].publish(
+                setpoints[index] if serialized else setpoint_message(stamp, step.acceleration))
             key = status_key(step, tracker)
             if due[index] is None:
                 # spread the drones' statuses over one status period
@@ -307,7 +330,9 @@ class TeamController(Node):
                 # on time (a slow tick does not make a burst of catch-up statuses)
                 due[index] = max(due[index] + period, now + 0.5 * period)
                 self.tracking_publishers[index].publish(
-                    tracking_message(stamp, drone, step, tracker))
+                    self.status_writers[index].message(stamp.sec, stamp.nanosec,
+                                                       *tracking_fields(step, tracker))
+                    if serialized else tracking_message(stamp, drone, step, tracker))
             if tracker.events:
                 log_events(logger, tracker)
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import yaml
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message, serialize_message
 
 from formation_core import topics
 from formation_core.team import load_team
@@ -135,10 +136,12 @@ def pose(t, position):
     return msg
 
 
-def test_same_setpoints_as_per_drone_nodes_on_the_same_inputs(ros):
-    """Both executables' callbacks get the same messages at the same (patched) times."""
+@pytest.mark.parametrize('serialized', [True, False])
+def test_same_setpoints_as_per_drone_nodes_on_the_same_inputs(ros, serialized):
+    """Both executables' callbacks get the same messages at the same (patched) times (the
+    team node's poses and setpoints serialized, or message objects)."""
     names = ['c0', 'c1', 'c2', 'c3']
-    team = make_team(ros, names)
+    team = make_team(ros, names, serialized=serialized)
     singles = [ros.add(RptController(drone=name, context=ros.context)) for name in names]
     for node in singles + [team]:
         node.timer.cancel()                   # the test drives the ticks
@@ -151,8 +154,11 @@ def test_same_setpoints_as_per_drone_nodes_on_the_same_inputs(ros):
         node.tracking_publisher.publish = lambda msg: None
     for name, publisher in zip(names, team.setpoint_publishers):
         publisher.publish = captured['team'][name].append
-    for publisher in team.tracking_publishers:
-        publisher.publish = lambda msg: None
+    statuses = {'team': {n: [] for n in names}, 'single': {n: [] for n in names}}
+    for name, node in zip(names, singles):
+        node.tracking_publisher.publish = statuses['single'][name].append
+    for name, publisher in zip(names, team.tracking_publishers):
+        publisher.publish = statuses['team'][name].append
     rng = np.random.default_rng(5)
     homes = np.array([[1.0 + 2 * i, 1.0, 1.5] for i in range(4)])
     truth = homes.copy()
@@ -172,8 +178,12 @@ def test_same_setpoints_as_per_drone_nodes_on_the_same_inputs(ros):
             if i == 1 and 1001.5 < t < 1002.0:
                 continue                           # c1 loses its poses: stale, then recovers
             msg = pose(t - 0.012, truth[i] + rng.normal(0, 0.05, 3))
+            if tick == 50 and i == 2:
+                msg.header.frame_id = 'odom'       # ignored by both
             singles[i].on_pose(msg)
-            team.inbox[i].append(msg)
+            team.inbox[i].append(serialize_message(msg) if serialized else msg)
+            if tick == 60 and i == 0 and serialized:
+                team.inbox[i].append(b'\x00\x01\x00\x00cut short')   # ignored, warned
         truth = truth + [0.0, 0.012, 0.002]
         if tick == 5:
             for i, name in enumerate(names[1:], 1):
@@ -196,11 +206,36 @@ def test_same_setpoints_as_per_drone_nodes_on_the_same_inputs(ros):
     for name in names:
         single = np.array([[m.accel.linear.x, m.accel.linear.y, m.accel.linear.z]
                            for m in captured['single'][name]])
+        team_setpoints = [deserialize_message(m, AccelStamped) if serialized else m
+                          for m in captured['team'][name]]
+        assert all(isinstance(m, bytes) == serialized for m in captured['team'][name])
+        assert [m.header for m in team_setpoints] == [m.header for m in
+                                                      captured['single'][name]]
         got = np.array([[m.accel.linear.x, m.accel.linear.y, m.accel.linear.z]
-                        for m in captured['team'][name]])
+                        for m in team_setpoints])
         assert single.shape == got.shape == (250, 3)
         np.testing.assert_allclose(got, single, rtol=1e-9, atol=1e-12)
         assert np.any(np.abs(single) > 0.05)       # the drones were driven, not idle
+        # every team status is the per-drone node's status of the same tick (the team sends
+        # them at the lower status rate)
+        by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m
+                    for m in statuses['single'][name]}
+        team_statuses = [deserialize_message(m, TrackingStatus) if serialized else m
+                         for m in statuses['team'][name]]
+        assert 10 <= len(team_statuses) < 250
+        for status in team_statuses:
+            twin = by_stamp[(status.header.stamp.sec, status.header.stamp.nanosec)]
+            np.testing.assert_allclose(
+                [status.position_error.x, status.position_error.y, status.position_error.z,
+                 status.position_error_norm, status.virtual_time, status.s_dot],
+                [twin.position_error.x, twin.position_error.y, twin.position_error.z,
+                 twin.position_error_norm, twin.virtual_time, twin.s_dot], rtol=1e-9,
+                atol=1e-12)
+            assert (status.drone, status.state, status.switch_id, status.saturated,
+                    status.stale_pose, status.acting, status.hold_id,
+                    status.refused_switch_id, status.header.frame_id) == (
+                twin.drone, twin.state, twin.switch_id, twin.saturated, twin.stale_pose,
+                twin.acting, twin.hold_id, twin.refused_switch_id, twin.header.frame_id)
     assert team.team.trackers[3].refused_switch_id == 3
     assert singles[3].tracker.refused_switch_id == 3
 
