@@ -23,8 +23,15 @@ calls one callback per setpoint, the former way) and 200 Hz (a timer takes the q
 setpoints), one after the other in the same run; ``load avg`` is the 1-minute load average at
 the end of each run.
 
+``--baseline REF`` runs, for each size and take rate, the bridge of git ``REF`` (its package's
+modules extracted by ``bench/_baseline.py``, with this tree's ``formation_core``) right before
+this tree's, and prints the ratios; ``--repeat K`` measures the whole sequence K times.
+``--py-spy FILE`` records the bridge with py-spy during the measured phase (collapsed stacks,
+one file per run).
+
 Usage: ``tools/with_env python bench/mavlink_bridge_bench.py [--sizes 6 50 100]
-[--duration 10] [--take-rates 0 200] [--no-direct] [--profile-bridge FILE]``.
+[--duration 10] [--take-rates 0 200] [--no-direct] [--baseline main] [--repeat 1]
+[--profile-bridge FILE] [--py-spy FILE]``.
 """
 
 import argparse
@@ -41,6 +48,8 @@ import time
 RATE = 50.0
 #: Write a cProfile of the bridge process here (``--profile-bridge``).
 PROFILE = None
+#: Record the bridge with py-spy during the measured phase into this file (``--py-spy``).
+PY_SPY = None
 STEP = 1e-5          # acceleration quantum that carries the sequence number, m/s^2
 
 
@@ -243,11 +252,25 @@ def direct_phase(ports, duration):
     return sent
 
 
-def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
+def bridge_command(baseline=None):
+    """The command that runs the bridge: the installed executable, or the package's modules
+    at the git ref ``baseline`` (extracted by ``bench/_baseline.py`` as
+    ``mavlink_bridge_baseline``, run with the current ``formation_core``)."""
+    from formation_testing.processes import executable
+    if baseline is None:
+        return [sys.executable, executable('mavlink_bridge', 'mavlink_bridge')]
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import _baseline
+    root = _baseline.extract(baseline, 'src/mavlink_bridge/mavlink_bridge',
+                             'mavlink_bridge_baseline', pattern=r'\bmavlink_bridge(?=\.)')
+    return [sys.executable, '-c', f'import sys; sys.path.insert(0, {root!r}); '
+            'from mavlink_bridge_baseline.bridge_node import main; sys.exit(main())']
+
+
+def bench_size(n, duration, workdir, take_rate=200.0, direct=True, baseline=None):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from formation_testing.isolation import free_udp_ports
-    from formation_testing.processes import executable
 
     ports = free_udp_ports(n)
     out = os.path.join(workdir, f'vehicles-{n}.json')
@@ -259,8 +282,8 @@ def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
             'command_timeout': 10.0, 'setpoint_take_rate': take_rate}}}, stream)  # JSON: YAML
     vehicles = start_vehicles(ports, out, physics_rate=50.0)
     profile = ['-m', 'cProfile', '-o', PROFILE] if PROFILE else []
-    bridge = subprocess.Popen([sys.executable, *profile,
-                               executable('mavlink_bridge', 'mavlink_bridge'), '--ros-args',
+    command = bridge_command(baseline)
+    bridge = subprocess.Popen([command[0], *profile, *command[1:], '--ros-args',
                                '--params-file', params, '--log-level', 'warn'],
                               start_new_session=True, stdout=subprocess.DEVNULL)
     context = rclpy.context.Context()
@@ -270,6 +293,11 @@ def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
     executor.add_node(node)
     try:
         take_off(node, executor, n, timeout=120.0 + n)
+        spy = None
+        if PY_SPY:
+            spy = subprocess.Popen(['py-spy', 'record', '-p', str(bridge.pid), '-d',
+                                    str(int(duration)), '-r', '100', '-f', 'raw', '-o',
+                                    f'{PY_SPY}.{n}.{take_rate:g}'], stdout=subprocess.DEVNULL)
         cpu0, wall0 = cpu_seconds(bridge.pid), time.monotonic()
         vehicles_cpu0, own_cpu0 = cpu_seconds(vehicles.pid), time.process_time()
         sent = publish_phase(node, executor, n, duration)
@@ -278,6 +306,8 @@ def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
         vehicles_cpu = (cpu_seconds(vehicles.pid) - vehicles_cpu0) / wall
         publisher_cpu = (time.process_time() - own_cpu0) / wall
         executor.spin_once(timeout_sec=0.5)
+        if spy is not None:
+            spy.wait(timeout=30.0)
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -285,7 +315,8 @@ def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
         stop(bridge)
         stop(vehicles)
     rate, delivered, ms = latencies(sent, out, duration)
-    result = {'n': n, 'take_rate': take_rate, 'rate': rate, 'delivered': delivered,
+    result = {'n': n, 'take_rate': take_rate, 'version': baseline or 'this tree',
+              'rate': rate, 'delivered': delivered,
               'bridge_cpu': bridge_cpu, 'vehicles_cpu': vehicles_cpu,
               'publisher_cpu': publisher_cpu, 'p50': percentile(ms, 0.5),
               'p95': percentile(ms, 0.95), 'max': ms[-1] if ms else math.nan,
@@ -321,11 +352,18 @@ def main(argv=None):
                         help="the bridge's setpoint_take_rate, Hz, one run each per size "
                              '(0: one executor callback per setpoint, the former way)')
     parser.add_argument('--no-direct', action='store_true', help='skip the pymavlink peer')
+    parser.add_argument('--baseline', metavar='REF',
+                        help='also run the bridge of git REF (e.g. main) right before this '
+                             "tree's, for each size and take rate, and print the ratios")
+    parser.add_argument('--repeat', type=int, default=1, help='rounds of the whole sequence')
     parser.add_argument('--profile-bridge', metavar='FILE',
                         help='write a cProfile of the bridge process to FILE')
+    parser.add_argument('--py-spy', metavar='FILE',
+                        help='record the bridge with py-spy (pip install py-spy) during the '
+                             'measured phase: FILE.<vehicles>.<take rate>, collapsed stacks')
     args = parser.parse_args(argv)
-    global PROFILE
-    PROFILE = args.profile_bridge
+    global PROFILE, PY_SPY
+    PROFILE, PY_SPY = args.profile_bridge, args.py_spy
     if args.vehicles:
         return run_vehicles(args)
     if any(n < 1 for n in args.sizes) or not args.duration > 0:
@@ -334,27 +372,45 @@ def main(argv=None):
     isolate()
     results = []
     with tempfile.TemporaryDirectory(prefix='mavlink-bench-') as workdir:
-        for n in args.sizes:
-            for index, take_rate in enumerate(args.take_rates):
-                print(f'bench: {n} vehicles, setpoint_take_rate {take_rate:g} ...', flush=True)
-                results.append(bench_size(n, args.duration, workdir, take_rate,
-                                          direct=not args.no_direct and index == 0))
+        for _ in range(args.repeat):
+            for n in args.sizes:
+                for index, take_rate in enumerate(args.take_rates):
+                    for baseline in ([args.baseline] if args.baseline else []) + [None]:
+                        print(f'bench: {n} vehicles, setpoint_take_rate {take_rate:g}, '
+                              f'{baseline or "this tree"} ...', flush=True)
+                        results.append(bench_size(
+                            n, args.duration, workdir, take_rate,
+                            direct=not args.no_direct and index == 0 and baseline is None,
+                            baseline=baseline))
     load = ', '.join(f'{x:.1f}' for x in os.getloadavg())
     print(f'\nsetpoints published at {RATE:g} Hz per vehicle for {args.duration:g} s, one bridge '
           f'process, {os.cpu_count()} cores, load average {load}\n')
-    header = ('vehicles', 'take rate Hz', 'load avg', 'rate/vehicle Hz', 'delivered',
+    header = ('vehicles', 'bridge', 'take rate Hz', 'load avg', 'rate/vehicle Hz', 'delivered',
               'bridge CPU %core', 'vehicles CPU %core', 'publisher CPU %core',
               'latency p50 ms', 'p95 ms', 'max ms',
               'direct p50 ms', 'latency ratio')
     print(' | '.join(header))
     print(' | '.join('---' for _ in header))
     for r in results:
-        print(f"{r['n']} | {r['take_rate']:g} | {r['load']:.1f} | {r['rate']:.1f} | "
+        print(f"{r['n']} | {r['version']} | {r['take_rate']:g} | {r['load']:.1f} | "
+              f"{r['rate']:.1f} | "
               f"{100 * r['delivered']:.1f}% | "
               f"{100 * r['bridge_cpu']:.0f} | {100 * r['vehicles_cpu']:.0f} | "
               f"{100 * r['publisher_cpu']:.0f} | {r['p50']:.1f} | "
               f"{r['p95']:.1f} | {r['max']:.0f} | {r['direct_p50']:.2f} | "
               f"{r['p50'] / r['direct_p50']:.0f}x")
+    if args.baseline:
+        print(f'\nthis tree against {args.baseline}, each pair measured one after the other:\n')
+        print('vehicles | take rate Hz | delivered, this / baseline | bridge CPU per delivered '
+              'setpoint, baseline / this | latency p50, baseline / this | p95, baseline / this')
+        print('--- | --- | --- | --- | --- | ---')
+        for old, new in zip(results[0::2], results[1::2]):
+            cost_old = old['bridge_cpu'] / max(old['rate'], 1e-9)
+            cost_new = new['bridge_cpu'] / max(new['rate'], 1e-9)
+            print(f"{new['n']} | {new['take_rate']:g} | "
+                  f"{new['delivered'] / max(old['delivered'], 1e-9):.2f} | "
+                  f"{cost_old / cost_new:.2f} | {old['p50'] / new['p50']:.2f} | "
+                  f"{old['p95'] / new['p95']:.2f}")
     return 0
 
 

@@ -59,15 +59,18 @@ class InstrumentedTeam(TeamController):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.latencies = []
+        self.tick_cpu = []
         self.setpoints = 0
         self.previous = [None] * len(self.drones)
         self.recording = False
 
     def on_timer(self):
+        cpu = time.thread_time()
         super().on_timer()
         done = time.time()
         if not self.recording:
             return
+        self.tick_cpu.append(time.thread_time() - cpu)
         self.setpoints += len(self.drones)
         for index, fix in enumerate(self.last_fix_stamps):
             if fix is not None and fix != self.previous[index]:
@@ -126,13 +129,15 @@ def measure(count, seconds, kind, executor_kind='single', take_in_timer=True,
         wall, cpu = time.monotonic() - wall0, cpu_seconds() - cpu0
         latencies = np.concatenate([n.latencies for n in nodes] + [[]]) * 1e3
         setpoints = sum(n.setpoints for n in nodes)
+        ticks = [c for n in nodes for c in getattr(n, 'tick_cpu', [])]
         tracking = sum(t.active is not None for t in trackers)
         remove_nodes(executor, nodes)
     finally:
         stop_publisher(context, publisher)
     return {'cpu': cpu / wall, 'rate': setpoints / count / wall,
             'median': quantile(latencies, 50), 'p99': quantile(latencies, 99),
-            'samples': len(latencies), 'tracking': tracking}
+            'samples': len(latencies), 'tracking': tracking,
+            'tick_cpu': 1e3 * float(np.mean(ticks)) if ticks else float('nan')}
 
 
 def step_costs(count, steps=300):
@@ -203,8 +208,8 @@ def main(argv=None):
     print()
     print('| drones | controller | load avg | CPU share (cores) | CPU per drone (1/1000 core) | '
           'setpoint rate per drone (Hz) | pose-to-setpoint median / p99 (ms) | samples | '
-          'tracking |')
-    print('| --- | --- | --- | --- | --- | --- | --- | --- | --- |')
+          'tracking | CPU of one tick (ms) |')
+    print('| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |')
     ratios, against = [], []
     kinds = (['callbacks'] if args.callbacks else []) + (['objects'] if args.baseline else []) \
         + ['team'] + ([] if args.no_peer else ['nodes'])
@@ -224,7 +229,7 @@ def main(argv=None):
                 print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
                       f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
                       f'{result["median"]:.1f} / {result["p99"]:.1f} | {result["samples"]} | '
-                      f'{result["tracking"]}/{count} |', flush=True)
+                      f'{result["tracking"]}/{count} | {result["tick_cpu"]:.1f} |', flush=True)
             team = results['team']
             if 'nodes' in results:
                 nodes = results['nodes']
@@ -234,18 +239,20 @@ def main(argv=None):
                 if kind in results:
                     old = results[kind]
                     against.append((round_ + 1, count, VARIANTS[kind][0],
+                                    old['tick_cpu'] / team['tick_cpu'],
                                     old['cpu'] / old['rate'] / (team['cpu'] / team['rate']),
                                     old['median'] / team['median'], old['p99'] / team['p99'],
                                     team['rate'] / old['rate']))
     if against:
         print()
-        print('| round | drones | against | CPU per setpoint, it / team_controller | '
+        print('| round | drones | against | CPU of one tick, it / team_controller | '
+              'process CPU per setpoint, it / team_controller | '
               'median latency, it / team_controller | p99 latency, it / team_controller | '
               'setpoint rate, team_controller / it |')
-        print('| --- | --- | --- | --- | --- | --- | --- |')
-        for round_, count, label, cpu, median, p99, rate in against:
-            print(f'| {round_} | {count} | {label} | {cpu:.2f} | {median:.2f} | {p99:.2f} | '
-                  f'{rate:.2f} |')
+        print('| --- | --- | --- | --- | --- | --- | --- | --- |')
+        for round_, count, label, tick, cpu, median, p99, rate in against:
+            print(f'| {round_} | {count} | {label} | {tick:.2f} | {cpu:.2f} | {median:.2f} | '
+                  f'{p99:.2f} | {rate:.2f} |')
     if ratios:
         print()
         print('| drones | CPU per setpoint, nodes / team | p99 latency, nodes / team | '

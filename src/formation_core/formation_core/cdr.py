@@ -9,7 +9,8 @@ functions here read and write the bytes with :mod:`struct` instead, for
 - geometry_msgs/PoseStamped (read: :func:`read_pose_stamped`; write: :func:`pose_stamped`),
 - geometry_msgs/AccelStamped (write: :class:`AccelStampedWriter`; read:
   :func:`read_accel_stamped`),
-- formation_msgs/TrackingStatus (write: :class:`TrackingStatusWriter`).
+- formation_msgs/TrackingStatus (write: :class:`TrackingStatusWriter`),
+- nav_msgs/Odometry (write: :class:`OdometryWriter`).
 
 The layout (plain CDR, XCDR1, what rmw_fastrtps and rmw_cyclonedds use for these types): a
 4-byte encapsulation header (``00 01 00 00`` little-endian, ``00 00 00 00`` big-endian; the
@@ -245,3 +246,32 @@ class TrackingStatusWriter:
                 + self._body.pack(state, switch_id, ex, ey, ez, position_error_norm,
                                   virtual_time, s_dot, saturated, stale_pose, acting, hold_id,
                                   refused_switch_id))
+
+
+class OdometryWriter:
+    """nav_msgs/Odometry messages of one frame id and child frame id, serialized.
+
+    Parameters
+    ----------
+    frame_id, child_frame_id : str
+    """
+
+    #: pose.covariance and twist.covariance (row-major 6x6, no length prefix: fixed arrays)
+    ZERO_COVARIANCE = (0.0,) * 36
+
+    def __init__(self, frame_id, child_frame_id):
+        self.frame_id, self.child_frame_id = frame_id, child_frame_id
+        frame, offset = string_field(8, frame_id)
+        child, offset = string_field(offset, child_frame_id)
+        self._strings = frame + child
+        body, _ = _fields(offset, 'd' * (7 + 36 + 6 + 36))
+        self._body = struct.Struct('<' + body)
+
+    def message(self, sec, nanosec, position, orientation, linear, angular,
+                pose_covariance=ZERO_COVARIANCE, twist_covariance=ZERO_COVARIANCE):
+        """One message: ``header.stamp``, ``pose.pose`` (``position`` x, y, z and
+        ``orientation`` x, y, z, w), ``twist.twist`` (``linear``, ``angular``: three floats
+        each) and the two covariances (36 floats each, default zero). Returns bytes."""
+        return (CDR_LE + _stamp_bytes(sec, nanosec) + self._strings
+                + self._body.pack(*position, *orientation, *pose_covariance, *linear,
+                                  *angular, *twist_covariance))

@@ -8,6 +8,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from formation_core import cdr
 from formation_msgs.msg import TrackingStatus
 from geometry_msgs.msg import AccelStamped, PoseStamped
+from nav_msgs.msg import Odometry
 
 FRAMES = ['', 'w', 'ab', 'abc', 'world', 'abcdef', 'abcdefg', 'abcdefgh', 'x' * 13, 'wörld']
 
@@ -76,3 +77,27 @@ def test_tracking_status_as_rclpy_writes_it(frame, drone, flags):
         99, 98, TrackingStatus.STATE_TRACKING, 70000, (0.3, -0.4, 0.0), 0.5, 12.25, 0.875,
         *flags, 3, 4_000_000_000)
     assert_same_but_padding(ours, msg)
+
+
+@pytest.mark.parametrize('frame, child', [('world', 'drone_0/base_link'), ('', ''),
+                                          ('abc', 'd17/base_link'), ('wörld', 'x' * 8)])
+def test_odometry_as_rclpy_writes_it(frame, child):
+    rng = np.random.default_rng(len(frame) + len(child))
+    values = rng.normal(size=13)
+    covariances = rng.normal(size=72)
+    msg = Odometry(child_frame_id=child)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 1_766_000_000, 5
+    msg.header.frame_id = frame
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    p.x, p.y, p.z, q.x, q.y, q.z, q.w = (float(v) for v in values[:7])
+    v, w = msg.twist.twist.linear, msg.twist.twist.angular
+    v.x, v.y, v.z, w.x, w.y, w.z = (float(v) for v in values[7:])
+    msg.pose.covariance = [float(c) for c in covariances[:36]]
+    msg.twist.covariance = [float(c) for c in covariances[36:]]
+    writer = cdr.OdometryWriter(frame, child)
+    assert_same_but_padding(writer.message(1_766_000_000, 5, values[:3], values[3:7],
+                                           values[7:10], values[10:], covariances[:36],
+                                           covariances[36:]), msg)
+    msg.pose.covariance = msg.twist.covariance = [0.0] * 36
+    assert_same_but_padding(writer.message(1_766_000_000, 5, values[:3], values[3:7],
+                                           values[7:10], values[10:]), msg)

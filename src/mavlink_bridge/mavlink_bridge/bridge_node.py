@@ -39,7 +39,7 @@ import sys
 import time
 
 from formation_core import mavlink as mav
-from formation_core import ros, topics
+from formation_core import cdr, ros, topics
 from formation_core.mavlink import mavlink
 from formation_core.ned import (euler_from_quaternion, quaternion_from_euler,
                                 rotation_from_euler)
@@ -53,6 +53,8 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import (NameValidationException, ParameterException,
                               ParameterUninitializedException)
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
@@ -87,6 +89,11 @@ POSITION_TOPICS = {'uwb': topics.uwb_pose, 'odometry': lambda d: f'/{d}/external
 
 
 _FINITE = ros.FINITE
+#: rcutils severity of a link event's level (``_log_events``)
+_SEVERITIES = {'error': LoggingSeverity.ERROR, 'warn': LoggingSeverity.WARN,
+               'info': LoggingSeverity.INFO}
+#: the line reported as the log call's (rcutils wants one)
+_LOG_LINE = sys._getframe().f_lineno
 TakenInTimer = ros.TakenInTimer
 
 
@@ -190,10 +197,10 @@ class MavlinkBridge(Node):
 
         self.state_publishers = []
         self.odom_publishers = []
-        self._odom = [Odometry() for _ in self.links]
-        for msg, link in zip(self._odom, self.links):
-            msg.header.frame_id = topics.WORLD_FRAME
-            msg.child_frame_id = f'{link.name}/base_link'
+        self._odom = [cdr.OdometryWriter(topics.WORLD_FRAME, f'{link.name}/base_link')
+                      for link in self.links]
+        #: the orientation (x, y, z, w) and body rates of each vehicle's last Odometry
+        self._odom_attitude = [((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)) for _ in self.links]
         self.service_group = ReentrantCallbackGroup()
         # no QoS event handlers: rclpy waits on one per publisher and subscription, and with
         # a hundred drones those waitables cost several ms per executor wake-up
@@ -429,18 +436,23 @@ class MavlinkBridge(Node):
 
     def _log_events(self, link):
         """Log the link's events; a warning or error that a later event would replace in
-        ``message`` before the next VehicleState gets a VehicleState of its own."""
-        logger = self.get_logger()
+        ``message`` before the next VehicleState gets a VehicleState of its own.
+
+        Logged through rcutils directly: rclpy's ``logger.warning`` looks its caller up
+        (``inspect.getframeinfo``, ``os.path.realpath``) on every call, 0.3-1 ms, and a
+        bridge that falls behind at a hundred vehicles (holds, the vehicles' "setpoint
+        timeout" texts) spent a quarter of its time there and fell further behind.
+        """
         events, link.events = link.events, []
+        if not events:
+            return
+        logger = self.get_logger()
         last = link.message
         for number, (level, text) in enumerate(events):
-            line = f'{link.name}: {text}'
-            if level == 'error':        # one call site per severity (rclpy requires it)
-                logger.error(line)
-            elif level == 'warn':
-                logger.warning(line)
-            else:
-                logger.info(line)
+            severity = _SEVERITIES[level]
+            if logger.is_enabled_for(severity):
+                _rclpy.rclpy_logging_rcutils_log(severity, logger.name, f'{link.name}: {text}',
+                                                 '_log_events', __file__, _LOG_LINE)
             if level != 'info' and number + 1 < len(events) and text != last:
                 link.message = text
                 self._publish_state(self.links.index(link), link, time.monotonic())
@@ -489,21 +501,38 @@ class MavlinkBridge(Node):
         service.send_response(response, header)
 
     def _take_setpoints(self):
-        """Handle every queued setpoint of every drone, oldest first (the take timer)."""
+        """Handle every queued setpoint of every drone, oldest first (the take timer).
+
+        Taken serialized and read with ``formation_core.cdr`` (no AccelStamped object)."""
+        max_age = self.get_parameter('setpoint_max_age').value
         for link, subscription in self._setpoint_subscriptions:
             handle = subscription.handle
-            taken = handle.take_message(AccelStamped, False)
+            taken = handle.take_message(AccelStamped, True)
             while taken is not None:
-                self._on_setpoint(link, taken[0])
-                taken = handle.take_message(AccelStamped, False)
+                try:
+                    sec, nanosec, frame, linear, _ = cdr.read_accel_stamped(taken[0])
+                except ValueError as error:
+                    link.reject_setpoint(f'malformed AccelStamped: {error}', time.monotonic())
+                    self._log_events(link)
+                else:
+                    self._setpoint(link, frame, linear, sec * 1_000_000_000 + nanosec,
+                                   max_age)
+                taken = handle.take_message(AccelStamped, True)
 
     def _on_setpoint(self, link, msg):
-        now = time.monotonic()
-        frame = msg.header.frame_id
+        stamp = msg.header.stamp
         a = msg.accel.linear
-        values = (a.x, a.y, a.z)
-        max_age = self.get_parameter('setpoint_max_age').value
-        age = self._age(msg.header.stamp) if max_age > 0.0 else None
+        self._setpoint(link, msg.header.frame_id, (a.x, a.y, a.z),
+                       stamp.sec * 1_000_000_000 + stamp.nanosec,
+                       self.get_parameter('setpoint_max_age').value)
+
+    def _setpoint(self, link, frame, values, stamp_ns, max_age):
+        """Check one setpoint (``frame``, ENU acceleration ``values``, header stamp in ns)
+        and offer it to the link's stream, or reject it with the reason."""
+        now = time.monotonic()
+        age = None
+        if max_age > 0.0 and stamp_ns != 0:
+            age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
         if frame not in ACCEPTED_FRAMES:
             link.reject_setpoint(f'frame {frame!r}, expected {topics.WORLD_FRAME!r}', now)
         elif not all(math.isfinite(v) for v in values):
@@ -567,22 +596,22 @@ class MavlinkBridge(Node):
         self._log_events(link)
 
     def _publish_odom(self, index, link):
+        """The vehicle's Odometry, serialized (``formation_core.cdr``: no message object);
+        the orientation and body rates are the last ATTITUDE's (identity and zero before
+        one)."""
         t = link.telemetry
-        msg = self._odom[index]              # reused: building an Odometry costs more
-        msg.header.stamp = self.get_clock().now().to_msg()
-        p = msg.pose.pose.position
-        p.x, p.y, p.z = (float(v) for v in t.position)
         velocity = np.asarray(t.velocity, dtype=float)
         if t.attitude is not None:
-            q = msg.pose.pose.orientation
-            q.x, q.y, q.z, q.w = (float(v) for v in quaternion_from_euler(*t.attitude))
-            w = msg.twist.twist.angular
-            w.x, w.y, w.z = (float(v) for v in t.rates)
+            self._odom_attitude[index] = (
+                tuple(float(v) for v in quaternion_from_euler(*t.attitude)),
+                tuple(float(v) for v in t.rates))
             # nav_msgs/Odometry: the twist is in child_frame_id (the FLU body)
             velocity = rotation_from_euler(*t.attitude).T @ velocity
-        v = msg.twist.twist.linear
-        v.x, v.y, v.z = (float(c) for c in velocity)
-        self.odom_publishers[index].publish(msg)
+        orientation, rates = self._odom_attitude[index]
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        self.odom_publishers[index].publish(self._odom[index].message(
+            sec, nanosec, [float(v) for v in t.position], orientation, velocity.tolist(),
+            rates))
 
     def _state_key(self, link, now):
         return (link.connected, link.autopilot, link.mode, link.armed, link.setpoint_mode,

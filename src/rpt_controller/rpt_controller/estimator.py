@@ -215,11 +215,15 @@ def update_filters(filters, stamps, positions):
     """
     verdicts = [None] * len(filters)
     fusing, gaps, measured = [], [], []
-    for index, (pose_filter, stamp, position) in enumerate(zip(filters, stamps, positions)):
-        position = np.asarray(position, dtype=float)
+    # the shape and finiteness checks in one pass (a Python loop of np.all costs more than
+    # the whole vectorised update at a hundred filters)
+    every = [np.asarray(position, dtype=float) for position in positions]
+    for position in every:
         if position.shape != (3,):
             raise ValueError(f'position must have shape (3,), got {position.shape}')
-        if not (math.isfinite(stamp) and np.all(np.isfinite(position))):
+    finite = np.isfinite(np.array(every).reshape(-1, 3)).all(axis=1).tolist()
+    for index, (pose_filter, stamp, position) in enumerate(zip(filters, stamps, every)):
+        if not (math.isfinite(stamp) and finite[index]):
             verdicts[index] = 'invalid'
             continue
         if pose_filter.stamp is None:

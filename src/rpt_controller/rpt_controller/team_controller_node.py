@@ -21,14 +21,21 @@ formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
   references and the control law vectorised across drones). A pose without a stamp (or
   stamped more than 0.5 s ahead) takes the timer's time rather than its arrival time, at most
   one period later.
+* Serialized (``serialized``, default true): the poses are taken as CDR bytes and their
+  stamp, frame id and position read with :mod:`formation_core.cdr` (no PoseStamped object),
+  and the setpoints and statuses are published as CDR bytes written with it (rclpy's
+  ``Publisher.publish(bytes)``): building and reading message objects was most of a tick's
+  cost at a hundred drones. The values are those of the message objects
+  (``serialized false``, kept for the benchmark; ``test_team_node.py`` compares both with the
+  per-drone node).
 * Tracking status: each drone's at ``status_rate`` Hz of its own clock (default 10: the
   supervisor's ``controller_timeout`` is 0.3 s; a timer slower than that gives one per tick),
   the drones spread over one status period, and at once whenever its state, switch id, stale
   flag, acting flag, hold id or refused switch id changes.
 
 Parameters: ``drones`` (string array, required), ``status_rate`` (Hz), ``executor``
-(``single`` or ``events``: the executable's executor, read at start), ``take_in_timer``
-(read at start) and every parameter of
+(``single`` or ``events``: the executable's executor, read at start), ``take_in_timer`` and
+``serialized`` (read at start) and every parameter of
 ``rpt_controller`` but ``drone``, shared by all drones.
 
 Run: ``install/rpt_controller/lib/rpt_controller/team_controller --ros-args -p
