@@ -43,7 +43,11 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from formation_core import cdr, ros, topics
+from formation_core.conversions import curve_to_msg, seconds_stamp
+from formation_msgs.msg import TrackingStatus, TrajectorySet
 from formation_testing.isolation import isolate
+from geometry_msgs.msg import AccelStamped, PoseStamped
 from rpt_controller.team import TeamTracker
 from rpt_controller.team_controller_node import TeamController
 from rpt_controller.tracker import STATE_TRACKING, Tracker
@@ -140,6 +144,75 @@ def measure(count, seconds, kind, executor_kind='single', take_in_timer=True,
             'tick_cpu': 1e3 * float(np.mean(ticks)) if ticks else float('nan')}
 
 
+def tick_costs(count, ticks=200):
+    """CPU of one tick of the team node, serialized and not, in this process (ms).
+
+    Both team nodes (``serialized`` true and false) subscribe the same pose topics; a
+    publisher node here publishes one pose per drone per tick (serialized, so that it costs
+    little), a sink node subscribes every setpoint and status topic (so that the publishers
+    have a matched reader, as with the bridge), and the script calls each node's
+    ``on_timer`` itself (its timer cancelled), alternately, measuring the thread's CPU time
+    (``time.thread_time``: the tick itself, not DDS's threads). One pose per drone per tick,
+    every drone tracking: the tick at 50 Hz. Less sensitive to the machine's load than the
+    rates (the process does not need the CPU on time). Returns {serialized: ms}.
+    """
+    context = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context)
+    try:
+        executor = SingleThreadedExecutor(context=context)
+        names = drone_names(count)
+        teams = {flag: TeamController(context=context, parameter_overrides=[
+            Parameter('drones', value=names), Parameter('serialized', value=flag)])
+            for flag in (True, False)}
+        source = rclpy.create_node('bench_tick_source', context=context)
+        rng = np.random.default_rng(3)
+        centers = rng.uniform([1, 1, 1], [6, 15, 5], (count, 3))
+        curves = [circle(c) for c in centers]
+        start = source.get_clock().now().nanoseconds * 1e-9 + 0.5
+        plan = TrajectorySet(switch_id=1, pattern='bench', duration=120.0)
+        plan.header.stamp = seconds_stamp(start)
+        plan.header.frame_id = topics.WORLD_FRAME
+        plan.check.safe = True
+        plan.trajectories = [curve_to_msg(n, c) for n, c in zip(names, curves)]
+        source.create_publisher(TrajectorySet, topics.TRAJECTORIES, ros.LATCHED).publish(plan)
+        poses = [source.create_publisher(PoseStamped, topics.uwb_pose(n), ros.SENSOR)
+                 for n in names]
+        sink_group = ros.TakenInTimer()
+        for n in names:
+            source.create_subscription(AccelStamped, topics.setpoint_accel(n), len, ros.SENSOR,
+                                       raw=True, callback_group=sink_group)
+            source.create_subscription(TrackingStatus, topics.tracking(n), len, ros.SENSOR,
+                                       raw=True, callback_group=sink_group)
+        for node in list(teams.values()) + [source]:
+            executor.add_node(node)
+        for team in teams.values():
+            team.timer.cancel()
+        costs = {True: [], False: []}
+        order = [True, False]
+        for k in range(ticks + 100):
+            now_ns = source.get_clock().now().nanoseconds
+            t = now_ns * 1e-9 - start
+            for publisher, curve in zip(poses, curves):
+                position = (curve.evaluate(min(max(t, 0.0), 119.0))
+                            + 0.1 * rng.standard_normal(3)).tolist()
+                sec, nanosec = divmod(source.get_clock().now().nanoseconds, 1_000_000_000)
+                publisher.publish(cdr.pose_stamped(sec, nanosec, topics.WORLD_FRAME, position))
+            end = time.monotonic() + 0.01
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.002)
+            order.reverse()
+            for flag in order:
+                cpu = time.thread_time()
+                teams[flag].on_timer()
+                if k >= 100:           # warmed up: every filter started, every drone tracking
+                    costs[flag].append(time.thread_time() - cpu)
+        assert all(tr.active is not None for team in teams.values() for tr in team.team.trackers)
+        remove_nodes(executor, list(teams.values()) + [source])
+    finally:
+        rclpy.try_shutdown(context=context)
+    return {flag: 1e3 * float(np.mean(values)) for flag, values in costs.items()}
+
+
 def step_costs(count, steps=300):
     """Microseconds per drone of a tracking step: TeamTracker vs N Trackers (no ROS)."""
     rng = np.random.default_rng(2)
@@ -194,11 +267,23 @@ def main(argv=None):
     parser.add_argument('--repeat', type=int, default=1, help='rounds of the whole sequence')
     parser.add_argument('--no-step-costs', action='store_true',
                         help='skip the cost of a tick without ROS')
+    parser.add_argument('--tick-costs', action='store_true',
+                        help='only the CPU of one tick in this process, serialized and not '
+                             '(tick_costs), at every size')
     args = parser.parse_args(argv)
     domain = isolate()
     print(f'ROS_DOMAIN_ID={domain}, discovery LOCALHOST')
     print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}, '
           f'{args.executor} executor')
+    if args.tick_costs:
+        print('| drones | CPU of one tick, serialized false (ms) | serialized (ms) | ratio | '
+              'load avg |')
+        print('| --- | --- | --- | --- | --- |')
+        for count in args.sizes:
+            costs = tick_costs(count)
+            print(f'| {count} | {costs[False]:.2f} | {costs[True]:.2f} | '
+                  f'{costs[False] / costs[True]:.2f} | {os.getloadavg()[0]:.1f} |', flush=True)
+        return 0
     print('| drones | pose fix + step without ROS, team / N Trackers (us per drone) | ratio |')
     print('| --- | --- | --- |')
     for count in [] if args.no_step_costs else args.sizes:
