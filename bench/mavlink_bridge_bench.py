@@ -35,6 +35,7 @@ Usage: ``tools/with_env python bench/mavlink_bridge_bench.py [--sizes 6 50 100]
 """
 
 import argparse
+import importlib
 import json
 import math
 import os
@@ -267,6 +268,134 @@ def bridge_command(baseline=None):
             'from mavlink_bridge_baseline.bridge_node import main; sys.exit(main())']
 
 
+def piece_costs(n, baseline='main', rounds=100):
+    """CPU per message of the bridge's hot-path pieces, this tree against ``baseline``
+    (git ref), in this process (``time.thread_time``: less sensitive to the machine's load
+    than the rates). A bridge node of ``n`` vehicles (no vehicle behind the links, its timers
+    cancelled) and a node publishing one AccelStamped per drone per round:
+
+    - setpoint take: this tree's ``_take_setpoints`` (serialized, ``formation_core.cdr``)
+      against taking AccelStamped objects from a second set of subscriptions on the same
+      topics and ``_on_setpoint`` on each (the object path, the checks unchanged); no vehicle
+      accepts, so nothing is sent (the send is unchanged);
+    - Odometry: this tree's ``_publish_odom`` (serialized) against the baseline's (a reused
+      Odometry object), a subscriber matched;
+    - a link event logged (a warning): this tree's ``_log_events`` against the baseline's
+      (rclpy's logger), stderr sent to /dev/null meanwhile.
+
+    Returns {piece: (baseline us, this tree us)}.
+    """
+    import types
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from formation_core import ros, topics
+    from geometry_msgs.msg import AccelStamped
+    from mavlink_bridge.bridge_node import MavlinkBridge
+    from nav_msgs.msg import Odometry
+
+    root = bridge_command(baseline)[2].split("'")[1]      # extracted there
+    sys.path.insert(0, root)
+    old = importlib.import_module('mavlink_bridge_baseline.bridge_node').MavlinkBridge
+    context = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context)
+    results = {}
+    try:
+        from formation_testing.isolation import free_udp_ports
+        names = [f'p{i}' for i in range(n)]
+        bridge = MavlinkBridge(context=context, parameter_overrides=[
+            Parameter('drones', value=names),
+            Parameter('urls', value=[f'udpout:127.0.0.1:{p}' for p in free_udp_ports(n)])])
+        for timer in (bridge.io_timer, bridge.setpoint_timer, bridge.state_timer):
+            timer.cancel()
+        source = rclpy.create_node('bench_pieces', context=context)
+        group = ros.TakenInTimer()
+        publishers = [source.create_publisher(AccelStamped, topics.setpoint_accel(d),
+                                              ros.SENSOR) for d in names]
+        objects = [source.create_subscription(AccelStamped, topics.setpoint_accel(d), len,
+                                              ros.SENSOR, callback_group=group)
+                   for d in names]
+        for d in names:
+            source.create_subscription(Odometry, topics.mavlink_odom(d), len, ros.SENSOR,
+                                       raw=True, callback_group=group)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (bridge, source):
+            executor.add_node(node)
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        for link in bridge.links:
+            t = link.telemetry
+            t.position, t.velocity = (1.0, 2.0, 3.0), (0.1, -0.2, 0.3)
+            t.attitude, t.rates = (0.01, -0.02, 1.0), (0.0, 0.1, 0.2)
+        shim = types.SimpleNamespace(
+            _odom=[Odometry(child_frame_id=f'{d}/base_link') for d in names],
+            get_clock=bridge.get_clock, odom_publishers=bridge.odom_publishers,
+            get_logger=bridge.get_logger, links=bridge.links,
+            _publish_state=lambda *a: None)
+        for msg in shim._odom:
+            msg.header.frame_id = topics.WORLD_FRAME
+        cost = {key: 0.0 for key in ('take new', 'take old', 'odom new', 'odom old',
+                                     'log new', 'log old')}
+        counts = dict.fromkeys(cost, 0)
+        msg = AccelStamped()
+        msg.header.frame_id = topics.WORLD_FRAME
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        for k in range(rounds):
+            msg.header.stamp = source.get_clock().now().to_msg()
+            msg.accel.linear.x = 0.001 * k
+            for publisher in publishers:
+                publisher.publish(msg)
+            end = time.monotonic() + 0.01
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.002)
+            cpu = time.thread_time()
+            bridge._take_setpoints()
+            cost['take new'] += time.thread_time() - cpu
+            cpu = time.thread_time()
+            for link, subscription in zip(bridge.links, objects):
+                taken = subscription.handle.take_message(AccelStamped, False)
+                while taken is not None:
+                    bridge._on_setpoint(link, taken[0])
+                    taken = subscription.handle.take_message(AccelStamped, False)
+            cost['take old'] += time.thread_time() - cpu
+            for key, function, owner in (('odom new', MavlinkBridge._publish_odom, bridge),
+                                         ('odom old', old._publish_odom, shim)):
+                cpu = time.thread_time()
+                for index, link in enumerate(bridge.links):
+                    function(owner, index, link)
+                cost[key] += time.thread_time() - cpu
+            if k % 10 == 0:
+                saved = os.dup(2)
+                os.dup2(devnull, 2)
+                try:
+                    for key, function, owner in (('log new', MavlinkBridge._log_events, bridge),
+                                                 ('log old', old._log_events, shim)):
+                        cpu = time.thread_time()
+                        for link in bridge.links:
+                            link.events = [('warn', f'bench warning {k}')]
+                            function(owner, link)
+                        cost[key] += time.thread_time() - cpu
+                        counts[key] += n
+                finally:
+                    os.dup2(saved, 2)
+                    os.close(saved)
+            for key in ('take new', 'take old', 'odom new', 'odom old'):
+                counts[key] += n
+        os.close(devnull)
+        for node in (bridge, source):
+            executor.remove_node(node)
+        bridge.destroy_node()
+        source.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+    finally:
+        rclpy.try_shutdown(context=context)
+    for piece in ('take', 'odom', 'log'):
+        results[piece] = tuple(1e6 * cost[f'{piece} {w}'] / max(counts[f'{piece} {w}'], 1)
+                               for w in ('old', 'new'))
+    return results
+
+
 def bench_size(n, duration, workdir, take_rate=200.0, direct=True, baseline=None):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -356,6 +485,9 @@ def main(argv=None):
                         help='also run the bridge of git REF (e.g. main) right before this '
                              "tree's, for each size and take rate, and print the ratios")
     parser.add_argument('--repeat', type=int, default=1, help='rounds of the whole sequence')
+    parser.add_argument('--pieces', action='store_true',
+                        help='only the CPU per message of the hot-path pieces, this tree '
+                             'against --baseline (default main), in this process')
     parser.add_argument('--profile-bridge', metavar='FILE',
                         help='write a cProfile of the bridge process to FILE')
     parser.add_argument('--py-spy', metavar='FILE',
@@ -370,6 +502,18 @@ def main(argv=None):
         parser.error('sizes must be >= 1 and duration > 0')
     from formation_testing.isolation import isolate
     isolate()
+    if args.pieces:
+        baseline = args.baseline or 'main'
+        print(f'| vehicles | piece | {baseline} (us per message) | this tree (us) | ratio | '
+              'load avg |')
+        print('| --- | --- | --- | --- | --- | --- |')
+        labels = {'take': 'setpoint taken and checked', 'odom': 'Odometry built and published',
+                  'log': 'link event logged (warning)'}
+        for n in args.sizes:
+            for piece, (old, new) in piece_costs(n, baseline).items():
+                print(f'| {n} | {labels[piece]} | {old:.1f} | {new:.1f} | {old / new:.1f} | '
+                      f'{os.getloadavg()[0]:.1f} |', flush=True)
+        return 0
     results = []
     with tempfile.TemporaryDirectory(prefix='mavlink-bench-') as workdir:
         for _ in range(args.repeat):
