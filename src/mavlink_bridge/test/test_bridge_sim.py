@@ -124,6 +124,13 @@ def test_non_finite_and_wrong_frame_setpoints_are_rejected_and_never_sent(rig, r
     r.stream((math.nan, 0.0, 0.0), 0.4)
     r.stream((0.0, math.inf, 0.0), 0.2)
     r.stream((1.0, 0.0, 0.0), 0.2, frame='map')
+    before = r.link().counts['setpoints_rejected']
+    for _ in range(10):
+        # bytes that are no AccelStamped, published serialized: the take timer reads setpoints
+        # with formation_core.cdr, which refuses them
+        r.publishers['d0'].publish(b'\x00\x01\x00\x00' + bytes(8))
+        r.ros.spin_for(0.02)
+    assert r.link().counts['setpoints_rejected'] - before >= 8
     assert not log.since(start, mav.ACCELERATION_YAW)
     assert all(math.isfinite(v) for m in log.since(start)
                for v in (m.afx, m.afy, m.afz, m.vx, m.vy, m.vz))
