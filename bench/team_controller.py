@@ -144,7 +144,7 @@ def measure(count, seconds, kind, executor_kind='single', take_in_timer=True,
             'tick_cpu': 1e3 * float(np.mean(ticks)) if ticks else float('nan')}
 
 
-def tick_costs(count, ticks=200):
+def tick_costs(count, ticks=200, period=0.08):
     """CPU of one tick of the team node, serialized and not, in this process (ms).
 
     Both team nodes (``serialized`` true and false) subscribe the same pose topics; a
@@ -153,7 +153,10 @@ def tick_costs(count, ticks=200):
     have a matched reader, as with the bridge), and the script calls each node's
     ``on_timer`` itself (its timer cancelled), alternately, measuring the thread's CPU time
     (``time.thread_time``: the tick itself, not DDS's threads). One pose per drone per tick,
-    every drone tracking: the tick at 50 Hz. Less sensitive to the machine's load than the
+    every drone tracking; the ticks are ``period`` s apart (longer than 20 ms, so that two
+    nodes' ticks and the pose publishing fit on a loaded machine), and the status rate is
+    scaled so that a tick sends as many statuses as at 50 Hz with 10 Hz statuses (a fifth of
+    the drones): the work of a tick at 50 Hz. Less sensitive to the machine's load than the
     rates (the process does not need the CPU on time). Returns {serialized: ms}.
     """
     context = rclpy.context.Context()
@@ -161,8 +164,10 @@ def tick_costs(count, ticks=200):
     try:
         executor = SingleThreadedExecutor(context=context)
         names = drone_names(count)
+        status_rate = 10.0 * (1.0 / peer.RATE) / period
         teams = {flag: TeamController(context=context, parameter_overrides=[
-            Parameter('drones', value=names), Parameter('serialized', value=flag)])
+            Parameter('drones', value=names), Parameter('serialized', value=flag),
+            Parameter('status_rate', value=status_rate)])
             for flag in (True, False)}
         source = rclpy.create_node('bench_tick_source', context=context)
         rng = np.random.default_rng(3)
@@ -189,7 +194,9 @@ def tick_costs(count, ticks=200):
             team.timer.cancel()
         costs = {True: [], False: []}
         order = [True, False]
+        due = time.monotonic()
         for k in range(ticks + 100):
+            due += period
             now_ns = source.get_clock().now().nanoseconds
             t = now_ns * 1e-9 - start
             for publisher, curve in zip(poses, curves):
@@ -206,6 +213,8 @@ def tick_costs(count, ticks=200):
                 teams[flag].on_timer()
                 if k >= 100:           # warmed up: every filter started, every drone tracking
                     costs[flag].append(time.thread_time() - cpu)
+            while (wait := due - time.monotonic()) > 0.0:
+                executor.spin_once(timeout_sec=wait)
         assert all(tr.active is not None for team in teams.values() for tr in team.team.trackers)
         remove_nodes(executor, list(teams.values()) + [source])
     finally:
