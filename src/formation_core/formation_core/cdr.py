@@ -55,9 +55,21 @@ def _fields(offset, codes):
 
 
 def string_field(offset, text):
-    """A CDR string field at body ``offset``: the padding before its length, the length
-    (uint32, with the NUL), the UTF-8 bytes and the NUL (little-endian); and the body offset
-    after it."""
+    """A CDR string field: the padding before its length, the length (uint32, with the NUL),
+    the UTF-8 bytes and the NUL (little-endian).
+
+    Parameters
+    ----------
+    offset : int
+        Body offset (from the end of the encapsulation header) where the field starts.
+    text : str
+
+    Returns
+    -------
+    data : bytes
+    end : int
+        The body offset after the field.
+    """
     data = text.encode('utf-8') + b'\x00'
     aligned = _align(offset, 4)
     return (b'\x00' * (aligned - offset) + struct.pack('<I', len(data)) + data,
@@ -149,8 +161,25 @@ def read_pose_stamped(data):
 
 
 def read_accel_stamped(data):
-    """A serialized geometry_msgs/AccelStamped: ``(sec, nanosec, frame_id, linear, angular)``
-    (each a tuple of three floats); ``ValueError`` as :func:`read_pose_stamped`."""
+    """A serialized geometry_msgs/AccelStamped.
+
+    Parameters
+    ----------
+    data : bytes
+
+    Returns
+    -------
+    sec, nanosec : int
+        ``header.stamp``.
+    frame_id : str
+    linear, angular : tuple of float
+        ``accel.linear`` and ``accel.angular`` (x, y, z).
+
+    Raises
+    ------
+    ValueError
+        As :func:`read_pose_stamped`.
+    """
     sec, nanosec, frame_id, offset, order = read_header(data)
     linear, offset = _read_vector(data, offset, order)
     angular, offset = _read_vector(data, offset, order)
@@ -199,14 +228,37 @@ class AccelStampedWriter:
         self._body = struct.Struct('<' + body)
 
     def message(self, sec, nanosec, linear, angular=(0.0, 0.0, 0.0)):
-        """One message: ``header.stamp`` (``sec``, ``nanosec``), ``accel.linear`` and
-        ``accel.angular`` (sequences of three floats). Returns bytes."""
+        """One message, serialized.
+
+        Parameters
+        ----------
+        sec, nanosec : int
+            ``header.stamp``.
+        linear, angular : sequence of 3 float
+            ``accel.linear`` and ``accel.angular``, m/s^2 and rad/s^2.
+
+        Returns
+        -------
+        bytes
+        """
         return (CDR_LE + _stamp_bytes(sec, nanosec) + self._frame
                 + self._body.pack(*linear, *angular))
 
     def messages(self, sec, nanosec, linear):
-        """One message per row of ``linear`` (an (N, 3) array: ``accel.linear``; ``angular``
-        zero), all with one stamp. Returns a list of N bytes objects."""
+        """One message per row of ``linear``, all with one stamp (``accel.angular`` zero).
+
+        Parameters
+        ----------
+        sec, nanosec : int
+            ``header.stamp`` of every message.
+        linear : numpy.ndarray, shape (N, 3)
+            ``accel.linear`` of each, m/s^2.
+
+        Returns
+        -------
+        list of bytes
+            N serialized messages.
+        """
         head = CDR_LE + _stamp_bytes(sec, nanosec) + self._frame
         pack = self._body.pack
         return [head + pack(x, y, z, 0.0, 0.0, 0.0) for x, y, z in linear.tolist()]
@@ -239,8 +291,26 @@ class TrackingStatusWriter:
     def message(self, sec, nanosec, state, switch_id, position_error, position_error_norm,
                 virtual_time, s_dot, saturated, stale_pose, acting, hold_id,
                 refused_switch_id):
-        """One message with these field values (``position_error`` three floats). Returns
-        bytes."""
+        """One message with these field values, serialized.
+
+        Parameters
+        ----------
+        sec, nanosec : int
+            ``header.stamp``.
+        state : int
+            ``STATE_*``.
+        switch_id : int
+        position_error : sequence of 3 float
+            m.
+        position_error_norm, virtual_time, s_dot : float
+            m, s, 1.
+        saturated, stale_pose, acting : bool
+        hold_id, refused_switch_id : int
+
+        Returns
+        -------
+        bytes
+        """
         ex, ey, ez = position_error
         return (CDR_LE + _stamp_bytes(sec, nanosec) + self._strings
                 + self._body.pack(state, switch_id, ex, ey, ez, position_error_norm,
@@ -269,9 +339,25 @@ class OdometryWriter:
 
     def message(self, sec, nanosec, position, orientation, linear, angular,
                 pose_covariance=ZERO_COVARIANCE, twist_covariance=ZERO_COVARIANCE):
-        """One message: ``header.stamp``, ``pose.pose`` (``position`` x, y, z and
-        ``orientation`` x, y, z, w), ``twist.twist`` (``linear``, ``angular``: three floats
-        each) and the two covariances (36 floats each, default zero). Returns bytes."""
+        """One message, serialized.
+
+        Parameters
+        ----------
+        sec, nanosec : int
+            ``header.stamp``.
+        position : sequence of 3 float
+            ``pose.pose.position``, m.
+        orientation : sequence of 4 float
+            ``pose.pose.orientation``, quaternion x, y, z, w.
+        linear, angular : sequence of 3 float
+            ``twist.twist``, m/s and rad/s (in ``child_frame_id``).
+        pose_covariance, twist_covariance : sequence of 36 float
+            Row-major 6x6 covariances (default zero).
+
+        Returns
+        -------
+        bytes
+        """
         return (CDR_LE + _stamp_bytes(sec, nanosec) + self._strings
                 + self._body.pack(*position, *orientation, *pose_covariance, *linear,
                                   *angular, *twist_covariance))
