@@ -23,11 +23,19 @@ calls one callback per setpoint, the former way) and 200 Hz (a timer takes the q
 setpoints), one after the other in the same run; ``load avg`` is the 1-minute load average at
 the end of each run.
 
+``--baseline REF`` runs, for each size and take rate, the bridge of git ``REF`` (its package's
+modules extracted by ``bench/_baseline.py``, with this tree's ``formation_core``) right before
+this tree's, and prints the ratios; ``--repeat K`` measures the whole sequence K times.
+``--py-spy FILE`` records the bridge with py-spy during the measured phase (collapsed stacks,
+one file per run).
+
 Usage: ``tools/with_env python bench/mavlink_bridge_bench.py [--sizes 6 50 100]
-[--duration 10] [--take-rates 0 200] [--no-direct] [--profile-bridge FILE]``.
+[--duration 10] [--take-rates 0 200] [--no-direct] [--baseline main] [--repeat 1]
+[--profile-bridge FILE] [--py-spy FILE]``.
 """
 
 import argparse
+import importlib
 import json
 import math
 import os
@@ -41,6 +49,8 @@ import time
 RATE = 50.0
 #: Write a cProfile of the bridge process here (``--profile-bridge``).
 PROFILE = None
+#: Record the bridge with py-spy during the measured phase into this file (``--py-spy``).
+PY_SPY = None
 STEP = 1e-5          # acceleration quantum that carries the sequence number, m/s^2
 
 
@@ -243,11 +253,153 @@ def direct_phase(ports, duration):
     return sent
 
 
-def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
+def bridge_command(baseline=None):
+    """The command that runs the bridge: the installed executable, or the package's modules
+    at the git ref ``baseline`` (extracted by ``bench/_baseline.py`` as
+    ``mavlink_bridge_baseline``, run with the current ``formation_core``)."""
+    from formation_testing.processes import executable
+    if baseline is None:
+        return [sys.executable, executable('mavlink_bridge', 'mavlink_bridge')]
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import _baseline
+    root = _baseline.extract(baseline, 'src/mavlink_bridge/mavlink_bridge',
+                             'mavlink_bridge_baseline', pattern=r'\bmavlink_bridge(?=\.)')
+    return [sys.executable, '-c', f'import sys; sys.path.insert(0, {root!r}); '
+            'from mavlink_bridge_baseline.bridge_node import main; sys.exit(main())']
+
+
+def piece_costs(n, baseline='main', rounds=100):
+    """CPU per message of the bridge's hot-path pieces, this tree against ``baseline``
+    (git ref), in this process (``time.thread_time``: less sensitive to the machine's load
+    than the rates). A bridge node of ``n`` vehicles (no vehicle behind the links, its timers
+    cancelled) and a node publishing one AccelStamped per drone per round:
+
+    - setpoint take: this tree's ``_take_setpoints`` (serialized, ``formation_core.cdr``)
+      against taking AccelStamped objects from a second set of subscriptions on the same
+      topics and ``_on_setpoint`` on each (the object path, the checks unchanged); no vehicle
+      accepts, so nothing is sent (the send is unchanged);
+    - Odometry: this tree's ``_publish_odom`` (serialized) against the baseline's (a reused
+      Odometry object), a subscriber matched;
+    - a link event logged (a warning): this tree's ``_log_events`` against the baseline's
+      (rclpy's logger), stderr sent to /dev/null meanwhile.
+
+    Returns {piece: (baseline us, this tree us)}.
+    """
+    import types
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from formation_core import ros, topics
+    from geometry_msgs.msg import AccelStamped
+    from mavlink_bridge.bridge_node import MavlinkBridge
+    from nav_msgs.msg import Odometry
+
+    root = bridge_command(baseline)[2].split("'")[1]      # extracted there
+    sys.path.insert(0, root)
+    old = importlib.import_module('mavlink_bridge_baseline.bridge_node').MavlinkBridge
+    context = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context)
+    results = {}
+    try:
+        from formation_testing.isolation import free_udp_ports
+        names = [f'p{i}' for i in range(n)]
+        bridge = MavlinkBridge(context=context, parameter_overrides=[
+            Parameter('drones', value=names),
+            Parameter('urls', value=[f'udpout:127.0.0.1:{p}' for p in free_udp_ports(n)])])
+        for timer in (bridge.io_timer, bridge.setpoint_timer, bridge.state_timer):
+            timer.cancel()
+        source = rclpy.create_node('bench_pieces', context=context)
+        group = ros.TakenInTimer()
+        publishers = [source.create_publisher(AccelStamped, topics.setpoint_accel(d),
+                                              ros.SENSOR) for d in names]
+        objects = [source.create_subscription(AccelStamped, topics.setpoint_accel(d), len,
+                                              ros.SENSOR, callback_group=group)
+                   for d in names]
+        for d in names:
+            source.create_subscription(Odometry, topics.mavlink_odom(d), len, ros.SENSOR,
+                                       raw=True, callback_group=group)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (bridge, source):
+            executor.add_node(node)
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        for link in bridge.links:
+            t = link.telemetry
+            t.position, t.velocity = (1.0, 2.0, 3.0), (0.1, -0.2, 0.3)
+            t.attitude, t.rates = (0.01, -0.02, 1.0), (0.0, 0.1, 0.2)
+        shim = types.SimpleNamespace(
+            _odom=[Odometry(child_frame_id=f'{d}/base_link') for d in names],
+            get_clock=bridge.get_clock, odom_publishers=bridge.odom_publishers,
+            get_logger=bridge.get_logger, links=bridge.links,
+            _publish_state=lambda *a: None)
+        for msg in shim._odom:
+            msg.header.frame_id = topics.WORLD_FRAME
+        cost = {key: 0.0 for key in ('take new', 'take old', 'odom new', 'odom old',
+                                     'log new', 'log old')}
+        counts = dict.fromkeys(cost, 0)
+        msg = AccelStamped()
+        msg.header.frame_id = topics.WORLD_FRAME
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        for k in range(rounds):
+            msg.header.stamp = source.get_clock().now().to_msg()
+            msg.accel.linear.x = 0.001 * k
+            for publisher in publishers:
+                publisher.publish(msg)
+            end = time.monotonic() + 0.01
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.002)
+            cpu = time.thread_time()
+            bridge._take_setpoints()
+            cost['take new'] += time.thread_time() - cpu
+            cpu = time.thread_time()
+            for link, subscription in zip(bridge.links, objects):
+                taken = subscription.handle.take_message(AccelStamped, False)
+                while taken is not None:
+                    bridge._on_setpoint(link, taken[0])
+                    taken = subscription.handle.take_message(AccelStamped, False)
+            cost['take old'] += time.thread_time() - cpu
+            for key, function, owner in (('odom new', MavlinkBridge._publish_odom, bridge),
+                                         ('odom old', old._publish_odom, shim)):
+                cpu = time.thread_time()
+                for index, link in enumerate(bridge.links):
+                    function(owner, index, link)
+                cost[key] += time.thread_time() - cpu
+            if k % 10 == 0:
+                saved = os.dup(2)
+                os.dup2(devnull, 2)
+                try:
+                    for key, function, owner in (('log new', MavlinkBridge._log_events, bridge),
+                                                 ('log old', old._log_events, shim)):
+                        cpu = time.thread_time()
+                        for link in bridge.links:
+                            link.events = [('warn', f'bench warning {k}')]
+                            function(owner, link)
+                        cost[key] += time.thread_time() - cpu
+                        counts[key] += n
+                finally:
+                    os.dup2(saved, 2)
+                    os.close(saved)
+            for key in ('take new', 'take old', 'odom new', 'odom old'):
+                counts[key] += n
+        os.close(devnull)
+        for node in (bridge, source):
+            executor.remove_node(node)
+        bridge.destroy_node()
+        source.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+    finally:
+        rclpy.try_shutdown(context=context)
+    for piece in ('take', 'odom', 'log'):
+        results[piece] = tuple(1e6 * cost[f'{piece} {w}'] / max(counts[f'{piece} {w}'], 1)
+                               for w in ('old', 'new'))
+    return results
+
+
+def bench_size(n, duration, workdir, take_rate=200.0, direct=True, baseline=None):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from formation_testing.isolation import free_udp_ports
-    from formation_testing.processes import executable
 
     ports = free_udp_ports(n)
     out = os.path.join(workdir, f'vehicles-{n}.json')
@@ -259,8 +411,8 @@ def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
             'command_timeout': 10.0, 'setpoint_take_rate': take_rate}}}, stream)  # JSON: YAML
     vehicles = start_vehicles(ports, out, physics_rate=50.0)
     profile = ['-m', 'cProfile', '-o', PROFILE] if PROFILE else []
-    bridge = subprocess.Popen([sys.executable, *profile,
-                               executable('mavlink_bridge', 'mavlink_bridge'), '--ros-args',
+    command = bridge_command(baseline)
+    bridge = subprocess.Popen([command[0], *profile, *command[1:], '--ros-args',
                                '--params-file', params, '--log-level', 'warn'],
                               start_new_session=True, stdout=subprocess.DEVNULL)
     context = rclpy.context.Context()
@@ -270,6 +422,11 @@ def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
     executor.add_node(node)
     try:
         take_off(node, executor, n, timeout=120.0 + n)
+        spy = None
+        if PY_SPY:
+            spy = subprocess.Popen(['py-spy', 'record', '-p', str(bridge.pid), '-d',
+                                    str(int(duration)), '-r', '100', '-f', 'raw', '-o',
+                                    f'{PY_SPY}.{n}.{take_rate:g}'], stdout=subprocess.DEVNULL)
         cpu0, wall0 = cpu_seconds(bridge.pid), time.monotonic()
         vehicles_cpu0, own_cpu0 = cpu_seconds(vehicles.pid), time.process_time()
         sent = publish_phase(node, executor, n, duration)
@@ -278,6 +435,8 @@ def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
         vehicles_cpu = (cpu_seconds(vehicles.pid) - vehicles_cpu0) / wall
         publisher_cpu = (time.process_time() - own_cpu0) / wall
         executor.spin_once(timeout_sec=0.5)
+        if spy is not None:
+            spy.wait(timeout=30.0)
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -285,7 +444,8 @@ def bench_size(n, duration, workdir, take_rate=200.0, direct=True):
         stop(bridge)
         stop(vehicles)
     rate, delivered, ms = latencies(sent, out, duration)
-    result = {'n': n, 'take_rate': take_rate, 'rate': rate, 'delivered': delivered,
+    result = {'n': n, 'take_rate': take_rate, 'version': baseline or 'this tree',
+              'rate': rate, 'delivered': delivered,
               'bridge_cpu': bridge_cpu, 'vehicles_cpu': vehicles_cpu,
               'publisher_cpu': publisher_cpu, 'p50': percentile(ms, 0.5),
               'p95': percentile(ms, 0.95), 'max': ms[-1] if ms else math.nan,
@@ -321,40 +481,80 @@ def main(argv=None):
                         help="the bridge's setpoint_take_rate, Hz, one run each per size "
                              '(0: one executor callback per setpoint, the former way)')
     parser.add_argument('--no-direct', action='store_true', help='skip the pymavlink peer')
+    parser.add_argument('--baseline', metavar='REF',
+                        help='also run the bridge of git REF (e.g. main) right before this '
+                             "tree's, for each size and take rate, and print the ratios")
+    parser.add_argument('--repeat', type=int, default=1, help='rounds of the whole sequence')
+    parser.add_argument('--pieces', action='store_true',
+                        help='only the CPU per message of the hot-path pieces, this tree '
+                             'against --baseline (default main), in this process')
     parser.add_argument('--profile-bridge', metavar='FILE',
                         help='write a cProfile of the bridge process to FILE')
+    parser.add_argument('--py-spy', metavar='FILE',
+                        help='record the bridge with py-spy (pip install py-spy) during the '
+                             'measured phase: FILE.<vehicles>.<take rate>, collapsed stacks')
     args = parser.parse_args(argv)
-    global PROFILE
-    PROFILE = args.profile_bridge
+    global PROFILE, PY_SPY
+    PROFILE, PY_SPY = args.profile_bridge, args.py_spy
     if args.vehicles:
         return run_vehicles(args)
     if any(n < 1 for n in args.sizes) or not args.duration > 0:
         parser.error('sizes must be >= 1 and duration > 0')
     from formation_testing.isolation import isolate
     isolate()
+    if args.pieces:
+        baseline = args.baseline or 'main'
+        print(f'| vehicles | piece | {baseline} (us per message) | this tree (us) | ratio | '
+              'load avg |')
+        print('| --- | --- | --- | --- | --- | --- |')
+        labels = {'take': 'setpoint taken and checked', 'odom': 'Odometry built and published',
+                  'log': 'link event logged (warning)'}
+        for n in args.sizes:
+            for piece, (old, new) in piece_costs(n, baseline).items():
+                print(f'| {n} | {labels[piece]} | {old:.1f} | {new:.1f} | {old / new:.1f} | '
+                      f'{os.getloadavg()[0]:.1f} |', flush=True)
+        return 0
     results = []
     with tempfile.TemporaryDirectory(prefix='mavlink-bench-') as workdir:
-        for n in args.sizes:
-            for index, take_rate in enumerate(args.take_rates):
-                print(f'bench: {n} vehicles, setpoint_take_rate {take_rate:g} ...', flush=True)
-                results.append(bench_size(n, args.duration, workdir, take_rate,
-                                          direct=not args.no_direct and index == 0))
+        for _ in range(args.repeat):
+            for n in args.sizes:
+                for index, take_rate in enumerate(args.take_rates):
+                    for baseline in ([args.baseline] if args.baseline else []) + [None]:
+                        print(f'bench: {n} vehicles, setpoint_take_rate {take_rate:g}, '
+                              f'{baseline or "this tree"} ...', flush=True)
+                        results.append(bench_size(
+                            n, args.duration, workdir, take_rate,
+                            direct=not args.no_direct and index == 0 and baseline is None,
+                            baseline=baseline))
     load = ', '.join(f'{x:.1f}' for x in os.getloadavg())
     print(f'\nsetpoints published at {RATE:g} Hz per vehicle for {args.duration:g} s, one bridge '
           f'process, {os.cpu_count()} cores, load average {load}\n')
-    header = ('vehicles', 'take rate Hz', 'load avg', 'rate/vehicle Hz', 'delivered',
+    header = ('vehicles', 'bridge', 'take rate Hz', 'load avg', 'rate/vehicle Hz', 'delivered',
               'bridge CPU %core', 'vehicles CPU %core', 'publisher CPU %core',
               'latency p50 ms', 'p95 ms', 'max ms',
               'direct p50 ms', 'latency ratio')
     print(' | '.join(header))
     print(' | '.join('---' for _ in header))
     for r in results:
-        print(f"{r['n']} | {r['take_rate']:g} | {r['load']:.1f} | {r['rate']:.1f} | "
+        print(f"{r['n']} | {r['version']} | {r['take_rate']:g} | {r['load']:.1f} | "
+              f"{r['rate']:.1f} | "
               f"{100 * r['delivered']:.1f}% | "
               f"{100 * r['bridge_cpu']:.0f} | {100 * r['vehicles_cpu']:.0f} | "
               f"{100 * r['publisher_cpu']:.0f} | {r['p50']:.1f} | "
               f"{r['p95']:.1f} | {r['max']:.0f} | {r['direct_p50']:.2f} | "
               f"{r['p50'] / r['direct_p50']:.0f}x")
+    if args.baseline:
+        print(f'\nthis tree against {args.baseline}, each pair measured one after the other:\n')
+        print('vehicles | take rate Hz | delivered, this / baseline | bridge CPU per delivered '
+              'setpoint, baseline / this | latency p50, baseline / this | p95, baseline / this')
+        print('--- | --- | --- | --- | --- | ---')
+        for old, new in zip(results[0::2], results[1::2]):
+            cost_old = old['bridge_cpu'] / max(old['rate'], 1e-9)
+            cost_new = new['bridge_cpu'] / max(new['rate'], 1e-9)
+            print(f"{new['n']} | {new['take_rate']:g} | "
+                  f"{new['delivered'] / max(old['delivered'], 1e-9):.2f} | "
+                  f"{cost_old / cost_new:.2f} | {old['p50'] / new['p50']:.2f} | "
+                  f"{old['p95'] / new['p95']:.2f}")
     return 0
 
 

@@ -18,13 +18,17 @@ in one process on one single-threaded executor (the peer), and the script prints
   and ``TeamTracker.step`` against N ``Tracker.on_pose`` and ``Tracker.step`` calls),
   microseconds per drone.
 
-With ``--callbacks`` the team controller is also run the former way (``take_in_timer false``:
-the executor calls one pose callback per message) before the default way (the 50 Hz timer takes
-every queued pose), in the same run, with the ratios.
+With ``--baseline`` the team controller is also run with ``serialized false`` (poses taken and
+setpoints and statuses published as rclpy message objects, the implementation before the CDR
+codec ``formation_core.cdr``) right before the default (serialized), in the same run, with the
+ratios; with ``--callbacks`` also the former way of ``take_in_timer false`` (the executor
+calls one pose callback per message, message objects). ``--repeat K`` measures the
+sequence K times (the ratios of each round printed, so the machine's load, which moves the
+absolute figures, shows). ``load avg`` is the 1-minute load average at the start of each run.
 
 Usage: ``tools/with_env python bench/team_controller.py [--seconds 10] [--sizes 10 50 100]
-[--no-peer] [--callbacks] [--no-step-costs]``. Figures depend on the machine and its load;
-the rpt_controller README records one run.
+[--no-peer] [--baseline] [--callbacks] [--repeat 1] [--no-step-costs]``. Figures depend on the
+machine and its load; the rpt_controller README records runs.
 """
 
 import argparse
@@ -39,7 +43,11 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from formation_core import cdr, ros, topics
+from formation_core.conversions import curve_to_msg, seconds_stamp
+from formation_msgs.msg import TrackingStatus, TrajectorySet
 from formation_testing.isolation import isolate
+from geometry_msgs.msg import AccelStamped, PoseStamped
 from rpt_controller.team import TeamTracker
 from rpt_controller.team_controller_node import TeamController
 from rpt_controller.tracker import STATE_TRACKING, Tracker
@@ -55,15 +63,18 @@ class InstrumentedTeam(TeamController):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.latencies = []
+        self.tick_cpu = []
         self.setpoints = 0
         self.previous = [None] * len(self.drones)
         self.recording = False
 
     def on_timer(self):
+        cpu = time.thread_time()
         super().on_timer()
         done = time.time()
         if not self.recording:
             return
+        self.tick_cpu.append(time.thread_time() - cpu)
         self.setpoints += len(self.drones)
         for index, fix in enumerate(self.last_fix_stamps):
             if fix is not None and fix != self.previous[index]:
@@ -77,10 +88,18 @@ def spin_while(executor, seconds, predicate=None):
         executor.spin_once(timeout_sec=0.05)
 
 
-def measure(count, seconds, kind, executor_kind='single', take_in_timer=True):
+#: the team controller's variants: label, take_in_timer, serialized
+VARIANTS = {'team': ('team_controller', True, True),
+            'objects': ('team_controller, serialized false', True, False),
+            'callbacks': ('team_controller, take_in_timer false, serialized false', False,
+                          False)}
+
+
+def measure(count, seconds, kind, executor_kind='single', take_in_timer=True,
+            serialized=True):
     """Run ``kind`` ('team' or 'nodes') for ``count`` drones on a single-threaded or events
-    executor (the team node taking its poses in the timer or one callback per message);
-    return the figures."""
+    executor (the team node taking its poses in the timer or one callback per message,
+    serialized or as message objects); return the figures."""
     publisher = subprocess.Popen([sys.executable, peer.__file__, '--publisher', str(count)],
                                  env=os.environ.copy())
     context = rclpy.context.Context()
@@ -95,7 +114,8 @@ def measure(count, seconds, kind, executor_kind='single', take_in_timer=True):
         if kind == 'team':
             nodes = [InstrumentedTeam(context=context, parameter_overrides=[
                 Parameter('drones', value=names),
-                Parameter('take_in_timer', value=take_in_timer)])]
+                Parameter('take_in_timer', value=take_in_timer),
+                Parameter('serialized', value=serialized)])]
             trackers = nodes[0].team.trackers
         else:
             nodes = [Instrumented(drone=name, context=context) for name in names]
@@ -113,13 +133,93 @@ def measure(count, seconds, kind, executor_kind='single', take_in_timer=True):
         wall, cpu = time.monotonic() - wall0, cpu_seconds() - cpu0
         latencies = np.concatenate([n.latencies for n in nodes] + [[]]) * 1e3
         setpoints = sum(n.setpoints for n in nodes)
+        ticks = [c for n in nodes for c in getattr(n, 'tick_cpu', [])]
         tracking = sum(t.active is not None for t in trackers)
         remove_nodes(executor, nodes)
     finally:
         stop_publisher(context, publisher)
     return {'cpu': cpu / wall, 'rate': setpoints / count / wall,
             'median': quantile(latencies, 50), 'p99': quantile(latencies, 99),
-            'samples': len(latencies), 'tracking': tracking}
+            'samples': len(latencies), 'tracking': tracking,
+            'tick_cpu': 1e3 * float(np.mean(ticks)) if ticks else float('nan')}
+
+
+def tick_costs(count, ticks=200, period=0.08):
+    """CPU of one tick of the team node, serialized and not, in this process (ms).
+
+    Both team nodes (``serialized`` true and false) subscribe the same pose topics; a
+    publisher node here publishes one pose per drone per tick (serialized, so that it costs
+    little), a sink node subscribes every setpoint and status topic (so that the publishers
+    have a matched reader, as with the bridge), and the script calls each node's
+    ``on_timer`` itself (its timer cancelled), alternately, measuring the thread's CPU time
+    (``time.thread_time``: the tick itself, not DDS's threads). One pose per drone per tick,
+    every drone tracking; the ticks are ``period`` s apart (longer than 20 ms, so that two
+    nodes' ticks and the pose publishing fit on a loaded machine), and the status rate is
+    scaled so that a tick sends as many statuses as at 50 Hz with 10 Hz statuses (a fifth of
+    the drones): the work of a tick at 50 Hz. Less sensitive to the machine's load than the
+    rates (the process does not need the CPU on time). Returns {serialized: ms}.
+    """
+    context = rclpy.context.Context()
+    rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context)
+    try:
+        executor = SingleThreadedExecutor(context=context)
+        names = drone_names(count)
+        status_rate = 10.0 * (1.0 / peer.RATE) / period
+        teams = {flag: TeamController(context=context, parameter_overrides=[
+            Parameter('drones', value=names), Parameter('serialized', value=flag),
+            Parameter('status_rate', value=status_rate)])
+            for flag in (True, False)}
+        source = rclpy.create_node('bench_tick_source', context=context)
+        rng = np.random.default_rng(3)
+        centers = rng.uniform([1, 1, 1], [6, 15, 5], (count, 3))
+        curves = [circle(c) for c in centers]
+        start = source.get_clock().now().nanoseconds * 1e-9 + 0.5
+        plan = TrajectorySet(switch_id=1, pattern='bench', duration=120.0)
+        plan.header.stamp = seconds_stamp(start)
+        plan.header.frame_id = topics.WORLD_FRAME
+        plan.check.safe = True
+        plan.trajectories = [curve_to_msg(n, c) for n, c in zip(names, curves)]
+        source.create_publisher(TrajectorySet, topics.TRAJECTORIES, ros.LATCHED).publish(plan)
+        poses = [source.create_publisher(PoseStamped, topics.uwb_pose(n), ros.SENSOR)
+                 for n in names]
+        sink_group = ros.TakenInTimer()
+        for n in names:
+            source.create_subscription(AccelStamped, topics.setpoint_accel(n), len, ros.SENSOR,
+                                       raw=True, callback_group=sink_group)
+            source.create_subscription(TrackingStatus, topics.tracking(n), len, ros.SENSOR,
+                                       raw=True, callback_group=sink_group)
+        for node in list(teams.values()) + [source]:
+            executor.add_node(node)
+        for team in teams.values():
+            team.timer.cancel()
+        costs = {True: [], False: []}
+        order = [True, False]
+        due = time.monotonic()
+        for k in range(ticks + 100):
+            due += period
+            now_ns = source.get_clock().now().nanoseconds
+            t = now_ns * 1e-9 - start
+            for publisher, curve in zip(poses, curves):
+                position = (curve.evaluate(min(max(t, 0.0), 119.0))
+                            + 0.1 * rng.standard_normal(3)).tolist()
+                sec, nanosec = divmod(source.get_clock().now().nanoseconds, 1_000_000_000)
+                publisher.publish(cdr.pose_stamped(sec, nanosec, topics.WORLD_FRAME, position))
+            end = time.monotonic() + 0.01
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.002)
+            order.reverse()
+            for flag in order:
+                cpu = time.thread_time()
+                teams[flag].on_timer()
+                if k >= 100:           # warmed up: every filter started, every drone tracking
+                    costs[flag].append(time.thread_time() - cpu)
+            while (wait := due - time.monotonic()) > 0.0:
+                executor.spin_once(timeout_sec=wait)
+        assert all(tr.active is not None for team in teams.values() for tr in team.team.trackers)
+        remove_nodes(executor, list(teams.values()) + [source])
+    finally:
+        rclpy.try_shutdown(context=context)
+    return {flag: 1e3 * float(np.mean(values)) for flag, values in costs.items()}
 
 
 def step_costs(count, steps=300):
@@ -170,13 +270,29 @@ def main(argv=None):
     parser.add_argument('--callbacks', action='store_true',
                         help='also the team controller with take_in_timer false (one pose '
                              'callback per message through the executor, the former way)')
+    parser.add_argument('--baseline', action='store_true',
+                        help='also the team controller with serialized false (message '
+                             'objects, the implementation before formation_core.cdr)')
+    parser.add_argument('--repeat', type=int, default=1, help='rounds of the whole sequence')
     parser.add_argument('--no-step-costs', action='store_true',
                         help='skip the cost of a tick without ROS')
+    parser.add_argument('--tick-costs', action='store_true',
+                        help='only the CPU of one tick in this process, serialized and not '
+                             '(tick_costs), at every size')
     args = parser.parse_args(argv)
     domain = isolate()
     print(f'ROS_DOMAIN_ID={domain}, discovery LOCALHOST')
     print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}, '
           f'{args.executor} executor')
+    if args.tick_costs:
+        print('| drones | CPU of one tick, serialized false (ms) | serialized (ms) | ratio | '
+              'load avg |')
+        print('| --- | --- | --- | --- | --- |')
+        for count in args.sizes:
+            costs = tick_costs(count)
+            print(f'| {count} | {costs[False]:.2f} | {costs[True]:.2f} | '
+                  f'{costs[False] / costs[True]:.2f} | {os.getloadavg()[0]:.1f} |', flush=True)
+        return 0
     print('| drones | pose fix + step without ROS, team / N Trackers (us per drone) | ratio |')
     print('| --- | --- | --- |')
     for count in [] if args.no_step_costs else args.sizes:
@@ -186,39 +302,51 @@ def main(argv=None):
     print()
     print('| drones | controller | load avg | CPU share (cores) | CPU per drone (1/1000 core) | '
           'setpoint rate per drone (Hz) | pose-to-setpoint median / p99 (ms) | samples | '
-          'tracking |')
-    print('| --- | --- | --- | --- | --- | --- | --- | --- | --- |')
-    ratios, taken = [], []
-    for count in args.sizes:
-        results = {}
-        kinds = (['callbacks'] if args.callbacks else []) + ['team']
-        for kind in kinds if args.no_peer else kinds + ['nodes']:
-            load = os.getloadavg()[0]
-            result = results[kind] = measure(count, args.seconds,
-                                             'team' if kind == 'callbacks' else kind,
-                                             args.executor, take_in_timer=kind == 'team')
-            label = {'team': 'team_controller',
-                     'callbacks': 'team_controller, take_in_timer false',
-                     'nodes': f'{count} rpt_controller nodes'}[kind]
-            print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
-                  f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
-                  f'{result["median"]:.1f} / {result["p99"]:.1f} | {result["samples"]} | '
-                  f'{result["tracking"]}/{count} |', flush=True)
-        if 'nodes' in results:
-            team, nodes = results['team'], results['nodes']
-            ratios.append((count, nodes['cpu'] / nodes['rate'] / (team['cpu'] / team['rate']),
-                           nodes['p99'] / team['p99'], team['rate'] / nodes['rate']))
-        if 'callbacks' in results:
-            team, old = results['team'], results['callbacks']
-            taken.append((count, old['cpu'] / old['rate'] / (team['cpu'] / team['rate']),
-                          old['p99'] / team['p99'], team['rate'] / old['rate']))
-    if taken:
+          'tracking | CPU of one tick (ms) |')
+    print('| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |')
+    ratios, against = [], []
+    kinds = (['callbacks'] if args.callbacks else []) + (['objects'] if args.baseline else []) \
+        + ['team'] + ([] if args.no_peer else ['nodes'])
+    for round_ in range(args.repeat):
+        for count in args.sizes:
+            results = {}
+            for kind in kinds:
+                load = os.getloadavg()[0]
+                if kind == 'nodes':
+                    label = f'{count} rpt_controller nodes'
+                    result = measure(count, args.seconds, 'nodes', args.executor)
+                else:
+                    label, take_in_timer, serialized = VARIANTS[kind]
+                    result = measure(count, args.seconds, 'team', args.executor,
+                                     take_in_timer=take_in_timer, serialized=serialized)
+                results[kind] = result
+                print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
+                      f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
+                      f'{result["median"]:.1f} / {result["p99"]:.1f} | {result["samples"]} | '
+                      f'{result["tracking"]}/{count} | {result["tick_cpu"]:.1f} |', flush=True)
+            team = results['team']
+            if 'nodes' in results:
+                nodes = results['nodes']
+                ratios.append((count, nodes['cpu'] / nodes['rate'] / (team['cpu'] / team['rate']),
+                               nodes['p99'] / team['p99'], team['rate'] / nodes['rate']))
+            for kind in ('callbacks', 'objects'):
+                if kind in results:
+                    old = results[kind]
+                    against.append((round_ + 1, count, VARIANTS[kind][0],
+                                    old['tick_cpu'] / team['tick_cpu'],
+                                    old['cpu'] / old['rate'] / (team['cpu'] / team['rate']),
+                                    old['median'] / team['median'], old['p99'] / team['p99'],
+                                    team['rate'] / old['rate']))
+    if against:
         print()
-        print('| drones | CPU per setpoint, callbacks / take in timer | p99 latency, callbacks / '
-              'take in timer | setpoint rate, take in timer / callbacks |')
-        print('| --- | --- | --- | --- |')
-        for count, cpu, p99, rate in taken:
-            print(f'| {count} | {cpu:.1f} | {p99:.1f} | {rate:.1f} |')
+        print('| round | drones | against | CPU of one tick, it / team_controller | '
+              'process CPU per setpoint, it / team_controller | '
+              'median latency, it / team_controller | p99 latency, it / team_controller | '
+              'setpoint rate, team_controller / it |')
+        print('| --- | --- | --- | --- | --- | --- | --- | --- |')
+        for round_, count, label, tick, cpu, median, p99, rate in against:
+            print(f'| {round_} | {count} | {label} | {tick:.2f} | {cpu:.2f} | {median:.2f} | '
+                  f'{p99:.2f} | {rate:.2f} |')
     if ratios:
         print()
         print('| drones | CPU per setpoint, nodes / team | p99 latency, nodes / team | '
