@@ -359,7 +359,7 @@ def run_node(name, make_node, args=None, *, prefix='', errors=_START_ERRORS,
                      name=name, errors=spin_errors)
 
 
-def take_all(subscription, *, raw=False):
+def take_all(subscription, *, raw=None):
     """Every message queued on ``subscription``, oldest first, with its receipt time.
 
     Uses ``Subscription.handle.take_message(msg_type, raw)``, what rclpy's own executor calls
@@ -371,7 +371,8 @@ def take_all(subscription, *, raw=False):
     subscription : rclpy.subscription.Subscription
         The subscription to drain.
     raw : bool, optional
-        Take the serialized CDR bytes instead of a message object.
+        Take the serialized CDR bytes instead of a message object (default: as the
+        subscription was made, ``create_subscription(..., raw=...)``).
 
     Returns
     -------
@@ -381,6 +382,7 @@ def take_all(subscription, *, raw=False):
     """
     taken = []
     handle, msg_type = subscription.handle, subscription.msg_type
+    raw = subscription.raw if raw is None else raw
     with handle:
         message = handle.take_message(msg_type, raw)
         while message is not None:

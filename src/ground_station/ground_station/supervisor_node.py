@@ -34,7 +34,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rcl_interfaces.msg import SetParametersResult
 
-from formation_core import ros, topics
+from formation_core import cdr, ros, topics
 from formation_core.conversions import seconds_stamp, stamp_seconds
 from formation_core.team import check_drone_names
 from formation_msgs.msg import (DroneHealth, FormationGoals, PlanStatus, TeamHealth, TeamHold,
@@ -147,15 +147,15 @@ class Supervisor(Node):
         # tracking status and odometry (10-50 Hz) every 2nd (40 ms late at most, against the
         # 0.3 s controller timeout), vehicle states (1-10 Hz) every 5th. Receipt times are
         # the middleware's, so a later take makes nothing look older.
-        # Odometry is only a sign of life: taken serialized, never deserialized (a message of
-        # 90 numbers).
+        # Odometry and setpoints are only signs of life: taken serialized, never decoded;
+        # poses are taken serialized and only their position read (formation_core.cdr).
         #: (every, drone, subscription, raw, handler(name, msg, received s))
         self.streams = []
         self.ticks = 0
         for name in self.names:
             for every, msg_type, topic, handler, qos, raw in (
                     (2, TrackingStatus, topics.tracking(name), self.on_tracking, sensor, False),
-                    (1, PoseStamped, topics.uwb_pose(name), self.on_pose, sensor, False),
+                    (1, PoseStamped, topics.uwb_pose(name), self.on_pose_data, sensor, True),
                     (2, Odometry, topics.mavlink_odom(name), self.on_odom, sensor, True),
                     (2, AccelStamped, topics.setpoint_accel(name), self.on_setpoint, sensor,
                      True),
@@ -255,14 +255,20 @@ class Supervisor(Node):
         with self.lock:
             self.watchdog.on_tracking(name, self.now() if now is None else now, report)
 
-    def on_pose(self, name, msg, now=None):
-        p = msg.pose.position
-        with self.lock:
-            self.watchdog.on_pose(name, self.now() if now is None else now, (p.x, p.y, p.z))
-
     def on_setpoint(self, name, msg, now=None):
         with self.lock:
             self.watchdog.on_setpoint(name, self.now() if now is None else now)
+
+    def on_pose_data(self, name, data, now):
+        """A pose taken serialized: its position read from the CDR bytes."""
+        try:
+            _, _, _, position = cdr.read_pose_stamped(data)
+        except ValueError as error:
+            self.get_logger().warning(f'{name}: ignoring a malformed pose: {error}',
+                                      throttle_duration_sec=5.0)
+            return
+        with self.lock:
+            self.watchdog.on_pose(name, now, position)
 
     def on_odom(self, name, msg, now=None):
         with self.lock:

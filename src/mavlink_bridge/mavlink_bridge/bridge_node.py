@@ -506,18 +506,15 @@ class MavlinkBridge(Node):
         Taken serialized and read with ``formation_core.cdr`` (no AccelStamped object)."""
         max_age = self.get_parameter('setpoint_max_age').value
         for link, subscription in self._setpoint_subscriptions:
-            handle = subscription.handle
-            taken = handle.take_message(AccelStamped, True)
-            while taken is not None:
+            for data, _ in ros.take_all(subscription, raw=True):
                 try:
-                    sec, nanosec, frame, linear, _ = cdr.read_accel_stamped(taken[0])
+                    sec, nanosec, frame, linear, _ = cdr.read_accel_stamped(data)
                 except ValueError as error:
                     link.reject_setpoint(f'malformed AccelStamped: {error}', time.monotonic())
                     self._log_events(link)
                 else:
                     self._setpoint(link, frame, linear, sec * 1_000_000_000 + nanosec,
                                    max_age)
-                taken = handle.take_message(AccelStamped, True)
 
     def _on_setpoint(self, link, msg):
         stamp = msg.header.stamp

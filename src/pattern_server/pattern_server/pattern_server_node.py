@@ -66,7 +66,7 @@ from formation_msgs.msg import (FormationGoals, PlanStatus, SampledReference, Te
                                 TeamHold, TrajectorySet, VehicleState)
 from formation_msgs.srv import ListPatterns, SwitchFormation
 
-from formation_core import ros, topics, validate
+from formation_core import cdr, ros, topics, validate
 from formation_core.conversions import (curve_from_msg, plan_status, point_msgs, points_array,
                                         seconds_stamp, stamp_seconds, vector_msgs)
 from formation_core.hold import stop_point
@@ -190,11 +190,12 @@ class PatternServer(Node):
         self.streams = []
         for name in self.names:
             for msg_type, topic, handler, qos in (
-                    (PoseStamped, topics.uwb_pose(name), self.on_pose, pose_qos),
+                    (PoseStamped, topics.uwb_pose(name), self.on_pose_data, pose_qos),
                     (VehicleState, topics.mavlink_state(name), self.on_vehicle_state,
                      ros.STATUS)):
                 subscription = self.create_subscription(
-                    msg_type, topic, partial(handler, name), qos, **taken)
+                    msg_type, topic, partial(handler, name), qos,
+                    raw=msg_type is PoseStamped, **taken)
                 self.streams.append((name, subscription, handler))
         self.create_timer(TAKE_PERIOD, self.take_streams)
         self.create_service(SwitchFormation, topics.SWITCH, self.on_switch,
@@ -275,16 +276,25 @@ class PatternServer(Node):
         self.vehicles[name] = (self.now() if now is None else now, msg.connected,
                                msg.accepting_setpoints, detail)
 
-    def on_pose(self, name, msg, now=None):
-        p = msg.pose.position
-        position = (p.x, p.y, p.z)
+    def on_pose_data(self, name, data, now=None):
+        """A pose taken serialized (CDR bytes): frame and position read with formation_core.cdr."""
+        try:
+            _, _, frame_id, position = cdr.read_pose_stamped(data)
+        except ValueError as error:
+            self.get_logger().warning(f'{name}: ignoring a malformed pose: {error}',
+                                      throttle_duration_sec=5.0)
+            return
+        self.on_position(name, position, frame_id, now)
+
+    def on_position(self, name, position, frame_id, now=None):
+        """A drone's UWB position (m, world ENU) in frame ``frame_id``, received at ``now``."""
         if not all(math.isfinite(c) for c in position):
             self.get_logger().warning(f'{name}: ignoring a pose with NaN or infinite position',
                                       throttle_duration_sec=5.0)
             return
-        if msg.header.frame_id not in ('', topics.WORLD_FRAME):
+        if frame_id not in ('', topics.WORLD_FRAME):
             self.get_logger().warning(
-                f'{name}: ignoring a pose in frame {msg.header.frame_id!r} (expected '
+                f'{name}: ignoring a pose in frame {frame_id!r} (expected '
                 f'{topics.WORLD_FRAME!r})', throttle_duration_sec=5.0)
             return
         now = self.now() if now is None else now

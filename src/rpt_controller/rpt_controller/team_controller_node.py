@@ -89,16 +89,6 @@ def status_key(step, tracker):
 TakenInTimer = ros.TakenInTimer
 
 
-def take_all(subscription, into):
-    """Append every message queued on ``subscription`` to the list ``into``, oldest first
-    (serialized, as bytes, when the subscription is ``raw``)."""
-    handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
-    taken = handle.take_message(msg_type, raw)
-    while taken is not None:
-        into.append(taken[0])
-        taken = handle.take_message(msg_type, raw)
-
-
 class TeamController(Node):
     """Every drone's outer loop in one node (see the module docstring).
 
@@ -301,13 +291,13 @@ class TeamController(Node):
         """Take every queued vehicle state (applied now) and pose (into the inbox)."""
         for index, subscription in enumerate(self.state_subscriptions):
             states = self.state_inbox[index]
-            take_all(subscription, states)
+            states.extend(msg for msg, _ in ros.take_all(subscription))
             if states:
                 for msg in states:
                     self.on_vehicle_state(index, msg)
                 states.clear()
         for subscription, inbox in zip(self.pose_subscriptions, self.inbox):
-            take_all(subscription, inbox)
+            inbox.extend(msg for msg, _ in ros.take_all(subscription))
 
     def on_timer(self):
         if self.take_in_timer:
