@@ -262,6 +262,26 @@ def test_a_stale_pose_is_a_drone_that_dropped_out(ros):
     assert 'dropped out' in response.message and 'drone_3' in response.message
 
 
+def test_poses_in_another_frame_not_finite_or_malformed_are_ignored(ros):
+    server = make_server(ros, wait_for_trajectories=False)
+    good = ros.publisher(PoseStamped, topics.uwb_pose('drone_0'), qos_profile_sensor_data)
+    others = {name: ros.publisher(PoseStamped, topics.uwb_pose(name), qos_profile_sensor_data)
+              for name in ('drone_1', 'drone_2', 'drone_3')}
+    ros.wait_for(lambda: good.get_subscription_count() > 0, WAIT, 'the server')
+    for _ in range(20):
+        msg = PoseStamped(header=Header(frame_id='world'))
+        msg.pose.position = Point(x=1.0, y=2.0, z=0.5)
+        good.publish(msg)
+        others['drone_1'].publish(PoseStamped(header=Header(frame_id='map')))
+        nan = PoseStamped(header=Header(frame_id='world'))
+        nan.pose.position = Point(x=math.nan, y=2.0, z=0.5)
+        others['drone_2'].publish(nan)
+        others['drone_3'].publish(b'\x00\x01\x00\x00\x05')      # no PoseStamped
+        ros.spin_for(0.05)
+    assert server.poses['drone_0'][1] == pytest.approx((1.0, 2.0, 0.5))
+    assert not {'drone_1', 'drone_2', 'drone_3'} & set(server.poses)
+
+
 def _vehicle_states(ros, server, states):
     publishers = {name: ros.publisher(VehicleState, topics.mavlink_state(name), 1)
                   for name in states}
