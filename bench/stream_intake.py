@@ -26,8 +26,9 @@ import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import serialize_message
 
-from formation_core import ros, topics
+from formation_core import cdr, ros, topics
 from formation_msgs.msg import TrackingStatus, VehicleState
 from formation_testing.isolation import isolate
 from geometry_msgs.msg import PoseStamped
@@ -82,29 +83,24 @@ class Streams:
                       node.create_publisher(VehicleState, topics.mavlink_state(d), ros.STATE))
                      for d in drones]
         self.node = node
-        self.poses = []
-        for index in range(len(drones)):
-            msg = PoseStamped()
-            msg.header.frame_id = topics.WORLD_FRAME
-            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = \
-                1.0 + index, 2.0, 2.0
-            self.poses.append(msg)
-        self.tracking = TrackingStatus(state=TrackingStatus.STATE_HOLD)
-        self.odom = Odometry()
-        self.state = VehicleState(connected=True, armed=True, mode='GUIDED',
-                                  landed_state=VehicleState.LANDED_STATE_IN_AIR,
-                                  accepting_setpoints=True)
+        # published serialized (bytes built once, or by formation_core.cdr): the publisher
+        # must keep up with 50 drones' rates on a loaded 2-core machine
+        self.poses = [(1.0 + index, 2.0, 2.0) for index in range(len(drones))]
+        self.tracking = serialize_message(TrackingStatus(state=TrackingStatus.STATE_HOLD))
+        self.odom = serialize_message(Odometry())
+        self.state = serialize_message(VehicleState(
+            connected=True, armed=True, mode='GUIDED',
+            landed_state=VehicleState.LANDED_STATE_IN_AIR, accepting_setpoints=True))
         self.tick = 0
         self.sent = 0
         node.create_timer(0.02, self.on_tick)
 
     def on_tick(self):
         self.tick += 1
-        stamp = self.node.get_clock().now().to_msg()
+        stamp = self.node.get_clock().now()
+        sec, nanosec = divmod(stamp.nanoseconds, 1_000_000_000)
         for index, (pose, tracking, odom, state) in enumerate(self.pubs):
-            msg = self.poses[index]
-            msg.header.stamp = stamp
-            pose.publish(msg)
+            pose.publish(cdr.pose_stamped(sec, nanosec, topics.WORLD_FRAME, self.poses[index]))
             self.sent += 1
             if self.tick % 5 == index % 5:
                 tracking.publish(self.tracking)
