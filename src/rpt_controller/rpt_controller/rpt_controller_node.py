@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 
 from formation_core import ros, topics, validate
 from formation_core.conversions import curve_from_msg, seconds_stamp, stamp_seconds
@@ -32,43 +32,48 @@ from rpt_controller.rpt import CommandLimits, HORIZONTAL, RptGains, VERTICAL
 from rpt_controller.tracker import Tracker, TrackerConfig
 
 
-# parameter name -> (default, description); every one typed by its default
+# parameter name -> (default, description, range or None); every one typed by its default,
+# with its closed range in the descriptor (rclpy checks it); the whole configuration
+# (config_from) checks the rest: tilt < 90 deg, thrust_min < g < thrust_max
+_P, _N = ros.POSITIVE, ros.NON_NEGATIVE
 PARAMETERS = {
-    'drone': ('drone_0', 'drone name; topics under /<drone>/ (read-only after start)'),
-    'rate': (50.0, 'control rate, Hz'),
-    'pose_timeout': (0.2, 'a pose older than this is stale, s'),
-    'k_s': (0.0, 'virtual-vehicle gain, 1/m: ds/dt = exp(-k_s |p_e|); 0 = real time'),
-    'brake_time': (0.5, 'time constant of the hover-and-brake on a stale pose, s'),
-    'blend_time': (0.5, 'time constant of the jump-free hand-over to a new command, s'),
+    'drone': ('drone_0', 'drone name; topics under /<drone>/ (read-only after start)', None),
+    'rate': (50.0, 'control rate, Hz', _P),
+    'pose_timeout': (0.2, 'a pose older than this is stale, s', _P),
+    'k_s': (0.0, 'virtual-vehicle gain, 1/m: ds/dt = exp(-k_s |p_e|); 0 = real time', _N),
+    'brake_time': (0.5, 'time constant of the hover-and-brake on a stale pose, s', _P),
+    'blend_time': (0.5, 'time constant of the jump-free hand-over to a new command, s', _P),
     'latch_poses': (25, 'fixes fused since the filter (re)started before a hold point is '
-                        'latched'),
-    'anti_windup': (True, 'freeze the integral on axes the limits clip'),
-    'xy.omega_n': (HORIZONTAL.omega_n, 'x/y RPT natural frequency, rad/s'),
-    'xy.zeta': (HORIZONTAL.zeta, 'x/y RPT damping ratio'),
-    'xy.eps': (HORIZONTAL.eps, 'x/y RPT settling-time scale'),
-    'xy.k_i': (HORIZONTAL.k_i, 'x/y RPT integral pole, rad/s'),
-    'z.omega_n': (VERTICAL.omega_n, 'z RPT natural frequency, rad/s'),
-    'z.zeta': (VERTICAL.zeta, 'z RPT damping ratio'),
-    'z.eps': (VERTICAL.eps, 'z RPT settling-time scale'),
-    'z.k_i': (VERTICAL.k_i, 'z RPT integral pole, rad/s'),
-    'accel_limit_h': (CommandLimits().accel_h, 'largest horizontal command, m/s^2'),
-    'accel_limit_v': (CommandLimits().accel_v, 'largest vertical command, m/s^2'),
-    'max_tilt_deg': (round(math.degrees(ActuatorLimits().max_tilt), 9), 'largest tilt, deg'),
+                        'latched', (0, ros.INT_MAX)),
+    'anti_windup': (True, 'freeze the integral on axes the limits clip', None),
+    'xy.omega_n': (HORIZONTAL.omega_n, 'x/y RPT natural frequency, rad/s', _P),
+    'xy.zeta': (HORIZONTAL.zeta, 'x/y RPT damping ratio', _P),
+    'xy.eps': (HORIZONTAL.eps, 'x/y RPT settling-time scale', _P),
+    'xy.k_i': (HORIZONTAL.k_i, 'x/y RPT integral pole, rad/s', _P),
+    'z.omega_n': (VERTICAL.omega_n, 'z RPT natural frequency, rad/s', _P),
+    'z.zeta': (VERTICAL.zeta, 'z RPT damping ratio', _P),
+    'z.eps': (VERTICAL.eps, 'z RPT settling-time scale', _P),
+    'z.k_i': (VERTICAL.k_i, 'z RPT integral pole, rad/s', _P),
+    'accel_limit_h': (CommandLimits().accel_h, 'largest horizontal command, m/s^2', _P),
+    'accel_limit_v': (CommandLimits().accel_v, 'largest vertical command, m/s^2', _P),
+    'max_tilt_deg': (round(math.degrees(ActuatorLimits().max_tilt), 9), 'largest tilt, deg',
+                     (ros.POSITIVE_LOW, 90.0)),
     'thrust_min_g': (round(ActuatorLimits().thrust_min / GRAVITY, 9),
-                     'smallest specific thrust, g'),
+                     'smallest specific thrust, g', _N),
     'thrust_max_g': (round(ActuatorLimits().thrust_max / GRAVITY, 9),
-                     'largest specific thrust, g'),
-    'kalman.position_noise': (0.1, 'standard deviation of a UWB fix in x and y, m'),
-    'kalman.position_noise_z': (0.1, 'standard deviation of a UWB fix in z, m'),
-    'kalman.accel_noise': (1.0, 'Kalman acceleration noise density, m/s^2/sqrt(Hz)'),
-    'kalman.gate': (30.0, 'chi-square outlier gate on a fix (0: off)'),
-    'kalman.command_input': (True, 'the filter propagates with the commanded acceleration'),
+                     'largest specific thrust, g', _P),
+    'kalman.position_noise': (0.1, 'standard deviation of a UWB fix in x and y, m', _P),
+    'kalman.position_noise_z': (0.1, 'standard deviation of a UWB fix in z, m', _P),
+    'kalman.accel_noise': (1.0, 'Kalman acceleration noise density, m/s^2/sqrt(Hz)', _P),
+    'kalman.gate': (30.0, 'chi-square outlier gate on a fix (0: off)', _N),
+    'kalman.command_input': (True, 'the filter propagates with the commanded acceleration',
+                             None),
     'vehicle_timeout': (2.5, 'a vehicle state older than this no longer says the vehicle acts '
-                             'on setpoints, s'),
+                             'on setpoints, s', _P),
     'join_tolerance': (0.75, 'a late trajectory is joined only when the drone is within this of '
-                             'its reference, m'),
+                             'its reference, m', _P),
     'late_start': (0.5, 'a trajectory taken over more than this after its start is late and '
-                        'joined only where the drone is on it, s'),
+                        'joined only where the drone is on it, s', _P),
 }
 
 
@@ -226,9 +231,9 @@ class RptController(Node):
             drone = _drone_from(kwargs.get('parameter_overrides'), sys.argv)
         validate.drone_name('drone', drone)       # the team config's rule (ValueError)
         super().__init__(f'rpt_controller_{drone}', **kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default if name != 'drone' else drone,
-                                   ParameterDescriptor(description=description))
+        for name, (default, description, limits) in PARAMETERS.items():
+            ros.declare(self, name, default if name != 'drone' else drone, description,
+                        range=limits)
         self.drone = self.get_parameter('drone').value
         if self.drone != drone:
             raise ValueError(f'parameter drone={self.drone!r} contradicts the node name for '

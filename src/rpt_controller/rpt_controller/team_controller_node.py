@@ -53,7 +53,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 
 from formation_core import cdr, ros, topics, validate
 from formation_core.conversions import seconds_stamp, stamp_seconds
@@ -68,15 +68,20 @@ from rpt_controller.team import TeamTracker
 
 #: the team node's own parameters; the rest are rpt_controller's but ``drone``
 TEAM_PARAMETERS = {
-    'status_rate': (10.0, 'tracking status rate per drone, Hz (and at once on a change)'),
+    'status_rate': (10.0, 'tracking status rate per drone, Hz (and at once on a change)',
+                    ros.POSITIVE),
     'executor': ('single', 'executor of the executable: single (SingleThreadedExecutor) or '
-                           'events (rclpy.experimental.EventsExecutor); read at start'),
+                           'events (rclpy.experimental.EventsExecutor); read at start', None),
     'take_in_timer': (True, 'the timer takes the poses and vehicle states (true) or the '
-                            'executor calls one callback per message (false); read at start'),
+                            'executor calls one callback per message (false); read at start',
+                      None),
     'serialized': (True, 'poses taken and setpoints and statuses published as CDR bytes '
-                         '(formation_core.cdr) instead of message objects; read at start'),
+                         '(formation_core.cdr) instead of message objects; read at start',
+                   None),
 }
 EXECUTORS = ('single', 'events')
+#: Read when the node starts (read-only parameters).
+READ_AT_START = ('executor', 'take_in_timer', 'serialized')
 SHARED = {name: value for name, value in PARAMETERS.items() if name != 'drone'}
 
 
@@ -100,10 +105,11 @@ class TeamController(Node):
 
     def __init__(self, **kwargs):
         super().__init__('team_controller', **kwargs)
-        self.declare_parameter('drones', Parameter.Type.STRING_ARRAY,
-                               ParameterDescriptor(description='the drones flown (read-only)'))
-        for name, (default, description) in {**SHARED, **TEAM_PARAMETERS}.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        ros.declare(self, 'drones', Parameter.Type.STRING_ARRAY, 'the drones flown',
+                    read_only=True)
+        for name, (default, description, limits) in {**SHARED, **TEAM_PARAMETERS}.items():
+            ros.declare(self, name, default, description, range=limits,
+                        read_only=name in READ_AT_START)
         try:
             drones = list(self.get_parameter('drones').value or [])
         except (TypeError, ParameterException):
@@ -112,7 +118,7 @@ class TeamController(Node):
             raise ValueError('drones must name at least one drone (-p "drones:=[drone_0]")')
         self.drones = validate.drone_names('drones', drones)     # the team config's rule
         self.values = {name: self.get_parameter(name).value for name in SHARED}
-        self.status_rate = self._status_rate(self.get_parameter('status_rate').value)
+        self.status_rate = self.get_parameter('status_rate').value
         self.executor_kind = self.get_parameter('executor').value
         self.take_in_timer = self.get_parameter('take_in_timer').value
         self.serialized = self.get_parameter('serialized').value
@@ -120,7 +126,9 @@ class TeamController(Node):
             raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, got '
                              f'{self.executor_kind!r}')
         self.team = TeamTracker(drones, config_from(self.values))   # ValueError names it
+        # validate in the on-set callback, apply in the post-set one (ros2/demos)
         self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
 
         latched, state_qos, sensor = ros.LATCHED, ros.STATE, ros.SENSOR
         # no QoS event handlers: each is a waitable the executor rebuilds on every wake-up
@@ -167,42 +175,33 @@ class TeamController(Node):
             f'{self.status_rate:g} Hz (k_s={self.team.config.k_s:g})')
 
     # parameters ----------------------------------------------------------------------------
-    @staticmethod
-    def _status_rate(value):
-        if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
-            raise ValueError(f'status_rate must be a finite number > 0 Hz, got {value!r}')
-        return value
+    def _values_with(self, parameters):
+        values = dict(self.values)
+        values.update({p.name: p.value for p in parameters if p.name in values})
+        return values
 
     def on_set_parameters(self, parameters):
-        values = dict(self.values)
-        status_rate = self.status_rate
+        """Validate a change: the whole configuration it makes (applied by the post-set)."""
         try:
-            for parameter in parameters:
-                if parameter.name == 'drones' and list(parameter.value or []) != self.drones:
-                    return SetParametersResult(successful=False,
-                                               reason='drones cannot change at run time')
-                if parameter.name == 'executor' and parameter.value != self.executor_kind:
-                    return SetParametersResult(successful=False,
-                                               reason='executor is read at start only')
-                for fixed in ('take_in_timer', 'serialized'):
-                    if parameter.name == fixed and parameter.value != getattr(self, fixed):
-                        return SetParametersResult(successful=False,
-                                                   reason=f'{fixed} is read at start only')
-                if parameter.name == 'status_rate':
-                    status_rate = self._status_rate(parameter.value)
-                elif parameter.name in values:
-                    values[parameter.name] = parameter.value
-            config = config_from(values)
+            config_from(self._values_with(parameters))
         except (ValueError, TypeError) as error:
             return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, parameters):
+        """Post-set: reconfigure every drone's tracker and re-time the loop."""
+        values = self._values_with(parameters)
+        config = config_from(values)
         old_rate = self.team.config.rate
         self.team.reconfigure(config)
-        self.values, self.status_rate = values, status_rate
+        self.values = values
+        for parameter in parameters:
+            if parameter.name == 'status_rate':
+                self.status_rate = parameter.value
         if config.rate != old_rate:
             self.timer.cancel()
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / config.rate, self.on_timer)
-        return SetParametersResult(successful=True)
 
     # inputs --------------------------------------------------------------------------------
     def on_trajectories(self, msg):

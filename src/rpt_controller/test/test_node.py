@@ -9,7 +9,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 
-from formation_core import topics
+from formation_core import ros as formation_ros, topics
 from formation_core.bspline import BSplineCurve, clamped_uniform_knots
 from formation_core.conversions import curve_to_msg, seconds_stamp
 from formation_msgs.msg import (BSplineTrajectory, TeamHold, TrackingStatus, TrajectorySet,
@@ -223,8 +223,10 @@ def test_parameters_are_validated_and_applied(ros):
 
 
 def test_bad_start_parameters_raise_a_clear_error(ros):
-    with pytest.raises(ValueError, match='pose_timeout'):
+    with pytest.raises(formation_ros.BAD_PARAMETER_ERRORS, match='pose_timeout'):
         make_controller(ros, 'd7', pose_timeout=-0.2)
+    with pytest.raises(ValueError, match='max_tilt'):            # the range's open end
+        make_controller(ros, 'd7', max_tilt_deg=90.0)
     with pytest.raises(ValueError, match='drone'):
         RptController(drone='7bad', context=ros.context)
 

@@ -11,7 +11,7 @@ import yaml
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 
-from formation_core import topics
+from formation_core import ros as formation_ros, topics
 from formation_core.team import load_team
 from formation_core.conversions import seconds_stamp
 from formation_msgs.msg import TeamHold, TrackingStatus, TrajectorySet, VehicleState
@@ -118,7 +118,7 @@ def test_parameters_are_validated_and_applied(ros):
         TeamController(context=ros.context)
     with pytest.raises(ValueError, match='drone names'):
         make_team(ros, ['ok', '9bad'])
-    with pytest.raises(ValueError, match='pose_timeout'):
+    with pytest.raises(formation_ros.BAD_PARAMETER_ERRORS, match='pose_timeout'):
         make_team(ros, ['w0'], pose_timeout=-1.0)
     with pytest.raises(ValueError, match='executor'):
         make_team(ros, ['w1'], executor='threads')
