@@ -8,10 +8,14 @@ Format (every section but ``drones`` is optional and takes the DESIGN.md default
         sysid: 1                  # optional, default index + 1; unique, 1..255
         home: [1.0, 2.0, 0.0]     # optional, m, world ENU: where it sits before takeoff
         position_source: uwb      # optional: uwb (the bridge forwards the UWB pose to the
-                                  # autopilot) or vehicle (its own: GPS, companion computer);
+                                  # autopilot), odometry (it forwards a position with
+                                  # velocity, nav_msgs/Odometry, as MAVLink ODOMETRY) or
+                                  # vehicle (its own: GPS, companion computer);
                                   # default uwb in a real team, vehicle otherwise
         uwb_topic: /drone_0/uwb/pose   # optional, default /<name>/uwb/pose: where this
                                   # drone's UWB pose (geometry_msgs/PoseStamped) is published
+        odometry_topic: /drone_0/external_nav/odom   # optional, that default: the Odometry
+                                  # forwarded with position_source odometry
     real: false                   # optional: true = real vehicles (no flight_sim is started)
     origin: {lat: 48.0, lon: 11.0, alt: 500.0}   # optional: the EKF origin the bridge sets,
                                   # deg, deg, m AMSL (needed for uwb drones on ArduPilot)
@@ -50,14 +54,15 @@ import re
 
 import yaml
 
-from formation_core import validate
+from formation_core import topics, validate
 from formation_core.model import Limits, Room, Vehicle
 
 _SECTIONS = ('drones', 'vehicle', 'limits', 'room', 'parameters', 'real', 'origin',
              'controller', 'network', 'show')
-_DRONE_FIELDS = ('name', 'mavlink_url', 'sysid', 'home', 'position_source', 'uwb_topic')
+_DRONE_FIELDS = ('name', 'mavlink_url', 'sysid', 'home', 'position_source', 'uwb_topic',
+                 'odometry_topic')
 #: Where a drone's position comes from (the bridge's ``position_sources`` values).
-POSITION_SOURCES = ('uwb', 'vehicle')
+POSITION_SOURCES = ('uwb', 'odometry', 'vehicle')
 #: How the team's controllers run: one ``rpt_controller`` process per drone, or one
 #: ``team_controller`` process for every drone.
 CONTROLLERS = ('per_drone', 'team')
@@ -103,10 +108,14 @@ class Drone:
     home : tuple of 3 floats or None
         Where it stands before takeoff, m, world ENU.
     position_source : str
-        ``'uwb'`` (the bridge forwards its UWB pose to the autopilot) or ``'vehicle'`` (it has
-        its own position).
+        ``'uwb'`` (the bridge forwards its UWB pose to the autopilot), ``'odometry'`` (the
+        bridge forwards ``odometry_topic``, a position with velocity, as MAVLink ``ODOMETRY``)
+        or ``'vehicle'`` (it has its own position).
     uwb_topic : str
         Absolute topic of its UWB pose (geometry_msgs/PoseStamped).
+    odometry_topic : str
+        Absolute topic of the nav_msgs/Odometry forwarded with ``position_source``
+        ``'odometry'`` (default ``topics.external_nav_odom(name)``).
     """
 
     name: str
@@ -115,10 +124,19 @@ class Drone:
     home: tuple = None
     position_source: str = 'vehicle'
     uwb_topic: str = ''
+    odometry_topic: str = ''
 
     def __post_init__(self):
         if not self.uwb_topic:
-            object.__setattr__(self, 'uwb_topic', f'/{self.name}/uwb/pose')
+            object.__setattr__(self, 'uwb_topic', topics.uwb_pose(self.name))
+        if not self.odometry_topic:
+            object.__setattr__(self, 'odometry_topic', topics.external_nav_odom(self.name))
+
+    @property
+    def forwarded_topic(self):
+        """The topic the bridge forwards to the vehicle (``''``: none, ``'vehicle'``)."""
+        return {'uwb': self.uwb_topic, 'odometry': self.odometry_topic}.get(
+            self.position_source, '')
 
 
 @dataclass(frozen=True)
@@ -327,12 +345,20 @@ def _drones(data, where, room, real=False):
         if source not in POSITION_SOURCES:
             raise TeamConfigError(f'{here}.position_source: expected one of '
                                   f'{", ".join(POSITION_SOURCES)}, got {source!r}')
-        topic = entry.get('uwb_topic', f'/{name}/uwb/pose')
-        if not isinstance(topic, str) or not _TOPIC.match(topic):
-            raise TeamConfigError(f'{here}.uwb_topic: expected an absolute ROS topic name '
-                                  f'(/a/b), got {topic!r}')
-        drones.append(Drone(name, url.strip(), sysid, home, source, topic))
-    for key in ('name', 'sysid', 'uwb_topic'):
+        named = {}
+        for key, default in (('uwb_topic', topics.uwb_pose(name)),
+                             ('odometry_topic', topics.external_nav_odom(name))):
+            topic = entry.get(key, default)
+            if not isinstance(topic, str) or not _TOPIC.match(topic):
+                raise TeamConfigError(f'{here}.{key}: expected an absolute ROS topic name '
+                                      f'(/a/b), got {topic!r}')
+            named[key] = topic
+        if named['uwb_topic'] == named['odometry_topic']:
+            raise TeamConfigError(f'{here}.odometry_topic: {named["odometry_topic"]!r} is '
+                                  'also its uwb_topic (a PoseStamped and an Odometry cannot '
+                                  'share a topic)')
+        drones.append(Drone(name, url.strip(), sysid, home, source, **named))
+    for key in ('name', 'sysid', 'uwb_topic', 'odometry_topic'):
         seen = {}
         for index, drone in enumerate(drones):
             value = getattr(drone, key)

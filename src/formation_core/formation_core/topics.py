@@ -29,6 +29,8 @@ Per drone, under ``/<drone>/``:
 function                       type                                  publisher
 =============================  ====================================  ========================
 ``uwb_pose`` (sensor data)     geometry_msgs/PoseStamped             flight_sim (or UWB)
+``external_nav_odom`` (sensor) nav_msgs/Odometry (position and       a fusion node (forwarded
+                               velocity to forward as ODOMETRY)      by mavlink_bridge)
 ``ground_truth`` (sensor data) nav_msgs/Odometry                     flight_sim
 ``setpoint_accel`` (sensor)    geometry_msgs/AccelStamped            rpt_controller
 ``tracking`` (sensor data)     formation_msgs/TrackingStatus         rpt_controller
@@ -83,6 +85,12 @@ def supervisor_socket(domain_id, uid=None):
 def uwb_pose(drone):
     """UWB-like position of ``drone``: geometry_msgs/PoseStamped, sensor-data QoS."""
     return f'/{drone}/uwb/pose'
+
+
+def external_nav_odom(drone):
+    """Position with velocity of ``drone`` that the bridge forwards as MAVLink ``ODOMETRY``
+    (``position_source: odometry``): nav_msgs/Odometry, sensor-data QoS."""
+    return f'/{drone}/external_nav/odom'
 
 
 def ground_truth(drone):

@@ -150,6 +150,23 @@ def test_a_real_team_takes_origin_sources_and_uwb_topics():
         {'name': 'a', 'mavlink_url': 'x'}]}).origin == (1.0, 2.0, 3.0)
 
 
+def test_a_drone_may_forward_odometry_from_a_topic_of_its_own():
+    team = parse_team({'real': True, 'drones': [
+        {'name': 'a', 'mavlink_url': 'udpin:0.0.0.0:14550', 'position_source': 'odometry'},
+        {'name': 'b', 'mavlink_url': 'udpin:0.0.0.0:14551', 'position_source': 'odometry',
+         'odometry_topic': '/lab/fusion/b'},
+        {'name': 'c', 'mavlink_url': 'udpin:0.0.0.0:14552'},
+        {'name': 'd', 'mavlink_url': 'udpin:0.0.0.0:14553', 'position_source': 'vehicle'}]})
+    assert [d.position_source for d in team.drones] == ['odometry', 'odometry', 'uwb',
+                                                        'vehicle']
+    assert [d.odometry_topic for d in team.drones] == [
+        '/a/external_nav/odom', '/lab/fusion/b', '/c/external_nav/odom', '/d/external_nav/odom']
+    # what the bridge forwards: the Odometry, the UWB pose, or nothing
+    assert [d.forwarded_topic for d in team.drones] == [
+        '/a/external_nav/odom', '/lab/fusion/b', '/c/uwb/pose', '']
+    assert default_team(1).drones[0].odometry_topic == '/drone_0/external_nav/odom'
+
+
 def test_a_simulated_team_defaults_to_the_vehicles_own_position():
     team = parse_team({'drones': [{'name': 'a', 'mavlink_url': 'x'}]})
     assert not team.real and team.origin is None
@@ -168,7 +185,14 @@ ONE = [{'name': 'a', 'mavlink_url': 'x'}]
     ({'drones': ONE, 'origin': {'lat': 91.0, 'lon': 2.0, 'alt': 0.0}}, r'origin.lat: 91'),
     ({'drones': ONE, 'origin': [1.0, 'x', 0.0]}, 'origin: expected a finite number'),
     ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'position_source': 'gps'}]},
-     r'drones\[0\].position_source: expected one of uwb, vehicle'),
+     r'drones\[0\].position_source: expected one of uwb, odometry, vehicle, got .gps.'),
+    ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'odometry_topic': 'odom'}]},
+     r'drones\[0\].odometry_topic: expected an absolute ROS topic'),
+    ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'odometry_topic': '/a/uwb/pose'}]},
+     r'drones\[0\].odometry_topic: ./a/uwb/pose. is also its uwb_topic'),
+    ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'odometry_topic': '/o'},
+                 {'name': 'b', 'mavlink_url': 'y', 'odometry_topic': '/o'}]},
+     r'drones\[1\].odometry_topic: ./o. is also used by'),
     ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'uwb_topic': 'uwb/a'}]},
      r'drones\[0\].uwb_topic: expected an absolute ROS topic'),
     ({'drones': [{'name': 'a', 'mavlink_url': 'x', 'uwb_topic': '/u'},

@@ -100,7 +100,9 @@ def team_values(team, drone=None):
         'sysids': [d.sysid for d in team.drones],
         # None (the bridge's defaults) when every drone has its own position
         'position_sources': ([d.position_source for d in team.drones] if forwarded else None),
-        'position_topics': [d.uwb_topic for d in team.drones] if forwarded else None,
+        # per drone the topic forwarded: its uwb_topic (PoseStamped) or odometry_topic
+        # (Odometry); '' for a drone with its own position (the bridge reads none)
+        'position_topics': [d.forwarded_topic for d in team.drones] if forwarded else None,
         # the team's EKF origin, [lat deg, lon deg, alt m AMSL]; None: the bridge sets none
         'origin': None if team.origin is None else [float(v) for v in team.origin],
     }

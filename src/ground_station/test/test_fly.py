@@ -10,6 +10,7 @@ line naming both, exit status 1 and nothing armed.
 
 from pathlib import Path
 import subprocess
+import time
 
 from formation_core import topics
 from formation_testing.isolation import free_udp_ports
@@ -102,6 +103,39 @@ def test_a_uwb_topic_of_its_own_remaps_the_nodes_that_read_the_pose():
     assert uwb_remaps('mavlink_bridge', team) == []   # it takes position_topics
     assert node_parameters('mavlink_bridge', team)['position_topics'] == [
         '/lab/tag_1', '/b/uwb/pose']
+
+
+def test_launch_gives_the_bridge_odometry_sources_and_their_topics(ros, tmp_path):
+    path = tmp_path / 'odometry.yaml'
+    path.write_text(yaml.safe_dump({'real': True, 'origin': [48.137, 11.575, 520.0], 'drones': [
+        {'name': 'a', 'mavlink_url': 'udpout:127.0.0.1:14700', 'position_source': 'odometry'},
+        {'name': 'b', 'mavlink_url': 'udpout:127.0.0.1:14701', 'position_source': 'odometry',
+         'odometry_topic': '/lab/fusion/b'},
+        {'name': 'c', 'mavlink_url': 'udpout:127.0.0.1:14702'},
+        {'name': 'd', 'mavlink_url': 'udpout:127.0.0.1:14703', 'position_source': 'vehicle'}]}))
+    team = load_team(path)
+    bridge = node_parameters('mavlink_bridge', team)
+    assert bridge['position_sources'] == ['odometry', 'odometry', 'uwb', 'vehicle']
+    assert bridge['position_topics'] == ['/a/external_nav/odom', '/lab/fusion/b', '/c/uwb/pose',
+                                         '']
+    # the UWB pose stays what the controllers fly by: no remap for an odometry topic
+    assert uwb_remaps('rpt_controller', team, 'b') == []
+    # the bridge node takes these values and subscribes each drone's forwarded topic
+    from mavlink_bridge.bridge_node import MavlinkBridge
+    from rclpy.parameter import Parameter
+    node = ros.add(MavlinkBridge(context=ros.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in bridge.items()]))
+    assert [k.position_source for k in node.links] == ['odometry', 'odometry', 'uwb', 'vehicle']
+    subscribed = {}
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and len(subscribed) < 3:
+        subscribed = {name: kinds for name, kinds in node.get_topic_names_and_types()
+                      if name.startswith(('/a/', '/b/', '/c/', '/d/', '/lab/'))
+                      and 'mavlink' not in name and 'setpoint' not in name}
+        time.sleep(0.05)
+    assert subscribed == {'/a/external_nav/odom': ['nav_msgs/msg/Odometry'],
+                          '/lab/fusion/b': ['nav_msgs/msg/Odometry'],
+                          '/c/uwb/pose': ['geometry_msgs/msg/PoseStamped']}, subscribed
 
 
 def test_show_and_fly_each_refuse_the_others_team(tmp_path):
