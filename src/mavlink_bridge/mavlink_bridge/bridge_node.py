@@ -4,8 +4,9 @@ Per drone ``d`` (names from ``formation_core.topics``):
 
 - subscribes ``/<d>/setpoint/accel`` (geometry_msgs/AccelStamped, ENU kinematic acceleration,
   frame ``world``, sensor-data QoS) and forwards it as SET_POSITION_TARGET_LOCAL_NED (with a
-  fixed heading: ``yaws`` or the vehicle's own) while the vehicle accepts setpoints;
-  non-finite values or another frame are rejected and never sent;
+  fixed heading: ``yaws`` or the vehicle's own) while the vehicle accepts setpoints (to PX4
+  with its integral as velocity target, ``px4_setpoints``); non-finite values or another
+  frame are rejected and never sent;
 - for a drone whose ``position_sources`` entry is ``uwb`` (``odometry``), subscribes its
   ``position_topics`` entry (default ``/<d>/uwb/pose``, geometry_msgs/PoseStamped;
   ``/<d>/external_nav/odom``, nav_msgs/Odometry) and forwards it as VISION_POSITION_ESTIMATE
@@ -61,7 +62,7 @@ from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import SetBool, Trigger
 
 from mavlink_bridge.link import (CommandResult, FAILSAFE_MODES, LinkConfig, POSITION_SOURCES,
-                                 VehicleLink)
+                                 PX4_SETPOINTS, VehicleLink)
 
 STATE_QOS = ros.STATE
 SETPOINT_QOS = qos_profile_sensor_data
@@ -83,7 +84,7 @@ FAILSAFES = {
     'com_dl_loss_t': ('px4', 'COM_DL_LOSS_T', 10),
 }
 #: Default topic per position source.
-POSITION_TOPICS = {'uwb': topics.uwb_pose, 'odometry': lambda d: f'/{d}/external_nav/odom'}
+POSITION_TOPICS = {'uwb': topics.uwb_pose, 'odometry': topics.external_nav_odom}
 
 
 _FINITE = ros.FINITE
@@ -126,6 +127,8 @@ class MavlinkBridge(Node):
         self.declare_parameter('readiness_grace', 2.0, _live(low=0.0, high=_FINITE))
         self.declare_parameter('reconnect_delay', 2.0, _fixed())
         self.declare_parameter('px4_prestream', 1.0)
+        self.declare_parameter('px4_setpoints', 'velocity', _fixed())
+        self.declare_parameter('px4_velocity_leash', 1.0, _fixed())
         self.declare_parameter('io_rate', 50.0, _fixed())
         self.declare_parameter('setpoint_take_rate', 200.0, _fixed(low=0.0, high=_FINITE))
         self.declare_parameter('state_publish_rate', 1.0, _fixed())
@@ -286,7 +289,9 @@ class MavlinkBridge(Node):
                           ardupilot_failsafes=self._failsafes('ardupilot'),
                           px4_failsafes=self._failsafes('px4'),
                           require_failsafes=(value('require_failsafes').value
-                                             and value('set_failsafes').value))
+                                             and value('set_failsafes').value),
+                          px4_setpoints=value('px4_setpoints').value,
+                          px4_velocity_leash=value('px4_velocity_leash').value)
 
     def _origin(self):
         origin = self._array('origin')
@@ -326,8 +331,13 @@ class MavlinkBridge(Node):
             # telemetry_rate, state_rate, readiness_grace, takeoff_settle_time,
             # setpoint_max_age, external_nav_noise (>= 0), command_retries (0..10), system_id
             # (1..255), component_id (0..255): ranges in their descriptors
+            elif name == 'px4_setpoints':
+                if value not in PX4_SETPOINTS:
+                    problem = (f'must be one of {", ".join(PX4_SETPOINTS)} (velocity: the '
+                               'acceleration with its integral as velocity target, so that '
+                               "PX4's velocity loop closes; acceleration: open loop)")
             elif name in ('takeoff_settle_speed', 'external_nav_max_age', 'restore_timeout',
-                          'origin_retry'):
+                          'origin_retry', 'px4_velocity_leash'):
                 if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
                     problem = 'must be a float > 0'
             elif name == 'external_nav_rate':

@@ -30,7 +30,11 @@ is readable and :meth:`VehicleLink.tick` often (the bridge node does both from o
 - Commands: COMMAND_LONG resent with ``confirmation`` + 1 until a COMMAND_ACK from the vehicle
   arrives or ``timeout`` passes; the result goes to a callback.
 - Setpoints: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED, acceleration and yaw
-  (type_mask 0x083F), converted ENU -> NED; the stream rule of :mod:`mavlink_bridge.stream`
+  (type_mask 0x083F), converted ENU -> NED; to PX4 (``px4_setpoints`` ``velocity``, the
+  default) also a velocity target, the acceleration integrated from the vehicle's velocity
+  at the start of the stream, as ArduCopter does in GUIDED (type_mask 0x0807): PX4 applies an
+  acceleration-only target open loop, and with the velocity its own velocity loop closes
+  around the setpoints; the stream rule of :mod:`mavlink_bridge.stream`
   (forward while accepting, floor rate, brake = zero velocity and yaw, type_mask 0x09C7, on
   silence). The yaw is a fixed heading: the configured one, else the vehicle's own from
   ATTITUDE, followed while it does not accept setpoints and frozen from the moment it does
@@ -53,6 +57,8 @@ from formation_core.mavlink import mavlink
 from formation_core.ned import (enu_euler_to_ned, enu_to_ned, frd_rates_to_flu,
                                 ned_euler_to_enu, ned_to_enu, quaternion_from_euler,
                                 rotation_from_euler, wrap_angle)
+# where a vehicle's position comes from (see :class:`VehicleLink`): the team config's values
+from formation_core.team import POSITION_SOURCES
 import numpy as np
 
 from mavlink_bridge.params import ParameterSession, same_value
@@ -64,10 +70,13 @@ DUPLICATE_WINDOW = 5.0
 #: Report bad data at most this often, s.
 REPORT_INTERVAL = 5.0
 NAN = float('nan')
-#: Where a vehicle's position comes from (see :class:`VehicleLink`).
-POSITION_SOURCES = ('vehicle', 'uwb', 'odometry')
 #: Modes a failsafe or a landing puts an ArduPilot vehicle in: never left automatically.
 FAILSAFE_MODES = ('LAND', 'RTL', 'SMART_RTL', 'BRAKE', 'AUTO_RTL')
+#: How setpoints go to PX4: ``velocity`` (the acceleration as feed-forward of a velocity
+#: target, its integral) or ``acceleration`` (acceleration only, applied open loop by PX4).
+PX4_SETPOINTS = ('velocity', 'acceleration')
+#: SET_POSITION_TARGET_LOCAL_NED: velocity, acceleration and yaw used (0x0807).
+VELOCITY_ACCELERATION_YAW = mav.MASK_POSITION | mav.MASK_YAW_RATE
 
 
 @dataclass(frozen=True)
@@ -127,6 +136,12 @@ class LinkConfig:
     prearm_poll : float
         While the pre-arm checks fail, ask for their reason (MAV_CMD_RUN_PREARM_CHECKS) this
         often, s.
+    px4_setpoints : str
+        ``'velocity'``: PX4 gets each acceleration with a velocity target, the integral of
+        the accelerations sent since the stream started from the vehicle's own velocity;
+        ``'acceleration'``: acceleration only (:data:`PX4_SETPOINTS`).
+    px4_velocity_leash : float
+        The velocity target is kept within this of the vehicle's own velocity, per axis, m/s.
     """
 
     own_sysid: int = 255
@@ -154,6 +169,8 @@ class LinkConfig:
     require_failsafes: bool = True
     param_retry: float = 1.0
     prearm_poll: float = 5.0
+    px4_setpoints: str = 'velocity'
+    px4_velocity_leash: float = 1.0
 
     def __post_init__(self):
         if not 1 <= self.own_sysid <= 255:
@@ -179,7 +196,11 @@ class LinkConfig:
             raise ValueError(f'command_retries must be >= 0, got {self.command_retries}')
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise ValueError('signing_key must be 32 bytes')
-        for name in ('takeoff_settle_speed', 'origin_retry', 'param_retry', 'prearm_poll'):
+        if self.px4_setpoints not in PX4_SETPOINTS:
+            raise ValueError(f'px4_setpoints must be one of {", ".join(PX4_SETPOINTS)}, got '
+                             f'{self.px4_setpoints!r}')
+        for name in ('takeoff_settle_speed', 'origin_retry', 'param_retry', 'prearm_poll',
+                     'px4_velocity_leash'):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f'{name} must be > 0, got {value}')
@@ -333,6 +354,11 @@ class VehicleLink:
         self.heading = self.fixed_yaw
         self._was_accepting = False
         self.prestream_until = -math.inf
+        # PX4: the velocity target (NED, m/s) integrated from the accelerations sent, and when
+        # and with which acceleration it was last advanced; None: not streaming
+        self._velocity_target = None
+        self._velocity_time = None
+        self._velocity_acceleration = None
         # counters
         self.counts = {'received': 0, 'bad_data': 0, 'bad_signature': 0, 'setpoints_sent': 0,
                        'brakes_sent': 0, 'setpoints_dropped': 0, 'setpoints_rejected': 0,
@@ -1119,10 +1145,47 @@ class VehicleLink:
         return True
 
     def _send_acceleration(self, acceleration, now):
-        return self._send_target(now, mav.ACCELERATION_YAW, (0.0, 0.0, 0.0),
-                                 [float(a) for a in acceleration])
+        acceleration = [float(a) for a in acceleration]
+        if self.autopilot == mav.AUTOPILOT_PX4 and self.config.px4_setpoints == 'velocity':
+            velocity = self._px4_velocity_target(np.array(acceleration), now)
+            return self._send_target(now, VELOCITY_ACCELERATION_YAW,
+                                     [float(v) for v in velocity], acceleration)
+        return self._send_target(now, mav.ACCELERATION_YAW, (0.0, 0.0, 0.0), acceleration)
+
+    def _px4_velocity_target(self, acceleration, now):
+        """The velocity target (NED, m/s) that goes to PX4 with ``acceleration`` (NED).
+
+        ArduCopter's GUIDED rule: the accelerations are integrated into a velocity target
+        (each acting until the next one, zero-order hold), so that PX4's velocity loop closes
+        around them (drag, a hover thrust that is off) instead of tilting open loop. The
+        integral starts from the vehicle's own velocity (LOCAL_POSITION_NED) and stays within
+        ``px4_velocity_leash`` of it per axis (a vehicle that cannot follow does not wind it
+        up); it restarts after a brake or when the vehicle stops accepting setpoints.
+        """
+        t = self.telemetry
+        measured = None
+        if t.velocity is not None and t.stamp is not None and now - t.stamp < 1.0:
+            measured = enu_to_ned(t.velocity)
+        if self._velocity_target is None:
+            target = np.zeros(3) if measured is None else np.array(measured, dtype=float)
+        else:
+            dt = min(max(now - self._velocity_time, 0.0), self.config.setpoint_timeout)
+            target = self._velocity_target + self._velocity_acceleration * dt
+            if measured is not None:
+                leash = self.config.px4_velocity_leash
+                target = np.clip(target, measured - leash, measured + leash)
+        self._velocity_target = target
+        self._velocity_time = now
+        self._velocity_acceleration = acceleration
+        return target
+
+    def _reset_velocity_target(self):
+        self._velocity_target = None
+        self._velocity_time = None
+        self._velocity_acceleration = None
 
     def _send_brake(self, now):
+        self._reset_velocity_target()
         sent = self._send_target(now, mav.VELOCITY_YAW, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self.counts['brakes_sent'] += int(sent)
         return sent
@@ -1171,6 +1234,8 @@ class VehicleLink:
         elif was_holding and not self.stream.holding and self.accepting:
             self._event('info', 'setpoints resumed')
         accepting = self.accepting
+        if not accepting:
+            self._reset_velocity_target()
         if accepting and not self._was_accepting and self.heading is not None:
             source = 'configured' if self.fixed_yaw is not None else 'from ATTITUDE'
             self._event('info', f'accepting setpoints: heading held at '

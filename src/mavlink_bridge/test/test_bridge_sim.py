@@ -8,6 +8,7 @@ from formation_core import topics
 from formation_core.mavlink import mavlink
 from formation_core.ned import enu_euler_to_ned, euler_from_quaternion
 from formation_msgs.msg import VehicleState
+from mavlink_bridge.link import VELOCITY_ACCELERATION_YAW
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -218,6 +219,67 @@ def test_px4_gets_offboard_with_a_prestream_and_amsl_takeoff(rig, recorder):
     start = r.position()
     r.stream((0.0, 0.5, 0.0), 1.0)
     assert r.position()[1] - start[1] > 0.1
+
+
+def test_px4_gets_each_acceleration_with_its_integral_as_velocity_target(rig, recorder):
+    r = rig(sim={'autopilot': 'px4'})
+    r.wait_state(lambda s: s.autopilot == VehicleState.AUTOPILOT_PX4, what='a PX4 heartbeat')
+    log = recorder(r.vehicle())
+    r.fly(altitude=0.8)
+    start = time.monotonic()
+    r.stream((0.0, 0.5, 0.0), 1.5)                              # ENU north: NED x
+    sent = [(t, m) for t, m in log.received
+            if t >= start and m.type_mask == VELOCITY_ACCELERATION_YAW]
+    assert len(sent) > 40 and not log.since(start, mav.ACCELERATION_YAW)
+    assert all((m.afx, m.afy, m.afz) == (0.5, 0.0, 0.0) for _, m in sent)
+    # the velocity target grows at the acceleration sent (its integral), from the vehicle's
+    # own velocity (hovering), and the vehicle's velocity loop follows it
+    (t0, first), (t1, last) = sent[0], sent[-1]
+    assert abs(first.vx) < 0.1 and abs(first.vy) < 0.1 and abs(first.vz) < 0.1
+    assert (last.vx - first.vx) / (t1 - t0) == pytest.approx(0.5, abs=0.1)
+    assert (last.vy, last.vz) == pytest.approx((first.vy, first.vz), abs=1e-6)
+    assert r.velocity()[1] == pytest.approx(last.vx, abs=0.2)
+    # the brake restarts the integral: after it, from the vehicle's velocity again
+    silence = time.monotonic()
+    r.wait_state(lambda s: s.holding, what='the hold')
+    r.ros.spin_for(2.0)
+    assert np.linalg.norm(r.velocity()) < 0.1
+    resumed = time.monotonic()
+    r.stream((0.0, 0.0, 0.2), 0.3)
+    again = log.since(resumed, VELOCITY_ACCELERATION_YAW)
+    assert again and abs(again[0].vx) < 0.1 and abs(again[0].vz) < 0.1
+    assert log.since(silence, mav.VELOCITY_YAW)
+
+
+def test_px4_setpoints_acceleration_sends_acceleration_only(rig, recorder):
+    r = rig(sim={'autopilot': 'px4'}, bridge={'px4_setpoints': 'acceleration'})
+    r.wait_state(lambda s: s.autopilot == VehicleState.AUTOPILOT_PX4, what='a PX4 heartbeat')
+    log = recorder(r.vehicle())
+    r.fly(altitude=0.8)
+    start = time.monotonic()
+    r.stream((0.0, 0.5, 0.0), 0.5)
+    assert len(log.since(start, mav.ACCELERATION_YAW)) > 10
+    assert not log.since(start, VELOCITY_ACCELERATION_YAW)
+
+
+def test_the_px4_velocity_target_stays_on_a_leash_of_the_vehicles_velocity():
+    from mavlink_bridge.link import LinkConfig, VehicleLink
+    link = VehicleLink('d', 'udpout:127.0.0.1:9', 1, LinkConfig(px4_velocity_leash=0.5))
+    link.telemetry.velocity = np.array([0.0, 0.2, 0.0])           # ENU: 0.2 m/s north
+    link.telemetry.stamp = 10.0
+    # starts at the vehicle's velocity (NED)
+    assert link._px4_velocity_target(np.array([1.0, 0.0, 0.0]), 10.0) == \
+        pytest.approx([0.2, 0.0, 0.0])
+    # the previous acceleration acted for 0.1 s
+    assert link._px4_velocity_target(np.array([0.0, 0.0, 0.0]), 10.1) == \
+        pytest.approx([0.3, 0.0, 0.0])
+    # a vehicle that does not follow: the target stays within 0.5 m/s of its velocity
+    link._px4_velocity_target(np.array([2.0, 0.0, -2.0]), 10.2)
+    target = link._px4_velocity_target(np.array([2.0, 0.0, -2.0]), 10.6)
+    assert target == pytest.approx([0.7, 0.0, -0.5])
+    # a gap is integrated for at most setpoint_timeout (0.5 s), without telemetry unleashed
+    link.telemetry.stamp = None
+    assert link._px4_velocity_target(np.zeros(3), 13.0) == pytest.approx([1.7, 0.0, -1.5])
 
 
 def test_a_vehicle_that_never_answers_blocks_nothing(ros, rig, recorder):
