@@ -424,21 +424,23 @@ class SimVehicle:
                                      int(battery.current * 100), -1, -1, battery.remaining)
 
     def _send_sys_status(self, now):
-        """SYS_STATUS: the sensors, the pre-arm bit (present; enabled while the checks are
-        on; healthy when they pass or armed) and the battery."""
+        """SYS_STATUS: the sensors, the pre-arm bit (ArduPilot: present; enabled while the
+        checks are on; healthy when they pass or armed. PX4 sets it in health only, never in
+        present or enabled: its ``SYS_STATUS.hpp``) and the battery."""
         autopilot = self.autopilot
         sensors = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
                    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
         source = (mavlink.MAV_SYS_STATUS_SENSOR_VISION_POSITION if autopilot.external_nav
                   else mavlink.MAV_SYS_STATUS_SENSOR_GPS)
-        present = sensors | source | mav.PREARM_CHECK
+        px4 = autopilot.kind == mav.AUTOPILOT_PX4
+        present = sensors | source | (0 if px4 else mav.PREARM_CHECK)
         enabled = sensors | source
         health = sensors
         if autopilot.position_ok(now):
             health |= source
         if autopilot.prearm_checks_enabled():
-            enabled |= mav.PREARM_CHECK
+            enabled |= 0 if px4 else mav.PREARM_CHECK
             if autopilot.prearm_passing(now):
                 health |= mav.PREARM_CHECK
         battery = autopilot.battery

@@ -212,7 +212,8 @@ def ekf_ready(flags):
 
 # --- prearm state (both autopilots) --------------------------------------------------------
 #: ``SYS_STATUS.onboard_control_sensors_*`` bit of the autopilot's own pre-arm checks: present
-#: (and enabled when arming checks are on) on ArduPilot and PX4; healthy = would arm now (or
+#: (and enabled when arming checks are on) on ArduPilot; PX4 sets it in health only, never in
+#: present or enabled (the bridge reads PX4's health bit alone); healthy = would arm now (or
 #: armed).
 PREARM_CHECK = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 

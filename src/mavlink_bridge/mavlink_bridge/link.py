@@ -755,9 +755,14 @@ class VehicleLink:
 
     def _on_sys_status(self, msg, now):
         self.sys_status_seen = True
-        prearm = mav.prearm_state(msg.onboard_control_sensors_present,
-                                  msg.onboard_control_sensors_enabled,
-                                  msg.onboard_control_sensors_health)
+        if self.autopilot == mav.AUTOPILOT_PX4:
+            # PX4 (SITL, main of 2026-03) sets the bit in health only, never in present or
+            # enabled (its SYS_STATUS.hpp): the bit is always reported there
+            prearm = bool(msg.onboard_control_sensors_health & mav.PREARM_CHECK)
+        else:
+            prearm = mav.prearm_state(msg.onboard_control_sensors_present,
+                                      msg.onboard_control_sensors_enabled,
+                                      msg.onboard_control_sensors_health)
         if prearm != self.prearm:
             if prearm is True:
                 self.prearm_reason = ''

@@ -149,6 +149,25 @@ def test_a_gps_less_vehicle_is_ready_only_once_poses_flow_and_the_origin_is_echo
     assert r.call('arm', data=True).success
 
 
+def test_a_gps_less_px4_is_not_ready_until_poses_flow_by_its_health_only_prearm_bit(rig):
+    r = rig(sim={'autopilot': 'px4', 'external_nav': [True], 'ekf_start_time': 1.0},
+            bridge={'position_sources': ['uwb'], 'position_topics': [POSE_TOPIC],
+                    'origin': ORIGIN, 'origin_retry': 0.5})
+    r.wait_state(lambda s: s.connected and s.autopilot == VehicleState.AUTOPILOT_PX4,
+                 what='a PX4 heartbeat')
+    r.ros.spin_for(2.0)
+    # PX4 sets the pre-arm bit in health only (never present/enabled): still reported
+    assert r.link().prearm is False and not r.state().ready
+    response = r.call('arm', data=True)
+    assert not response.success and 'not ready to fly' in response.message
+    PoseFeed(r).run(1.5)
+    r.wait_state(lambda s: s.ready, what='ready with positions')
+    assert r.link().prearm is True and r.link().ekf_flags is None
+    response = r.call('arm', data=True)
+    assert response.success and 'readiness not checked' not in response.message, \
+        response.message
+
+
 def test_poses_are_forwarded_in_ned_at_most_50_hz(rig):
     r = _indoor_rig(rig)
     vehicle = r.vehicle()
