@@ -129,6 +129,7 @@ class MavlinkBridge(Node):
         self.declare_parameter('px4_prestream', 1.0)
         self.declare_parameter('px4_setpoints', 'velocity', _fixed())
         self.declare_parameter('px4_velocity_leash', 1.0, _fixed())
+        self.declare_parameter('px4_ready_settle', 3.0, _fixed(low=0.0, high=_FINITE))
         self.declare_parameter('io_rate', 50.0, _fixed())
         self.declare_parameter('setpoint_take_rate', 200.0, _fixed(low=0.0, high=_FINITE))
         self.declare_parameter('state_publish_rate', 1.0, _fixed())
@@ -291,7 +292,8 @@ class MavlinkBridge(Node):
                           require_failsafes=(value('require_failsafes').value
                                              and value('set_failsafes').value),
                           px4_setpoints=value('px4_setpoints').value,
-                          px4_velocity_leash=value('px4_velocity_leash').value)
+                          px4_velocity_leash=value('px4_velocity_leash').value,
+                          px4_ready_settle=value('px4_ready_settle').value)
 
     def _origin(self):
         origin = self._array('origin')

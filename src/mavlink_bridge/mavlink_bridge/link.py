@@ -142,6 +142,10 @@ class LinkConfig:
         ``'acceleration'``: acceleration only (:data:`PX4_SETPOINTS`).
     px4_velocity_leash : float
         The velocity target is kept within this of the vehicle's own velocity, per axis, m/s.
+    px4_ready_settle : float
+        PX4 is ready once its pre-arm bit has stayed set this long, s (its health checks come
+        and go while the estimator settles: after the EKF origin is set its magnetic
+        reference is wrong for about 10 s, and the bit flickers).
     """
 
     own_sysid: int = 255
@@ -171,6 +175,7 @@ class LinkConfig:
     prearm_poll: float = 5.0
     px4_setpoints: str = 'velocity'
     px4_velocity_leash: float = 1.0
+    px4_ready_settle: float = 3.0
 
     def __post_init__(self):
         if not 1 <= self.own_sysid <= 255:
@@ -204,7 +209,7 @@ class LinkConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f'{name} must be > 0, got {value}')
-        for name in ('takeoff_settle_time', 'external_nav_noise'):
+        for name in ('takeoff_settle_time', 'external_nav_noise', 'px4_ready_settle'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {value}')
@@ -325,6 +330,7 @@ class VehicleLink:
         self.sys_status_seen = False
         self.prearm = None            # True / False from SYS_STATUS, None: not reported
         self.prearm_reason = ''       # the last "PreArm: ..." text
+        self.prearm_since = None      # since when the bit has been set, s
         self._next_prearm_poll = -math.inf
         self.battery_voltage = NAN
         self.battery_remaining = -1
@@ -526,6 +532,10 @@ class VehicleLink:
         if self.prearm is False:
             problems.append(self.prearm_reason or 'pre-arm checks failing (SYS_STATUS; no '
                             'PreArm: reason received yet)')
+        elif self.prearm is True and self.autopilot == mav.AUTOPILOT_PX4 and not self.armed \
+                and now - self.prearm_since < self.config.px4_ready_settle:
+            problems.append(f'pre-arm checks passing for {now - self.prearm_since:.1f} s only '
+                            f'(px4_ready_settle {self.config.px4_ready_settle:g} s)')
         if self.prearm is None and self.ekf_flags is not None and \
                 not mav.ekf_ready(self.ekf_flags):
             problems.append(f'EKF flags 0x{self.ekf_flags:04x} (need 0x08 and 0x10 set, '
@@ -764,6 +774,7 @@ class VehicleLink:
                                       msg.onboard_control_sensors_enabled,
                                       msg.onboard_control_sensors_health)
         if prearm != self.prearm:
+            self.prearm_since = now if prearm is True else None
             if prearm is True:
                 self.prearm_reason = ''
                 self._event('info', 'pre-arm checks pass')

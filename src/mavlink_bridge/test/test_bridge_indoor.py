@@ -163,6 +163,10 @@ def test_a_gps_less_px4_is_not_ready_until_poses_flow_by_its_health_only_prearm_
     PoseFeed(r).run(1.5)
     r.wait_state(lambda s: s.ready, what='ready with positions')
     assert r.link().prearm is True and r.link().ekf_flags is None
+    # ready only once the bit stayed set for px4_ready_settle (3 s): PX4's comes and goes
+    assert time.monotonic() - r.link().prearm_since >= 3.0
+    assert any('pre-arm checks passing for' in s.not_ready_reason and 'px4_ready_settle 3 s'
+               in s.not_ready_reason for s in r.states['d0'])
     response = r.call('arm', data=True)
     assert response.success and 'readiness not checked' not in response.message, \
         response.message
