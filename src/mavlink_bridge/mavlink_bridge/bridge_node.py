@@ -754,6 +754,16 @@ class MavlinkBridge(Node):
         if link.mode == mode:
             response.success, response.message = True, f'{link.name} is already in {mode}'
             return response
+        if link.autopilot == mav.AUTOPILOT_PX4 and link.landed_state in (
+                mavlink.MAV_LANDED_STATE_ON_GROUND, mavlink.MAV_LANDED_STATE_UNDEFINED):
+            # PX4 takes off in its own mode and will not arm in OFFBOARD: the bridge enters
+            # OFFBOARD once the takeoff is over (so that the ArduPilot order, mode, arm,
+            # takeoff, flies PX4 too)
+            link.request_offboard_after_takeoff(self.get_parameter('px4_prestream').value)
+            response.success = True
+            response.message = (f'set {mode} on {link.name}: on the ground: PX4 enters {mode} '
+                                'once its takeoff is over (arm and take off next)')
+            return response
         if link.autopilot == mav.AUTOPILOT_PX4:
             # PX4 enters OFFBOARD only with a setpoint stream already running
             prestream = self.get_parameter('px4_prestream').value

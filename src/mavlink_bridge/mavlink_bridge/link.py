@@ -342,6 +342,11 @@ class VehicleLink:
         self.mode_requested = False
         self.mode_reasserted = False
         self._next_hold_mode = -math.inf
+        # PX4: OFFBOARD asked for on the ground, entered once its own takeoff is over
+        self.offboard_after_takeoff = False
+        self._offboard_prestream = 1.0
+        self._offboard_at = None
+        self._offboard_armed = False
         # position forwarding and the EKF origin
         self.position_source = position_source
         self._last_pose_usec = None
@@ -981,6 +986,60 @@ class VehicleLink:
                          'info' if result.success else 'warn', f'AUTO.LOITER after landing: '
                          f'{result.message}'))
 
+    def request_offboard_after_takeoff(self, prestream):
+        """PX4 on the ground: enter OFFBOARD once its own takeoff is over (it will not take
+        off in OFFBOARD, and a landed vehicle left in OFFBOARD will not arm), after a brake
+        stream of ``prestream`` s. Cancelled by a landing, a disarm, a link loss or any other
+        mode in the air (a failsafe: never left automatically)."""
+        self.offboard_after_takeoff = True
+        self._offboard_prestream = float(prestream)
+        self._offboard_at = None
+        self._offboard_armed = False
+
+    def _cancel_offboard_after_takeoff(self, why=None):
+        if why is not None:
+            self._event('warn', f'OFFBOARD after takeoff cancelled: {why}')
+        self.offboard_after_takeoff = False
+        self._offboard_at = None
+        self.prestream_until = -math.inf
+
+    def _px4_offboard_after_takeoff(self, now):
+        if not self.offboard_after_takeoff:
+            return
+        if self.mode == 'OFFBOARD':
+            self._cancel_offboard_after_takeoff()       # done
+            return
+        if not self.connected:
+            self._cancel_offboard_after_takeoff('link lost')
+            return
+        if self.armed:
+            self._offboard_armed = True
+        elif self._offboard_armed:
+            self._cancel_offboard_after_takeoff('disarmed')
+            return
+        if self.in_air and self.mode not in ('TAKEOFF', 'LOITER'):
+            self._cancel_offboard_after_takeoff(f'vehicle is in {self.mode}')
+            return
+        if not (self.armed and self.takeoff_done and self.mode == 'LOITER') or \
+                mavlink.MAV_CMD_DO_SET_MODE in self.pending:
+            return
+        if self._offboard_at is None:
+            # PX4 enters OFFBOARD only with a setpoint stream already running
+            self._offboard_at = now + self._offboard_prestream
+            self.prestream_until = self._offboard_at + self.config.command_timeout
+            self._event('info', 'takeoff over: entering OFFBOARD as asked on the ground')
+        elif now >= self._offboard_at:
+            self._offboard_at = math.inf                # one attempt
+
+            def done(result):
+                self._event('info' if result.success else 'warn',
+                            f'OFFBOARD after takeoff: {result.message}')
+                if not result.success:
+                    self._cancel_offboard_after_takeoff()
+
+            self.command(mavlink.MAV_CMD_DO_SET_MODE,
+                         mav.set_mode_params(self.autopilot, 'OFFBOARD'), now, done)
+
     def _update_takeoff(self, now):
         """The autopilot's takeoff is over once in the air, out of the autopilot's takeoff, and
         the vertical speed has stayed below ``takeoff_settle_speed`` for
@@ -1236,6 +1295,7 @@ class VehicleLink:
             self._poll_prearm(now)
             self._px4_hold_after_landing(now)
         self._update_takeoff(now)
+        self._px4_offboard_after_takeoff(now)
         was_holding = self.stream.holding
         action = self.stream.due(now, self.accepting, self.stream_required(now))
         if action is not None:

@@ -221,6 +221,25 @@ def test_px4_gets_offboard_with_a_prestream_and_amsl_takeoff(rig, recorder):
     assert r.position()[1] - start[1] > 0.1
 
 
+def test_px4_asked_for_offboard_on_the_ground_enters_it_after_its_takeoff(rig, recorder):
+    # the supervisor's order (ArduPilot's): mode, arm, takeoff
+    r = rig(sim={'autopilot': 'px4'})
+    r.wait_state(lambda s: s.ready and s.autopilot == VehicleState.AUTOPILOT_PX4,
+                 what='a ready PX4')
+    response = r.call('mode')
+    assert response.success and 'once its takeoff is over' in response.message
+    r.ros.spin_for(1.5)
+    assert r.vehicle().autopilot.mode == 'LOITER'     # not OFFBOARD on the ground
+    assert r.call('arm', data=True).success
+    assert r.call('takeoff', altitude=0.8).success
+    r.wait_state(lambda s: s.accepting_setpoints, timeout=20.0, what='accepting setpoints')
+    assert r.state().mode == 'OFFBOARD'
+    r.wait_message('OFFBOARD after takeoff: DO_SET_MODE: ACCEPTED')
+    start = r.position()
+    r.stream((0.5, 0.0, 0.0), 1.0)
+    assert r.position()[0] - start[0] > 0.1
+
+
 def test_px4_gets_each_acceleration_with_its_integral_as_velocity_target(rig, recorder):
     r = rig(sim={'autopilot': 'px4'})
     r.wait_state(lambda s: s.autopilot == VehicleState.AUTOPILOT_PX4, what='a PX4 heartbeat')
