@@ -3,6 +3,7 @@ SHELL := /bin/bash
 PYTHON ?=
 ARGS ?=
 ARDUCOPTER ?=
+PX4 ?=
 
 .PHONY: help setup test demo lint clean sitl-test
 
@@ -11,8 +12,8 @@ help:
 	@echo 'make test    run the whole test suite (sets up first when needed)'
 	@echo 'make demo    run the end-to-end job (sets up first when needed)'
 	@echo 'make lint    flake8 over src/ and test/'
-	@echo 'make sitl-test ARDUCOPTER=/path/to/arducopter'
-	@echo '             opt-in: formation fly on autopilot SITL (see ../shared/SITL.md)'
+	@echo 'make sitl-test ARDUCOPTER=/path/to/arducopter PX4=/path/to/px4'
+	@echo '             opt-in: formation fly on autopilot SITL, either or both (see ../shared/SITL.md)'
 	@echo 'make clean   remove build/, install/, log/ (keeps .venv)'
 
 setup:
@@ -30,7 +31,8 @@ lint: setup
 # opt-in, not part of `make test` (pytest.ini's testpaths leave sitl/ out); skipped without
 # the binaries; building them: ../shared/SITL.md
 sitl-test: setup
-	@ARDUCOPTER=$(if $(ARDUCOPTER),$(abspath $(ARDUCOPTER))) tools/with_env python -m pytest sitl -s -p no:cacheprovider $(ARGS)
+	@ARDUCOPTER=$(if $(ARDUCOPTER),$(abspath $(ARDUCOPTER))) PX4=$(if $(PX4),$(abspath $(PX4))) \
+		tools/with_env python -m pytest sitl -s -p no:cacheprovider $(ARGS)
 
 clean:
 	rm -rf build install log

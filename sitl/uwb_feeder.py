@@ -1,8 +1,11 @@
-"""A UWB stand-in for SITL: SITL's own truth (SIM_STATE) published as the drone's UWB pose.
+"""A UWB stand-in for SITL: SITL's own truth published as the drone's UWB pose.
 
-Connects to an autopilot SITL on a MAVLink link of its own (not the bridge's), asks for
-``SIM_STATE`` (message 108) at ``--rate``, converts it to the team's world frame (ENU, m)
-around a fixed reference (the SITL ``--home`` at ``--ref``), and publishes, per sample:
+Connects to an autopilot SITL on a MAVLink link of its own (not the bridge's), asks for its
+truth at ``--rate``: ``SIM_STATE`` (message 108) from ArduPilot, ``HIL_STATE_QUATERNION``
+(115) from PX4 (its SIH simulator's ground truth, ``vehicle_global_position_groundtruth``
+and ``vehicle_local_position_groundtruth``, not the EKF's estimate), told apart by
+``HEARTBEAT.autopilot``. It converts the truth to the team's world frame (ENU, m) around a
+fixed reference (the SITL ``--home`` at ``--ref``), and publishes, per sample:
 
 - ``/<drone>/uwb/pose`` (geometry_msgs/PoseStamped, frame ``world``, sensor-data QoS): the
   position plus Gaussian noise of ``--noise`` m per axis, for ``mavlink_bridge`` to forward
@@ -13,7 +16,7 @@ around a fixed reference (the SITL ``--home`` at ``--ref``), and publishes, per 
 Every sample is also appended to ``--log`` as CSV (``t,x,y,z,vx,vy,vz,armed,prearm``:
 ROS time s, world ENU, the vehicle's HEARTBEAT armed flag and SYS_STATUS pre-arm bit on this
 link), so a test can judge the flight with SITL's own truth. Exits on SIGINT/SIGTERM, and by
-itself when no SIM_STATE arrived for ``--silence`` s (SITL gone).
+itself when no truth arrived for ``--silence`` s (SITL gone).
 
 No part of ``make test``: used by ``sitl/test_sitl.py`` (``make sitl-test``).
 """
@@ -29,6 +32,10 @@ import time
 PREARM_BIT = 0x10000000
 #: mean Earth radius, m (the small-area local frame of the feeder)
 EARTH_RADIUS = 6371000.0
+#: the truth message per autopilot (HEARTBEAT.autopilot): PX4 (12) HIL_STATE_QUATERNION
+TRUTH_MESSAGES = {12: 115}
+#: ArduPilot (and any other): SIM_STATE
+DEFAULT_TRUTH = 108
 
 
 def local_enu(lat, lon, alt, home):
@@ -48,9 +55,9 @@ def _arguments(argv):
     parser.add_argument('--ref', default='3.5,8.0,0.0',
                         help='world ENU position of the home, m')
     parser.add_argument('--noise', type=float, default=0.1, help='UWB noise, m (1 sigma)')
-    parser.add_argument('--rate', type=float, default=50.0, help='SIM_STATE rate, Hz')
+    parser.add_argument('--rate', type=float, default=50.0, help='truth rate, Hz')
     parser.add_argument('--silence', type=float, default=10.0,
-                        help='exit after this long without SIM_STATE, s')
+                        help='exit after this long without the truth, s')
     parser.add_argument('--log', default='', help='CSV of every sample')
     parser.add_argument('--source-system', type=int, default=250,
                         help="own MAVLink sysid (not the bridge's 255: it is no GCS)")
@@ -103,7 +110,7 @@ def main(argv=None):
     log = open(args.log, 'a', buffering=1) if args.log else None
     if log is not None and log.tell() == 0:
         log.write('t,x,y,z,vx,vy,vz,armed,prearm\n')
-    target, armed, prearm = None, 0, -1
+    target, armed, prearm, truth_id, px4 = None, 0, -1, DEFAULT_TRUTH, False
     last_sample = time.monotonic()
     next_request = 0.0
     samples = 0
@@ -111,16 +118,16 @@ def main(argv=None):
         while not stop:
             now = time.monotonic()
             if now - last_sample > args.silence:
-                print(f'uwb_feeder: no SIM_STATE for {args.silence:.0f} s: SITL gone?',
-                      file=sys.stderr)
+                print(f'uwb_feeder: no truth (message {truth_id}) for {args.silence:.0f} s: '
+                      'SITL gone?', file=sys.stderr)
                 return 1
             if now >= next_request:
                 next_request = now + 2.0
                 link.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                                         mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
                 if target is not None and (samples == 0 or now - last_sample > 1.0):
-                    # until SIM_STATE flows (and again after a reboot)
-                    for msg_id, rate in ((108, args.rate), (1, 2.0)):
+                    # until the truth flows (and again after a reboot)
+                    for msg_id, rate in ((truth_id, args.rate), (1, 2.0)):
                         link.mav.command_long_send(
                             target, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                             msg_id, 1e6 / rate, 0, 0, 0, 0, 0)
@@ -135,17 +142,25 @@ def main(argv=None):
                     msg.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID:
                 if target is None:
                     target = msg.get_srcSystem()
+                    truth_id = TRUTH_MESSAGES.get(msg.autopilot, DEFAULT_TRUTH)
+                    px4 = msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4
                     next_request = 0.0
                 armed = int(bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
             elif kind == 'SYS_STATUS':
-                prearm = int(bool(msg.onboard_control_sensors_present & PREARM_BIT
+                # PX4 sets the bit in health only (never in present)
+                prearm = int(bool((px4 or msg.onboard_control_sensors_present & PREARM_BIT)
                                   and msg.onboard_control_sensors_health & PREARM_BIT))
-            elif kind == 'SIM_STATE':
-                lat = msg.lat_int * 1e-7 if getattr(msg, 'lat_int', 0) else msg.lat
-                lon = msg.lon_int * 1e-7 if getattr(msg, 'lon_int', 0) else msg.lon
-                east, north, up = local_enu(lat, lon, msg.alt, home)
+            elif kind in ('SIM_STATE', 'HIL_STATE_QUATERNION'):
+                if kind == 'SIM_STATE':
+                    lat = msg.lat_int * 1e-7 if getattr(msg, 'lat_int', 0) else msg.lat
+                    lon = msg.lon_int * 1e-7 if getattr(msg, 'lon_int', 0) else msg.lon
+                    alt = msg.alt
+                    velocity = np.array([msg.ve, msg.vn, -msg.vd])
+                else:   # degE7, degE7, mm AMSL; cm/s NED
+                    lat, lon, alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
+                    velocity = np.array([msg.vy, msg.vx, -msg.vz]) * 0.01
+                east, north, up = local_enu(lat, lon, alt, home)
                 truth = np.array([ref[0] + east, ref[1] + north, ref[2] + up])
-                velocity = np.array([msg.ve, msg.vn, -msg.vd])
                 stamp = node.get_clock().now()
                 t = stamp.nanoseconds * 1e-9
                 odom = Odometry()
@@ -170,8 +185,8 @@ def main(argv=None):
                               f'{velocity[0]:.3f},{velocity[1]:.3f},{velocity[2]:.3f},'
                               f'{armed},{prearm}\n')
                 if samples == 0:
-                    print(f'uwb_feeder: first SIM_STATE: lat {lat:.7f} lon {lon:.7f} '
-                          f'alt {msg.alt:.2f} m -> world {truth.round(3).tolist()}',
+                    print(f'uwb_feeder: first {kind}: lat {lat:.7f} lon {lon:.7f} '
+                          f'alt {alt:.2f} m -> world {truth.round(3).tolist()}',
                           flush=True)
                 samples += 1
                 last_sample = time.monotonic()
