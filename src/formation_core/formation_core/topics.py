@@ -102,7 +102,13 @@ def uwb_pose(drone):
 
 def external_nav_odom(drone):
     """Position with velocity of ``drone`` that the bridge forwards as MAVLink ``ODOMETRY``
-    (``position_source: odometry``): nav_msgs/Odometry, sensor-data QoS."""
+    (``position_source: odometry``): nav_msgs/Odometry, sensor-data QoS.
+
+    Parameters
+    ----------
+    drone : str
+        Drone name.
+    """
     return f'/{drone}/external_nav/odom'
 
 

@@ -1083,10 +1083,17 @@ class VehicleLink:
                          f'{result.message}'))
 
     def request_offboard_after_takeoff(self, prestream):
-        """PX4 on the ground: enter OFFBOARD once its own takeoff is over (it will not take
-        off in OFFBOARD, and a landed vehicle left in OFFBOARD will not arm), after a brake
-        stream of ``prestream`` s. Cancelled by a landing, a disarm, a link loss or any other
-        mode in the air (a failsafe: never left automatically)."""
+        """PX4 on the ground: enter OFFBOARD once its own takeoff is over.
+
+        It will not take off in OFFBOARD, and a landed vehicle left in OFFBOARD will not arm.
+        Cancelled by a landing, a disarm, a link loss or any other mode in the air (a
+        failsafe: never left automatically).
+
+        Parameters
+        ----------
+        prestream : float
+            Seconds of brake setpoints streamed before OFFBOARD is asked for, s.
+        """
         self.offboard_after_takeoff = True
         self._offboard_prestream = float(prestream)
         self._offboard_at = None
