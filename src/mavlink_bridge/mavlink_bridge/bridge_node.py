@@ -98,13 +98,17 @@ _LOG_LINE = sys._getframe().f_lineno
 TakenInTimer = ros.TakenInTimer
 
 
-def _fixed(**limits):
-    """Read-only after start, with an optional range (``formation_core.ros.descriptor``)."""
-    return ros.descriptor('', read_only=True, **limits)
+def _fixed(low=None, high=None, integer=False, description=''):
+    """Read-only after start, with an optional closed range (``formation_core.ros``)."""
+    return ros.descriptor(description, low=low, high=high, integer=integer, read_only=True)
 
 
-def _live(**limits):
-    return ros.descriptor('', **limits)
+def _live(low=None, high=None, integer=False, description=''):
+    """Settable while the bridge runs, with an optional closed range."""
+    return ros.descriptor(description, low=low, high=high, integer=integer)
+
+
+_P = ros.POSITIVE
 
 
 class MavlinkBridge(Node):
@@ -124,38 +128,41 @@ class MavlinkBridge(Node):
         self.declare_parameter('component_id', mavlink.MAV_COMP_ID_MISSIONPLANNER,
                                _fixed(low=0, high=255, integer=True))
         self.declare_parameter('signing_key_file', '', _fixed())
-        self.declare_parameter('link_timeout', 3.0)
-        self.declare_parameter('command_timeout', 3.0)
+        self.declare_parameter('link_timeout', 3.0, _live(*_P))
+        self.declare_parameter('command_timeout', 3.0, _live(*_P))
         self.declare_parameter('command_retries', 2, _live(low=0, high=10, integer=True))
-        self.declare_parameter('setpoint_timeout', 0.5)
-        self.declare_parameter('min_setpoint_rate', 4.0)
+        self.declare_parameter('setpoint_timeout', 0.5, _live(*_P))
+        self.declare_parameter('min_setpoint_rate', 4.0, _live(
+            2.0, _FINITE, description='Hz, >= 2: PX4 leaves OFFBOARD below 2 Hz'))
         self.declare_parameter('telemetry_rate', 10.0, _fixed(low=0.0, high=_FINITE))
         self.declare_parameter('state_rate', 2.0, _fixed(low=0.0, high=_FINITE))
         self.declare_parameter('readiness_grace', 2.0, _live(low=0.0, high=_FINITE))
-        self.declare_parameter('reconnect_delay', 2.0, _fixed())
-        self.declare_parameter('px4_prestream', 1.0)
+        self.declare_parameter('reconnect_delay', 2.0, _fixed(*_P))
+        self.declare_parameter('px4_prestream', 1.0, _fixed(*_P))
         self.declare_parameter('px4_setpoints', 'velocity', _fixed())
-        self.declare_parameter('px4_velocity_leash', 1.0, _fixed())
+        self.declare_parameter('px4_velocity_leash', 1.0, _fixed(*_P))
         self.declare_parameter('px4_ready_settle', 3.0, _fixed(low=0.0, high=_FINITE))
-        self.declare_parameter('io_rate', 50.0, _fixed())
+        self.declare_parameter('io_rate', 50.0, _fixed(*_P))
         self.declare_parameter('setpoint_take_rate', 200.0, _fixed(low=0.0, high=_FINITE))
-        self.declare_parameter('state_publish_rate', 1.0, _fixed())
-        self.declare_parameter('takeoff_settle_speed', 0.1)
+        self.declare_parameter('state_publish_rate', 1.0, _fixed(*_P))
+        self.declare_parameter('takeoff_settle_speed', 0.1, _live(*_P))
         self.declare_parameter('takeoff_settle_time', 0.5, _live(low=0.0, high=_FINITE))
         self.declare_parameter('setpoint_max_age', 0.5, _live(low=0.0, high=_FINITE))
         self.declare_parameter('position_sources', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('position_topics', Parameter.Type.STRING_ARRAY, _fixed())
         self.declare_parameter('origin', Parameter.Type.DOUBLE_ARRAY, _fixed())
-        self.declare_parameter('origin_retry', 1.0, _fixed())
-        self.declare_parameter('external_nav_rate', 50.0, _fixed())
-        self.declare_parameter('external_nav_max_age', 0.3)
+        self.declare_parameter('origin_retry', 1.0, _fixed(*_P))
+        self.declare_parameter('external_nav_rate', 50.0, _fixed(
+            ros.POSITIVE_LOW, 50.0,
+            description='Hz, in (0, 50]: EKF3 drops external-nav samples closer than 20 ms'))
+        self.declare_parameter('external_nav_max_age', 0.3, _fixed(*_P))
         self.declare_parameter('external_nav_noise', 0.0, _fixed(low=0.0, high=_FINITE))
         self.declare_parameter('external_nav_attitude', 'vehicle', _fixed())
         self.declare_parameter('set_failsafes', True, _fixed())
         self.declare_parameter('require_failsafes', True, _fixed())
         for name, (_, _, default) in FAILSAFES.items():
             self.declare_parameter(name, default, _fixed())
-        self.declare_parameter('restore_timeout', 2.0, _fixed())
+        self.declare_parameter('restore_timeout', 2.0, _fixed(*_P))
 
         names = list(self.get_parameter('drones').value)
         team = default_team(len(names))
@@ -330,30 +337,13 @@ class MavlinkBridge(Node):
         for parameter in parameters:
             name, value = parameter.name, parameter.value
             problem = None
-            if name in ('link_timeout', 'command_timeout', 'setpoint_timeout', 'reconnect_delay',
-                        'px4_prestream'):
-                if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
-                    problem = 'must be a float > 0 (s)'
-            elif name == 'min_setpoint_rate':
-                if not (isinstance(value, float) and math.isfinite(value) and value >= 2.0):
-                    problem = 'must be a float >= 2.0 (Hz): PX4 leaves OFFBOARD below 2 Hz'
-            # telemetry_rate, state_rate, readiness_grace, takeoff_settle_time,
-            # setpoint_max_age, external_nav_noise (>= 0), command_retries (0..10), system_id
-            # (1..255), component_id (0..255): ranges in their descriptors
-            elif name == 'px4_setpoints':
+            # every number's range is in its descriptor (rclpy checks it first): here the
+            # choices, names, URLs, the arrays' entries and the failsafes' types
+            if name == 'px4_setpoints':
                 if value not in PX4_SETPOINTS:
                     problem = (f'must be one of {", ".join(PX4_SETPOINTS)} (velocity: the '
                                'acceleration with its integral as velocity target, so that '
                                "PX4's velocity loop closes; acceleration: open loop)")
-            elif name in ('takeoff_settle_speed', 'external_nav_max_age', 'restore_timeout',
-                          'origin_retry', 'px4_velocity_leash'):
-                if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
-                    problem = 'must be a float > 0'
-            elif name == 'external_nav_rate':
-                if not (isinstance(value, float) and math.isfinite(value)
-                        and 0.0 < value <= 50.0):
-                    problem = ('must be a float in (0, 50] Hz: EKF3 drops external-nav samples '
-                               'closer than 20 ms')
             elif name == 'external_nav_attitude':
                 if value not in ('vehicle', 'pose'):
                     problem = ("must be 'vehicle' (send the vehicle's own attitude: UWB measures "
@@ -380,9 +370,6 @@ class MavlinkBridge(Node):
             elif name == 'yaws' and value is not None:
                 if not all(math.isfinite(v) for v in value):
                     problem = 'entries must be finite headings (rad, ENU)'
-            elif name in ('io_rate', 'state_publish_rate'):
-                if not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
-                    problem = 'must be a float > 0 (Hz)'
             elif name in ('sysids', 'compids') and value is not None:
                 low = 1 if name == 'sysids' else 0
                 if any(not low <= v <= 255 for v in value):

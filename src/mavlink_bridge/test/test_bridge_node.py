@@ -60,13 +60,21 @@ def test_a_taken_udpin_port_is_refused(ros):
     ({'position_sources': ['gps']}, 'position_sources'),
     ({'origin': [95.0, 8.0, 400.0]}, 'latitude'),
     ({'origin': [47.0, 8.0]}, 'origin'),
-    ({'external_nav_rate': 60.0}, '20 ms'),
+    ({'external_nav_rate': 60.0}, 'external_nav_rate'),
+    ({'io_rate': 0.0}, 'io_rate'),
+    ({'restore_timeout': -2.0}, 'restore_timeout'),
     ({'guid_timeout': float('nan')}, 'guid_timeout'),
     ({'external_nav_attitude': 'compass'}, 'external_nav_attitude'),
 ])
 def test_bad_values_are_refused(ros, parameters, match):
     with pytest.raises(InvalidParameterValueException, match=match):
         _bridge(ros, **parameters)
+
+
+def test_the_reason_of_a_range_is_in_its_description(ros):
+    rate, leash = _bridge(ros).describe_parameters(['external_nav_rate', 'px4_velocity_leash'])
+    assert '20 ms' in rate.description and rate.floating_point_range[0].to_value == 50.0
+    assert leash.read_only and leash.floating_point_range[0].from_value > 0.0
 
 
 def test_live_changes_are_checked_and_applied(ros):
@@ -80,7 +88,7 @@ def test_live_changes_are_checked_and_applied(ros):
     assert node.links[0].stream.tick == pytest.approx(0.02)          # the 50 Hz I/O timer
     assert node.links[0].config.readiness_grace == 4.0
     refused = node.set_parameters([Parameter('min_setpoint_rate', value=1.5)])[0]
-    assert not refused.successful and '2 Hz' in refused.reason
+    assert not refused.successful and 'Min: 2.0' in refused.reason
     assert not node.set_parameters([Parameter('drones', value=['x'])])[0].successful
 
 
