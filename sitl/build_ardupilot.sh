@@ -1,0 +1,45 @@
+#!/bin/bash
+# Build ArduCopter SITL outside the project, per /work/shared/SITL.md
+set -ex
+M=${MIRROR:-/work/.mirror}
+S=${SITL_DIR:-/work/sitl}
+# co <mirror> <dest> <commit>: clone and check out, skipping blobs the snapshot left out
+co() {
+  local r=$1 d=$2 c=$3
+  rm -rf $d
+  git clone -q --no-checkout $M/$r/repo $d
+  ( cd $d
+    git ls-tree -r $c | awk '$2=="blob"{print $3" "$4}' > .git/blobs.txt
+    cut -d' ' -f1 .git/blobs.txt | git cat-file --batch-check | awk '/missing/{print $1}' > .git/missing.txt
+    git config core.sparseCheckout true
+    { echo '/*'; grep -F -f .git/missing.txt .git/blobs.txt | cut -d' ' -f2- | sed 's|^|!/|'; } > .git/info/sparse-checkout
+    echo "$d: $(wc -l < .git/missing.txt) blobs missing"
+    git checkout -q -f $c
+    git log --oneline -1 )
+}
+cd $S
+if [ ! -d ardupilot/.git ]; then
+  co blitzy-public-samples+ardupilot-blitzy ardupilot 2598e9d4b2
+fi
+cd ardupilot
+pin() { git -C ${2:-.} ls-tree HEAD $1 | awk '{print $3}'; }
+co ArduPilot+waf modules/waf $(pin modules/waf)
+co ArduPilot+mavlink modules/mavlink $(pin modules/mavlink)
+co ArduPilot+pymavlink modules/mavlink/pymavlink $(pin pymavlink modules/mavlink)
+co dronecan+DSDL modules/DroneCAN/DSDL $(pin modules/DroneCAN/DSDL)
+co dronecan+libcanard modules/DroneCAN/libcanard $(pin modules/DroneCAN/libcanard)
+co dronecan+dronecan_dsdlc modules/DroneCAN/dronecan_dsdlc $(pin modules/DroneCAN/dronecan_dsdlc)
+co littlefs-project+littlefs modules/littlefs $(pin modules/littlefs)
+co ArduPilot+lwip modules/lwip HEAD
+# gcc 12: unused variable in littlefs
+grep -q "Wno-unused-variable" Tools/ardupilotwaf/littlefs.py || \
+  sed -i "s/'-Wno-shadow'/'-Wno-shadow', '-Wno-unused-variable'/" Tools/ardupilotwaf/littlefs.py
+grep -n "Wno-unused-variable" Tools/ardupilotwaf/littlefs.py
+if [ ! -x $S/venv/bin/python ]; then
+  python3 -m venv $S/venv
+  $S/venv/bin/pip install -q empy==3.3.4 pexpect future pymavlink dronecan
+fi
+export PATH=$S/venv/bin:$PATH
+nice -n 19 ./waf configure --board sitl --no-submodule-update
+nice -n 19 ./waf copter -j2
+ls -la build/sitl/bin/arducopter
