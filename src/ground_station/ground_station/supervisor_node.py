@@ -30,6 +30,8 @@ import time
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 from rcl_interfaces.msg import SetParametersResult
@@ -169,18 +171,26 @@ class Supervisor(Node):
                                  LATCHED)
         self.create_subscription(PlanStatus, topics.PLAN_STATUS, self.on_plan_status,
                                  STATUS_QOS)
+        # The service clients (4 per drone, and the switch) live on a node of their own,
+        # spun by an executor in a thread of its own: in this node's executor they were 200
+        # entities of the wait set it rebuilds at every wake (45 % of this process's CPU at
+        # 50 drones, py-spy), for calls made only by team commands. ``call`` polls their
+        # futures, so no callback of theirs runs in this node's executor.
+        self.clients_node = Node(f'{self.get_name()}_clients', context=self.context,
+                                 start_parameter_services=False)
+        clients = self.clients_node
         self.bridge = {name: {
-            'mode': self.create_client(Trigger, topics.mode_service(name),
-                                       callback_group=self.group),
-            'arm': self.create_client(SetBool, topics.arm_service(name),
-                                      callback_group=self.group),
-            'takeoff': self.create_client(Takeoff, topics.takeoff_service(name),
-                                          callback_group=self.group),
-            'land': self.create_client(Trigger, topics.land_service(name),
-                                       callback_group=self.group),
+            'mode': clients.create_client(Trigger, topics.mode_service(name)),
+            'arm': clients.create_client(SetBool, topics.arm_service(name)),
+            'takeoff': clients.create_client(Takeoff, topics.takeoff_service(name)),
+            'land': clients.create_client(Trigger, topics.land_service(name)),
         } for name in self.names}
-        self.switch_client = self.create_client(SwitchFormation, topics.SWITCH,
-                                                callback_group=self.group)
+        self.switch_client = clients.create_client(SwitchFormation, topics.SWITCH)
+        self.clients_executor = SingleThreadedExecutor(context=self.context)
+        self.clients_executor.add_node(clients)
+        self.clients_thread = threading.Thread(target=self._spin_clients,
+                                               name='supervisor-clients', daemon=True)
+        self.clients_thread.start()
         self.create_service(TeamTakeoff, topics.TAKEOFF, self.on_takeoff,
                             callback_group=self.group)
         self.create_service(TeamCommand, topics.LAND, partial(self.on_command, 'land'),
@@ -619,10 +629,22 @@ class Supervisor(Node):
                         'hold_id': hold.hold_id, 'stamp': hold.stamp, 'reason': hold.reason,
                         'switch_id': hold.switch_id}}
 
+    def _spin_clients(self):
+        """The clients' executor (its own thread) until it is shut down."""
+        try:
+            self.clients_executor.spin()
+        except (ExternalShutdownException, _rclpy.RCLError):
+            pass            # the context shut down (Ctrl-C): the node is going away
+
     def destroy_node(self):
         if self.server is not None:
             self.server.close()
             self.server = None
+        if getattr(self, 'clients_executor', None) is not None:
+            self.clients_executor.shutdown(timeout_sec=2.0)
+            self.clients_thread.join(timeout=2.0)
+            self.clients_node.destroy_node()
+            self.clients_executor = None
         return super().destroy_node()
 
 
