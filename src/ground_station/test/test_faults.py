@@ -393,8 +393,9 @@ def kill_controller_and_restart(team, label, drones, what):
     team.killed = [label]
     killed = team.kill(label)
     hold = hold_after(team, killed, drones)
+    # the first hold names the drones silent at that watchdog tick (the team controller's
+    # statuses are staggered, so the others may fall a tick later): status names them all
     assert 'controller silent' in hold.reason and hold.switch_id >= switch_id
-    assert set(drones) <= set(hold.drones), hold.drones
     rest = at_rest_after(team, killed)
     report(what, kill_to_hold=stamp_seconds(hold.header.stamp) - killed, kill_to_rest=rest)
     code, out, _ = team.formation('status')
