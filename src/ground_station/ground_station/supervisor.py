@@ -329,6 +329,11 @@ class PlanRecord:
     refused: str = ''
 
 
+def _per_second(times, now):
+    """How many of ``times`` (s) fall in the second up to ``now``."""
+    return sum(1 for t in times if now - 1.0 < t <= now)
+
+
 def _age(now, then):
     return math.inf if then is None else max(0.0, now - then)
 
@@ -610,7 +615,7 @@ class Watchdog:
                             if record.tracking_time is not None else
                             f'no controller heard (is rpt_controller_{name} running?)')
         elif config.min_setpoint_rate > 0 and now - self.started >= 1.0:
-            rate = sum(1 for t in record.setpoints if now - 1.0 < t <= now)
+            rate = _per_second(record.setpoints, now)
             if rate < config.min_setpoint_rate:
                 controller_ok = False
                 problems.append(f'setpoints at {rate} Hz, below min_setpoint_rate '
@@ -623,7 +628,7 @@ class Watchdog:
             pose_ok = False
             problems.append('the controller calls its pose stale')
         elif config.min_pose_rate > 0 and now - self.started >= 1.0:
-            rate = sum(1 for t, _ in record.recent if now - 1.0 < t <= now)
+            rate = _per_second((t for t, _ in record.recent), now)
             if rate < config.min_pose_rate:
                 pose_ok = False
                 problems.append(f'poses at {rate} Hz, below min_pose_rate '

@@ -248,26 +248,26 @@ class Supervisor(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     # inputs --------------------------------------------------------------------------------
-    def take_streams(self, now, every=False):
-        """Take the queued per-drone messages due this tick (``every``: all of them) into
-        the watchdog, at their receipt times."""
+    def take_streams(self, now):
+        """Take the queued per-drone messages due this tick into the watchdog, at their
+        receipt times."""
         clock = self.get_clock()
         self.ticks += 1
         with self.lock:
             for period, name, subscription, raw, handler in self.streams:
-                if every or self.ticks % period == 0:
+                if self.ticks % period == 0:
                     for msg, received_ns in ros.take_all(subscription, raw=raw):
                         handler(name, msg, ros.receipt_seconds(clock, received_ns, now))
 
-    def on_tracking(self, name, msg, now=None):
+    def on_tracking(self, name, msg, now):
         report = TrackingReport(msg.state, msg.switch_id, msg.position_error_norm, msg.s_dot,
                                 msg.stale_pose, msg.acting, msg.hold_id, msg.refused_switch_id)
         with self.lock:
-            self.watchdog.on_tracking(name, self.now() if now is None else now, report)
+            self.watchdog.on_tracking(name, now, report)
 
-    def on_setpoint(self, name, msg, now=None):
+    def on_setpoint(self, name, msg, now):
         with self.lock:
-            self.watchdog.on_setpoint(name, self.now() if now is None else now)
+            self.watchdog.on_setpoint(name, now)
 
     def on_pose_data(self, name, data, now):
         """A pose taken serialized: its position read from the CDR bytes."""
@@ -280,17 +280,17 @@ class Supervisor(Node):
         with self.lock:
             self.watchdog.on_pose(name, now, position)
 
-    def on_odom(self, name, msg, now=None):
+    def on_odom(self, name, msg, now):
         with self.lock:
-            self.watchdog.on_odom(name, self.now() if now is None else now)
+            self.watchdog.on_odom(name, now)
 
-    def on_vehicle_state(self, name, msg, now=None):
+    def on_vehicle_state(self, name, msg, now):
         report = VehicleReport(msg.connected, msg.armed, msg.mode, msg.landed_state,
                                msg.accepting_setpoints, msg.ready, msg.not_ready_reason,
                                float(msg.battery_voltage), int(msg.battery_remaining),
                                msg.message)
         with self.lock:
-            self.watchdog.on_vehicle_state(name, self.now() if now is None else now, report)
+            self.watchdog.on_vehicle_state(name, now, report)
 
     def on_goals(self, msg):
         with self.lock:

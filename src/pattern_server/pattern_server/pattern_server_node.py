@@ -267,16 +267,15 @@ class PatternServer(Node):
             for msg, received_ns in ros.take_all(subscription):
                 handler(name, msg, ros.receipt_seconds(clock, received_ns, now))
 
-    def on_vehicle_state(self, name, msg, now=None):
+    def on_vehicle_state(self, name, msg, now):
         if msg.landed_state == VehicleState.LANDED_STATE_ON_GROUND:
             # landed: the plan that left it somewhere is over
             self.formation.pop(name, None)
         landed = _LANDED.get(msg.landed_state, 'landed state unknown')
         detail = (f'mode {msg.mode or "?"}, {"armed" if msg.armed else "disarmed"}, {landed}')
-        self.vehicles[name] = (self.now() if now is None else now, msg.connected,
-                               msg.accepting_setpoints, detail)
+        self.vehicles[name] = (now, msg.connected, msg.accepting_setpoints, detail)
 
-    def on_pose_data(self, name, data, now=None):
+    def on_pose_data(self, name, data, now):
         """A pose taken serialized (CDR bytes): frame and position read with formation_core.cdr."""
         try:
             _, _, frame_id, position = cdr.read_pose_stamped(data)
@@ -286,7 +285,7 @@ class PatternServer(Node):
             return
         self.on_position(name, position, frame_id, now)
 
-    def on_position(self, name, position, frame_id, now=None):
+    def on_position(self, name, position, frame_id, now):
         """A drone's UWB position (m, world ENU) in frame ``frame_id``, received at ``now``."""
         if not all(math.isfinite(c) for c in position):
             self.get_logger().warning(f'{name}: ignoring a pose with NaN or infinite position',
@@ -297,7 +296,6 @@ class PatternServer(Node):
                 f'{name}: ignoring a pose in frame {frame_id!r} (expected '
                 f'{topics.WORLD_FRAME!r})', throttle_duration_sec=5.0)
             return
-        now = self.now() if now is None else now
         self.poses[name] = (now, position)
         recent = self.recent[name]
         recent.append((now, position))
