@@ -112,6 +112,47 @@ class ShowResult:
     refused: bool = False   # the pre-flight check refused the flight: nothing took off
 
 
+class InterruptWatch:
+    """A context that notes every SIGINT (``interrupted``) and still raises
+    ``KeyboardInterrupt`` for it, as Python's own handler does.
+
+    Installed only in the main thread and only over Python's default handler or an ignored
+    SIGINT (a show started in the background of a non-interactive shell: Ctrl-C is taken
+    here, and the children, started with the default action, still stop on SIGINT);
+    elsewhere it notes nothing. The previous handler is restored on exit.
+    """
+
+    def __init__(self):
+        self.interrupted = False
+        self.previous = None
+
+    def on_sigint(self, signum, frame):
+        """Note the interrupt, then raise ``KeyboardInterrupt``.
+
+        Parameters
+        ----------
+        signum : int
+            The signal, SIGINT.
+        frame : frame or None
+            The interrupted frame.
+        """
+        self.interrupted = True
+        signal.default_int_handler(signum, frame)
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) in (signal.default_int_handler,
+                                                        signal.SIG_IGN):
+            self.previous = signal.signal(signal.SIGINT, self.on_sigint)
+        return self
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            self.previous = None
+        return False
+
+
 def _timestamp():
     return datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
 
@@ -524,15 +565,15 @@ class Show:
         self.say(f'{self.name}: team landed and disarmed')
 
     # the whole show ----------------------------------------------------------------------
-    def run(self):
-        """Run the show: start the nodes, take off, switch through ``sequence``, land, report.
+    def fly_show(self, result):
+        """Start the nodes, take off, switch through ``sequence`` and land, noting each step
+        and a :class:`ShowError` in ``result``; the nodes are stopped whatever happens.
 
-        Returns the :class:`ShowResult`; a :class:`ShowError` on the way ends the run early
-        (in ``error``). The nodes are stopped whatever happens; the report is written
-        unless the pre-flight check refused the flight.
+        Parameters
+        ----------
+        result : ShowResult
+            Filled in place.
         """
-        from ground_station.report import make_report
-        result = ShowResult(self.run_dir, self.run_dir / 'flight')
         try:
             self.start_processes()
             self.connect()
@@ -549,6 +590,27 @@ class Show:
                 self.close_ros()
             finally:   # whatever happened above (Ctrl-C included), no node outlives the show
                 self.stop_processes()
+
+    def run(self):
+        """Run the show: start the nodes, take off, switch through ``sequence``, land, report.
+
+        Returns the :class:`ShowResult`; a :class:`ShowError` on the way ends the run early
+        (in ``error``). The nodes are stopped whatever happens; the report is written
+        unless the pre-flight check refused the flight.
+        """
+        from ground_station.report import make_report
+        result = ShowResult(self.run_dir, self.run_dir / 'flight')
+        watch = InterruptWatch()
+        with watch:
+            try:
+                self.fly_show(result)
+            except RuntimeError as error:
+                if not watch.interrupted or isinstance(error, ShowError):
+                    raise
+                # Ctrl-C inside rclpy's C++ code (a take, a wait) can surface as its
+                # RuntimeError ("Unable to convert call argument ...") instead of
+                # KeyboardInterrupt
+                raise KeyboardInterrupt from error
         if result.refused:
             return result   # nothing flew: no report
         link = self.run_dir / 'flight.mcap'
