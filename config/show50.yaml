@@ -59,11 +59,22 @@ limits: {v_h: 1.0, a_h: 1.0, v_v: 0.5, a_v: 0.5}
 room: {x: [0.0, 30.0], y: [0.0, 30.0], z: [0.0, 10.0]}
 controller: team
 parameters:
+  flight_sim:
+    # 50 tags share one UWB system: each gets 25 fixes a second (a real TDMA system's share
+    # for 50 tags is of that order, not the 50 Hz of a single tag); the ground truth, only
+    # recorded for the report, likewise. Physics (with the MAVLink input and telemetry) at
+    # 50 Hz, the controllers' rate. At the six-drone rates (50 / 50 / 100 Hz) the show's
+    # processes need more than this machine's 2 cores (src/ground_station/README.md, "The
+    # 50-drone show")
+    uwb_rate: 25.0
+    ground_truth_rate: 25.0
+    physics_rate: 50.0
   supervisor:
-    # the simulated UWB runs at 50 Hz (0.2 s dropouts leave 40 a second): below 30 the machine
+    # the simulated UWB runs at 25 Hz (0.2 s dropouts leave 20 a second): below 15 the machine
     # cannot keep the team's rates, and the team must not take off, switch or fly on (on 2
-    # shared cores the 50-drone show starved to 23 Hz and came to a conflict in hover)
-    min_pose_rate: 30.0
+    # shared cores the 50-drone show starved to 23 Hz of its then 50 and came to a conflict
+    # in hover)
+    min_pose_rate: 15.0
     # the controllers publish setpoints at 50 Hz: below 30 they fall behind, likewise
     min_setpoint_rate: 30.0
   rpt_controller:
@@ -73,6 +84,10 @@ parameters:
     # (src/rpt_controller/README.md)
     executor: events
 show:
+  # the live view (markers for RViz2 / Foxglove) is not started: at 50 drones it takes the
+  # 5000 poses and ground-truth states a second too, a share of the 2 cores the flight needs;
+  # run `scripts/markers config/show50.yaml` by hand (or on another host) to watch
+  skip: [markers]
   # filled shapes of outer radius 3.5 x 3.5 = 12.25 m: 50 drones keep 2.1 m or more apart in
   # each (1.8 m planned). The grid of homes fits inside the first circle, so the first switch
   # only spreads the team out (a smaller circle makes ORCA crowd the middle and stall).

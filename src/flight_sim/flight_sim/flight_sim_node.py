@@ -14,7 +14,7 @@ import math
 import time
 
 from formation_core import mavlink as mav
-from formation_core import ros, topics
+from formation_core import cdr, ros, topics
 from formation_core.flatness import ActuatorLimits, GRAVITY
 from formation_core.ned import quaternion_from_euler, rotation_from_euler
 from formation_core.team import check_drone_names
@@ -164,7 +164,7 @@ class FlightSim(Node):
                         dropout_duration=value('uwb_dropout_duration'),
                         outlier_rate=value('uwb_outlier_rate'),
                         outlier_magnitude=value('uwb_outlier_magnitude'))
-        self.state_stamp = self.get_clock().now().to_msg()
+        self.state_stamp = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
         self.sim = TeamSimulator(names, urls, sysids, homes.reshape(n, 3), time.monotonic(),
                                  autopilot=autopilot, dynamics=dynamics,
                                  telemetry_rate=value('telemetry_rate'),
@@ -180,11 +180,11 @@ class FlightSim(Node):
         self.truth_publishers = [
             self.create_publisher(Odometry, topics.ground_truth(d), POSE_QOS,
                                   event_callbacks=quiet) for d in names]
-        # one message per drone and topic, filled in place at each publish (rclpy serializes
-        # on publish): building 100 messages 50 times a second was most of the publishing
-        # cost of a 50-drone team
-        self.uwb_messages = [self._pose_message() for _ in names]
-        self.truth_messages = [self._odometry_message(d) for d in names]
+        # the messages are published serialized (formation_core.cdr): a third of the CPU of
+        # filling and serializing message objects, for the 2 x 50 a tick of a 50-drone team
+        self.uwb_writer = cdr.PoseStampedWriter(topics.WORLD_FRAME)
+        self.truth_writers = [cdr.OdometryWriter(topics.WORLD_FRAME, f'{d}/base_link')
+                              for d in names]
         self.physics_timer = self.create_timer(1.0 / value('physics_rate'), self._step)
         self.uwb_timer = self.create_timer(1.0 / value('uwb_rate'), self._publish_uwb)
         self.truth_timer = self.create_timer(1.0 / value('ground_truth_rate'),
@@ -240,54 +240,30 @@ class FlightSim(Node):
         # the publishers below stamp the state with the ROS time of this step, not their own:
         # under load they run late and out of step with physics, and differentiated
         # velocities would spike
-        self.state_stamp = self.get_clock().now().to_msg()
+        self.state_stamp = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
         self.sim.step(time.monotonic())
 
-    @staticmethod
-    def _pose_message():
-        msg = PoseStamped()
-        msg.header.frame_id = topics.WORLD_FRAME
-        msg.pose.orientation.w = 1.0
-        return msg
-
-    @staticmethod
-    def _odometry_message(drone):
-        msg = Odometry()
-        msg.header.frame_id = topics.WORLD_FRAME
-        msg.child_frame_id = f'{drone}/base_link'
-        return msg
-
     def _publish_uwb(self):
-        stamp = self.state_stamp
+        sec, nanosec = self.state_stamp
         measured, valid, _ = self.uwb.measure(self.sim.position, self.sim.time)
-        rows = np.asarray(measured, dtype=float).tolist()
-        for i, publisher in enumerate(self.uwb_publishers):
-            if not valid[i]:
-                continue
-            msg = self.uwb_messages[i]
-            msg.header.stamp = stamp
-            p = msg.pose.position
-            p.x, p.y, p.z = rows[i]
-            publisher.publish(msg)
+        message = self.uwb_writer.message
+        for publisher, fix, ok in zip(self.uwb_publishers,
+                                      np.asarray(measured, dtype=float).tolist(),
+                                      valid.tolist()):
+            if ok:
+                publisher.publish(message(sec, nanosec, fix))
 
     def _publish_truth(self):
-        stamp = self.state_stamp
+        sec, nanosec = self.state_stamp
         sim = self.sim
         positions = np.asarray(sim.position, dtype=float).tolist()
         rates = np.asarray(sim.rates, dtype=float).tolist()
         for i, publisher in enumerate(self.truth_publishers):
-            msg = self.truth_messages[i]
-            msg.header.stamp = stamp
-            p = msg.pose.pose.position
-            p.x, p.y, p.z = positions[i]
-            q = msg.pose.pose.orientation
-            q.x, q.y, q.z, q.w = quaternion_from_euler(*sim.attitude[i]).tolist()
+            attitude = sim.attitude[i]
             # nav_msgs/Odometry: the twist is in child_frame_id (the FLU body)
-            v = msg.twist.twist.linear
-            v.x, v.y, v.z = (rotation_from_euler(*sim.attitude[i]).T @ sim.velocity[i]).tolist()
-            w = msg.twist.twist.angular
-            w.x, w.y, w.z = rates[i]
-            publisher.publish(msg)
+            publisher.publish(self.truth_writers[i].message(
+                sec, nanosec, positions[i], quaternion_from_euler(*attitude).tolist(),
+                (rotation_from_euler(*attitude).T @ sim.velocity[i]).tolist(), rates[i]))
 
     def destroy_node(self):
         if hasattr(self, 'sim'):

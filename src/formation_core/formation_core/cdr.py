@@ -191,7 +191,8 @@ def _stamp_bytes(sec, nanosec):
 
 
 def pose_stamped(sec, nanosec, frame_id, position, orientation=(0.0, 0.0, 0.0, 1.0)):
-    """A geometry_msgs/PoseStamped serialized (little-endian CDR); for tests and benchmarks.
+    """A geometry_msgs/PoseStamped serialized (little-endian CDR); for tests and benchmarks
+    (a publisher of many uses :class:`PoseStampedWriter`).
 
     Parameters
     ----------
@@ -206,10 +207,42 @@ def pose_stamped(sec, nanosec, frame_id, position, orientation=(0.0, 0.0, 0.0, 1
     -------
     bytes
     """
-    frame, offset = string_field(8, frame_id)
-    body, _ = _fields(offset, 'ddddddd')
-    return (CDR_LE + _stamp_bytes(sec, nanosec) + frame
-            + struct.pack('<' + body, *position, *orientation))
+    return PoseStampedWriter(frame_id).message(sec, nanosec, position, orientation)
+
+
+class PoseStampedWriter:
+    """geometry_msgs/PoseStamped messages of one frame id, serialized.
+
+    Parameters
+    ----------
+    frame_id : str
+        ``header.frame_id`` of every message.
+    """
+
+    def __init__(self, frame_id):
+        self.frame_id = frame_id
+        self._frame, offset = string_field(8, frame_id)
+        body, _ = _fields(offset, 'ddddddd')
+        self._body = struct.Struct('<' + body)
+
+    def message(self, sec, nanosec, position, orientation=(0.0, 0.0, 0.0, 1.0)):
+        """One message, serialized.
+
+        Parameters
+        ----------
+        sec, nanosec : int
+            ``header.stamp``.
+        position : sequence of 3 float
+            ``pose.position``, m.
+        orientation : sequence of 4 float
+            ``pose.orientation``, quaternion x, y, z, w.
+
+        Returns
+        -------
+        bytes
+        """
+        return (CDR_LE + _stamp_bytes(sec, nanosec) + self._frame
+                + self._body.pack(*position, *orientation))
 
 
 class AccelStampedWriter:

@@ -32,6 +32,7 @@ Format (every section but ``drones`` is optional and takes the DESIGN.md default
       domain_id: 7                # ROS_DOMAIN_ID, 0..232
     show:                         # optional: what `formation show` / `fly` fly by default
       sequence: [circle, 'rectangle:scale=1.2']   # steps NAME[:key=value,...]
+      skip: [markers]             # nodes it does not start (as its --skip)
 
 ``vehicle.safety_margin`` is the paper's "safety threshold": planners work with the radius
 extended by it (:attr:`Team.planning_vehicle`), so tracking errors of up to about that much per
@@ -190,6 +191,9 @@ class Team:
         How the nodes find each other over DDS.
     sequence : tuple of str or None
         The show's default steps (``show.sequence``), or None.
+    show_skip : tuple of str
+        Nodes (or ``<node>_<drone>`` labels) ``formation show`` / ``fly`` do not start
+        (``show.skip``), as with their ``--skip``.
     """
 
     drones: tuple
@@ -203,6 +207,7 @@ class Team:
     controller: str = 'per_drone'   # one of CONTROLLERS
     network: Network = Network()
     sequence: tuple = None   # the show's default steps (``show.sequence``), or None
+    show_skip: tuple = ()   # nodes the show does not start (``show.skip``)
 
     @property
     def planning_vehicle(self):
@@ -328,17 +333,26 @@ def _network(data, where):
 
 
 def _show(data, where):
-    """``show``: ``{sequence: [STEP, ...]}`` (the steps' syntax is checked by the show)."""
+    """``show``: ``{sequence: [STEP, ...], skip: [NODE, ...]}`` (the steps' syntax and the
+    node names are checked by the show). Returns ``(sequence or None, skip)``."""
     data = _mapping(data, where)
-    unknown = sorted(set(data) - {'sequence'})
+    unknown = sorted(set(data) - {'sequence', 'skip'})
     if unknown:
-        raise TeamConfigError(f'{where}: unknown field(s) {", ".join(unknown)} (known: sequence)')
-    steps = data.get('sequence')
-    if not isinstance(steps, list) or not steps \
-            or not all(isinstance(step, str) and step.strip() for step in steps):
-        raise TeamConfigError(f'{where}.sequence: expected a non-empty list of steps '
-                              f'(NAME[:key=value,...]), got {steps!r}')
-    return tuple(step.strip() for step in steps)
+        raise TeamConfigError(f'{where}: unknown field(s) {", ".join(unknown)} '
+                              '(known: sequence, skip)')
+    sequence = None
+    if 'sequence' in data:
+        steps = data['sequence']
+        if not isinstance(steps, list) or not steps \
+                or not all(isinstance(step, str) and step.strip() for step in steps):
+            raise TeamConfigError(f'{where}.sequence: expected a non-empty list of steps '
+                                  f'(NAME[:key=value,...]), got {steps!r}')
+        sequence = tuple(step.strip() for step in steps)
+    skip = data.get('skip', [])
+    if not isinstance(skip, list) \
+            or not all(isinstance(node, str) and node.strip() for node in skip):
+        raise TeamConfigError(f'{where}.skip: expected a list of node names, got {skip!r}')
+    return sequence, tuple(node.strip() for node in skip)
 
 
 def _drones(data, where, room, real=False):
@@ -451,10 +465,11 @@ def parse_team(data, source='team config'):
                               f'got {controller!r}')
     network = _network(data['network'], f'{source}: network') \
         if data.get('network') is not None else Network()
-    sequence = _show(data['show'], f'{source}: show') if data.get('show') is not None else None
+    sequence, show_skip = _show(data['show'], f'{source}: show') \
+        if data.get('show') is not None else (None, ())
     drones = _drones(data['drones'], f'{source}: drones', room, real)
     team = Team(drones, vehicle, limits, room, dict(parameters), margin, real, origin,
-                controller, network, sequence)
+                controller, network, sequence, show_skip)
     check_layout(team, source)
     return team
 

@@ -219,13 +219,14 @@ class Show:
         self.processes = None
         self.ros = None
         self.viewers_gone = set()
-        self.skip = set(skip)
         every = {name for pair in self.nodes() for name in (pair[0], self.label(*pair))}
-        unknown = sorted(self.skip - every)
-        if unknown:
-            raise ShowError(f'--skip: {", ".join(unknown)} is not a node of this '
-                            f'{self.name} (its nodes: '
-                            f'{", ".join(self.label(*pair) for pair in self.nodes())})')
+        for given, where in ((skip, '--skip'), (self.team.show_skip, 'show.skip')):
+            unknown = sorted(set(given) - every)
+            if unknown:
+                raise ShowError(f'{where}: {", ".join(unknown)} is not a node of this '
+                                f'{self.name} (its nodes: '
+                                f'{", ".join(self.label(*pair) for pair in self.nodes())})')
+        self.skip = set(skip) | set(self.team.show_skip)
 
     # processes -------------------------------------------------------------------------
     @staticmethod
@@ -312,7 +313,14 @@ class Show:
         self.bag = self.run_dir / 'flight'
         nodes = [(node, drone) for node, drone in self.nodes()
                  if node not in self.skip and self.label(node, drone) not in self.skip]
-        left = [self.label(*pair) for pair in self.nodes() if pair not in nodes]
+        configured = set(self.team.show_skip)
+        left = [pair for pair in self.nodes() if pair not in nodes]
+        by_config = [self.label(*pair) for pair in left
+                     if pair[0] in configured or self.label(*pair) in configured]
+        if by_config:
+            self.say(f'{self.name}: not starting {", ".join(by_config)} (show.skip in the '
+                     'config)')
+        left = [self.label(*pair) for pair in left if self.label(*pair) not in by_config]
         if left:
             self.say(f'{self.name}: not starting {", ".join(left)} (--skip: started on '
                      'another host with their run scripts)')
@@ -396,24 +404,30 @@ class Show:
         from formation_msgs.msg import TeamHealth, TrajectorySet, VehicleState
         from formation_testing.harness import RosHarness
         from nav_msgs.msg import Odometry
-        from formation_core.ros import LATCHED
+        from formation_core.ros import LATCHED, TakenInTimer
         from rclpy.event_handler import SubscriptionEventCallbacks
-        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.qos import qos_profile_sensor_data, QoSProfile
         self.ros = RosHarness()
         self.states, self.truth = {}, {}
         # no QoS event handlers: one waitable less per subscription in every executor wake
         # (two per drone here), as the supervisor
         quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
+        # the autopilot's own telemetry (10 Hz) is enough to see the takeoff height, and far
+        # lighter than the simulator's 50 Hz ground truth; only its latest sample counts, so
+        # the middleware keeps one per drone and the show takes it when it looks at the height
+        # (never in the executor: 500 messages a second at 50 drones)
+        latest = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability,
+                            durability=qos_profile_sensor_data.durability)
+        taken = TakenInTimer()
+        self.odometry = {}
         for name in self.team.names:
             self.ros.helper.create_subscription(
                 VehicleState, topics.mavlink_state(name),
                 lambda m, d=name: self.states.__setitem__(d, m), 10, event_callbacks=quiet)
-            # the autopilot's own telemetry (10 Hz) is enough to see the takeoff height, and
-            # far lighter than the simulator's 50 Hz ground truth
-            self.ros.helper.create_subscription(
+            self.odometry[name] = self.ros.helper.create_subscription(
                 Odometry, topics.mavlink_odom(name),
-                lambda m, d=name: self.truth.__setitem__(d, m), qos_profile_sensor_data,
-                event_callbacks=quiet)
+                lambda m, d=name: self.truth.__setitem__(d, m), latest,
+                event_callbacks=quiet, callback_group=taken)
         self.trajectories = self.ros.collect(TrajectorySet, topics.TRAJECTORIES, LATCHED)
         self.health = self.ros.collect(TeamHealth, topics.HEALTH, LATCHED)
 
@@ -461,8 +475,16 @@ class Show:
         return all(name in self.states and test(self.states[name], name)
                    for name in self.team.names)
 
+    def _latest_odometry(self, name):
+        """Drone ``name``'s latest autopilot Odometry (taken now), or None before the first."""
+        from formation_core.ros import take_all
+        taken = take_all(self.odometry[name])
+        if taken:
+            self.truth[name] = taken[-1][0]
+        return self.truth.get(name)
+
     def _height(self, name):
-        odom = self.truth.get(name)
+        odom = self._latest_odometry(name)
         return math.nan if odom is None else odom.pose.pose.position.z - self.ground[name]
 
     def _ground(self):
@@ -698,11 +720,12 @@ class Fly(Show):
     def _ground(self):
         """Each drone's ground height, m: where its autopilot reads it before takeoff (a real
         vehicle's local frame need not put its home where the config does)."""
-        missing = [name for name in self.team.names if name not in self.truth]
+        latest = {name: self._latest_odometry(name) for name in self.team.names}
+        missing = [name for name, odom in latest.items() if odom is None]
         if missing:
             raise ShowError(f'no position from the autopilot of {", ".join(missing)} '
                             f'({topics.mavlink_odom(missing[0])}) to take off from')
-        return {name: self.truth[name].pose.pose.position.z for name in self.team.names}
+        return {name: odom.pose.pose.position.z for name, odom in latest.items()}
 
     def problems(self):
         """The pre-flight problems of the team now (empty: it may take off)."""

@@ -90,3 +90,19 @@ def test_the_config_sequence_is_the_default_and_an_option_overrides_it(tmp_path)
     from ground_station.cli import CommandError
     with pytest.raises(CommandError, match='sclae'):   # as a --sequence typo, before flying
         Show(_config(tmp_path, show={'sequence': ['circle:sclae=2']}), tmp_path / 'runs')
+
+
+def test_the_config_show_skip_leaves_nodes_out(tmp_path):
+    show = Show(_config(tmp_path, show={'skip': ['markers']}), tmp_path / 'runs',
+                skip=['rpt_controller_drone_1'])
+    assert show.skip == {'markers', 'rpt_controller_drone_1'}
+    assert show.sequence == list(show.default_sequence)   # no sequence given: the default
+    with pytest.raises(ShowError, match=r'show.skip: viewer is not a node of this show'):
+        Show(_config(tmp_path, show={'skip': ['viewer']}), tmp_path / 'runs')
+    from formation_core.team import TeamConfigError
+    for bad in ('markers', [''], [3]):
+        with pytest.raises(TeamConfigError, match=r'show.skip: expected a list of node names'):
+            _team(show={'skip': bad})
+    with pytest.raises(TeamConfigError, match=r'show: unknown field\(s\) skp '
+                       r'\(known: sequence, skip\)'):
+        _team(show={'skp': ['markers']})
