@@ -803,11 +803,54 @@ def _plot_motion(flight, analysis, name, directory):
     return _save(figure, directory / f'motion_{name}.png')
 
 
+#: Teams up to this size get per-drone figures for every drone by default; a larger team for
+#: this many drones (:func:`figure_drones`): two figures take about a second per drone.
+FIGURE_DRONES = 12
+
+
+def figure_drones(flight, analysis, most=FIGURE_DRONES):
+    """The drones that get their own figures by default, in team order.
+
+    Every drone of a team of at most ``most``. Of a larger team: every drone of a conflict or
+    a limit violation (references, setpoints), then the drones of the largest tracking errors,
+    up to ``most`` in all (more when more are in a conflict or violation).
+
+    Parameters
+    ----------
+    flight : ground_station.flight.Flight
+        The recorded flight.
+    analysis : Analysis
+        Its figures (:func:`analyze`).
+    most : int
+        How many drones get figures (at least), > 0.
+    """
+    if most < 1:
+        raise ValueError(f'most must be at least 1, got {most}')
+    names = list(flight.names)
+    if len(names) <= most:
+        return names
+    flagged = {name for episode in analysis.conflicts for name in episode.who.split('-')}
+    flagged |= {episode.who for episode in analysis.violations}
+    flagged &= set(names)
+
+    def worst(name):
+        errors = analysis.errors.get(name)
+        if errors is None or not len(errors):
+            return -math.inf
+        norms = np.linalg.norm(np.asarray(errors, dtype=float), axis=-1)
+        return float(np.nanmax(norms)) if np.isfinite(norms).any() else -math.inf
+
+    ranked = sorted((name for name in names if name not in flagged), key=worst, reverse=True)
+    chosen = flagged | set(ranked[:max(0, most - len(flagged))])
+    return [name for name in names if name in chosen]
+
+
 def write_figures(flight, analysis, directory, drones=None):
     """Write the PNGs into ``directory`` and return their paths.
 
     ``trajectories.png`` and ``separation.png`` for the team; ``tracking_<drone>.png`` and
-    ``motion_<drone>.png`` for each of ``drones`` (default: all) that has actual positions.
+    ``motion_<drone>.png`` for each of ``drones`` (default: :func:`figure_drones`, every
+    drone of a team of up to :data:`FIGURE_DRONES`) that has actual positions.
 
     Parameters
     ----------
@@ -817,13 +860,17 @@ def write_figures(flight, analysis, directory, drones=None):
         Its figures (:func:`analyze`).
     directory : str or os.PathLike
         Where the PNGs go (created if needed).
-    drones : sequence of str, optional
+    drones : sequence of str or 'all', optional
         Drones that get their own figures; ``ValueError`` for one not in the bag.
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     files = [_plot_trajectories(flight, directory), _plot_separation(analysis, directory)]
-    for name in drones if drones is not None else flight.names:
+    if drones is None:
+        drones = figure_drones(flight, analysis)
+    elif isinstance(drones, str) and drones == 'all':
+        drones = flight.names
+    for name in drones:
         if name not in flight.drones:
             raise ValueError(f'no drone {name} in the bag (drones: {", ".join(flight.names)})')
         if flight.drones[name].position is not None:
@@ -844,8 +891,8 @@ def make_report(bag, directory, drones=None, **options):
         The bag, or one already open (then it is not closed here).
     directory : str or os.PathLike
         Where the report goes.
-    drones : sequence of str, optional
-        Drones that get their own figures (default: all).
+    drones : sequence of str or 'all', optional
+        Drones that get their own figures (default: :func:`figure_drones`).
     **options
         Keyword arguments of :func:`analyze` (vehicle, limits, tolerance, airborne height).
     """

@@ -276,3 +276,24 @@ def test_separation_in_blocks_equals_instant_by_instant(monkeypatch):
         expected = min_horizontal_separation(positions[k, flying], whole.half_height) \
             if len(flying) >= 2 else np.inf
         assert whole.min_separation_curve[k] == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_large_team_gets_figures_for_its_flagged_and_worst_drones():
+    from ground_station.report import Analysis, Episode, figure_drones
+    names = [f'd{i}' for i in range(20)]
+    flight = SimpleNamespace(names=names)
+    analysis = Analysis(0.75, 1.0, 'options', Limits(), 0.1, 0.1)
+    analysis.errors = {name: np.full((5, 3), 0.01 * i) for i, name in enumerate(names)}
+    analysis.errors['d3'] = np.array([[np.nan] * 3, [0.0, 0.0, 5.0]])   # one bad sample
+    analysis.errors['d4'] = np.full((2, 3), np.nan)                     # never referenced
+    analysis.conflicts = [Episode('separation', 'd0-d1', 'separation', 1.0, 2.0, 1.2, 1.5,
+                                  1.5)]
+    analysis.violations = [Episode('horizontal speed', 'd2', 'setpoint', 1.0, 2.0, 2.5, 2.0,
+                                   1.5)]
+    chosen = figure_drones(flight, analysis, most=6)
+    # the flagged three, then the worst errors: d3 (5 m), d19, d18
+    assert chosen == ['d0', 'd1', 'd2', 'd3', 'd18', 'd19']
+    assert figure_drones(flight, analysis, most=2) == ['d0', 'd1', 'd2']   # flagged: all
+    assert figure_drones(flight, analysis, most=20) == names               # small enough
+    with pytest.raises(ValueError, match='most must be at least 1, got 0'):
+        figure_drones(flight, analysis, most=0)

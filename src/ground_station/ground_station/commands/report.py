@@ -34,7 +34,9 @@ def add_arguments(parser):
     parser.add_argument('--airborne-height', type=float, default=0.1,
                         help='drones at or below this height (m) count as landed (default 0.1)')
     parser.add_argument('--drones', nargs='+', metavar='NAME', default=None,
-                        help='per-drone figures only for these drones (default: all)')
+                        help='per-drone figures only for these drones, or `all` (default: '
+                        'every drone of a team of up to 12; of a larger one, those of a '
+                        'conflict or violation and the worst-tracking ones, 12 in all)')
 
 
 def run(args):
@@ -62,7 +64,8 @@ def run(args):
     with open_bag(args.bag) as bag:
         for warning in bag.warnings:
             print(f'formation report: warning: {warning}', file=sys.stderr, flush=True)
-        _, _, files = make_report(bag, args.output, drones=args.drones, radius=radius,
+        drones = 'all' if args.drones == ['all'] else args.drones
+        _, _, files = make_report(bag, args.output, drones=drones, radius=radius,
                                   half_height=half_height, limits=limits,
                                   tolerance=args.tolerance,
                                   airborne_height=args.airborne_height)
