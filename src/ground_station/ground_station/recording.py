@@ -7,15 +7,20 @@ received so far to the file, so a recorder killed with SIGKILL loses only what c
 last flush.
 """
 
+from collections import defaultdict
 from dataclasses import dataclass
+from io import BytesIO
+from itertools import chain
 from pathlib import Path
 import re
 import struct
+from types import MethodType
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, \
     QosTime
 from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk, write_record, write_string, \
+    write_uint16, write_uint32, write_uint64
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 
 from formation_core import topics
@@ -212,6 +217,8 @@ def _flush_storage(storage):
 _MCAP_MESSAGE = struct.Struct('<BQHIQQ')
 #: Bytes of an MCAP Message record's body before the payload.
 _MCAP_MESSAGE_HEAD = _MCAP_MESSAGE.size - 9
+#: An MCAP MessageIndex record's opcode, length, channel id and the bytes of its entries.
+_MCAP_INDEX = struct.Struct('<BQHI')
 #: rosbags' in-memory chunk is written out past this size (``McapWriter.write``).
 _MCAP_CHUNK_SIZE = 2**20
 
@@ -221,32 +228,36 @@ def _write_mcap(writer, connection, rows):
 
     What rosbags 0.11.9 ``Writer.write`` and ``McapWriter.write`` do for each message (the
     counts and time bounds, the chunk's message index, the Message record, the chunk closed
-    past 1 MiB), with one ``struct`` pack per message instead of a dozen calls: the bag's
-    bytes are the same (tested). Not for per-message compression (the recorder uses none).
+    past 1 MiB), with one ``struct`` pack per message and one file write per batch instead of
+    a dozen calls per message: the bag's bytes are the same (tested). Not for per-message
+    compression (the recorder uses none). ``t`` must be an ``int`` (ns).
     """
     storage = writer.storage
     chunk, cid = storage.chunk, connection.id
     index, bio, pack = chunk.msgs[cid], chunk.bio, _MCAP_MESSAGE.pack
-    low = high = None
+    append, parts = index.append, []
+    extend = parts.extend
+    position = bio.tell()
+    low = high = rows[0][1]
     for count, (data, timestamp) in enumerate(rows, 1):
-        if low is None:
-            low = high = timestamp
-        elif timestamp < low:
+        if timestamp < low:
             low = timestamp
         elif timestamp > high:
             high = timestamp
-        index.append((timestamp, bio.tell()))
-        bio.write(pack(0x05, _MCAP_MESSAGE_HEAD + len(data), cid, 0, timestamp, timestamp))
-        bio.write(data)
-        if bio.tell() > _MCAP_CHUNK_SIZE:
+        append((timestamp, position))
+        size = len(data)
+        extend((pack(0x05, _MCAP_MESSAGE_HEAD + size, cid, 0, timestamp, timestamp), data))
+        position += _MCAP_MESSAGE.size + size
+        if position > _MCAP_CHUNK_SIZE:
+            bio.write(b''.join(parts))
             _bounds(writer, storage, chunk, low, high, cid, count)
             storage.close_chunk()
             rows = rows[count:]
             if rows:
                 _write_mcap(writer, connection, rows)
             return
-    if low is not None:
-        _bounds(writer, storage, chunk, low, high, cid, len(rows))
+    bio.write(b''.join(parts))
+    _bounds(writer, storage, chunk, low, high, cid, len(rows))
 
 
 def _bounds(writer, storage, chunk, low, high, cid, count):
@@ -260,9 +271,54 @@ def _bounds(writer, storage, chunk, low, high, cid, count):
     chunk.message_end_time = max(chunk.message_end_time, high)
 
 
+def _close_mcap_chunk(storage):
+    """rosbags 0.11.9 ``McapWriter.close_chunk``, with each message index packed at once.
+
+    rosbags writes two 8-byte integers per message with a call each (the chunk's message
+    indexes, one per channel): at 100 drones that is most of the chunk's cost. The same
+    bytes (tested); bound to the writer's storage by :class:`BagWriter`, so rosbags' own
+    writes and its close use it too.
+    """
+    chunk, bio = storage.chunk, storage.bio
+    rec = BytesIO()
+    write_uint64(rec, chunk.message_start_time)
+    write_uint64(rec, chunk.message_end_time)
+    write_uint64(rec, chunk.bio.tell())
+    write_uint32(rec, 0)
+    compressed = storage.compressor(chunk.bio.getvalue())
+    write_string(rec, storage.compression)
+    write_uint64(rec, len(compressed))
+    rec.write(compressed)
+    chunk_start = bio.tell()
+    write_record(bio, 0x06, rec)
+    chunk_end = bio.tell()
+    offsets = []
+    for cid, msgs in chunk.msgs.items():
+        offsets.append((cid, bio.tell()))
+        entries = 16 * len(msgs)
+        bio.write(_MCAP_INDEX.pack(0x07, 6 + entries, cid, entries))
+        bio.write(struct.pack(f'<{2 * len(msgs)}Q', *chain.from_iterable(msgs)))
+    rec = BytesIO()
+    write_uint64(rec, chunk.message_start_time)
+    write_uint64(rec, chunk.message_end_time)
+    write_uint64(rec, chunk_start)
+    write_uint64(rec, chunk_end - chunk_start)
+    write_uint32(rec, len(offsets) * 10)
+    for cid, offset in offsets:
+        write_uint16(rec, cid)
+        write_uint64(rec, offset)
+    write_uint64(rec, bio.tell() - chunk_end)
+    write_string(rec, storage.compression)
+    write_uint64(rec, len(compressed))
+    write_uint64(rec, chunk.bio.tell())
+    storage.chunks.append(rec)
+    storage.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+
+
 def _check_flushable(storage):
     needs = {McapWriter: ('chunk', 'close_chunk', 'bio', 'channel_stats', 'message_start_time',
-                          'message_end_time'), Sqlite3Writer: ('conn',)}
+                          'message_end_time', 'chunks', 'compressor', 'compression'),
+             Sqlite3Writer: ('conn',)}
     for cls, attributes in needs.items():
         if isinstance(storage, cls):
             missing = [a for a in attributes if not hasattr(storage, a)]
@@ -303,6 +359,8 @@ class BagWriter:
         except (WriterError, OSError) as error:
             raise ValueError(f'cannot create bag {self.path}: {error}') from None
         _check_flushable(self.writer.storage)
+        if isinstance(self.writer.storage, McapWriter):
+            self.writer.storage.close_chunk = MethodType(_close_mcap_chunk, self.writer.storage)
 
     def add_topic(self, name, msgtype, qos=None):
         """Register a topic before writing to it.
@@ -357,7 +415,7 @@ class BagWriter:
         name : str
             Topic name (one of the writer's topics).
         rows : sequence of (bytes, int)
-            CDR payloads and their receive times, ns, in order.
+            CDR payloads and their receive times, ns (``int``), in order.
         """
         if not rows:
             return
@@ -366,7 +424,7 @@ class BagWriter:
         connection = self.connections[name]
         if isinstance(self.writer.storage, McapWriter) and \
                 self.writer.compression_mode != CompressionMode.MESSAGE:
-            _write_mcap(self.writer, connection, [(d, int(t)) for d, t in rows])
+            _write_mcap(self.writer, connection, rows)
         else:
             for data, timestamp in rows:
                 self.writer.write(connection, int(timestamp), data)

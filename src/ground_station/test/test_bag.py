@@ -7,11 +7,12 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
+from rosbags.rosbag2 import StoragePlugin, Writer
 
 from formation_core import topics
 from ground_station.bag import BagError, formation_typestore, open_bag
-from ground_station.recording import BagWriter, default_topics, known_topic, merge_topics, \
-    parse_topic_entry, QOS_PROFILES
+from ground_station.recording import BAG_VERSION, BagWriter, default_topics, known_topic, \
+    merge_topics, parse_topic_entry, QOS_PROFILES
 
 T0 = 1_700_000_000_000_000_000
 
@@ -356,3 +357,38 @@ def test_write_many_gives_the_bag_write_gives(tmp_path, typestore, storage):
     with open_bag(bags['one'][0]) as one, open_bag(bags['many'][0]) as many:
         assert list(one.messages()) == list(many.messages())
         assert len(list(many.messages())) == sum(len(rows) for _, rows in batches)
+
+
+def test_batch_write_and_chunk_close_give_the_bytes_rosbags_gives(tmp_path, typestore):
+    """``write_many`` and the packed chunk close (``recording._close_mcap_chunk``, bound to the
+    writer) against rosbags' own ``Writer`` untouched: the same ``.mcap`` byte for byte,
+    over chunks closed by size (5 MB) and by the close."""
+    rng = np.random.default_rng(7)
+    names = [f'/drone_{i}/uwb/pose' for i in range(40)]
+    batches = [(names[k % 40], [(bytes(rng.integers(0, 256, int(rng.integers(40, 3000)),
+                                                    dtype=np.uint8)), T0 + k * 10**6 + j)
+                                for j in range(int(rng.integers(1, 12)))])
+               for k in range(800)]
+    qos = QOS_PROFILES['sensor']
+    msgdef = typestore.generate_msgdef('geometry_msgs/msg/PoseStamped', ros_version=2)[0]
+    rihs01 = typestore.hash_rihs01('geometry_msgs/msg/PoseStamped')
+    (tmp_path / 'plain').mkdir()
+    (tmp_path / 'ours').mkdir()
+    plain = Writer(tmp_path / 'plain' / 'bag', version=BAG_VERSION,
+                   storage_plugin=StoragePlugin.MCAP)
+    plain.open()
+    connections = {name: plain.add_connection(name, 'geometry_msgs/msg/PoseStamped',
+                                              msgdef=msgdef, rihs01=rihs01,
+                                              offered_qos_profiles=[qos]) for name in names}
+    ours = BagWriter(tmp_path / 'ours' / 'bag', typestore)
+    for name in names:
+        ours.add_topic(name, 'geometry_msgs/msg/PoseStamped', qos)
+    for name, rows in batches:
+        for data, t in rows:
+            plain.write(connections[name], t, data)
+        ours.write_many(name, rows)
+    plain.close()
+    ours.close()
+    assert (tmp_path / 'plain' / 'bag' / 'bag.mcap').stat().st_size > 5 * 2**20
+    assert (tmp_path / 'ours' / 'bag' / 'bag.mcap').read_bytes() == \
+        (tmp_path / 'plain' / 'bag' / 'bag.mcap').read_bytes()
