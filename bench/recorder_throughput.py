@@ -4,12 +4,15 @@
    ``ground_station.recording.BagWriter`` (MCAP and sqlite3, flushed every 1000 messages),
    against the peer in the same run: the ``mcap`` library's own writer (chunked, no
    compression) writing the same payloads. Prints messages/s and the ratio.
-2. Recorder: the ``recorder`` executable recording a team of N drones (default 6, 50 and 100)
-   for ``--seconds`` while ``--publishers`` separate processes publish at the show rates (per
-   drone: UWB pose, ground truth, setpoint and tracking at 50 Hz, MAVLink odometry at 10 Hz,
-   MAVLink state at 1 Hz: 211 messages per drone-second; payloads pre-serialized, each
-   stamped with its publication time). For every recorder configuration (``--configs``, run
-   side by side, one after the other for each team size) it prints:
+2. Recorder: recorder processes recording a team of N drones (default 6, 50 and 100) for
+   ``--seconds`` while ``--publishers`` separate processes publish at the show rates (per
+   drone: UWB pose, ground truth and setpoint at 50 Hz, tracking status and MAVLink odometry
+   at 10 Hz, MAVLink state at 2 Hz: 172 messages per drone-second; payloads pre-serialized,
+   each stamped with its publication time). Every recorder configuration (``--configs``:
+   ``new``, the installed recorder, and ``old``, the recorder node and bag writer of
+   ``--baseline`` loaded from git, each optionally with parameters) records at the same time,
+   fed by the same publishers, so the machine's load falls on all of them alike. For each it
+   prints:
 
    * the load offered and what the bag holds: the share recorded of every kind of topic (the
      best-effort ones over DDS may drop samples; a complete recording is 100 %), and whether
@@ -17,6 +20,9 @@
    * the delivery latency: from a message's stamp (its publication) to its DDS reception
      time, the bag timestamp (p50, p95, max over the 50 Hz topics), ms. A recorder that falls
      behind shows here first, as its DDS threads queue;
+   * the write delay (recorders that log their drain figures at close): how long after its
+     reception a message is at the latest written, the drain period plus the p95 and the
+     longest drain, ms;
    * the recorder's CPU: share of one core, split into its Python thread (taking and writing)
      and the middleware's threads (receiving), and microseconds per recorded message;
    * how the losses fall in time (:func:`burstiness`): the share of the lost 50 Hz messages in
@@ -25,14 +31,18 @@
    With ``--profile`` the first configuration of the largest team also runs under cProfile
    and the top functions of its Python thread are printed.
 
+The load average of the machine is printed with each team size.
+
 Usage: tools/with_env python bench/recorder_throughput.py [--seconds S] [--drones 6 50 100]
-       [--configs drain:0.01 drain:0.05 events] [--publishers 2] [--profile] [--nice 0 -10]
+       [--configs old new new:drain_period=0.05 new:executor=events] [--baseline 00d4bc1]
+       [--publishers 2] [--profile]
 """
 
 import argparse
 import json
 import os
 import pstats
+import re
 import shutil
 import signal
 import struct
@@ -43,14 +53,20 @@ import time
 
 import numpy as np
 
-RATES = {'uwb_pose': 50, 'ground_truth': 50, 'setpoint_accel': 50, 'tracking': 50,
-         'mavlink_odom': 10, 'mavlink_state': 1}
+RATES = {'uwb_pose': 50, 'ground_truth': 50, 'setpoint_accel': 50, 'tracking': 10,
+         'mavlink_odom': 10, 'mavlink_state': 2}
 TICK = 50.0
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: The recorder before issue 15's batching work (main at this commit): ``--baseline``.
+BASELINE = '00d4bc1'
+#: The files of the old recorder loaded from git, and the import each must see renamed.
+OLD_FILES = {'src/ground_station/ground_station/recorder_node.py': 'old_recorder_node.py',
+             'src/ground_station/ground_station/recording.py': 'old_recording.py'}
 
 
 # the publisher processes ----------------------------------------------------------------
-def publish(drones, seconds):
-    """Publisher process: wait for the recorder, say ``ready``, wait for ``go``, publish."""
+def publish(drones, seconds, recorders):
+    """Publisher process: wait for the ``recorders``, say ``ready``, wait for ``go``, publish."""
     import rclpy
     from rclpy.serialization import serialize_message
     from formation_core import topics
@@ -71,10 +87,10 @@ def publish(drones, seconds):
         payloads[spec.name] = bytearray(serialize_message(cls()))
         stamped[spec.name] = store.fielddefs[spec.msgtype][1][0][0] == 'header'
         every[spec.name] = int(round(TICK / wanted[spec.name]))
-    deadline = time.monotonic() + 120
-    while not all(p.get_subscription_count() for p in publishers.values()):
+    deadline = time.monotonic() + 300  # a profiled recorder starts slowly
+    while not all(p.get_subscription_count() >= recorders for p in publishers.values()):
         if time.monotonic() > deadline:
-            raise SystemExit('publisher: the recorder did not subscribe within 120 s')
+            raise SystemExit('publisher: the recorders did not subscribe within 300 s')
         time.sleep(0.1)
     print('ready', flush=True)
     sys.stdin.readline()
@@ -164,41 +180,116 @@ def kind_of(name):
     return None
 
 
-def recorder_args(output, names, config):
+def old_recorder(ref):
+    """The recorder node file of git ``ref`` (with its bag writer), under build/bench_baseline.
+
+    Run with the current packages otherwise; returns the node file's path.
+    """
+    commit = subprocess.run(['git', '-C', TOP, 'rev-parse', '--short=12', ref], check=True,
+                            capture_output=True, text=True).stdout.strip()
+    root = os.path.join(TOP, 'build', 'bench_baseline', commit, 'recorder_old')
+    os.makedirs(root, exist_ok=True)
+    for source, target in OLD_FILES.items():
+        text = subprocess.run(['git', '-C', TOP, 'show', f'{commit}:{source}'], check=True,
+                              capture_output=True, text=True).stdout
+        text = text.replace('from ground_station.recording import', 'from old_recording import')
+        with open(os.path.join(root, target), 'w', encoding='utf-8') as stream:
+            stream.write(text)
+    return os.path.join(root, 'old_recorder_node.py')
+
+
+def parse_config(config):
+    """``WHO[:NAME=VALUE,...]`` as (who, {name: value}); who is ``old`` or ``new``."""
+    who, _, rest = config.partition(':')
+    if who not in ('old', 'new'):
+        raise SystemExit(f'recorder_throughput: bad config {config!r}: expected old or new, '
+                         'then :NAME=VALUE,...')
+    parameters = dict(item.split('=', 1) for item in rest.split(',') if item)
+    return who, parameters
+
+
+def recorder_args(output, names, config, label, ref):
     from formation_testing.processes import executable
-    args = [executable('ground_station', 'recorder'), '--ros-args', '-p', f'output:={output}',
-            '-p', f'drones:=[{", ".join(names)}]']
-    if config != 'default':
-        mode, _, period = config.partition(':')
-        args += ['-p', f'executor:={mode}']
-        if period:
-            args += ['-p', f'drain_period:={float(period)}']
+    who, parameters = parse_config(config)
+    command = [executable('ground_station', 'recorder')] if who == 'new' else \
+        [sys.executable, old_recorder(ref)]
+    args = command + ['--ros-args', '-r', f'__node:=recorder_{label}', '-p',
+                      f'output:={output}', '-p', f'drones:=[{", ".join(names)}]']
+    for name, value in parameters.items():
+        if not name.startswith('env.'):
+            args += ['-p', f'{name}:={value}']
     return args
 
 
-def run_case(drones, config, seconds, publishers, profile=None, nice=0):
-    from formation_testing.processes import ProcessGroup
+def drain_figures(log):
+    """(period, p95, max) ms of the drains from a recorder's closing log line, or None."""
+    match = re.search(r'drained every ([0-9.]+) ms: p95 ([0-9.]+) ms, max ([0-9.]+) ms', log)
+    return tuple(float(g) for g in match.groups()) if match else None
+
+
+def measure(output, sent, elapsed, cpu, wall, log):
     from ground_station.bag import open_bag
+    total, main, middleware = cpu
+    with open_bag(output) as bag:
+        complete = bag.complete and os.path.exists(os.path.join(output, 'metadata.yaml'))
+        counts = {name: bag.topics[name].count for name in sent if name in bag.topics}
+        lags, stamps, order = [], {}, True
+        fast = [n for n in sent if RATES[kind_of(n)] == 50]
+        for topic, received, data in bag.messages(fast):
+            sec, nsec = struct.unpack_from('<iI', data, 4)
+            stamp = sec * 1_000_000_000 + nsec
+            lags.append(received - stamp)
+            times = stamps.setdefault(topic, [])
+            order = order and (not times or times[-1] < stamp * 1e-9)
+            times.append(stamp * 1e-9)
+    by_kind = {}
+    for name, count in sent.items():
+        kind = kind_of(name)
+        got, offered = by_kind.get(kind, (0, 0))
+        by_kind[kind] = (got + counts.get(name, 0), offered + count)
+    recorded, offered = sum(counts.values()), sum(sent.values())
+    lags = np.array(lags) * 1e-6
+    return {
+        'offered_rate': offered / elapsed, 'recorded': recorded / offered,
+        'by_kind': {k: got / max(n, 1) for k, (got, n) in by_kind.items()},
+        'complete': complete, 'in_order': order, 'cpu': total / wall, 'cpu_main': main / wall,
+        'cpu_middleware': middleware / wall, 'us_per_message': 1e6 * total / max(recorded, 1),
+        'latency': (np.percentile(lags, 50), np.percentile(lags, 95), lags.max())
+        if len(lags) else (np.nan,) * 3,
+        'elapsed': elapsed, 'bursts': burstiness(stamps), 'drain': drain_figures(log),
+    }
+
+
+def run_case(drones, configs, seconds, publishers, ref, profile=None):
+    """Record ``drones`` drones with every recorder of ``configs`` at once: {config: figures}."""
+    from formation_testing.processes import ProcessGroup
     names = [f'drone_{i}' for i in range(drones)]
     directory = tempfile.mkdtemp(prefix='bench_recorder_')
-    output = os.path.join(directory, 'bag')
     group = ProcessGroup()
     try:
-        args = recorder_args(output, names, config)
-        if profile:
-            args = [sys.executable, '-m', 'cProfile', '-o', profile] + args
-        if nice:
-            args = ['nice', '-n', str(nice)] + args
-        recorder = group.start(args, log=os.path.join(directory, 'recorder.log'))
+        recorders = {}
+        for i, config in enumerate(configs):
+            output = os.path.join(directory, f'bag{i}')
+            args = recorder_args(output, names, config, i, ref)
+            if profile and shutil.which('py-spy'):  # sampling: the native frames too
+                args = ['py-spy', 'record', '--native', '--format', 'raw', '--rate', '200',
+                        '--output', profile, '--'] + args
+            elif profile:
+                args = [sys.executable, '-m', 'cProfile', '-o', profile] + args
+            log = os.path.join(directory, f'recorder{i}.log')
+            env = {k[4:]: v for k, v in parse_config(config)[1].items() if k.startswith('env.')}
+            recorders[config] = (group.start(args, log=log, env=env), output, log)
         shares = [names[i::publishers] for i in range(publishers)]
         children = [subprocess.Popen([sys.executable, __file__, '--publish', str(seconds),
-                                      *share], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     text=True) for share in shares if share]
+                                      str(len(configs)), *share], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+                    for share in shares if share]
         for child in children:
             if child.stdout.readline().strip() != 'ready':
                 raise SystemExit('recorder_throughput: a publisher failed to start')
         time.sleep(0.5)
-        cpu0, wall0 = thread_cpu(recorder.pid), time.monotonic()
+        cpu0 = {c: thread_cpu(r[0].pid) for c, r in recorders.items()}
+        wall0 = time.monotonic()
         for child in children:
             child.stdin.write('go\n')
             child.stdin.flush()
@@ -206,44 +297,52 @@ def run_case(drones, config, seconds, publishers, profile=None, nice=0):
         for child in children:
             child.wait(timeout=60)
         time.sleep(1.0)  # the last samples in flight
-        cpu1, wall1 = thread_cpu(recorder.pid), time.monotonic()
-        os.killpg(recorder.pid, signal.SIGINT)
-        recorder.wait(timeout=120)
-        total, main, middleware = split_cpu(recorder.pid, cpu0, cpu1)
+        cpu1 = {c: thread_cpu(r[0].pid) for c, r in recorders.items()}
+        wall = time.monotonic() - wall0
+        for recorder, _, _ in recorders.values():
+            os.killpg(recorder.pid, signal.SIGINT)
+        for recorder, _, _ in recorders.values():
+            recorder.wait(timeout=120)
         elapsed = max(r['elapsed'] for r in results)
-        wall = wall1 - wall0
         sent = {}
         for r in results:
             sent.update(r['sent'])
-        with open_bag(output) as bag:
-            complete = bag.complete and os.path.exists(os.path.join(output, 'metadata.yaml'))
-            counts = {name: bag.topics[name].count for name in sent if name in bag.topics}
-            lags, stamps = [], {}
-            fast = [n for n in sent if RATES[kind_of(n)] == 50]
-            for topic, received, data in bag.messages(fast):
-                sec, nsec = struct.unpack_from('<iI', data, 4)
-                lags.append(received - (sec * 1_000_000_000 + nsec))
-                stamps.setdefault(topic, []).append(sec + 1e-9 * nsec)
-        by_kind = {}
-        for name, count in sent.items():
-            kind = kind_of(name)
-            got, offered = by_kind.get(kind, (0, 0))
-            by_kind[kind] = (got + counts.get(name, 0), offered + count)
-        recorded, offered = sum(counts.values()), sum(sent.values())
-        lags = np.array(lags) * 1e-6
-        bursts = burstiness(stamps)
-        return {
-            'offered_rate': offered / elapsed, 'recorded': recorded / offered,
-            'by_kind': {k: got / max(n, 1) for k, (got, n) in by_kind.items()},
-            'complete': complete, 'cpu': total / wall, 'cpu_main': main / wall,
-            'cpu_middleware': middleware / wall, 'us_per_message': 1e6 * total / max(recorded, 1),
-            'latency': (np.percentile(lags, 50), np.percentile(lags, 95), lags.max())
-            if len(lags) else (np.nan,) * 3,
-            'elapsed': elapsed, 'bursts': bursts,
-        }
+        figures = {}
+        for config, (recorder, output, log) in recorders.items():
+            with open(log, encoding='utf-8', errors='replace') as stream:
+                text = stream.read()
+            cpu = split_cpu(recorder.pid, cpu0[config], cpu1[config])
+            figures[config] = measure(output, sent, elapsed, cpu, wall, text)
+        return figures
     finally:
         group.stop_all()
         shutil.rmtree(directory, ignore_errors=True)
+
+
+def print_spy(path, top=25):
+    """The share of py-spy's samples (raw format) of the busiest thread in each function:
+    itself (the leaf frame), and with what it calls (any frame)."""
+    threads = {}
+    with open(path, encoding='utf-8') as stream:
+        for line in stream:
+            stack, _, count = line.rstrip().rpartition(' ')
+            frames = stack.split(';')
+            threads.setdefault(frames[0], []).append((frames[1:], int(count)))
+    thread, samples = max(threads.items(), key=lambda t: sum(c for _, c in t[1]))
+    print(f'{sum(c for _, c in samples)} samples of the busiest thread; while spinning:')
+    samples = [(f, c) for f, c in samples if any('spin_until_stopped' in x for x in f)]
+    total = sum(c for _, c in samples)
+    own, within = {}, {}
+    for frames, count in samples:
+        if frames:
+            own[frames[-1]] = own.get(frames[-1], 0) + count
+        for frame in set(frames):
+            within[frame] = within.get(frame, 0) + count
+    print(f'{total} samples')
+    for title, table in (('self', own), ('inclusive', within)):
+        print(f'  by {title}:')
+        for frame, count in sorted(table.items(), key=lambda f: -f[1])[:top]:
+            print(f'    {count / total:6.1%}  {frame[:150]}')
 
 
 def bench_writer(count):
@@ -292,49 +391,62 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--drones', type=int, nargs='+', default=[6, 50, 100])
-    parser.add_argument('--configs', nargs='+', default=['default'],
-                        help='recorder settings to compare: default, or EXECUTOR[:PERIOD] '
-                             '(executor:=..., drain_period:=...)')
+    parser.add_argument('--configs', nargs='+', default=['old', 'new'],
+                        help='recorders to compare, recording at once: old (--baseline) or '
+                             'new, each optionally :NAME=VALUE,... (recorder parameters)')
+    parser.add_argument('--baseline', default=BASELINE, help='git ref of the old recorder')
     parser.add_argument('--publishers', type=int, default=2)
     parser.add_argument('--writes', type=int, default=50_000)
     parser.add_argument('--profile', action='store_true')
-    parser.add_argument('--nice', type=int, nargs='+', default=[0],
-                        help='run the recorder at these niceness values too (negative: root)')
     parser.add_argument('--publish', nargs='+', help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.publish:
-        publish(args.publish[1:], float(args.publish[0]))
+        publish(args.publish[2:], float(args.publish[0]), int(args.publish[1]))
         return 0
+    for config in args.configs:
+        parse_config(config)
     from formation_testing.isolation import isolate
     isolate()  # a private ROS domain on localhost, as the tests get
     if args.writes:
         bench_writer(args.writes)
-    print(f'recorder, {args.seconds:g} s per run, {args.publishers} publisher processes; '
-          'latency = stamp to DDS reception (bag time), 50 Hz topics')
-    print(f'{"drones":>6s} {"config":>12s} {"offered":>9s} {"recorded":>8s} {"complete":>8s} '
-          f'{"p50 ms":>7s} {"p95 ms":>7s} {"max ms":>7s} {"CPU":>6s} {"python":>6s} '
-          f'{"DDS":>6s} {"us/msg":>6s} {"bursts":>6s}  worst kind')
+    print(f'recorder, {args.seconds:g} s per run, {args.publishers} publisher processes, '
+          f'{len(args.configs)} recorders at once (old = {args.baseline}); latency = stamp to '
+          'DDS reception (bag time), 50 Hz topics; write = drain period + p95 / max drain')
+    print(f'{"drones":>6s} {"config":>24s} {"offered":>9s} {"recorded":>8s} {"complete":>8s} '
+          f'{"p50 ms":>7s} {"p95 ms":>7s} {"max ms":>7s} {"write ms":>11s} {"CPU":>6s} '
+          f'{"python":>6s} {"DDS":>6s} {"us/msg":>6s} {"bursts":>6s}  worst kind')
     for drones in args.drones:
-        for config, nice in [(c, n) for c in args.configs for n in args.nice]:
-            r = run_case(drones, config, args.seconds, args.publishers, nice=nice)
-            config = f'{config} nice {nice}' if nice else config
+        load = os.getloadavg()
+        figures = run_case(drones, args.configs, args.seconds, args.publishers, args.baseline)
+        for config, r in figures.items():
             worst = min(r['by_kind'].items(), key=lambda item: item[1])
-            print(f'{drones:6d} {config:>12s} {r["offered_rate"]:7.0f}/s {r["recorded"]:8.2%} '
+            drain = r['drain']
+            write = f'{drain[0] + drain[1]:.0f} / {drain[0] + drain[2]:.0f}' if drain else '-'
+            print(f'{drones:6d} {config:>24s} {r["offered_rate"]:7.0f}/s {r["recorded"]:8.2%} '
                   f'{"yes" if r["complete"] else "NO":>8s} {r["latency"][0]:7.2f} '
-                  f'{r["latency"][1]:7.2f} {r["latency"][2]:7.1f} {r["cpu"]:6.1%} '
-                  f'{r["cpu_main"]:6.1%} {r["cpu_middleware"]:6.1%} '
-                  f'{r["us_per_message"]:6.1f} {r["bursts"]:6.2f}  {worst[0]} {worst[1]:.2%}',
-                  flush=True)
+                  f'{r["latency"][1]:7.2f} {r["latency"][2]:7.1f} {write:>11s} '
+                  f'{r["cpu"]:6.1%} {r["cpu_main"]:6.1%} {r["cpu_middleware"]:6.1%} '
+                  f'{r["us_per_message"]:6.1f} {r["bursts"]:6.2f}  {worst[0]} {worst[1]:.2%}'
+                  f'{"" if r["in_order"] else "  OUT OF ORDER"}', flush=True)
+        old, new = (next((figures[c] for c in args.configs if c == who), None)
+                    for who in ('old', 'new'))
+        if old and new:
+            print(f'{drones:6d} {"new / old CPU":>24s} {new["cpu"] / old["cpu"]:.2f} x   '
+                  f'(load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f})', flush=True)
+        else:
+            print(f'{drones:6d} load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}')
     if args.profile:
-        drones, config = max(args.drones), args.configs[0]
+        drones, config = max(args.drones), args.configs[-1]
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, 'recorder.prof')
-            r = run_case(drones, config, args.seconds, args.publishers, profile=path)
+            r = run_case(drones, [config], args.seconds, args.publishers, args.baseline,
+                         profile=path)[config]
             print(f'profile of the recorder ({drones} drones, {config}; recorded '
                   f'{r["recorded"]:.2%}, CPU {r["cpu"]:.1%} under cProfile):')
-            stats = pstats.Stats(path)
-            stats.sort_stats('cumulative').print_stats('recorder_node|recording|rosbag2|'
-                                                       'executors', 25)
+            if shutil.which('py-spy'):
+                print_spy(path)
+            else:
+                pstats.Stats(path).sort_stats('tottime').print_stats(25)
     return 0
 
 

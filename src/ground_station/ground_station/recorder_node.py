@@ -6,15 +6,18 @@ publishers offer (the DESIGN.md contracts: goals, plans and trajectories transie
 recorder started late still gets the current plan).
 
 The subscriptions belong to a second node, ``<name>_reader``, that no executor spins: a timer
-drains them every ``drain_period`` s (:func:`_take_all`), and writes what each holds with one
+drains them every ``drain_period`` s (:func:`formation_core.ros.take_all`, serialized, with
+the middleware's reception time), and writes what each holds with one
 :meth:`ground_station.recording.BagWriter.write_many`. One wake-up per period instead of one
 executor pass per message (an executor rebuilds its wait set over every subscription, 600 of
-them at 100 drones, for each message) cuts the recorder's CPU by 2-4x (bench/
-recorder_throughput.py; rclpy's EventsExecutor, ``executor:=events``,
-measured worse: it falls seconds behind at 100 drones). Every ``flush_period`` seconds the bag
-is pushed to disk, so a killed
-recorder loses at most that much; a clean stop (SIGINT, SIGTERM) finishes the bag with its
-summary and ``metadata.yaml``.
+them at 100 drones, for each message); rclpy's EventsExecutor, ``executor:=events``, measured
+worse: it falls seconds behind at 100 drones. Every take of an empty subscription costs about
+as much as a message taken, so the drain runs at 10 Hz (bench/recorder_throughput.py). Every
+``flush_period`` seconds the bag is pushed to disk, so a killed recorder loses at most that
+much; a clean stop (SIGINT, SIGTERM) finishes the bag with its summary and ``metadata.yaml``.
+Before ``rclpy.init`` the process gives its Fast DDS participant a deep shared-memory port
+(:func:`deep_shm_profile`): the default one overflows, losing samples, whenever the DDS
+thread is kept from running for 30 ms at 100 drones.
 
 Parameters
 ----------
@@ -39,15 +42,21 @@ executor : str
     EventsExecutor spins the reader node, one callback per message, stamped with the
     callback's time: its callbacks get no message info). For comparison in the bench.
 drain_period : float
-    Seconds between drains (default 0.02, at most 1). It adds nothing to the recorded times
-    (the middleware's reception times); shorter costs more CPU in polls of empty
-    subscriptions.
+    Seconds between drains (default 0.1, at most 1). It adds nothing to the recorded times
+    (the middleware's reception times), only to when a message is written (the period and
+    the drain's own time, logged at close); shorter costs more CPU in polls of empty
+    subscriptions. It must stay well below ``queue_depth`` periods of the fastest topic.
 """
 
+from array import array
+import atexit
 from datetime import datetime
 from functools import partial
+import gc
+import os
 import signal
 import sys
+import tempfile
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -65,8 +74,40 @@ from ground_station.rosio import adapted, message_class, to_rclpy
 
 RCLError = _rclpy.RCLError
 
-#: Seconds between drains of the subscriptions.
-DRAIN_PERIOD = 0.02
+#: Seconds between drains of the subscriptions: a 50 Hz topic gives 5 samples, a 10 Hz one 1,
+#: for each take that finds its queue empty (the one that ends a subscription's drain).
+DRAIN_PERIOD = 0.1
+#: Samples the recorder's shared-memory port holds for its DDS thread (Fast DDS: 512).
+SHM_PORT_QUEUE = 8192
+#: What :func:`deep_shm_profile` gives Fast DDS: its default transports (shared memory, UDPv4)
+#: with a deeper shared-memory port.
+_FASTDDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>recorder_shm</transport_id>
+      <type>SHM</type>
+      <port_queue_capacity>{SHM_PORT_QUEUE}</port_queue_capacity>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>recorder_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="recorder" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>recorder_shm</transport_id>
+        <transport_id>recorder_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+#: Set, any of these means the user chose the middleware's settings: no profile is added.
+_USER_DDS_SETTINGS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+                      'FASTDDS_BUILTIN_TRANSPORTS')
 #: How messages are taken: ``drain`` (a timer takes everything waiting, see the module
 #: docstring) or ``events`` (rclpy's EventsExecutor calls back once per message).
 EXECUTORS = ('drain', 'events')
@@ -139,6 +180,8 @@ class RecorderNode(Node):
             else:
                 self.subscribe(spec.name, spec.msgtype, spec.profile)
         self.drain_timer = None
+        #: how long each drain took, s (logged at close: the write delay's share)
+        self.drain_seconds = array('d')
         if self.executor_kind == 'drain':
             self.drain_timer = self.create_timer(self.get_parameter('drain_period').value,
                                                  self.drain)
@@ -182,8 +225,20 @@ class RecorderNode(Node):
         """Write every message waiting on the subscriptions."""
         if not self.bag.is_open:
             return
+        began = time.perf_counter()
+        write = self.bag.write_many
         for name, subscription in self.subscriptions_by_topic.items():
-            self.bag.write_many(name, ros.take_all(subscription, raw=True))
+            write(name, ros.take_all(subscription, raw=True))
+        self.drain_seconds.append(time.perf_counter() - began)
+
+    def drain_summary(self):
+        """The drains' line for the log: period, p95 and longest drain, ms (or ``''``)."""
+        if self.drain_timer is None or not self.drain_seconds:
+            return ''
+        times = sorted(self.drain_seconds)
+        p95 = times[min(len(times) - 1, int(0.95 * len(times)))]
+        return (f'; drained every {self.drain_timer.timer_period_ns * 1e-6:g} ms: '
+                f'p95 {p95 * 1e3:.1f} ms, max {times[-1] * 1e3:.1f} ms ({len(times)} drains)')
 
     def adopt_pending(self):
         """Subscribe to ``auto`` topics whose first publisher has appeared."""
@@ -220,7 +275,8 @@ class RecorderNode(Node):
                 pass  # stopped by a signal: the context is gone, so are those messages
             self.bag.close()
             line = (f'closed {self.bag.path}: {self.bag.message_count} messages on '
-                    f'{sum(1 for n in self.bag.counts.values() if n)} of {len(self.specs)} topics')
+                    f'{sum(1 for n in self.bag.counts.values() if n)} of {len(self.specs)} topics'
+                    f'{self.drain_summary()}')
             if self.context.ok():
                 self.get_logger().info(line)
             else:  # stopped by a signal: rosout is gone, say it on stderr
@@ -256,7 +312,47 @@ def spin_until_stopped(executor, deadline=None):
     return bool(stop)
 
 
+def deep_shm_profile(environ=None):
+    """Give this process's Fast DDS participant a shared-memory port of :data:`SHM_PORT_QUEUE`
+    samples, before ``rclpy.init``; returns the profile file written, or ``None``.
+
+    Publishers on this machine hand their samples to the recorder's port (Fast DDS's shared
+    memory transport, 512 samples by default); when the recorder's DDS thread does not run
+    for a while (two cores shared with a show), the port overflows and best-effort samples are
+    lost: at 100 drones (17 000 samples/s) 512 last 30 ms. The profile is Fast DDS's default
+    transports (shared memory and UDPv4) with the deeper port, written to a temporary file
+    named by ``FASTRTPS_DEFAULT_PROFILES_FILE`` and removed at exit. Nothing is changed when
+    another middleware is chosen or the user set Fast DDS's profile files or transports
+    (:data:`_USER_DDS_SETTINGS`); one of those set empty is removed, so that an empty value
+    asks for Fast DDS's own defaults.
+    """
+    environ = os.environ if environ is None else environ
+    if any(name in environ for name in _USER_DDS_SETTINGS):
+        for name in _USER_DDS_SETTINGS:
+            if name in environ and not environ[name]:
+                del environ[name]
+        return None
+    if environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return None
+    descriptor, path = tempfile.mkstemp(prefix='recorder_fastdds_', suffix='.xml')
+    with os.fdopen(descriptor, 'w', encoding='utf-8') as stream:
+        stream.write(_FASTDDS_PROFILE)
+    atexit.register(_remove, path)
+    environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = path
+    return path
+
+
+def _remove(path):
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
 def _executor(node):
+    # what the start made (typestore, 600 subscriptions) stays: the collector need not walk it
+    # again at each of the drains' collections (a few % of the recorder at 100 drones)
+    gc.freeze()
     if node.executor_kind == 'events':
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor()
@@ -266,6 +362,7 @@ def _executor(node):
 
 
 def main(args=None):
+    deep_shm_profile()
     # rclpy's own signal handlers would raise KeyboardInterrupt anywhere, even in a bag write
     return ros.run_node('recorder', RecorderNode, args, prefix='error: ',
                         errors=(ValueError, OSError, ParameterException, NameValidationException),
