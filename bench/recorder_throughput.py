@@ -1,7 +1,8 @@
 """Flight recorder throughput: the bag writer alone, and the recorder process over DDS.
 
 1. Writer: pre-serialized nav_msgs/Odometry payloads written with
-   ``ground_station.recording.BagWriter`` (MCAP and sqlite3, flushed every 1000 messages),
+   ``ground_station.recording.BagWriter`` (MCAP and sqlite3, flushed every 1000 messages; and
+   MCAP in batches of 5 with ``write_many``, as the recorder's drain writes),
    against the peer in the same run: the ``mcap`` library's own writer (chunked, no
    compression) writing the same payloads. Prints messages/s and the ratio.
 2. Recorder: recorder processes recording a team of N drones (default 6, 50 and 100) for
@@ -370,6 +371,17 @@ def bench_writer(count):
                     writer.flush()
             writer.close()
             results[storage] = count / (time.perf_counter() - began)
+        began = time.perf_counter()  # the drain's way: batches of 5 (a 50 Hz topic at 10 Hz)
+        writer = BagWriter(os.path.join(tmp, 'batched'), store, 'mcap')
+        writer.add_topic('/drone_0/ground_truth/odom', 'nav_msgs/msg/Odometry',
+                         QOS_PROFILES['sensor'])
+        for i in range(0, count, 5):
+            writer.write_many('/drone_0/ground_truth/odom',
+                              [(payload, (i + k) * 20_000_000) for k in range(5)])
+            if i % 1000 == 995:
+                writer.flush()
+        writer.close()
+        results['mcap, write_many of 5'] = count / (time.perf_counter() - began)
         began = time.perf_counter()
         with open(os.path.join(tmp, 'peer.mcap'), 'wb') as stream:
             peer = McapLibraryWriter(stream, compression=CompressionType.NONE)
