@@ -386,6 +386,8 @@ def test_recorder_node_parameters_and_subscription_qos(ros, tmp_path):
     (['storage:=tape'], 'storage must be one of mcap, sqlite3'),
     (['executor:=threads'], 'executor must be one of drain, events'),
     (['drain_period:=0.0'], 'drain_period must be in (0, 1], got 0.0'),
+    (['drain_period:=1.5'], 'drain_period must be in (0, 1], got 1.5'),
+    (['drain_period:=fast'], 'drain_period'),
     (['queue_depth:=0'], 'queue_depth must be >= 1, got 0'),
     (["topics:=['/x:NotAType']"], 'bad message type'),
     (["topics:=['/x:nope_msgs/Thing']"], 'nope_msgs/msg/Thing is not installed'),
@@ -432,3 +434,56 @@ def test_recorder_with_the_events_executor(ros, processes, tmp_path):
     with open_bag(out) as bag:
         assert bag.complete
         assert_recorded(payloads(bag), flight.sent)
+
+
+def test_a_burst_is_recorded_whole_and_in_order(ros, processes, tmp_path):
+    """Bursts of queue_depth messages between two drains (10 Hz): every one, in order, with
+    receipt times that never go back; the close logs the drains' figures."""
+    out = tmp_path / 'burst'
+    recorder = processes.start(recorder_command(out, 'drones:=[drone_0]',
+                                                "topics:=['/burst/chatter:std_msgs/String:"
+                                                "reliable']"))
+    qos = to_rclpy(known_topic(topics.mavlink_state('drone_0')).profile, depth=100)
+    chatter = ros.publisher(String, '/burst/chatter', qos)
+    ros.wait_for(chatter.get_subscription_count, 60, 'the recorder to subscribe')
+    ros.spin_for(0.5)
+    for rounds in range(3):
+        for i in range(100):  # the subscription's depth, at once
+            chatter.publish(String(data=f'{rounds}.{i}'))
+        ros.spin_for(0.5)
+    os.killpg(recorder.pid, signal.SIGINT)
+    _, err = processes.stop(recorder, timeout=30)
+    assert recorder.returncode == 0, err
+    with open_bag(out) as bag:
+        assert bag.complete
+        rows = list(bag.messages(['/burst/chatter']))
+        words = [bag.decode(d, 'std_msgs/msg/String').data for _, _, d in rows]
+    assert words == [f'{r}.{i}' for r in range(3) for i in range(100)]
+    stamps = [t for _, t, _ in rows]
+    assert stamps == sorted(stamps) and stamps[0] > 0
+    assert 'drained every 100 ms: p95 ' in err
+
+
+def test_the_recorder_deepens_fast_dds_shared_memory_port_unless_told_otherwise():
+    import xml.etree.ElementTree as ElementTree
+    from ground_station.recorder_node import deep_shm_profile, SHM_PORT_QUEUE
+    environ = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
+    path = deep_shm_profile(environ)
+    try:
+        assert environ['FASTRTPS_DEFAULT_PROFILES_FILE'] == path
+        tree = ElementTree.parse(path)
+        ns = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+        types = [e.text for e in tree.iter(f'{ns}type')]
+        assert types == ['SHM', 'UDPv4']  # Fast DDS's default transports, nothing less
+        assert [int(e.text) for e in tree.iter(f'{ns}port_queue_capacity')] == [SHM_PORT_QUEUE]
+    finally:
+        os.unlink(path)
+    for chosen in ({'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'},
+                   {'FASTRTPS_DEFAULT_PROFILES_FILE': '/x.xml'},
+                   {'FASTDDS_DEFAULT_PROFILES_FILE': '/x.xml'}):
+        environ = dict(chosen)
+        assert deep_shm_profile(environ) is None and environ == chosen
+    environ = {'FASTDDS_BUILTIN_TRANSPORTS': ''}  # empty: Fast DDS's defaults
+    assert deep_shm_profile(environ) is None and environ == {}
+    environ = {'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}
+    assert deep_shm_profile(environ) is None and 'FASTRTPS_DEFAULT_PROFILES_FILE' not in environ
