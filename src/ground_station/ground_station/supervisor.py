@@ -24,9 +24,11 @@ start is not judged yet (``problem`` says so, and it is not healthy).
 When the team holds (each is one :class:`HoldOrder`):
 
 1. a drone goes from healthy to unhealthy while any drone is flying;
-2. the team is unhealthy (after the grace) while a switch newer than the last hold is known:
-   a plan flying when the supervisor started, or one accepted just before the fault, is
-   stopped or cancelled;
+2. the team is unhealthy (after the grace) while a switch newer than the last hold is known
+   and not over (its trajectories not heard of yet, or not ended): a plan flying when the
+   supervisor started, or one accepted just before the fault, is stopped or cancelled; a
+   switch whose trajectories ended has nothing left to stop (a supervisor restarted above a
+   hovering team, with a stream not heard yet past the grace, orders no hold);
 3. a new trajectory set is refused by the plan gate: it must cover every drone, start in the
    future, and start each drone within ``start_tolerance`` of where it is;
 4. a controller reports that it refused the current plan (``refused_switch_id``): a plan is
@@ -383,6 +385,9 @@ class Watchdog:
         record = self._record(name)
         if record is not None:
             record.tracking_time, record.tracking = now, report
+            # hold ids go on above the newest one a controller obeys (a restarted supervisor
+            # starts from 0: its first hold must not look confirmed already)
+            self.hold_id = max(self.hold_id, int(report.hold_id))
 
     def on_pose(self, name, now, position):
         """A UWB position of drone ``name`` arrived (a non-finite one is ignored).
@@ -542,6 +547,20 @@ class Watchdog:
         """
         return self.last_hold is not None and switch_id <= self.last_hold.switch_id
 
+    def over(self, switch_id, now):
+        """True when the trajectories of ``switch_id`` are known and ended before ``now``.
+
+        Parameters
+        ----------
+        switch_id : int
+            The switch.
+        now : float
+            Current time, s.
+        """
+        plan = self.plans.get(switch_id)
+        return plan is not None and plan.start is not None \
+            and plan.start + plan.duration < now
+
     def gate(self, plan):
         """Why the trajectory set of ``plan`` must not be flown, or None.
 
@@ -679,7 +698,8 @@ class Watchdog:
         if fallen and flying:
             order = self.order(now, self._problems(fallen), fallen)
         elif unhealthy and not in_grace and self.newest_switch() > 0 \
-                and not self.covered(self.newest_switch()):
+                and not self.covered(self.newest_switch()) \
+                and not self.over(self.newest_switch(), now):
             order = self.order(now, self._problems(unhealthy), unhealthy)
         if order is None:
             order = self._refusals(now)

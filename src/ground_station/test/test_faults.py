@@ -351,11 +351,17 @@ def hold_after(team, since, drones=None, timeout=5.0):
     return found()
 
 
-def recover_and_switch(team, start, what):
-    """After the restart: healthy, hovering and accepting, then a new switch flies normally."""
+def recover_and_switch(team, start, what, takeoff=True):
+    """After the restart: healthy, hovering and accepting, then a new switch flies normally.
+
+    ``takeoff`` False: the switch is asked for at once, with no team command before it (the
+    team must be flying as it is).
+    """
     team.wait(team.healthy, 60.0, 'every drone healthy again')
-    code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout', '60')
-    assert code == 0, f'{what}: the team does not hover and accept setpoints: {out}{err}'
+    if takeoff:
+        code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout',
+                                        '60')
+        assert code == 0, f'{what}: the team does not hover and accept setpoints: {out}{err}'
     # pattern_server has been seen to hear a restarted bridge's vehicle states seconds after
     # the supervisor does (DDS matching; 2 runs in 6): such a refusal is asked again, for at
     # most 10 s, and any other refusal fails at once
@@ -502,6 +508,96 @@ def test_a_killed_bridge_holds_the_team_and_its_restart_resumes(team):
     # the vehicles' own brake may leave a pair inside the planning distance (never inside
     # the physical cylinders): the planner moves it apart first (start_radius)
     recover_and_switch(team, start, 'bridge killed')
+
+
+def airborne_rows(team):
+    """``formation status`` rows of the drones shown healthy, armed and in the air."""
+    code, out, err = team.formation('status')
+    assert code == 0, out + err
+    return [line.split()[0] for line in out.splitlines() if line.split()[:1]
+            and line.split()[0] in NAMES and line.split()[1] == 'ok'
+            and ' yes ' in line and ' air ' in line], out
+
+
+def test_a_killed_supervisor_refuses_switches_and_its_restart_takes_the_team_as_it_is(team):
+    """Without its supervisor the team flies the verified switch it has to its end and hovers
+    there (nothing holds: no watchdog is left to order one); pattern_server refuses switches
+    (no fresh health report). The restarted supervisor judges the team as it is: airborne,
+    no hold, no land, no command; then a switch flies with no team command before it."""
+    start = time.time()
+    holds = len(team.truth.holds)
+    process, switch_id = start_switch(team, *ROTATION)
+    mid_switch(team, switch_id)
+    team.killed = ['supervisor']
+    killed = team.kill('supervisor')
+    out, err = process.communicate(timeout=30)      # answered when its trajectories came
+    assert process.returncode == 0, out + err
+    fly_to_the_end(team, switch_id, settle=0.0)
+    rest = at_rest_after(team, killed)
+    report('supervisor', kill_to_rest=rest)
+    assert latest_switch(team).switch_id == switch_id
+    code, out, err = team.formation('switch', 'octagon', '--timeout', '20')
+    assert code == 1 and 'health report' in out + err, out + err
+    assert len(team.truth.holds) == holds, 'a hold without a supervisor'
+    judge(team, start, 'supervisor killed')
+    restarted = time.time()
+    team.start('supervisor')
+    team.killed = []
+    team.wait(team.healthy, 60.0, 'the restarted supervisor to judge every drone healthy')
+    time.sleep(3.0)                                 # past its start-up grace (2 s)
+    airborne, out = airborne_rows(team)
+    assert airborne == NAMES, f'not every drone healthy, armed and in the air:\n{out}'
+    assert not team.truth.since(team.truth.holds, restarted), \
+        f'the restarted supervisor ordered {team.truth.since(team.truth.holds, restarted)}'
+    assert np.all(team.truth.positions()[:, 2] > ALTITUDE - 0.3)
+    flown = recover_and_switch(team, start, 'supervisor killed', takeoff=False)
+    assert flown.switch_id > switch_id
+
+
+def test_a_killed_pattern_server_leaves_the_flight_alone_and_its_restart_serves_switches(team):
+    """The switch flying when pattern_server dies is flown to its end (its trajectories are
+    the smoother's, latched; nothing holds); a switch asked for meanwhile is refused; the
+    restarted pattern_server publishes nothing of its own, hears the flying switch (busy
+    until its end, switch ids go on above it), and serves the next switch."""
+    start = time.time()
+    holds = len(team.truth.holds)
+    process, switch_id = start_switch(team, *ROTATION)
+    flying = mid_switch(team, switch_id, fraction=0.2)
+    out, err = process.communicate(timeout=30)
+    assert process.returncode == 0, out + err
+    goals, sets = len(team.truth.goals), len(team.truth.trajectories)
+    team.killed = ['pattern_server']
+    killed = team.kill('pattern_server')
+    code, out, err = team.formation('switch', 'octagon', '--timeout', '20')
+    asked = time.time() - killed
+    assert code == 1 and 'pattern_server' in out + err, out + err
+    restarted = time.time()
+    team.start('pattern_server')
+    team.killed = []
+    # the restarted server knows the flying switch: a request now waits for its end
+    deadline = time.monotonic() + 60.0
+    while True:
+        code, out, err = team.formation('switch', 'octagon', '--timeout', '20')
+        text = out + err
+        if 'is not available' not in text or time.monotonic() > deadline:
+            break
+        time.sleep(1.0)
+    ended = stamp_seconds(flying.header.stamp) + flying.duration
+    if time.time() < ended - 1.0:
+        assert code == 1 and f'switch {switch_id} (rotation) is still flying' in text, text
+    served = time.time() - restarted
+    fly_to_the_end(team, switch_id, settle=0.0)
+    rest = at_rest_after(team, killed)
+    report('pattern_server', kill_to_rest=rest, kill_to_refused=asked,
+           restart_to_served=served)
+    assert latest_switch(team).switch_id == switch_id
+    assert latest_switch(team).header.stamp == flying.header.stamp, 'the flying switch changed'
+    assert len(team.truth.goals) == goals and len(team.truth.trajectories) == sets, \
+        'something was published again'
+    assert len(team.truth.holds) == holds, 'the flight was held'
+    judge(team, start, 'pattern_server killed')
+    flown = recover_and_switch(team, start, 'pattern_server killed', takeoff=False)
+    assert flown.switch_id == switch_id + 1
 
 
 def test_sigint_stops_every_node_without_a_traceback(team):

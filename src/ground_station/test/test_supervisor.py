@@ -119,6 +119,24 @@ def _first_points(offsets=None):
     return {n: np.add(HOVER[n], offsets.get(n, (0.0, 0.0, 0.0))) for n in NAMES}
 
 
+@pytest.mark.parametrize(('start', 'holds'), [(50.0, False), (95.0, True)])
+def test_a_restarted_supervisor_stops_a_flying_switch_not_one_that_ended(start, holds):
+    """Restarted above a hovering team with c's streams not heard yet past the grace: the
+    latched switch 4 (10 s long) ended at 60 s (nothing to stop) or flies until 105 s."""
+    watchdog = Watchdog(NAMES, WatchdogConfig(grace=2.0), now=100.0)
+    assert watchdog.on_trajectories(4, 100.1, start, 10.0, _first_points(), 'rotation') is None
+    for t in np.arange(100.2, 103.0, 0.02):
+        feed(watchdog, t, names=['a', 'b'], report=TrackingReport(acting=True, hold_id=7))
+        order = watchdog.update(t)
+        if order is not None:
+            break
+    assert not watchdog.team_healthy()
+    assert (order is not None) == holds
+    if holds:   # after the grace; hold ids go on above the controllers' (not 1 again)
+        assert order.switch_id == 4 and order.drones == ('c',) and order.hold_id == 8
+        assert order.stamp >= 102.0
+
+
 def test_the_plan_gate_refuses_a_plan_that_does_not_start_where_the_team_is():
     watchdog = healthy_team()
     assert watchdog.on_trajectories(6, 10.0, 12.0, 8.0, _first_points({'b': (0.3, 0.2, 0.0)}),
