@@ -553,8 +553,10 @@ class Supervisor(Node):
                 setattr(request, key, value)
         response, why = await self.call(self.switch_client, request, timeout)
         if response is None:
-            return {'ok': False, 'message': why.replace('is mavlink_bridge running?',
-                                                        'is pattern_server running?')}
+            # a server killed a moment ago still looks available (DDS forgets it only when
+            # its lease ends): the call then goes unanswered
+            why = why.replace(' (is mavlink_bridge running?)', '')
+            return {'ok': False, 'message': f'{why} (is pattern_server running?)'}
         return {'ok': bool(response.accepted), 'message': response.message,
                 'switch_id': int(response.switch_id), 'duration': float(response.duration),
                 'min_separation': float(response.min_separation)}

@@ -536,8 +536,16 @@ def test_a_killed_supervisor_refuses_switches_and_its_restart_takes_the_team_as_
     rest = at_rest_after(team, killed)
     report('supervisor', kill_to_rest=rest)
     assert latest_switch(team).switch_id == switch_id
+    goals = len(team.truth.goals)
     code, out, err = team.formation('switch', 'octagon', '--timeout', '20')
-    assert code == 1 and 'health report' in out + err, out + err
+    # without a supervisor the command asks pattern_server through ROS; the refusal can be
+    # lost on the way (a fresh client's response reader not yet matched by the server: seen
+    # once, "no answer within 20 s"), so the reason is also looked for in the server's log
+    log = (team.logs / 'pattern_server.log').read_text()
+    assert code == 1 and ("the supervisor's last health report is" in out + err + log
+                          or 'no health report from the supervisor' in out + err + log), \
+        out + err
+    assert len(team.truth.goals) == goals, 'a switch was served without a supervisor'
     assert len(team.truth.holds) == holds, 'a hold without a supervisor'
     judge(team, start, 'supervisor killed')
     restarted = time.time()
@@ -561,30 +569,35 @@ def test_a_killed_pattern_server_leaves_the_flight_alone_and_its_restart_serves_
     until its end, switch ids go on above it), and serves the next switch."""
     start = time.time()
     holds = len(team.truth.holds)
-    process, switch_id = start_switch(team, *ROTATION)
-    flying = mid_switch(team, switch_id, fraction=0.2)
+    # a longer rotation than the other cases': still flying when the restarted server is up
+    process, switch_id = start_switch(team, 'rotation', '--angle', '300')
+    flying = mid_switch(team, switch_id, fraction=0.1)
     out, err = process.communicate(timeout=30)
     assert process.returncode == 0, out + err
     goals, sets = len(team.truth.goals), len(team.truth.trajectories)
     team.killed = ['pattern_server']
     killed = team.kill('pattern_server')
-    code, out, err = team.formation('switch', 'octagon', '--timeout', '20')
-    asked = time.time() - killed
-    assert code == 1 and 'pattern_server' in out + err, out + err
     restarted = time.time()
-    team.start('pattern_server')
+    team.start('pattern_server')          # at once: it takes seconds to come up
+    # asked meanwhile: DDS still shows the dead server's service (until its lease ends), so
+    # the supervisor's call goes unanswered: refused after the request's timeout
+    code, out, err = team.formation('switch', 'octagon', '--timeout', '3')
+    asked = time.time() - killed
+    assert code == 1 and 'is pattern_server running?' in out + err, out + err
     team.killed = []
     # the restarted server knows the flying switch: a request now waits for its end
     deadline = time.monotonic() + 60.0
     while True:
-        code, out, err = team.formation('switch', 'octagon', '--timeout', '20')
+        code, out, err = team.formation('switch', 'octagon', '--timeout', '3')
         text = out + err
-        if 'is not available' not in text or time.monotonic() > deadline:
+        if 'is pattern_server running?' not in text or time.monotonic() > deadline:
             break
         time.sleep(1.0)
     ended = stamp_seconds(flying.header.stamp) + flying.duration
+    assert code == 1, f'a switch was accepted {time.time() - ended:.1f} s after the end of ' \
+                      f'the flying one: {text}'
     if time.time() < ended - 1.0:
-        assert code == 1 and f'switch {switch_id} (rotation) is still flying' in text, text
+        assert f'switch {switch_id} (rotation) is still flying' in text, text
     served = time.time() - restarted
     fly_to_the_end(team, switch_id, settle=0.0)
     rest = at_rest_after(team, killed)
