@@ -315,6 +315,17 @@ def mid_switch(team, switch_id, fraction=0.4):
     return flown
 
 
+def kill_mid_switch(team, label, switch=ROTATION, fraction=0.4):
+    """Ask for ``switch``, SIGKILL ``label`` once ``fraction`` of it is flown.
+
+    Returns (the ``formation switch`` process, its switch id, its TrajectorySet, kill time).
+    """
+    process, switch_id = start_switch(team, *switch)
+    flying = mid_switch(team, switch_id, fraction)
+    team.killed = [label]
+    return process, switch_id, flying, team.kill(label)
+
+
 def judge(team, start, what):
     """The safety rules of the issue over the ground truth since ``start``."""
     grid, positions = grid_positions(team.truth.flight(start), NAMES)
@@ -475,10 +486,7 @@ def test_a_killed_recorder_changes_nothing_in_flight_and_leaves_a_readable_bag(t
     from ground_station.bag import open_bag
     start = time.time()
     holds = len(team.truth.holds)
-    process, switch_id = start_switch(team, *ROTATION)
-    mid_switch(team, switch_id)
-    team.killed = ['recorder']
-    killed = team.kill('recorder')
+    process, switch_id, _, killed = kill_mid_switch(team, 'recorder')
     bag = team.bag
     flown = fly_to_the_end(team, switch_id)
     out, err = process.communicate(timeout=30)
@@ -533,10 +541,7 @@ def test_a_killed_supervisor_refuses_switches_and_its_restart_takes_the_team_as_
     no hold, no land, no command; then a switch flies with no team command before it."""
     start = time.time()
     holds = len(team.truth.holds)
-    process, switch_id = start_switch(team, *ROTATION)
-    mid_switch(team, switch_id)
-    team.killed = ['supervisor']
-    killed = team.kill('supervisor')
+    process, switch_id, _, killed = kill_mid_switch(team, 'supervisor')
     out, err = process.communicate(timeout=30)      # answered when its trajectories came
     assert process.returncode == 0, out + err
     fly_to_the_end(team, switch_id, settle=0.0)
@@ -577,13 +582,9 @@ def test_a_killed_pattern_server_leaves_the_flight_alone_and_its_restart_serves_
     start = time.time()
     holds = len(team.truth.holds)
     # a longer rotation than the other cases': still flying when the restarted server is up
-    process, switch_id = start_switch(team, 'rotation', '--angle', '300')
-    flying = mid_switch(team, switch_id, fraction=0.1)
-    out, err = process.communicate(timeout=30)
-    assert process.returncode == 0, out + err
-    goals, sets = len(team.truth.goals), len(team.truth.trajectories)
-    team.killed = ['pattern_server']
-    killed = team.kill('pattern_server')
+    goals, sets = len(team.truth.goals) + 1, len(team.truth.trajectories) + 1
+    process, switch_id, flying, killed = kill_mid_switch(
+        team, 'pattern_server', ['rotation', '--angle', '300'], fraction=0.1)
     restarted = time.time()
     team.start('pattern_server')          # at once: it takes seconds to come up
     # asked meanwhile: DDS still shows the dead server's service (until its lease ends), so
@@ -592,6 +593,8 @@ def test_a_killed_pattern_server_leaves_the_flight_alone_and_its_restart_serves_
     asked = time.time() - killed
     assert code == 1 and 'is pattern_server running?' in out + err, out + err
     team.killed = []
+    out, err = process.communicate(timeout=30)      # answered before the kill
+    assert process.returncode == 0, out + err
     # the restarted server knows the flying switch: a request now waits for its end
     deadline = time.monotonic() + 60.0
     while True:
