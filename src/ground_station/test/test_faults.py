@@ -315,6 +315,17 @@ def mid_switch(team, switch_id, fraction=0.4):
     return flown
 
 
+def kill_mid_switch(team, label, switch=ROTATION, fraction=0.4):
+    """Ask for ``switch``, SIGKILL ``label`` once ``fraction`` of it is flown.
+
+    Returns (the ``formation switch`` process, its switch id, its TrajectorySet, kill time).
+    """
+    process, switch_id = start_switch(team, *switch)
+    flying = mid_switch(team, switch_id, fraction)
+    team.killed = [label]
+    return process, switch_id, flying, team.kill(label)
+
+
 def judge(team, start, what):
     """The safety rules of the issue over the ground truth since ``start``."""
     grid, positions = grid_positions(team.truth.flight(start), NAMES)
@@ -351,11 +362,17 @@ def hold_after(team, since, drones=None, timeout=5.0):
     return found()
 
 
-def recover_and_switch(team, start, what):
-    """After the restart: healthy, hovering and accepting, then a new switch flies normally."""
+def recover_and_switch(team, start, what, takeoff=True):
+    """After the restart: healthy, hovering and accepting, then a new switch flies normally.
+
+    ``takeoff`` False: the switch is asked for at once, with no team command before it (the
+    team must be flying as it is).
+    """
     team.wait(team.healthy, 60.0, 'every drone healthy again')
-    code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout', '60')
-    assert code == 0, f'{what}: the team does not hover and accept setpoints: {out}{err}'
+    if takeoff:
+        code, out, err = team.formation('takeoff', '--height', str(ALTITUDE), '--timeout',
+                                        '60')
+        assert code == 0, f'{what}: the team does not hover and accept setpoints: {out}{err}'
     # pattern_server has been seen to hear a restarted bridge's vehicle states seconds after
     # the supervisor does (DDS matching; 2 runs in 6): such a refusal is asked again, for at
     # most 10 s, and any other refusal fails at once
@@ -429,8 +446,15 @@ def kill_mid_switch_and_restart(team, node, label, published, waited_for, timeou
     before = len(published())
     team.killed = [node]
     os.killpg(team.processes[node].pid, signal.SIGSTOP)
-    process, switch_id = start_switch(team, *ROTATION)
-    team.wait(lambda: len(published()) > before, timeout, waited_for)
+    try:
+        process, switch_id = start_switch(team, *ROTATION)
+        team.wait(lambda: len(published()) > before, timeout, waited_for)
+    except BaseException:
+        # a switch refused (a loaded machine's false hold): the stage must not stay frozen
+        # for the cases after this one
+        os.killpg(team.processes[node].pid, signal.SIGCONT)
+        team.killed = []
+        raise
     time.sleep(0.5)
     killed = team.kill(node)
     time.sleep(3.0)
@@ -462,10 +486,7 @@ def test_a_killed_recorder_changes_nothing_in_flight_and_leaves_a_readable_bag(t
     from ground_station.bag import open_bag
     start = time.time()
     holds = len(team.truth.holds)
-    process, switch_id = start_switch(team, *ROTATION)
-    mid_switch(team, switch_id)
-    team.killed = ['recorder']
-    killed = team.kill('recorder')
+    process, switch_id, _, killed = kill_mid_switch(team, 'recorder')
     bag = team.bag
     flown = fly_to_the_end(team, switch_id)
     out, err = process.communicate(timeout=30)
@@ -504,10 +525,110 @@ def test_a_killed_bridge_holds_the_team_and_its_restart_resumes(team):
     recover_and_switch(team, start, 'bridge killed')
 
 
+def airborne_rows(team):
+    """``formation status`` rows of the drones shown healthy, armed and in the air."""
+    code, out, err = team.formation('status')
+    assert code == 0, out + err
+    return [line.split()[0] for line in out.splitlines() if line.split()[:1]
+            and line.split()[0] in NAMES and line.split()[1] == 'ok'
+            and ' yes ' in line and ' air ' in line], out
+
+
+def test_a_killed_supervisor_refuses_switches_and_its_restart_takes_the_team_as_it_is(team):
+    """Without its supervisor the team flies the verified switch it has to its end and hovers
+    there (nothing holds: no watchdog is left to order one); pattern_server refuses switches
+    (no fresh health report). The restarted supervisor judges the team as it is: airborne,
+    no hold, no land, no command; then a switch flies with no team command before it."""
+    start = time.time()
+    holds = len(team.truth.holds)
+    process, switch_id, _, killed = kill_mid_switch(team, 'supervisor')
+    out, err = process.communicate(timeout=30)      # answered when its trajectories came
+    assert process.returncode == 0, out + err
+    fly_to_the_end(team, switch_id, settle=0.0)
+    rest = at_rest_after(team, killed)
+    report('supervisor', kill_to_rest=rest)
+    assert latest_switch(team).switch_id == switch_id
+    goals = len(team.truth.goals)
+    code, out, err = team.formation('switch', 'octagon', '--timeout', '20')
+    # without a supervisor the command asks pattern_server through ROS; the refusal can be
+    # lost on the way (a fresh client's response reader not yet matched by the server: seen
+    # once, "no answer within 20 s"), so the reason is also looked for in the server's log
+    log = (team.logs / 'pattern_server.log').read_text()
+    assert code == 1 and ("the supervisor's last health report is" in out + err + log
+                          or 'no health report from the supervisor' in out + err + log), \
+        out + err
+    assert len(team.truth.goals) == goals, 'a switch was served without a supervisor'
+    assert len(team.truth.holds) == holds, 'a hold without a supervisor'
+    judge(team, start, 'supervisor killed')
+    restarted = time.time()
+    team.start('supervisor')
+    team.killed = []
+    team.wait(team.healthy, 60.0, 'the restarted supervisor to judge every drone healthy')
+    time.sleep(3.0)                                 # past its start-up grace (2 s)
+    airborne, out = airborne_rows(team)
+    assert airborne == NAMES, f'not every drone healthy, armed and in the air:\n{out}'
+    assert not team.truth.since(team.truth.holds, restarted), \
+        f'the restarted supervisor ordered {team.truth.since(team.truth.holds, restarted)}'
+    assert np.all(team.truth.positions()[:, 2] > ALTITUDE - 0.3)
+    flown = recover_and_switch(team, start, 'supervisor killed', takeoff=False)
+    assert flown.switch_id > switch_id
+
+
+def test_a_killed_pattern_server_leaves_the_flight_alone_and_its_restart_serves_switches(team):
+    """The switch flying when pattern_server dies is flown to its end (its trajectories are
+    the smoother's, latched; nothing holds); a switch asked for meanwhile is refused; the
+    restarted pattern_server publishes nothing of its own, hears the flying switch (busy
+    until its end, switch ids go on above it), and serves the next switch."""
+    start = time.time()
+    holds = len(team.truth.holds)
+    # a longer rotation than the other cases': still flying when the restarted server is up
+    goals, sets = len(team.truth.goals) + 1, len(team.truth.trajectories) + 1
+    process, switch_id, flying, killed = kill_mid_switch(
+        team, 'pattern_server', ['rotation', '--angle', '300'], fraction=0.1)
+    restarted = time.time()
+    team.start('pattern_server')          # at once: it takes seconds to come up
+    # asked meanwhile: DDS still shows the dead server's service (until its lease ends), so
+    # the supervisor's call goes unanswered: refused after the request's timeout
+    code, out, err = team.formation('switch', 'octagon', '--timeout', '3')
+    asked = time.time() - killed
+    assert code == 1 and 'is pattern_server running?' in out + err, out + err
+    team.killed = []
+    out, err = process.communicate(timeout=30)      # answered before the kill
+    assert process.returncode == 0, out + err
+    # the restarted server knows the flying switch: a request now waits for its end
+    deadline = time.monotonic() + 60.0
+    while True:
+        code, out, err = team.formation('switch', 'octagon', '--timeout', '3')
+        text = out + err
+        if 'is pattern_server running?' not in text or time.monotonic() > deadline:
+            break
+        time.sleep(1.0)
+    ended = stamp_seconds(flying.header.stamp) + flying.duration
+    assert code == 1, f'a switch was accepted {time.time() - ended:.1f} s after the end of ' \
+                      f'the flying one: {text}'
+    if time.time() < ended - 1.0:
+        assert f'switch {switch_id} (rotation) is still flying' in text, text
+    served = time.time() - restarted
+    fly_to_the_end(team, switch_id, settle=0.0)
+    rest = at_rest_after(team, killed)
+    report('pattern_server', kill_to_rest=rest, kill_to_refused=asked,
+           restart_to_served=served)
+    assert latest_switch(team).switch_id == switch_id
+    assert latest_switch(team).header.stamp == flying.header.stamp, 'the flying switch changed'
+    assert len(team.truth.goals) == goals and len(team.truth.trajectories) == sets, \
+        'something was published again'
+    assert len(team.truth.holds) == holds, 'the flight was held'
+    judge(team, start, 'pattern_server killed')
+    flown = recover_and_switch(team, start, 'pattern_server killed', takeoff=False)
+    assert flown.switch_id == switch_id + 1
+
+
 def test_sigint_stops_every_node_without_a_traceback(team):
     """Last: Ctrl-C (SIGINT to its process group) ends each node with status 0, no trace."""
     for label in team.dead():                  # a case that failed left its node dead
         team.start(label)
+    for process in team.processes.values():    # or frozen
+        os.killpg(process.pid, signal.SIGCONT)
     team.killed = []
     time.sleep(5.0)
     team.formation('land', '--timeout', '30', timeout=60.0)
