@@ -22,16 +22,22 @@ With ``--baseline`` the team controller is also run with ``serialized false`` (p
 setpoints and statuses published as rclpy message objects, the implementation before the CDR
 codec ``formation_core.cdr``) right before the default (serialized), in the same run, with the
 ratios; with ``--callbacks`` also the former way of ``take_in_timer false`` (the executor
-calls one pose callback per message, message objects). ``--repeat K`` measures the
+calls one pose callback per message, message objects). ``--before REF`` adds, the same way,
+the team controller of git ``REF`` (the ``rpt_controller`` package at that commit, loaded
+beside this tree by ``bench/_baseline.py``; ``formation_core`` is this tree's), and with
+``--tick-costs`` compares the CPU of its tick with this tree's instead of ``serialized
+false``. ``--repeat K`` measures the
 sequence K times (the ratios of each round printed, so the machine's load, which moves the
 absolute figures, shows). ``load avg`` is the 1-minute load average at the start of each run.
 
 Usage: ``tools/with_env python bench/team_controller.py [--seconds 10] [--sizes 10 50 100]
-[--no-peer] [--baseline] [--callbacks] [--repeat 1] [--no-step-costs]``. Figures depend on the
-machine and its load; the rpt_controller README records runs.
+[--no-peer] [--baseline] [--callbacks] [--before REF] [--repeat 1] [--no-step-costs]
+[--tick-costs]``. Figures depend on the machine and its load; the rpt_controller README
+records runs.
 """
 
 import argparse
+import importlib
 import os
 import subprocess
 import sys
@@ -52,13 +58,15 @@ from rpt_controller.team import TeamTracker
 from rpt_controller.team_controller_node import TeamController
 from rpt_controller.tracker import STATE_TRACKING, Tracker
 
+import _baseline
 import rpt_controller_bench as peer
 from rpt_controller_bench import circle, cpu_seconds, drone_names, Instrumented, quantile, \
     remove_nodes, stop_publisher
 
 
-class InstrumentedTeam(TeamController):
-    """The real team node; records when each drone's new pose first reaches a setpoint."""
+class Recording:
+    """Mixed into a team node class (:func:`instrumented`): records when each drone's new
+    pose first reaches a setpoint, and the CPU of each tick."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -82,6 +90,23 @@ class InstrumentedTeam(TeamController):
             self.previous[index] = fix
 
 
+def instrumented(base):
+    """The team node class ``base`` with :class:`Recording`."""
+    return type(f'Instrumented{base.__name__}', (Recording, base), {})
+
+
+def node_class(before=None):
+    """The team node class: this tree's, or (``before``, a git ref) the ``rpt_controller``
+    package at that ref, loaded beside it (``bench/_baseline.py``)."""
+    if before is None:
+        return TeamController
+    root = _baseline.extract(before, 'src/rpt_controller/rpt_controller', 'rpt_baseline',
+                             pattern=r'\brpt_controller\b')
+    if root not in sys.path:
+        sys.path.insert(0, root)
+    return importlib.import_module('rpt_baseline.team_controller_node').TeamController
+
+
 def spin_while(executor, seconds, predicate=None):
     end = time.monotonic() + seconds
     while time.monotonic() < end and (predicate is None or predicate()):
@@ -96,10 +121,11 @@ VARIANTS = {'team': ('team_controller', True, True),
 
 
 def measure(count, seconds, kind, executor_kind='single', take_in_timer=True,
-            serialized=True):
+            serialized=True, before=None):
     """Run ``kind`` ('team' or 'nodes') for ``count`` drones on a single-threaded or events
     executor (the team node taking its poses in the timer or one callback per message,
-    serialized or as message objects); return the figures."""
+    serialized or as message objects; ``before``: the team node of that git ref); return
+    the figures."""
     publisher = subprocess.Popen([sys.executable, peer.__file__, '--publisher', str(count)],
                                  env=os.environ.copy())
     context = rclpy.context.Context()
@@ -112,7 +138,7 @@ def measure(count, seconds, kind, executor_kind='single', take_in_timer=True,
             executor = SingleThreadedExecutor(context=context)
         names = drone_names(count)
         if kind == 'team':
-            nodes = [InstrumentedTeam(context=context, parameter_overrides=[
+            nodes = [instrumented(node_class(before))(context=context, parameter_overrides=[
                 Parameter('drones', value=names),
                 Parameter('take_in_timer', value=take_in_timer),
                 Parameter('serialized', value=serialized)])]
@@ -144,10 +170,11 @@ def measure(count, seconds, kind, executor_kind='single', take_in_timer=True,
             'tick_cpu': 1e3 * float(np.mean(ticks)) if ticks else float('nan')}
 
 
-def tick_costs(count, ticks=200, period=0.08):
-    """CPU of one tick of the team node, serialized and not, in this process (ms).
+def tick_costs(count, ticks=200, period=0.08, before=None):
+    """CPU of one tick of the team node, serialized and not (or this tree's and the one at
+    git ref ``before``, both serialized), in this process (ms).
 
-    Both team nodes (``serialized`` true and false) subscribe the same pose topics; a
+    Both team nodes subscribe the same pose topics; a
     publisher node here publishes one pose per drone per tick (serialized, so that it costs
     little), a sink node subscribes every setpoint and status topic (so that the publishers
     have a matched reader, as with the bridge), and the script calls each node's
@@ -157,7 +184,8 @@ def tick_costs(count, ticks=200, period=0.08):
     nodes' ticks and the pose publishing fit on a loaded machine), and the status rate is
     scaled so that a tick sends as many statuses as at 50 Hz with 10 Hz statuses (a fifth of
     the drones): the work of a tick at 50 Hz. Less sensitive to the machine's load than the
-    rates (the process does not need the CPU on time). Returns {serialized: ms}.
+    rates (the process does not need the CPU on time). Returns {serialized: ms}, or with
+    ``before`` {True: this tree's ms, False: ``before``'s ms}.
     """
     context = rclpy.context.Context()
     rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context)
@@ -165,8 +193,11 @@ def tick_costs(count, ticks=200, period=0.08):
         executor = SingleThreadedExecutor(context=context)
         names = drone_names(count)
         status_rate = 10.0 * (1.0 / peer.RATE) / period
-        teams = {flag: TeamController(context=context, parameter_overrides=[
-            Parameter('drones', value=names), Parameter('serialized', value=flag),
+        classes = {True: TeamController,
+                   False: TeamController if before is None else node_class(before)}
+        teams = {flag: classes[flag](context=context, parameter_overrides=[
+            Parameter('drones', value=names),
+            Parameter('serialized', value=flag or before is not None),
             Parameter('status_rate', value=status_rate)])
             for flag in (True, False)}
         source = rclpy.create_node('bench_tick_source', context=context)
@@ -279,17 +310,22 @@ def main(argv=None):
     parser.add_argument('--tick-costs', action='store_true',
                         help='only the CPU of one tick in this process, serialized and not '
                              '(tick_costs), at every size')
+    parser.add_argument('--before', metavar='REF',
+                        help='also the team controller of git REF (rpt_controller loaded '
+                             'from git beside this tree, bench/_baseline.py), right before '
+                             "this tree's, with the ratios; with --tick-costs: it against "
+                             "this tree's instead of serialized false")
     args = parser.parse_args(argv)
     domain = isolate()
     print(f'ROS_DOMAIN_ID={domain}, discovery LOCALHOST')
     print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}, '
           f'{args.executor} executor')
     if args.tick_costs:
-        print('| drones | CPU of one tick, serialized false (ms) | serialized (ms) | ratio | '
-              'load avg |')
+        old = 'serialized false' if args.before is None else f'at {args.before}'
+        print(f'| drones | CPU of one tick, {old} (ms) | this tree (ms) | ratio | load avg |')
         print('| --- | --- | --- | --- | --- |')
         for count in args.sizes:
-            costs = tick_costs(count)
+            costs = tick_costs(count, before=args.before)
             print(f'| {count} | {costs[False]:.2f} | {costs[True]:.2f} | '
                   f'{costs[False] / costs[True]:.2f} | {os.getloadavg()[0]:.1f} |', flush=True)
         return 0
@@ -306,7 +342,9 @@ def main(argv=None):
     print('| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |')
     ratios, against = [], []
     kinds = (['callbacks'] if args.callbacks else []) + (['objects'] if args.baseline else []) \
-        + ['team'] + ([] if args.no_peer else ['nodes'])
+        + (['before'] if args.before else []) + ['team'] + ([] if args.no_peer else ['nodes'])
+    if args.before:
+        VARIANTS['before'] = (f'team_controller at {args.before}', True, True)
     for round_ in range(args.repeat):
         for count in args.sizes:
             results = {}
@@ -318,7 +356,8 @@ def main(argv=None):
                 else:
                     label, take_in_timer, serialized = VARIANTS[kind]
                     result = measure(count, args.seconds, 'team', args.executor,
-                                     take_in_timer=take_in_timer, serialized=serialized)
+                                     take_in_timer=take_in_timer, serialized=serialized,
+                                     before=args.before if kind == 'before' else None)
                 results[kind] = result
                 print(f'| {count} | {label} | {load:.1f} | {result["cpu"]:.2f} | '
                       f'{1000 * result["cpu"] / count:.1f} | {result["rate"]:.1f} | '
@@ -329,7 +368,7 @@ def main(argv=None):
                 nodes = results['nodes']
                 ratios.append((count, nodes['cpu'] / nodes['rate'] / (team['cpu'] / team['rate']),
                                nodes['p99'] / team['p99'], team['rate'] / nodes['rate']))
-            for kind in ('callbacks', 'objects'):
+            for kind in ('callbacks', 'objects', 'before'):
                 if kind in results:
                     old = results[kind]
                     against.append((round_ + 1, count, VARIANTS[kind][0],

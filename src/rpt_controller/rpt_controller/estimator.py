@@ -156,15 +156,7 @@ class PoseFilter:
         acceleration : array_like, shape (3,)
             Commanded acceleration, m/s^2, world ENU; finite.
         """
-        acceleration = np.asarray(acceleration, dtype=float)
-        if acceleration.shape != (3,) or not np.all(np.isfinite(acceleration)):
-            raise ValueError('a commanded acceleration must be 3 finite numbers')
-        if self.inputs and t < self.inputs[-1][0]:
-            raise ValueError('commands must be recorded in time order')
-        if self.stamp is None or t - self.stamp > self.restart_after:
-            # no fix to carry forward, or the next one restarts the filter: history is moot
-            self.inputs.clear()
-        self.inputs.append((float(t), acceleration.copy()))
+        command_filters([self], t, np.asarray(acceleration, dtype=float)[None])
 
     def _prune(self):
         # keep the input in effect at the last fix and everything after it
@@ -301,6 +293,37 @@ def update_filters(filters, stamps, positions):
         pose_filter._prune()
         verdicts[index] = 'fused'
     return verdicts
+
+
+def command_filters(filters, t, accelerations):
+    """:meth:`PoseFilter.command` of several filters at one time ``t`` (s): record the row
+    ``accelerations[i]`` (m/s^2, world ENU) as commanded to ``filters[i]`` from ``t`` on.
+
+    The checks (shape, finiteness) run once on the array; the rules (time order, history
+    dropped without a fix to carry forward) per filter. :meth:`PoseFilter.command` is this
+    with one filter.
+
+    Parameters
+    ----------
+    filters : sequence of PoseFilter
+    t : float
+        Time from which the commands apply, s; not before any filter's last recorded one.
+    accelerations : numpy.ndarray, shape (K, 3)
+        One commanded acceleration per filter, m/s^2; finite. Each filter keeps a copy of
+        its row.
+    """
+    accelerations = np.array(accelerations, dtype=float)      # a copy: rows are kept
+    if accelerations.shape != (len(filters), 3) or not np.all(np.isfinite(accelerations)):
+        raise ValueError('a commanded acceleration must be 3 finite numbers')
+    t = float(t)
+    for pose_filter, acceleration in zip(filters, accelerations):
+        inputs = pose_filter.inputs
+        if inputs and t < inputs[-1][0]:
+            raise ValueError('commands must be recorded in time order')
+        if pose_filter.stamp is None or t - pose_filter.stamp > pose_filter.restart_after:
+            # no fix to carry forward, or the next one restarts the filter: history is moot
+            inputs.clear()
+        inputs.append((t, acceleration))
 
 
 def propagate_means(filters, ends):

@@ -85,10 +85,11 @@ READ_AT_START = ('executor', 'take_in_timer', 'serialized')
 SHARED = {name: value for name, value in PARAMETERS.items() if name != 'drone'}
 
 
-def status_key(step, tracker):
-    """What makes a tracking status due at once when it changes."""
-    return (step.state, step.switch_id, step.stale, step.acting, tracker.hold_id,
-            tracker.refused_switch_id)
+def status_key(steps, index, tracker):
+    """What makes drone ``index``'s tracking status due at once when it changes, from the
+    tick's :class:`rpt_controller.team.TeamSteps` and its tracker."""
+    return (steps.state[index], steps.switch_id[index], steps.stale[index],
+            steps.acting[index], tracker.hold_id, tracker.refused_switch_id)
 
 
 TakenInTimer = ros.TakenInTimer
@@ -310,21 +311,23 @@ class TeamController(Node):
         logger = self.get_logger()
         serialized = self.serialized
         if serialized:
-            setpoints = self.setpoint_writer.messages(
-                stamp.sec, stamp.nanosec, np.array([step.acceleration for step in steps]))
-        for index, (drone, tracker, step) in enumerate(zip(self.drones, self.team.trackers,
-                                                           steps)):
+            setpoints = self.setpoint_writer.messages(stamp.sec, stamp.nanosec,
+                                                      steps.acceleration)
+        count = len(self.drones)
+        for index, (drone, tracker) in enumerate(zip(self.drones, self.team.trackers)):
             self.last_fix_stamps[index] = tracker.filter.stamp
             self.setpoint_publishers[index].publish(
-                setpoints[index] if serialized else setpoint_message(stamp, step.acceleration))
-            key = status_key(step, tracker)
+                setpoints[index] if serialized
+                else setpoint_message(stamp, steps.acceleration[index]))
+            key = status_key(steps, index, tracker)
             if due[index] is None:
                 # spread the drones' statuses over one status period
-                due[index] = now + period * index / len(self.drones)
+                due[index] = now + period * index / count
             if key != self.last_status[index] or now >= due[index]:
                 self.last_status[index] = key
                 # on time (a slow tick does not make a burst of catch-up statuses)
                 due[index] = max(due[index] + period, now + 0.5 * period)
+                step = steps[index]
                 self.tracking_publishers[index].publish(
                     self.status_writers[index].message(stamp.sec, stamp.nanosec,
                                                        *tracking_fields(step, tracker))
