@@ -30,7 +30,7 @@ The numbers are those of N independent Trackers stepped one by one (the test
 ``test_team.py`` compares them).
 """
 
-import bisect
+from bisect import bisect_right
 from collections.abc import Sequence
 
 import numpy as np
@@ -63,6 +63,11 @@ class CurveBatch:
         # i's span index is offset by where its knots start, its points by where they start
         self.knots = np.concatenate([curve.knots for curve in self.curves])
         self.knot_offsets = np.cumsum([0] + [len(c.knots) for c in self.curves[:-1]])
+        # what the span lookup reads, per curve
+        self._starts = np.array([curve.start for curve in self.curves])
+        self._ends = np.array([curve.end for curve in self.curves])
+        self._knot_lists = [curve._knot_list for curve in self.curves]
+        self._span_ends = [curve._span_end for curve in self.curves]
         self.points, self.point_offsets = [], []
         for r in range(3):
             self.points.append(np.concatenate([c._points[r] for c in self.curves]))
@@ -81,17 +86,16 @@ class CurveBatch:
         -------
         position, velocity, acceleration : numpy.ndarray, shape (N, d)
         """
-        curves, p = self.curves, self.degree
-        if len(times) != len(curves):
-            raise ValueError(f'need one time per curve: {len(curves)} curves, '
+        if len(times) != len(self.curves):
+            raise ValueError(f'need one time per curve: {len(self.curves)} curves, '
                              f'{len(times)} times')
-        spans = np.empty(len(curves), dtype=np.intp)
-        inside = np.empty(len(curves))
-        for i, (curve, t) in enumerate(zip(curves, times)):
-            x = min(max(float(t), curve.start), curve.end)
-            inside[i] = x
-            # the span lookup of BSplineCurve's scalar path
-            spans[i] = min(bisect.bisect_right(curve._knot_list, x) - 1, curve._span_end)
+        p = self.degree
+        inside = np.minimum(np.maximum(np.asarray(times, dtype=float), self._starts),
+                            self._ends)
+        # the span lookup of BSplineCurve's scalar path
+        spans = np.array([min(bisect_right(knots, x) - 1, last) for knots, x, last
+                          in zip(self._knot_lists, inside.tolist(), self._span_ends)],
+                         dtype=np.intp)
         levels = _basis(self.knots, p, spans + self.knot_offsets, inside, p - 2)
         out = []
         for r in range(3):

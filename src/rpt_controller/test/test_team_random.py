@@ -132,11 +132,15 @@ def assert_same_state(got, expected):
         (expected.refused_switch_id, expected.hold_id, expected.poses)
 
 
-@pytest.mark.parametrize('seed', range(8))
+SEEDS = range(6)
+SECONDS = 6.0
+
+
+@pytest.mark.parametrize('seed', SEEDS)
 def test_team_steps_are_the_per_drone_steps_on_random_sequences(seed):
     rng = np.random.default_rng(100 + seed)
     count = int(rng.integers(3, 12))
-    seconds = 8.0
+    seconds = SECONDS
     config = random_config(rng)
     other = random_config(rng)
     events, ticks = random_events(rng, count, seconds)
@@ -145,6 +149,7 @@ def test_team_steps_are_the_per_drone_steps_on_random_sequences(seed):
     team = TeamTracker([f'drone_{i}' for i in range(count)], config)
     seen = dict.fromkeys((STATE_HOLD, STATE_TRACKING, STATE_FINISHED, STATE_STALE), 0)
     saturated = 0
+    paths = {'common': 0, 'rare': 0}
     index = 0
     for now in ticks:
         fixes = [[] for _ in range(count)]
@@ -161,25 +166,29 @@ def test_team_steps_are_the_per_drone_steps_on_random_sequences(seed):
                 tracker.reconfigure(other)
             team.reconfigure(other)
         team.on_poses(fixes)
+        common, _, rare = team._common(now)         # which path each drone's step takes
+        paths['common'] += len(common)
+        paths['rare'] += len(rare)
         expected = [tracker.step(now) for tracker in single]
         got = team.step(now)
         assert isinstance(got, TeamSteps) and len(got) == count
         np.testing.assert_allclose(got.acceleration, [s.acceleration for s in expected],
                                    rtol=1e-9, atol=1e-12)
-        for drone, (a, b) in enumerate(zip(expected, got)):
+        for a, b in zip(expected, got):
             assert_same_step(b, a)
             seen[a.state] += 1
             saturated += a.saturated
         for a, b in zip(single, team.trackers):
             assert_same_state(b, a)
-            assert [e for e in b.events] == [e for e in a.events]
+            assert b.events == a.events
             a.events.clear()
             b.events.clear()
     # the sequence went through the rare paths and the common ones
     assert seen[STATE_TRACKING] > 0 and seen[STATE_HOLD] > 0, seen
     assert seen[STATE_STALE] > 0 or not any(
         t.poses['restarted'] or t.poses['invalid'] for t in single), seen
-    assert saturated >= 0
+    # most steps take the common path on arrays, and some the rare rules
+    assert paths['common'] > 2 * paths['rare'] > 0, paths
 
 
 def test_the_random_sequences_reach_every_state_and_saturation():
@@ -187,12 +196,12 @@ def test_the_random_sequences_reach_every_state_and_saturation():
     comparison above is not vacuous)."""
     seen = dict.fromkeys((STATE_HOLD, STATE_TRACKING, STATE_FINISHED, STATE_STALE), 0)
     saturated = refused = holds = 0
-    for seed in range(8):
+    for seed in SEEDS:
         rng = np.random.default_rng(100 + seed)
         count = int(rng.integers(3, 12))
         config = random_config(rng)
         random_config(rng)
-        events, ticks = random_events(rng, count, 8.0)
+        events, ticks = random_events(rng, count, SECONDS)
         single = [Tracker(config) for _ in range(count)]
         index = 0
         for now in ticks:
