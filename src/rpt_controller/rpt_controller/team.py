@@ -40,7 +40,7 @@ from formation_core.flatness import limit_acceleration
 
 from rpt_controller.estimator import command_filters, estimate_filters, update_filters
 from rpt_controller.tracker import (STATE_FINISHED, STATE_HOLD, STATE_TRACKING, Step, Tracker,
-                                   TrackerConfig)
+                                    TrackerConfig)
 
 
 class CurveBatch:

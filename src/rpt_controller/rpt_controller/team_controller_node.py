@@ -46,8 +46,6 @@ import math
 import sys
 import time
 
-import numpy as np
-
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
