@@ -206,16 +206,13 @@ def rpt_steps(rpts, error, error_rate, feedforward, integrate, dt):
     ----------
     rpts : sequence of rpt_controller.rpt.AxisRpt
         One per drone, all with one :class:`~rpt_controller.rpt.CommandLimits`.
-    error, error_rate, feedforward : numpy.ndarray, shape (N, 3)
-        As for ``AxisRpt.step``.
-    integrate : numpy.ndarray of bool, shape (N,)
-    dt : numpy.ndarray, shape (N,)
-        Length of each drone's step, s.
+    error, error_rate, feedforward, integrate, dt
+        As for :func:`rpt_law`.
 
     Returns
     -------
-    command : numpy.ndarray, shape (N, 3)
-    saturated : numpy.ndarray of bool, shape (N,)
+    command, saturated
+        As :func:`rpt_law`'s.
     """
     limits = rpts[0].limits
     if any(rpt.limits != limits for rpt in rpts):
