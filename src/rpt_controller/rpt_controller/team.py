@@ -11,23 +11,30 @@ arithmetic batched across drones:
   ``formation_core.bspline`` basis on arrays);
 * the RPT control law, the command limits and the exact integral update of every drone that
   runs the law this step (:func:`rpt_steps`: the arithmetic of
-  :meth:`rpt_controller.rpt.AxisRpt.step` on (N, 3) arrays).
-
+  :meth:`rpt_controller.rpt.AxisRpt.step` on (N, 3) arrays, :func:`rpt_law`);
 * the Kalman filter (:mod:`rpt_controller.estimator`): the pose update
   (:meth:`TeamTracker.on_poses`: the mean's propagation under the recorded commands, the
   covariance prediction, the gate and the update of every drone with a new fix in one pass,
   :func:`~rpt_controller.estimator.update_filters`, which ``PoseFilter.update`` also is) and
   the prediction of every fresh drone to the step time
-  (:func:`~rpt_controller.estimator.estimate_filters`, which ``PoseFilter.estimate`` is).
+  (:func:`~rpt_controller.estimator.estimate_filters`, which ``PoseFilter.estimate`` is);
+* the common step (:meth:`TeamTracker._common_steps`): for every drone whose step takes no
+  rare rule (:meth:`TeamTracker._common`: the team's settings, stepped before, a fresh
+  estimate, not recovering, no acting-to-not-acting change, no take-over at this tick, no
+  team hold's stop), what :meth:`~rpt_controller.tracker.Tracker.begin_step` and
+  :meth:`~rpt_controller.tracker.Tracker.finish_step` do, on arrays: the reference or the
+  hold point, the resets of a vehicle that does not act, the law (:func:`rpt_law`), the lag,
+  the command recorded for the filter (:func:`~rpt_controller.estimator.command_filters`),
+  and the steps as columns (:class:`TeamSteps`).
 
-What stays per drone (plain Python on 3-vectors): the rules of
-:meth:`~rpt_controller.tracker.Tracker.begin_step` and
-:meth:`~rpt_controller.tracker.Tracker.finish_step`, the filter's rules on a fix (start, old,
-gap, outlier count) and the gathering of each filter's recorded commands, and the
-hover-and-brake of a stale pose.
+What stays per drone (plain Python on 3-vectors): the rare rules (``begin_step`` /
+``finish_step`` of every other drone, with the references, estimates and law still batched),
+the filter's rules on a fix (start, old, gap, outlier count) and the gathering of each
+filter's recorded commands, and the hover-and-brake of a stale pose.
 
-The numbers are those of N independent Trackers stepped one by one (the test
-``test_team.py`` compares them).
+The numbers are those of N independent Trackers stepped one by one (``test_team.py``
+compares them on a scenario and on random sequences through every path; the common step is
+the second form of the per-drone rules it keeps equal).
 """
 
 from bisect import bisect_right
