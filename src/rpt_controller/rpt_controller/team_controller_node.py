@@ -17,8 +17,10 @@ formation_msgs/TrackingStatus on ``topics.tracking(drone)``; once it subscribes
   benchmark) lets the executor call one callback per message, which only stores it. The one
   ``rate`` Hz timer fuses the stored poses into each drone's filter, in arrival order, and
   then steps every drone
-  (:class:`rpt_controller.team.TeamTracker`: the per-drone Tracker's rules, the B-spline
-  references and the control law vectorised across drones). A pose without a stamp (or
+  (:class:`rpt_controller.team.TeamTracker`: the per-drone Tracker's rules, their common
+  case, the B-spline references and the control law vectorised across drones), and
+  publishes from the tick's columns (:class:`rpt_controller.team.TeamSteps`: every setpoint
+  in one pass, a Step object only for a status it sends). A pose without a stamp (or
   stamped more than 0.5 s ahead) takes the timer's time rather than its arrival time, at most
   one period later.
 * Serialized (``serialized``, default true): the poses are taken as CDR bytes and their
