@@ -321,7 +321,8 @@ def deep_shm_profile(environ=None):
     for a while (two cores shared with a show), the port overflows and best-effort samples are
     lost: at 100 drones (17 000 samples/s) 512 last 30 ms. The profile is Fast DDS's default
     transports (shared memory and UDPv4) with the deeper port, written to a temporary file
-    named by ``FASTRTPS_DEFAULT_PROFILES_FILE`` and removed at exit. Nothing is changed when
+    named by ``FASTRTPS_DEFAULT_PROFILES_FILE``; Fast DDS reads it when the first node makes
+    the participant, and :func:`main` removes it then (or at exit). Nothing is changed when
     another middleware is chosen or the user set Fast DDS's profile files or transports
     (:data:`_USER_DDS_SETTINGS`); one of those set empty is removed, so that an empty value
     asks for Fast DDS's own defaults.
@@ -362,11 +363,17 @@ def _executor(node):
 
 
 def main(args=None):
-    deep_shm_profile()
+    profile = deep_shm_profile()
+
+    def make_executor(node):
+        if profile:  # the participant is made: Fast DDS has read its profile
+            _remove(profile)
+        return _executor(node)
+
     # rclpy's own signal handlers would raise KeyboardInterrupt anywhere, even in a bag write
     return ros.run_node('recorder', RecorderNode, args, prefix='error: ',
                         errors=(ValueError, OSError, ParameterException, NameValidationException),
-                        make_executor=_executor, spin=spin_until_stopped)
+                        make_executor=make_executor, spin=spin_until_stopped)
 
 
 if __name__ == '__main__':
