@@ -29,8 +29,13 @@
    * how the losses fall in time (:func:`burstiness`): the share of the lost 50 Hz messages in
      the worst 5 % of 0.1 s windows (0.05-0.1: spread evenly; near 1: in bursts).
 
-   With ``--profile`` the first configuration of the largest team also runs under cProfile
-   and the top functions of its Python thread are printed.
+   * whether each topic's messages are in the bag in the order they were published.
+
+   A configuration ``new:env.NAME=VALUE`` sets an environment variable of that recorder
+   instead of a parameter (``new:env.FASTDDS_BUILTIN_TRANSPORTS=``: without the recorder's
+   Fast DDS profile). With ``--profile`` the last configuration records the largest team
+   once more, alone, under py-spy (native frames; cProfile when py-spy is not installed), and
+   the functions its Python thread spent its time in while spinning are printed.
 
 The load average of the machine is printed with each team size.
 
