@@ -281,6 +281,21 @@ def team(request, tmp_path_factory):
         team.close()
 
 
+@pytest.fixture(autouse=True)
+def revive(request, team):
+    """After each case, no node is left dead or frozen for the next one: a case that failed
+    half-way (a loaded machine's false hold, say) would fail every case after it."""
+    yield
+    if request.node.name.startswith('test_sigint'):
+        return
+    for process in team.processes.values():
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGCONT)
+    for label in team.dead():
+        team.start(label)
+    team.killed = []
+
+
 def latest_switch(team):
     return team.truth.latest(team.truth.trajectories)
 
@@ -446,15 +461,8 @@ def kill_mid_switch_and_restart(team, node, label, published, waited_for, timeou
     before = len(published())
     team.killed = [node]
     os.killpg(team.processes[node].pid, signal.SIGSTOP)
-    try:
-        process, switch_id = start_switch(team, *ROTATION)
-        team.wait(lambda: len(published()) > before, timeout, waited_for)
-    except BaseException:
-        # a switch refused (a loaded machine's false hold): the stage must not stay frozen
-        # for the cases after this one
-        os.killpg(team.processes[node].pid, signal.SIGCONT)
-        team.killed = []
-        raise
+    process, switch_id = start_switch(team, *ROTATION)
+    team.wait(lambda: len(published()) > before, timeout, waited_for)
     time.sleep(0.5)
     killed = team.kill(node)
     time.sleep(3.0)
@@ -627,8 +635,6 @@ def test_sigint_stops_every_node_without_a_traceback(team):
     """Last: Ctrl-C (SIGINT to its process group) ends each node with status 0, no trace."""
     for label in team.dead():                  # a case that failed left its node dead
         team.start(label)
-    for process in team.processes.values():    # or frozen
-        os.killpg(process.pid, signal.SIGCONT)
     team.killed = []
     time.sleep(5.0)
     team.formation('land', '--timeout', '30', timeout=60.0)
