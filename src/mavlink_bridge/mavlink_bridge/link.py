@@ -56,11 +56,12 @@ from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
 from formation_core.ned import (enu_euler_to_ned, enu_to_ned, frd_rates_to_flu,
                                 ned_euler_to_enu, ned_to_enu, quaternion_from_euler,
-                                rotation_from_euler, wrap_angle)
+                                rotation_from_euler, wrap_angle, yaw_enu_to_ned)
 # where a vehicle's position comes from (see :class:`VehicleLink`): the team config's values
 from formation_core.team import POSITION_SOURCES
 import numpy as np
 
+from mavlink_bridge.frames import DatagramReader, message_ids
 from mavlink_bridge.params import ParameterSession, same_value
 from mavlink_bridge.stream import ACCELERATION, SetpointStream
 
@@ -342,6 +343,8 @@ class VehicleLink:
         self.compid = int(compid)
         self.config = config
         self.connection = None
+        # UDP: frames of the ids the link ignores are skipped undecoded (mavlink_bridge.frames)
+        self._reader = DatagramReader(self._wanted) if self.url.datagram else None
         self._opening = None
         self._next_open = -math.inf
         self.stream = SetpointStream(config.setpoint_timeout, config.min_setpoint_rate,
@@ -406,6 +409,7 @@ class VehicleLink:
         # the heading held in setpoints (ENU, rad): configured, or the vehicle's own
         self.fixed_yaw = None if yaw is None else float(wrap_angle(yaw))
         self.heading = self.fixed_yaw
+        self._yaw_ned = (None, None)    # (heading ENU, the same in NED), rad
         self._was_accepting = False
         self.prestream_until = -math.inf
         # PX4: the velocity target (NED, m/s) integrated from the accelerations sent, and when
@@ -417,7 +421,7 @@ class VehicleLink:
         self.counts = {'received': 0, 'bad_data': 0, 'bad_signature': 0, 'setpoints_sent': 0,
                        'brakes_sent': 0, 'setpoints_dropped': 0, 'setpoints_rejected': 0,
                        'echoes': 0, 'poses_forwarded': 0, 'poses_skipped': 0,
-                       'poses_rejected': 0, 'poses_dropped': 0}
+                       'poses_rejected': 0, 'poses_dropped': 0, 'skipped': 0}
         self._reported = {}
         self._next_heartbeat = -math.inf
         self._last_seq = {}
@@ -717,7 +721,11 @@ class VehicleLink:
         if self.connection is None:
             return
         try:
-            messages = mav.read_messages(self.connection)
+            if self._reader is not None:
+                messages = self._reader.read(self.connection)
+                self.counts['skipped'] = self._reader.skipped
+            else:
+                messages = mav.read_messages(self.connection)
         except (ConnectionError, OSError) as error:
             self._drop_connection(now, f'read failed: {error}')
             return
@@ -945,6 +953,8 @@ class VehicleLink:
         'GPS_GLOBAL_ORIGIN': _on_origin,
         'PARAM_VALUE': _on_param_value,
     }
+    #: the message ids read on a UDP link; every other frame is skipped without decoding
+    _wanted = message_ids(_handlers)
 
     # --- sending ----------------------------------------------------------------------------
     def _request_telemetry(self):
@@ -1348,7 +1358,9 @@ class VehicleLink:
             self._report('heading', 'warn', 'no ATTITUDE from the vehicle yet: setpoints '
                          'leave the heading to the autopilot', now)
             return None
-        return float(enu_euler_to_ned(0.0, 0.0, self.heading)[2])
+        if self._yaw_ned[0] != self.heading:            # once per new heading
+            self._yaw_ned = (self.heading, yaw_enu_to_ned(self.heading))
+        return self._yaw_ned[1]
 
     def _send_target(self, now, mask, velocity, acceleration):
         """One SET_POSITION_TARGET_LOCAL_NED on the held heading; False when not sent."""
