@@ -16,6 +16,10 @@ id), so that:
   STATUSTEXT and PARAM_VALUE) goes to pymavlink's ``MAVLink.decode``, which checks the CRC and
   the signature as before.
 
+:func:`send_plain` is the other way: one such message framed here (the bridge's setpoints,
+thousands per second at a hundred vehicles), the same bytes as pymavlink's ``send``; on a
+signing link, or where pymavlink switched the connection to MAVLink 1, pymavlink's ``send``.
+
 Malformed bytes come back as ``BAD_DATA`` messages, as :func:`formation_core.mavlink.
 read_messages` returns them: a bad CRC, unknown incompatibility flags, a frame cut short at the
 end of a datagram; a datagram that does not start with ``0xFD`` where a frame should (MAVLink
@@ -38,6 +42,9 @@ _HEADER = struct.Struct('<BBBBBBBHB')
 _CRC = mavcrc.mcrf4xx           # fastcrc's CRC-16/MCRF4XX where installed, else None
 
 
+_CHECKSUM = struct.Struct('<H')
+
+
 def _plain(msgtype):
     """(class, unpacker, CRC_EXTRA byte, field order or None) for a message of scalar fields
     only (no array, no char), else None (left to pymavlink's decode)."""
@@ -49,10 +56,57 @@ def _plain(msgtype):
             None if order == list(range(len(order))) else order)
 
 
+def _wire_order(msgtype):
+    """Declared field index for each wire position (the inverse of ``orders``)."""
+    inverse = [0] * len(msgtype.orders)
+    for declared, wire in enumerate(msgtype.orders):
+        inverse[wire] = declared
+    return inverse
+
+
 #: message id -> what :func:`_plain` says, for every message of the dialect it covers
 PLAIN = {msgid: entry for msgid, entry in
          ((msgid, _plain(msgtype)) for msgid, msgtype in mavlink.mavlink_map.items())
          if entry is not None}
+
+
+_WIRE = {msgid: _wire_order(mavlink.mavlink_map[msgid]) for msgid in PLAIN}
+
+
+def send_plain(connection, msgid, values):
+    """Send one message of scalar fields (an id of :data:`PLAIN`) on a pymavlink connection.
+
+    The frame pymavlink's ``send`` would write (MAVLink 2, trailing zeros of the payload
+    trimmed, the connection's sequence number, system and component), packed here; on a link
+    that signs, with a send callback, or whose parser is not MAVLink 2, pymavlink's ``send``
+    does it.
+
+    Parameters
+    ----------
+    connection : pymavlink.mavutil.mavfile
+    msgid : int
+        The message id.
+    values : sequence
+        The fields in the order of pymavlink's ``<name>_send`` arguments (declared order).
+    """
+    parser = connection.mav
+    entry = PLAIN[msgid]
+    if _CRC is None or parser.signing.sign_outgoing or parser.send_callback is not None \
+            or not isinstance(parser, mavlink.MAVLink):
+        parser.send(entry[0](*values))
+        return
+    _, unpacker, extra, _ = entry
+    payload = unpacker.pack(*[values[k] for k in _WIRE[msgid]])
+    length = len(payload)
+    while length > 1 and payload[length - 1] == 0:
+        length -= 1
+    frame = _HEADER.pack(MARKER_V2, length, 0, 0, parser.seq, parser.srcSystem,
+                         parser.srcComponent, msgid & 0xFFFF, msgid >> 16) + payload[:length]
+    frame += _CHECKSUM.pack(_CRC(frame[1:] + extra, 0xFFFF))
+    connection.write(frame)
+    parser.seq = (parser.seq + 1) % 256
+    parser.total_packets_sent += 1
+    parser.total_bytes_sent += len(frame)
 
 
 def message_ids(names):

@@ -61,7 +61,7 @@ from formation_core.ned import (enu_euler_to_ned, enu_to_ned, frd_rates_to_flu,
 from formation_core.team import POSITION_SOURCES
 import numpy as np
 
-from mavlink_bridge.frames import DatagramReader, message_ids
+from mavlink_bridge.frames import DatagramReader, message_ids, send_plain
 from mavlink_bridge.params import ParameterSession, same_value
 from mavlink_bridge.stream import ACCELERATION, SetpointStream
 
@@ -1369,9 +1369,9 @@ class VehicleLink:
         yaw = self.target_yaw(now)
         if yaw is None:
             mask, yaw = mask | mav.MASK_YAW, 0.0
-        self.connection.mav.set_position_target_local_ned_send(
+        send_plain(self.connection, mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, (
             self._time_boot_ms(now), self.sysid, self.compid, mavlink.MAV_FRAME_LOCAL_NED,
-            mask, 0.0, 0.0, 0.0, *velocity, *acceleration, yaw, 0.0)
+            mask, 0.0, 0.0, 0.0, *velocity, *acceleration, yaw, 0.0))
         self.stream.sent(now)
         self.counts['setpoints_sent'] += 1
         return True

@@ -178,3 +178,44 @@ def test_a_vehicle_link_over_udp_skips_what_it_ignores_and_counts_bad_frames():
         assert 'Need Position Estimate' in link.prearm_reason
     finally:
         link.close()
+
+
+class _File(_Sink):
+    """A connection with a parser, as pymavlink's mavfile (``mav`` writes to ``write``)."""
+
+    def __init__(self, key=None):
+        super().__init__()
+        self.mav = mavlink.MAVLink(self, 255, 190)
+        if key is not None:
+            self.mav.signing.secret_key = key
+            self.mav.signing.sign_outgoing = True
+
+
+def test_send_plain_writes_the_bytes_pymavlink_writes():
+    ours, theirs = _File(), _File()
+    targets = [(1000, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, mav.ACCELERATION_YAW, 0.0, 0.0, 0.0,
+                0.0, 0.0, 0.0, 0.25, -0.5, 1.0, 1.2, 0.0),
+               (0, 3, 1, mavlink.MAV_FRAME_LOCAL_NED, mav.VELOCITY_YAW, 0.0, 0.0, 0.0,
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)]        # trailing zeros trimmed
+    for _ in range(300):                                         # the sequence wraps
+        for values in targets:
+            frames.send_plain(ours, mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+                              values)
+            theirs.mav.set_position_target_local_ned_send(*values)
+    assert ours.frames == theirs.frames
+    assert ours.mav.seq == theirs.mav.seq and ours.mav.total_packets_sent == 600
+    parsed = _receiver().parse_buffer(b''.join(ours.frames[:2]))
+    assert [m.type_mask for m in parsed] == [mav.ACCELERATION_YAW, mav.VELOCITY_YAW]
+    assert parsed[0].afx == 0.25 and parsed[0].yaw == pytest.approx(1.2)
+
+
+def test_send_plain_leaves_a_signing_link_to_pymavlink():
+    signing = _File(key=KEY)
+    frames.send_plain(signing, mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+                      (0, 1, 1, 1, mav.ACCELERATION_YAW, 0, 0, 0, 0, 0, 0, 0.1, 0.2, 0.3, 0, 0))
+    frame = signing.frames[0]
+    assert frame[2] & mavlink.MAVLINK_IFLAG_SIGNED
+    out = []
+    frames.DatagramReader({mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED}).parse(
+        _receiver(KEY), frame, out)
+    assert out[0]._signed and out[0].afz == pytest.approx(0.3)
