@@ -27,11 +27,14 @@ the end of each run.
 modules extracted by ``bench/_baseline.py``, with this tree's ``formation_core``) right before
 this tree's, and prints the ratios; ``--repeat K`` measures the whole sequence K times.
 ``--py-spy FILE`` records the bridge with py-spy during the measured phase (collapsed stacks,
-one file per run).
+one file per run). ``--pieces`` measures the CPU per message of the hot-path pieces in this
+process instead (the node's: setpoint take, Odometry, logging; with ``--link`` the MAVLink
+side: telemetry read and handled, setpoint framed and sent, over UDP), this tree against
+``--baseline``.
 
 Usage: ``tools/with_env python bench/mavlink_bridge_bench.py [--sizes 6 50 100]
 [--duration 10] [--take-rates 0 200] [--no-direct] [--baseline main] [--repeat 1]
-[--profile-bridge FILE] [--py-spy FILE]``.
+[--profile-bridge FILE] [--py-spy FILE] [--pieces [--link]]``.
 """
 
 import argparse
@@ -268,6 +271,126 @@ def bridge_command(baseline=None):
             'from mavlink_bridge_baseline.bridge_node import main; sys.exit(main())']
 
 
+def link_costs(n, baseline='main', rounds=50):
+    """CPU per message of the link's MAVLink work, this tree's ``VehicleLink`` against
+    ``baseline``'s (git ref), in this process (``time.thread_time``), over real UDP:
+
+    - telemetry read: ``n`` links (``udpin``) each get one vehicle's second of telemetry
+      as ``flight_sim`` streams it to the bridge (HEARTBEAT, 10 LOCAL_POSITION_NED and
+      10 ATTITUDE, 2 each of EXTENDED_SYS_STATE, SYS_STATUS, EKF_STATUS_REPORT,
+      GPS_RAW_INT, 1 POSITION_TARGET_LOCAL_NED and BATTERY_STATUS: 31 datagrams) per
+      round; ``poll`` reads and handles them (receive, parse, handlers);
+    - the same with 31 more datagrams per round of messages the bridge does not read
+      (RAW_IMU, VFR_HUD, SERVO_OUTPUT_RAW..., as an ArduPilot ``SRn_*`` stream sends them);
+    - setpoint sent: ``offer_setpoint`` on a link that accepts (ENU -> NED, the stream rule,
+      SET_POSITION_TARGET_LOCAL_NED framed and sent).
+
+    Returns {piece: (baseline us, this tree us)}.
+    """
+    import socket
+    from formation_core import mavlink as mav
+    from formation_core.mavlink import mavlink
+    from formation_testing.isolation import free_udp_ports
+    from mavlink_bridge.link import VehicleLink
+
+    root = bridge_command(baseline)[2].split("'")[1]      # extracted there
+    sys.path.insert(0, root)
+    old_link = importlib.import_module('mavlink_bridge_baseline.link').VehicleLink
+
+    class Frames:
+        def __init__(self):
+            self.frames = []
+
+        def write(self, data):
+            self.frames.append(bytes(data))
+
+    def telemetry(sysid, extra):
+        sink = Frames()
+        tx = mavlink.MAVLink(sink, sysid, 1)
+        tx.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                          217, 4, mavlink.MAV_STATE_ACTIVE)
+        for k in range(10):
+            tx.local_position_ned_send(k, 1.0, 2.0, -1.5, 0.1, -0.2, 0.0)
+            tx.attitude_send(k, 0.01, -0.02, 0.5, 0.0, 0.01, 0.02)
+        for _ in range(2):
+            tx.extended_sys_state_send(0, mavlink.MAV_LANDED_STATE_IN_AIR)
+            tx.sys_status_send(0x10000000, 0x10000000, 0x10000000, 500, 12000, -1, 80,
+                               0, 0, 0, 0, 0, 0)
+            tx.ekf_status_report_send(0x33f, 0.1, 0.1, 0.1, 0.1, 0.0)
+            tx.gps_raw_int_send(0, 0, 0, 0, 0, 65535, 65535, 0, 65535, 0)
+        tx.position_target_local_ned_send(0, 1, 0x83f, 0, 0, 0, 0, 0, 0, 0.1, 0.2, 0.3,
+                                          0, 0)
+        tx.battery_status_send(0, 0, 0, 2500, [4000] * 3 + [65535] * 7, -1, -1, -1, 80)
+        for k in range(extra):
+            (tx.raw_imu_send(k, 1, 2, 3, 4, 5, 6, 7, 8, 9) if k % 3 == 0 else
+             tx.vfr_hud_send(1.0, 1.0, 90, 50, 1.5, 0.1) if k % 3 == 1 else
+             tx.servo_output_raw_send(k, 0, 1500, 1500, 1500, 1500, 0, 0, 0, 0))
+        return sink.frames
+
+    results = {}
+    for piece, extra in (('read', 0), ('read ignored', 31)):
+        cost = {}
+        for label, cls in (('old', old_link), ('new', VehicleLink)):
+            ports = free_udp_ports(n)
+            links = [cls(f'd{i}', f'udpin:127.0.0.1:{p}', i + 1) for i, p in enumerate(ports)]
+            datagrams = [telemetry(i + 1, extra) for i in range(n)]
+            sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sender.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 22)
+            now = time.monotonic()
+            for link in links:
+                link.open(now)
+                link.connection.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            cpu, count = 0.0, 0
+            for _ in range(rounds):
+                for port, frames in zip(ports, datagrams):
+                    for frame in frames:
+                        sender.sendto(frame, ('127.0.0.1', port))
+                time.sleep(0.002)
+                start = time.thread_time()
+                for link in links:
+                    link.poll(time.monotonic())
+                cpu += time.thread_time() - start
+                count += sum(len(f) for f in datagrams)
+            received = sum(link.counts['received'] for link in links)
+            for link in links:
+                link.close()
+            sender.close()
+            if received < 0.9 * rounds * n * 31:
+                raise SystemExit(f'bench: only {received} of {rounds * n * 31} telemetry '
+                                 f'messages read ({label})')
+            cost[label] = 1e6 * cpu / count
+        results[piece] = (cost['old'], cost['new'])
+    cost = {}
+    for label, cls in (('old', old_link), ('new', VehicleLink)):
+        sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sink.bind(('127.0.0.1', 0))
+        link = cls('d0', f'udpout:127.0.0.1:{sink.getsockname()[1]}', 1)
+        link.open(time.monotonic())
+        link.connected, link.armed, link.takeoff_done = True, True, True
+        link.autopilot, link.mode = mav.AUTOPILOT_ARDUPILOT, 'GUIDED'
+        link.landed_state, link.heading = mavlink.MAV_LANDED_STATE_IN_AIR, 0.3
+        cpu, count = 0.0, 0
+        for k in range(rounds * n):
+            start = time.thread_time()
+            link.offer_setpoint((0.001 * (k % 7), 0.02, -0.01), time.monotonic())
+            cpu += time.thread_time() - start
+            count += 1
+            if k % 50 == 0:
+                try:
+                    while sink.recv(512, socket.MSG_DONTWAIT):
+                        pass
+                except BlockingIOError:
+                    pass
+        if link.counts['setpoints_sent'] != count:
+            raise SystemExit(f'bench: {label} link sent {link.counts["setpoints_sent"]} of '
+                             f'{count} setpoints')
+        link.close()
+        sink.close()
+        cost[label] = 1e6 * cpu / count
+    results['send'] = (cost['old'], cost['new'])
+    return results
+
+
 def piece_costs(n, baseline='main', rounds=100):
     """CPU per message of the bridge's hot-path pieces, this tree against ``baseline``
     (git ref), in this process (``time.thread_time``: less sensitive to the machine's load
@@ -488,6 +611,9 @@ def main(argv=None):
     parser.add_argument('--pieces', action='store_true',
                         help='only the CPU per message of the hot-path pieces, this tree '
                              'against --baseline (default main), in this process')
+    parser.add_argument('--link', action='store_true',
+                        help='with --pieces: the MAVLink side (telemetry read, setpoint sent) '
+                             "of this tree's VehicleLink against --baseline's, over UDP")
     parser.add_argument('--profile-bridge', metavar='FILE',
                         help='write a cProfile of the bridge process to FILE')
     parser.add_argument('--py-spy', metavar='FILE',
@@ -508,9 +634,13 @@ def main(argv=None):
               'load avg |')
         print('| --- | --- | --- | --- | --- | --- |')
         labels = {'take': 'setpoint taken and checked', 'odom': 'Odometry built and published',
-                  'log': 'link event logged (warning)'}
+                  'log': 'link event logged (warning)',
+                  'read': 'telemetry read and handled (flight_sim streams)',
+                  'read ignored': 'the same + as many ignored messages (per message)',
+                  'send': 'setpoint converted, framed and sent'}
         for n in args.sizes:
-            for piece, (old, new) in piece_costs(n, baseline).items():
+            costs = link_costs(n, baseline) if args.link else piece_costs(n, baseline)
+            for piece, (old, new) in costs.items():
                 print(f'| {n} | {labels[piece]} | {old:.1f} | {new:.1f} | {old / new:.1f} | '
                       f'{os.getloadavg()[0]:.1f} |', flush=True)
         return 0
