@@ -16,10 +16,14 @@ script builds, in one process, the entities of
 
 and a 500 Hz timer that does nothing, spins the executor for ``--seconds`` and prints the CPU
 time of the process per wake-up (user + system, so DDS threads count too; nothing is published,
-so that is the executor), old, new and the ratio. CPU time, unlike rates, depends little on
-what else the machine runs (the figures still move by some 20 % with the load).
+so that is the executor), old, new and the ratio. ``--events`` adds a column: the ``new``
+entities spun by rclpy's ``rclpy.experimental.EventsExecutor`` instead (it waits on no wait
+set; the figure is its CPU per timer call, with the same entities idle). CPU time, unlike
+rates, depends little on what else the machine runs (the figures still move by some 20 % with
+the load).
 
-Usage: ``tools/with_env python bench/executor_wakeup.py [--drones 10 100] [--seconds 3]``.
+Usage: ``tools/with_env python bench/executor_wakeup.py [--drones 10 100] [--seconds 3]
+[--events] [--kinds team bridge]``.
 """
 
 import argparse
@@ -65,8 +69,8 @@ def build(node, kind, way, count):
             node.create_publisher(Odometry, f'/b{i}/mavlink/odom', qos, **quiet_pub)
 
 
-def per_wakeup(kind, way, count, seconds):
-    """CPU microseconds per executor wake-up."""
+def per_wakeup(kind, way, count, seconds, events=False):
+    """CPU microseconds per executor wake-up (``events``: rclpy's EventsExecutor)."""
     context = rclpy.context.Context()
     rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=context)
     try:
@@ -74,14 +78,18 @@ def per_wakeup(kind, way, count, seconds):
         build(node, kind, way, count)
         ticks = [0]
         node.create_timer(0.002, lambda: ticks.__setitem__(0, ticks[0] + 1))
-        executor = SingleThreadedExecutor(context=context)
+        if events:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor(context=context)
+        else:
+            executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         end = time.monotonic() + 0.5
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
         cpu0, start, ticks0 = time.process_time(), time.monotonic(), ticks[0]
         while time.monotonic() < start + seconds:
-            executor.spin_once()
+            executor.spin_once(timeout_sec=0.1)
         cpu, wakeups = time.process_time() - cpu0, ticks[0] - ticks0
         executor.remove_node(node)
         node.destroy_node()
@@ -95,17 +103,24 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--drones', type=int, nargs='+', default=[10, 100])
     parser.add_argument('--seconds', type=float, default=3.0)
+    parser.add_argument('--events', action='store_true',
+                        help='also the new entities on rclpy.experimental.EventsExecutor')
+    parser.add_argument('--kinds', nargs='+', choices=('team', 'bridge'),
+                        default=['team', 'bridge'])
     args = parser.parse_args(argv)
     isolate()
     print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}')
-    print('| node | drones | CPU per wake-up, old (us) | new (us) | old / new |')
-    print('| --- | --- | --- | --- | --- |')
-    for kind in ('team', 'bridge'):
+    extra = ' EventsExecutor, new (us) |' if args.events else ''
+    print(f'| node | drones | CPU per wake-up, old (us) | new (us) | old / new |{extra}')
+    print('| --- | --- | --- | --- | --- |' + (' --- |' if args.events else ''))
+    for kind in args.kinds:
         for count in args.drones:
             old = per_wakeup(kind, 'old', count, args.seconds)
             new = per_wakeup(kind, 'new', count, args.seconds)
             label = 'team_controller' if kind == 'team' else 'mavlink_bridge'
-            print(f'| {label} | {count} | {old:.0f} | {new:.0f} | {old / new:.1f} |',
+            events = (f' {per_wakeup(kind, "new", count, args.seconds, events=True):.0f} |'
+                      if args.events else '')
+            print(f'| {label} | {count} | {old:.0f} | {new:.0f} | {old / new:.1f} |{events}',
                   flush=True)
     return 0
 
