@@ -40,6 +40,10 @@ is readable and :meth:`VehicleLink.tick` often (the bridge node does both from o
   ATTITUDE, followed while it does not accept setpoints and frozen from the moment it does
   (on ArduPilot an ignored yaw hands the heading to WP_YAW_BEHAVIOR, which turns the nose to
   the direction of travel).
+- Reading: a UDP link reads through :class:`mavlink_bridge.frames.DatagramReader` (frames of
+  the ids without a handler skipped undecoded, counted in ``counts['skipped']``; scalar
+  messages unpacked without pymavlink's byte parser); TCP and serial through pymavlink's
+  parser. Setpoints are framed by :func:`mavlink_bridge.frames.send_plain`.
 - Faults: malformed bytes and bad signatures are counted and reported, messages of other
   systems ignored (an unexpected vehicle is reported once), and two senders using the vehicle's
   system id on one link are detected from their interleaved sequence numbers.
