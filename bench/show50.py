@@ -149,7 +149,8 @@ def main(argv=None):
     parser.add_argument('show_args', nargs='*', help='more formation show options (after --)')
     args = parser.parse_args(argv)
     from formation_core.team import load_team
-    drones = load_team(args.config).names
+    team = load_team(args.config)
+    drones = team.names
     load_before = os.getloadavg()
     # a ROS domain of its own (and the supervisor's socket with it): other shows on this
     # machine must not mix with this one
@@ -208,8 +209,10 @@ def main(argv=None):
     times = _rates(mcap_path, start, stop)
     print('\n| stream (process) | nominal | lowest drone | median drone | worst gap |\n'
           '| --- | --- | --- | --- | --- |')
-    for suffix, who, nominal in (('/uwb/pose', 'flight_sim', 50), ('/ground_truth/odom',
-                                                                   'flight_sim', 50),
+    sim = team.parameters.get('flight_sim', {})
+    for suffix, who, nominal in (('/uwb/pose', 'flight_sim', sim.get('uwb_rate', 50)),
+                                 ('/ground_truth/odom', 'flight_sim',
+                                  sim.get('ground_truth_rate', 50)),
                                  ('/mavlink/odom', 'mavlink_bridge', 10),
                                  ('/mavlink/state', 'mavlink_bridge', 1),
                                  ('/setpoint/accel', 'controller', 50),
@@ -217,7 +220,7 @@ def main(argv=None):
         if not any(topic.endswith(suffix) for topic in times):
             continue
         low, median, gap = _stream(times, drones, suffix, window)
-        print(f'| {suffix} ({who}) | {nominal} Hz | {low:.1f} Hz | {median:.1f} Hz | '
+        print(f'| {suffix} ({who}) | {nominal:g} Hz | {low:.1f} Hz | {median:.1f} Hz | '
               f'{gap * 1000:.0f} ms |')
     if '/formation/health' in times:   # the recorder's default topics leave it out
         health = times['/formation/health']
