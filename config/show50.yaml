@@ -64,12 +64,16 @@ parameters:
     # for 50 tags is of that order, not the 50 Hz of a single tag); the ground truth, only
     # recorded for the report, likewise. Physics (with the MAVLink input and telemetry) at
     # 50 Hz, the controllers' rate. At the six-drone rates (50 / 50 / 100 Hz) the show's
-    # processes need more than this machine's 2 cores (src/ground_station/README.md, "The
-    # 50-drone show")
+    # processes need more than this machine's 2 cores, and so far at these too
+    # (src/ground_station/README.md, "The 50-drone show")
     uwb_rate: 25.0
     ground_truth_rate: 25.0
     physics_rate: 50.0
   supervisor:
+    # the watchdog judges 50 drones 20 times a second rather than at the control rate (50 Hz):
+    # a hold follows a fault within 0.05 s more, far inside the controller timeout (0.3 s),
+    # for 0.4 x the judging
+    rate: 20.0
     # the simulated UWB runs at 25 Hz (0.2 s dropouts leave 20 a second): below 15 the machine
     # cannot keep the team's rates, and the team must not take off, switch or fly on (on 2
     # shared cores the 50-drone show starved to 23 Hz of its then 50 and came to a conflict
