@@ -90,6 +90,9 @@ class SimVehicle:
             self.defaults[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = 0.5
         self.intervals = dict(self.defaults)
         self.next_due = {msgid: now for msgid in self.intervals}
+        #: the earliest next_due of a streamed message: before it, only events are sent (at
+        #: 50 Hz physics and 10 Hz telemetry, four steps in five)
+        self.earliest_due = now
         self.sent_landed_state = None
         self.counts = {'received': 0, 'bad_data': 0, 'bad_signature': 0, 'ignored': 0,
                        'commands': 0, 'setpoints': 0, 'setpoints_accepted': 0,
@@ -303,6 +306,7 @@ class SimVehicle:
         else:
             self.intervals[message_id] = max(interval_us * 1e-6, 0.001)
         self.next_due[message_id] = now
+        self.earliest_due = min(self.earliest_due, now)
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _request_message(self, message_id, now, position, velocity):
@@ -354,6 +358,9 @@ class SimVehicle:
                                   mav.encode_param(autopilot.kind, table[name], spec.param_type),
                                   spec.param_type, len(table), table.index[name])
         self._pending_params.clear()
+        if now < self.earliest_due and autopilot.landed_state == self.sent_landed_state \
+                and not autopilot.origin_changed and self._pending_request is None:
+            return          # no stream due, no event to send
         due = [msgid for msgid, interval in self.intervals.items()
                if interval is not None and now >= self.next_due[msgid]]
         if autopilot.landed_state != self.sent_landed_state:
@@ -371,6 +378,9 @@ class SimVehicle:
                 self.next_due[msgid] = now + interval if late > interval \
                     else self.next_due[msgid] + interval
             self._send(msgid, now, position, velocity, attitude, rates)
+        self.earliest_due = min((self.next_due[msgid] for msgid, interval
+                                 in self.intervals.items() if interval is not None),
+                                default=math.inf)
 
     def _send(self, msgid, now, position, velocity, attitude, rates):
         link = self.connection.mav
