@@ -210,7 +210,17 @@ def pose_stamped(sec, nanosec, frame_id, position, orientation=(0.0, 0.0, 0.0, 1
     return PoseStampedWriter(frame_id).message(sec, nanosec, position, orientation)
 
 
-class PoseStampedWriter:
+class _StampedWriter:
+    """A message of a header of one frame id and then fixed fields ``codes``, serialized."""
+
+    def __init__(self, frame_id, codes):
+        self.frame_id = frame_id
+        self._frame, offset = string_field(8, frame_id)
+        body, _ = _fields(offset, codes)
+        self._body = struct.Struct('<' + body)
+
+
+class PoseStampedWriter(_StampedWriter):
     """geometry_msgs/PoseStamped messages of one frame id, serialized.
 
     Parameters
@@ -220,10 +230,7 @@ class PoseStampedWriter:
     """
 
     def __init__(self, frame_id):
-        self.frame_id = frame_id
-        self._frame, offset = string_field(8, frame_id)
-        body, _ = _fields(offset, 'ddddddd')
-        self._body = struct.Struct('<' + body)
+        super().__init__(frame_id, 'ddddddd')
 
     def message(self, sec, nanosec, position, orientation=(0.0, 0.0, 0.0, 1.0)):
         """One message, serialized.
@@ -245,7 +252,7 @@ class PoseStampedWriter:
                 + self._body.pack(*position, *orientation))
 
 
-class AccelStampedWriter:
+class AccelStampedWriter(_StampedWriter):
     """geometry_msgs/AccelStamped messages of one frame id, serialized.
 
     Parameters
@@ -255,10 +262,7 @@ class AccelStampedWriter:
     """
 
     def __init__(self, frame_id):
-        self.frame_id = frame_id
-        self._frame, offset = string_field(8, frame_id)
-        body, _ = _fields(offset, 'dddddd')
-        self._body = struct.Struct('<' + body)
+        super().__init__(frame_id, 'dddddd')
 
     def message(self, sec, nanosec, linear, angular=(0.0, 0.0, 0.0)):
         """One message, serialized.

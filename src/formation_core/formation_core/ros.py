@@ -29,7 +29,9 @@ Either start-up error is one line on stderr, ``<executable>: <reason>``.
 
 import math
 import re
+import signal
 import sys
+import threading
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
@@ -281,7 +283,13 @@ def spin_node(node, executor, *, rclpy_signals=False, spin=None, finish=None, na
     """
     status = 0
     executor.add_node(node)
+    # Ctrl-C inside rclpy's C++ code (a take, a wait) can come out as its RuntimeError
+    # ("Unable to convert call argument ...") rather than KeyboardInterrupt: noted here, it
+    # is the interrupt. (With rclpy's own handlers, SIGINT shuts the context down instead.)
+    watch = InterruptWatch() if not rclpy_signals else None
     try:
+        if watch is not None:
+            watch.__enter__()
         if spin is not None:
             spin(executor)
         elif rclpy_signals:
@@ -299,7 +307,12 @@ def spin_node(node, executor, *, rclpy_signals=False, spin=None, finish=None, na
     except errors as error:
         print(f'{name}: {one_line(error)}', file=sys.stderr, flush=True)
         status = EXIT_START_FAILED
+    except RuntimeError:
+        if watch is None or not watch.interrupted:
+            raise
     finally:
+        if watch is not None:
+            watch.__exit__(None, None, None)
         for spun in executor.get_nodes():
             executor.remove_node(spun)
         if finish is not None:
@@ -307,6 +320,47 @@ def spin_node(node, executor, *, rclpy_signals=False, spin=None, finish=None, na
         node.destroy_node()
         rclpy.try_shutdown()
     return status
+
+
+class InterruptWatch:
+    """A context that notes every SIGINT (``interrupted``) and still raises
+    ``KeyboardInterrupt`` for it, as Python's own handler does.
+
+    Installed only in the main thread and only over Python's default handler or an ignored
+    SIGINT (a show started in the background of a non-interactive shell: Ctrl-C is taken
+    here, and the children, started with the default action, still stop on SIGINT);
+    elsewhere it notes nothing. The previous handler is restored on exit.
+    """
+
+    def __init__(self):
+        self.interrupted = False
+        self.previous = None
+
+    def on_sigint(self, signum, frame):
+        """Note the interrupt, then raise ``KeyboardInterrupt``.
+
+        Parameters
+        ----------
+        signum : int
+            The signal, SIGINT.
+        frame : frame or None
+            The interrupted frame.
+        """
+        self.interrupted = True
+        signal.default_int_handler(signum, frame)
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) in (signal.default_int_handler,
+                                                        signal.SIG_IGN):
+            self.previous = signal.signal(signal.SIGINT, self.on_sigint)
+        return self
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            self.previous = None
+        return False
 
 
 def run_node(name, make_node, args=None, *, prefix='', errors=_START_ERRORS,

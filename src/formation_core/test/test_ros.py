@@ -2,6 +2,8 @@
 
 import errno
 import math
+import os
+import signal
 
 import pytest
 import rclpy
@@ -48,6 +50,37 @@ def test_an_error_run_node_does_not_expect_is_not_swallowed():
             ros.run_node('node_x', _raising(KeyError('x')), [])
     finally:
         rclpy.try_shutdown()
+
+
+def _spin_raising(interrupt):
+    """A ``spin`` for run_node: SIGINT to this process inside the spin when ``interrupt`` (the
+    KeyboardInterrupt swallowed, as pybind11 does inside rclpy's C++ code), then rclpy's
+    RuntimeError."""
+    def spin(executor):
+        if interrupt:
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(1000):
+                    pass
+            except KeyboardInterrupt:
+                pass
+        raise RuntimeError("Unable to convert call argument '0' to Python object")
+    return spin
+
+
+def test_a_runtime_error_after_ctrl_c_ends_the_node_as_interrupted():
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        status = ros.run_node('node_x', lambda: rclpy.create_node('node_x'), [],
+                              spin=_spin_raising(True))
+        assert status == 0
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        with pytest.raises(RuntimeError, match='Unable to convert'):   # no Ctrl-C: an error
+            ros.run_node('node_x', lambda: rclpy.create_node('node_x'), [],
+                         spin=_spin_raising(False))
+    finally:
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, previous)
 
 
 @pytest.mark.parametrize('kwargs', [{'low': 0.0}, {'high': 1.0}])

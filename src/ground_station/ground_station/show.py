@@ -112,47 +112,6 @@ class ShowResult:
     refused: bool = False   # the pre-flight check refused the flight: nothing took off
 
 
-class InterruptWatch:
-    """A context that notes every SIGINT (``interrupted``) and still raises
-    ``KeyboardInterrupt`` for it, as Python's own handler does.
-
-    Installed only in the main thread and only over Python's default handler or an ignored
-    SIGINT (a show started in the background of a non-interactive shell: Ctrl-C is taken
-    here, and the children, started with the default action, still stop on SIGINT);
-    elsewhere it notes nothing. The previous handler is restored on exit.
-    """
-
-    def __init__(self):
-        self.interrupted = False
-        self.previous = None
-
-    def on_sigint(self, signum, frame):
-        """Note the interrupt, then raise ``KeyboardInterrupt``.
-
-        Parameters
-        ----------
-        signum : int
-            The signal, SIGINT.
-        frame : frame or None
-            The interrupted frame.
-        """
-        self.interrupted = True
-        signal.default_int_handler(signum, frame)
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread() \
-                and signal.getsignal(signal.SIGINT) in (signal.default_int_handler,
-                                                        signal.SIG_IGN):
-            self.previous = signal.signal(signal.SIGINT, self.on_sigint)
-        return self
-
-    def __exit__(self, *exc):
-        if self.previous is not None:
-            signal.signal(signal.SIGINT, self.previous)
-            self.previous = None
-        return False
-
-
 def _timestamp():
     return datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
 
@@ -621,6 +580,7 @@ class Show:
         unless the pre-flight check refused the flight.
         """
         from ground_station.report import make_report
+        from formation_core.ros import InterruptWatch
         result = ShowResult(self.run_dir, self.run_dir / 'flight')
         watch = InterruptWatch()
         with watch:

@@ -12,7 +12,8 @@ import threading
 
 import pytest
 
-from ground_station.show import InterruptWatch, Show, ShowError
+from formation_core.ros import InterruptWatch
+from ground_station.show import Show, ShowError
 
 
 def _interrupted_in_cpp():

@@ -241,6 +241,13 @@ class TeamSteps(Sequence):
     The node reads the columns (every setpoint from :attr:`acceleration` in one pass, the
     status keys from the lists) and builds a :class:`Step` only for a status it sends.
 
+    Parameters
+    ----------
+    now : float
+        Time of the tick, s.
+    count : int
+        Number of drones.
+
     Attributes
     ----------
     time : float
@@ -284,7 +291,15 @@ class TeamSteps(Sequence):
                     velocity=self.velocity[index].copy(), acting=self.acting[index])
 
     def put(self, index, step):
-        """Write drone ``index``'s :class:`Step` into the columns."""
+        """Write drone ``index``'s :class:`Step` into the columns.
+
+        Parameters
+        ----------
+        index : int
+            The drone's row.
+        step : rpt_controller.tracker.Step
+            Its step.
+        """
         self.acceleration[index] = step.acceleration
         self.position_error[index] = step.position_error
         self.reference[index] = step.reference
