@@ -27,6 +27,7 @@ Exit status, the same for every node:
 Either start-up error is one line on stderr, ``<executable>: <reason>``.
 """
 
+import contextlib
 import math
 import re
 import signal
@@ -286,17 +287,16 @@ def spin_node(node, executor, *, rclpy_signals=False, spin=None, finish=None, na
     # Ctrl-C inside rclpy's C++ code (a take, a wait) can come out as its RuntimeError
     # ("Unable to convert call argument ...") rather than KeyboardInterrupt: noted here, it
     # is the interrupt. (With rclpy's own handlers, SIGINT shuts the context down instead.)
-    watch = InterruptWatch() if not rclpy_signals else None
+    watch = InterruptWatch()
     try:
-        if watch is not None:
-            watch.__enter__()
-        if spin is not None:
-            spin(executor)
-        elif rclpy_signals:
-            executor.spin()
-        else:
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+        with contextlib.nullcontext() if rclpy_signals else watch:
+            if spin is not None:
+                spin(executor)
+            elif rclpy_signals:
+                executor.spin()
+            else:
+                while rclpy.ok():
+                    executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
@@ -308,11 +308,9 @@ def spin_node(node, executor, *, rclpy_signals=False, spin=None, finish=None, na
         print(f'{name}: {one_line(error)}', file=sys.stderr, flush=True)
         status = EXIT_START_FAILED
     except RuntimeError:
-        if watch is None or not watch.interrupted:
+        if not watch.interrupted:
             raise
     finally:
-        if watch is not None:
-            watch.__exit__(None, None, None)
         for spun in executor.get_nodes():
             executor.remove_node(spun)
         if finish is not None:

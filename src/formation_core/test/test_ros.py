@@ -55,7 +55,8 @@ def test_an_error_run_node_does_not_expect_is_not_swallowed():
 def _spin_raising(interrupt):
     """A ``spin`` for run_node: SIGINT to this process inside the spin when ``interrupt`` (the
     KeyboardInterrupt swallowed, as pybind11 does inside rclpy's C++ code), then rclpy's
-    RuntimeError."""
+    RuntimeError. (formation_testing.interrupts.lost_interrupt does the same; formation_core
+    does not depend on formation_testing, which depends on it.)"""
     def spin(executor):
         if interrupt:
             try:

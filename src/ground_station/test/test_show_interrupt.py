@@ -13,19 +13,13 @@ import threading
 import pytest
 
 from formation_core.ros import InterruptWatch
+from formation_testing.interrupts import lost_interrupt
 from ground_station.show import Show, ShowError
 
 
 def _interrupted_in_cpp():
-    """Send SIGINT to this process, swallow the KeyboardInterrupt as pybind11 does, and raise
-    the RuntimeError rclpy raises instead."""
-    try:
-        os.kill(os.getpid(), signal.SIGINT)
-        # the handler runs at the next bytecode boundary of the main thread
-        for _ in range(1000):
-            pass
-    except KeyboardInterrupt:
-        pass
+    """A SIGINT lost inside rclpy's C++ code, then the RuntimeError rclpy raises instead."""
+    lost_interrupt()
     raise RuntimeError("Unable to convert call argument '0' to Python object")
 
 
@@ -112,12 +106,7 @@ def test_a_runtime_error_without_ctrl_c_stays_an_error(default_sigint, tmp_path)
 
 def test_a_show_error_after_ctrl_c_is_not_rewritten(default_sigint, tmp_path):
     def refused():
-        try:
-            os.kill(os.getpid(), signal.SIGINT)
-            for _ in range(1000):
-                pass
-        except KeyboardInterrupt:
-            pass
+        lost_interrupt()
         raise ShowError('the planner refused')
 
     with pytest.raises(ShowError, match='the planner refused'):
