@@ -363,9 +363,8 @@ class Show:
         from formation_msgs.msg import TeamHealth, TrajectorySet, VehicleState
         from formation_testing.harness import RosHarness
         from nav_msgs.msg import Odometry
-        from formation_core.ros import LATCHED, TakenInTimer
+        from formation_core.ros import LATCHED, sensor, TakenInTimer
         from rclpy.event_handler import SubscriptionEventCallbacks
-        from rclpy.qos import qos_profile_sensor_data, QoSProfile
         self.ros = RosHarness()
         self.states, self.truth = {}, {}
         # no QoS event handlers: one waitable less per subscription in every executor wake
@@ -375,8 +374,7 @@ class Show:
         # lighter than the simulator's 50 Hz ground truth; only its latest sample counts, so
         # the middleware keeps one per drone and the show takes it when it looks at the height
         # (never in the executor: 500 messages a second at 50 drones)
-        latest = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability,
-                            durability=qos_profile_sensor_data.durability)
+        latest = sensor(1)
         taken = TakenInTimer()
         self.odometry = {}
         for name in self.team.names:
