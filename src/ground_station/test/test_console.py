@@ -399,17 +399,20 @@ def test_hold_stops_a_switch_mid_flight(team):
     assert held['pattern']['switch_id'] == plan['switch_id']
     wait(lambda: history_rows(team)[0]['cells'][5] == 'held', 5.0, 'history: held')
     # held, the team stays up, stops short of its goals, and a new switch is offered again
+    goals = team.api_state()['goals']['goals']
     wait(lambda: enabled(team, 'switch'), 10.0, 'the switch button enabled after the hold')
     assert len(airborne_rows(team)) == len(NAMES)
-    if time.time() < end:
-        goals = team.api_state()['goals']['goals']
-        time.sleep(min(2.0, end - time.time()))
-        first = page_rows(team)
-        time.sleep(1.0)
-        last = page_rows(team)
-        assert all(math.dist(first[n]['xyz'], last[n]['xyz']) < 0.2 for n in NAMES), \
-            (first, last)
-        assert max(math.dist(last[n]['xyz'], goals[n]) for n in NAMES) > 0.3, last
+    # still once the stop ramp (stop_time 1 s) and the tracking have settled: the window is
+    # timed from the hold's stamp, not from the page's answers, which come late under load
+    time.sleep(max(0.0, hold['stamp'] + 2.5 - time.time()))
+    first = page_rows(team)
+    time.sleep(1.0)
+    last = page_rows(team)
+    moved = {n: round(math.dist(first[n]['xyz'], last[n]['xyz']), 3) for n in NAMES}
+    assert max(moved.values()) < 0.2, \
+        f'moved in 1 s from {time.time() - 1.0 - hold["stamp"]:.1f} s after the hold: {moved}'
+    short = {n: round(math.dist(last[n]['xyz'], goals[n]), 3) for n in NAMES}
+    assert max(short.values()) > 0.3, f'distance to the goals after the hold: {short}'
     team.screenshot('4_held')
 
 
