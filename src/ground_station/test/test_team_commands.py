@@ -236,7 +236,16 @@ def test_without_a_supervisor_the_team_commands_say_so_or_land_through_the_bridg
     config.write_text(yaml.safe_dump({'drones': [
         {'name': n, 'mavlink_url': f'udpout:127.0.0.1:{14700 + i}'}
         for i, n in enumerate(NAMES)]}))
-    code, out, err = _formation(ros, 'land', '--config', str(config), '--discovery', '2')
+    code, out, err = _formation(ros, 'land', '--config', str(config), '--discovery', '5')
     assert code == 0, err
     assert out.startswith('no supervisor: land through mavlink_bridge for 3 of 3 drones')
     assert sorted(n for what, n in fake.calls if what == 'land') == NAMES
+    # a drone whose bridge is not there is named, and the others still land
+    config.write_text(yaml.safe_dump({'drones': [
+        {'name': n, 'mavlink_url': f'udpout:127.0.0.1:{14700 + i}'}
+        for i, n in enumerate(NAMES + ['drone_9'])]}))
+    code, out, err = _formation(ros, 'land', '--config', str(config), '--discovery', '5')
+    assert code == 1, (out, err)
+    assert 'for 3 of 4 drones' in out + err, (out, err)
+    assert 'drone_9: no service /drone_9/land within 5 s' in out + err, (out, err)
+    assert sorted(n for what, n in fake.calls if what == 'land') == sorted(NAMES * 2)

@@ -57,7 +57,12 @@ def _by_ros(op, fields, args):
 
 
 def _by_bridge(op, args):
-    """Land every drone of ``--config`` through the bridge's own land service."""
+    """Land every drone of ``--config`` through the bridge's own land service.
+
+    The bridges' services are discovered together, within one ``--discovery`` window (not one
+    window per drone), then every one found is called and its answer awaited for
+    ``--timeout``.
+    """
     from formation_core import topics
     from formation_core.team import load_team
     from formation_testing.harness import RosHarness
@@ -65,17 +70,29 @@ def _by_bridge(op, args):
     names = load_team(args.config).names
     failed, notes = [], []
     with RosHarness() as ros:
-        for name in names:
-            try:
-                response = ros.call(Trigger, topics.land_service(name), Trigger.Request(),
-                                    timeout=args.discovery)
-            except AssertionError as error:
+        clients = {name: ros.helper.create_client(Trigger, topics.land_service(name))
+                   for name in names}
+        ros.spin_until(lambda: all(c.service_is_ready() for c in clients.values()),
+                       args.discovery)
+        futures = {}
+        for name, client in clients.items():
+            if client.service_is_ready():
+                futures[name] = client.call_async(Trigger.Request())
+            else:
                 failed.append(name)
-                notes.append(f'{name}: {error}')
-                continue
-            if not response.success:
+                notes.append(f'{name}: no service {topics.land_service(name)} within '
+                             f'{args.discovery:g} s')
+        ros.spin_until(lambda: all(f.done() for f in futures.values()), args.timeout)
+        for name, future in futures.items():
+            response = future.result() if future.done() else None
+            if response is None:
+                failed.append(name)
+                notes.append(f'{name}: no answer within {args.timeout:g} s')
+            elif not response.success:
                 failed.append(name)
                 notes.append(f'{name}: {response.message}')
+        for client in clients.values():
+            ros.helper.destroy_client(client)
     message = (f'no supervisor: {op} through mavlink_bridge for {len(names) - len(failed)} of '
                f'{len(names)} drones (no team hold: each controller ends its plan when its '
                'vehicle lands)')
