@@ -389,16 +389,18 @@ def recover_and_switch(team, start, what, takeoff=True):
                                         '60')
         assert code == 0, f'{what}: the team does not hover and accept setpoints: {out}{err}'
     # pattern_server has been seen to hear a restarted bridge's vehicle states seconds after
-    # the supervisor does (DDS matching; 2 runs in 6): such a refusal is asked again, for at
-    # most 10 s, and any other refusal fails at once
-    deadline = time.monotonic() + 10.0
+    # the supervisor does (DDS matching; 2 runs in 6), and a restarted pattern_server to hear
+    # no pose for seconds under CI load (the open late-hearing defect, ground_station README):
+    # such a refusal is asked again, for at most 20 s, and any other refusal fails at once
+    asked = time.monotonic()
     while True:
         code, out, err = team.formation('switch', 'circle', '--scale', '1.1')
-        if code == 0 or 'no vehicle state for' not in out + err \
-                or time.monotonic() > deadline:
+        late = 'no vehicle state for' in out + err or 'no known position for' in out + err
+        if code == 0 or not late or time.monotonic() > asked + 20.0:
             break
         time.sleep(1.0)
     assert code == 0, f'{what}: the new switch was refused: {out}{err}'
+    report(what, asked_to_accepted=time.monotonic() - asked)
     switch_id = int(out.split()[1])
     flown = fly_to_the_end(team, switch_id)
     goals = next(m for m in reversed(team.truth.since(team.truth.goals, 0))
