@@ -81,6 +81,9 @@ parameters:
     min_pose_rate: 15.0
     # the controllers publish setpoints at 50 Hz: below 30 they fall behind, likewise
     min_setpoint_rate: 30.0
+    # and a team in the air whose rates stay below those 5 s (a hold does nothing for a
+    # hover) is landed (the default, said here: the show's safety net on a starved machine)
+    land_after: 5.0
   rpt_controller:
     pose_timeout: 0.5
   team_controller:

@@ -34,6 +34,14 @@ When the team holds (each is one :class:`HoldOrder`):
 4. a controller reports that it refused the current plan (``refused_switch_id``): a plan is
    safe only if every drone flies it.
 
+A hold stops plans; it does nothing for a hovering team whose machine cannot keep its rates
+(a team too large for its cores: poses and setpoints starved, the hover itself degrades).
+So, with ``min_pose_rate`` or ``min_setpoint_rate`` set, while any drone flies and some
+drone's rates have stayed below them for ``land_after`` seconds, :meth:`Watchdog.update` also
+says the team must land (``land_reason``; the node lands it through the bridges, the
+autopilots' own landing, which needs no setpoint), again every ``land_after`` while that
+lasts and a drone is still in the air.
+
 A hold covers every switch known so far (``switch_id``): the controllers stop those and fly
 only later ones. Times are seconds on one clock, passed in.
 """
@@ -82,6 +90,10 @@ class WatchdogConfig:
         controller must publish, Hz; 0 (the default) turns the rule off. A controller that
         falls behind its rate (50 Hz) on a starved machine tracks worse: as for the poses,
         the team then holds, and does not take off or switch.
+    land_after : float
+        An airborne team is landed once some drone's rates (``min_pose_rate``,
+        ``min_setpoint_rate``; the setpoints only while its controller is heard) have stayed
+        short this long, s; 0 turns the landing off (the rate rules then only hold).
     """
 
     controller_timeout: float = 0.3
@@ -92,6 +104,7 @@ class WatchdogConfig:
     start_tolerance: float = 0.75
     min_pose_rate: float = 0.0
     min_setpoint_rate: float = 0.0
+    land_after: float = 5.0
 
     def __post_init__(self):
         for name in ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout',
@@ -99,8 +112,11 @@ class WatchdogConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
-        if not (math.isfinite(self.grace) and self.grace >= 0):
-            raise ValueError(f'grace must be a finite number >= 0 s, got {self.grace!r}')
+        for name in ('grace', 'land_after'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and value >= 0):
+                raise ValueError(f'{name} must be a finite number >= 0 s, got {value!r}')
         for name in ('min_pose_rate', 'min_setpoint_rate'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool)
@@ -256,6 +272,9 @@ class Health:
         Seconds since the last message of each stream (inf: never heard).
     problem : str
         What is wrong, one line; empty when healthy.
+    rates_ok : bool
+        Its poses and (while its controller is heard) its setpoints keep ``min_pose_rate``
+        and ``min_setpoint_rate`` (true when those rules are off).
     """
 
     drone: str
@@ -269,6 +288,7 @@ class Health:
     link_age: float
     state_age: float
     problem: str
+    rates_ok: bool = True
 
 
 @dataclass(frozen=True)
@@ -365,6 +385,11 @@ class Watchdog:
         self.last_hold = None
         self.healthy = {name: None for name in names}
         self.health = {}
+        #: drone -> since when its rates have been short without a break, s
+        self.short_since = {}
+        #: why the team must land now (set by ``update`` for one tick), or None
+        self.land_reason = None
+        self.last_rate_landing = None
 
     # inputs --------------------------------------------------------------------------------
     def _record(self, name):
@@ -628,17 +653,23 @@ class Watchdog:
         odom_age = _age(now, record.odom_time)
         state_age = _age(now, record.state_time)
         problems = []
+        counting = now - self.started >= 1.0
+        pose_rate = _per_second((t for t, _ in record.recent), now) \
+            if config.min_pose_rate > 0 and counting else None
+        setpoint_rate = _per_second(record.setpoints, now) \
+            if config.min_setpoint_rate > 0 and counting else None
         controller_ok = controller_age <= config.controller_timeout
+        setpoints_short = controller_ok and setpoint_rate is not None \
+            and setpoint_rate < config.min_setpoint_rate
+        poses_short = pose_rate is not None and pose_rate < config.min_pose_rate
         if not controller_ok:
             problems.append(f'controller silent for {controller_age:.1f} s'
                             if record.tracking_time is not None else
                             f'no controller heard (is rpt_controller_{name} running?)')
-        elif config.min_setpoint_rate > 0 and now - self.started >= 1.0:
-            rate = _per_second(record.setpoints, now)
-            if rate < config.min_setpoint_rate:
-                controller_ok = False
-                problems.append(f'setpoints at {rate} Hz, below min_setpoint_rate '
-                                f'{config.min_setpoint_rate:g} Hz')
+        elif setpoints_short:
+            controller_ok = False
+            problems.append(f'setpoints at {setpoint_rate} Hz, below min_setpoint_rate '
+                            f'{config.min_setpoint_rate:g} Hz')
         pose_ok = pose_age <= config.pose_timeout
         if not pose_ok:
             problems.append(f'no pose for {pose_age:.1f} s' if record.pose_time is not None
@@ -646,12 +677,10 @@ class Watchdog:
         elif controller_ok and record.tracking.stale_pose:
             pose_ok = False
             problems.append('the controller calls its pose stale')
-        elif config.min_pose_rate > 0 and now - self.started >= 1.0:
-            rate = _per_second((t for t, _ in record.recent), now)
-            if rate < config.min_pose_rate:
-                pose_ok = False
-                problems.append(f'poses at {rate} Hz, below min_pose_rate '
-                                f'{config.min_pose_rate:g} Hz')
+        elif poses_short:
+            pose_ok = False
+            problems.append(f'poses at {pose_rate} Hz, below min_pose_rate '
+                            f'{config.min_pose_rate:g} Hz')
         vehicle = record.vehicle
         link_age = odom_age if record.odom_time is not None else state_age
         if state_age > config.state_timeout:
@@ -673,7 +702,8 @@ class Watchdog:
         if not healthy and in_grace:
             problem = f'starting up ({problem})'
         return Health(name, healthy, controller_ok, pose_ok, link_ok, self._flying(record),
-                      controller_age, pose_age, link_age, state_age, problem)
+                      controller_age, pose_age, link_age, state_age, problem,
+                      not (poses_short or setpoints_short))
 
     def update(self, now):
         """Judge every drone at ``now``; return the :class:`HoldOrder` to publish, or None.
@@ -703,7 +733,27 @@ class Watchdog:
             order = self.order(now, self._problems(unhealthy), unhealthy)
         if order is None:
             order = self._refusals(now)
+        self.land_reason = self._rate_landing(now, flying)
         return order
+
+    def _rate_landing(self, now, flying):
+        """Why the airborne team must land now for its rates (see the module docstring)."""
+        for name in self.names:
+            if self.health[name].rates_ok:
+                self.short_since.pop(name, None)
+            else:
+                self.short_since.setdefault(name, now)
+        land_after = self.config.land_after
+        if land_after <= 0 or not flying:
+            return None
+        short = [n for n in self.names if n in self.short_since
+                 and now - self.short_since[n] >= land_after]
+        if not short or (self.last_rate_landing is not None
+                         and now - self.last_rate_landing < land_after):
+            return None
+        self.last_rate_landing = now
+        return (f'rates short for {land_after:g} s or more while flying (this machine does '
+                f"not keep the team's rates): {self._problems(short)}")
 
     def _refusals(self, now):
         newest = self.newest_switch()

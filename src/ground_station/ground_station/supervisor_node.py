@@ -81,6 +81,8 @@ PARAMETERS = {
                       _N),
     'min_setpoint_rate': (0.0, "fewest setpoints per second of a healthy drone's controller, "
                                'Hz (0: no rule)', _N),
+    'land_after': (5.0, 'an airborne team whose rates stay below min_pose_rate or '
+                        'min_setpoint_rate this long is landed, s (0: never, only held)', _N),
     'hold_mode': ('plan', 'how a team hold stops a flying plan: plan (along it) or brake', None),
     'stop_time': (1.0, 'length of the stop ramp of a team hold, s', _P),
     'command_timeout': (10.0, 'how long a bridge service call may take, s', _P),
@@ -90,8 +92,9 @@ PARAMETERS = {
     'socket': (True, 'serve the formation command on the UNIX socket of the ROS domain', None),
 }
 _LIVE = ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
-         'start_tolerance', 'min_pose_rate', 'min_setpoint_rate', 'hold_mode', 'stop_time',
-         'command_timeout', 'takeoff_timeout', 'hold_confirm_timeout', 'health_rate')
+         'start_tolerance', 'min_pose_rate', 'min_setpoint_rate', 'land_after', 'hold_mode',
+         'stop_time', 'command_timeout', 'takeoff_timeout', 'hold_confirm_timeout',
+         'health_rate')
 
 
 def _check(name, value):
@@ -129,6 +132,8 @@ class Supervisor(Node):
         self.hold_message = None
         self.last_tick = None
         self.judge_after = -math.inf
+        #: the watchdog's landing of a team short of its rates, while it runs
+        self.rate_land_task = None
         self.group = ReentrantCallbackGroup()
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
@@ -216,7 +221,7 @@ class Supervisor(Node):
     def _watchdog_config(self, overrides=None):
         values = {name: self.value(name) for name in (
             'controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
-            'start_tolerance', 'min_pose_rate', 'min_setpoint_rate')}
+            'start_tolerance', 'min_pose_rate', 'min_setpoint_rate', 'land_after')}
         values.update(overrides or {})
         return WatchdogConfig(**values)
 
@@ -335,9 +340,13 @@ class Supervisor(Node):
             return
         with self.lock:
             order = self.watchdog.update(now)
+            land = self.watchdog.land_reason
             health = self.health_message(now)
         if order is not None:
             self.publish_hold(order)
+        if land is not None and (self.rate_land_task is None or self.rate_land_task.done()):
+            self.get_logger().error(f'LANDING THE TEAM: {land}')
+            self.rate_land_task = self.executor.create_task(self.rate_land, land)
         key = [(h.drone, h.healthy, h.problem.split(' for ')[0]) for h in health.drones]
         if key != self.last_health or now - self.last_health_time >= \
                 1.0 / self.value('health_rate'):
@@ -482,6 +491,11 @@ class Supervisor(Node):
             message += f', {len(self.names) - len(airborne)} already on the ground'
         failed = refused + failed
         return not failed, message + ('; ' + '; '.join(notes) if notes else ''), failed
+
+    async def rate_land(self, reason):
+        """The watchdog's landing of a team whose rates stay short: a team land."""
+        ok, message, _ = await self.team_land(reason=reason)
+        (self.get_logger().warning if ok else self.get_logger().error)(message)
 
     async def team_takeoff(self, altitude, stagger=0.0, timeout=0.0):
         if not (math.isfinite(altitude) and altitude > 0.0):

@@ -214,6 +214,69 @@ def test_a_controller_behind_its_rate_holds_the_team_below_min_setpoint_rate(eve
         assert not watchdog.health[starved[0]].controller_ok
 
 
+def _starve(watchdog, start, stop, every=3, names=NAMES, state=FLYING, setpoints=True):
+    """Feed ticks of 20 ms from ``start`` to ``stop`` s, ``names``' poses only every
+    ``every`` ticks (17 Hz for 3); returns [(t, hold order, land reason)] of every tick."""
+    ticks = []
+    for k in range(int(round((stop - start) / 0.02)) + 1):
+        t = start + k * 0.02
+        feed(watchdog, t, pose=False, state=state)
+        for name in NAMES:
+            if name not in names or k % every == 0:
+                watchdog.on_pose(name, t, HOVER[name])
+            if setpoints:
+                watchdog.on_setpoint(name, t)
+        ticks.append((t, watchdog.update(t), watchdog.land_reason))
+    return ticks
+
+
+def test_a_flying_team_whose_rates_stay_short_is_landed_after_land_after():
+    # hovering (no plan: a hold changes nothing), drone b's poses at 17 Hz against 25
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_pose_rate=25.0, land_after=2.0), now=0.0)
+    ticks = _starve(watchdog, 0.0, 7.0, names=['b'])
+    landings = [(t, reason) for t, _, reason in ticks if reason is not None]
+    # short from t = 1 s (the rule counts from a full second on): landed 2 s later, and
+    # again every 2 s while a drone is still in the air
+    assert [round(t, 2) for t, _ in landings] == [3.0, 5.0, 7.0]
+    reason = landings[0][1]
+    assert reason.startswith('rates short for 2 s or more while flying')
+    assert 'b: poses at 17 Hz, below min_pose_rate 25 Hz' in reason and 'a:' not in reason
+    assert not watchdog.health['b'].rates_ok and watchdog.health['a'].rates_ok
+
+
+def test_short_rates_land_nothing_on_the_ground_nor_when_they_recover_or_land_after_is_0():
+    config = WatchdogConfig(min_pose_rate=25.0, land_after=2.0)
+    grounded = VehicleReport(connected=True, landed_state=LANDED_ON_GROUND)
+    watchdog = Watchdog(NAMES, config, now=0.0)
+    assert not any(r for _, _, r in _starve(watchdog, 0.0, 6.0, state=grounded))
+    assert not watchdog.team_healthy()               # so it does not take off either
+    # short for 1.5 s at a time, fed again between: the time short starts over each time
+    watchdog = Watchdog(NAMES, config, now=0.0)
+    ticks = []
+    for start in np.arange(0.0, 8.0, 2.5):
+        ticks += _starve(watchdog, start, start + 1.5)
+        ticks += _starve(watchdog, start + 1.52, start + 2.48, every=1)
+    assert not any(r for _, _, r in ticks)
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_pose_rate=25.0, land_after=0.0), now=0.0)
+    assert not any(r for _, _, r in _starve(watchdog, 0.0, 6.0))
+
+
+def test_a_silent_controller_is_held_for_not_landed_for_its_setpoints():
+    # its setpoints stop with it, but a dead controller is the hold's fault (the bridge
+    # brakes the drone, a restart takes it over), not a machine short of its rates
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0, land_after=1.0), now=0.0)
+    for k in range(int(round(5.0 / 0.02)) + 1):
+        t = k * 0.02
+        feed(watchdog, t, names=['a', 'c'])
+        feed(watchdog, t, names=['b'], tracking=t < 2.0)
+        for name in NAMES:
+            if name != 'b' or t < 2.0:
+                watchdog.on_setpoint(name, t)
+        watchdog.update(t)
+        assert watchdog.land_reason is None, t
+    assert not watchdog.health['b'].controller_ok and watchdog.health['b'].rates_ok
+
+
 def test_the_setpoint_rule_is_off_by_default():
     watchdog = healthy_team()                     # no setpoint heard at all
     feed(watchdog, 10.02)
@@ -229,6 +292,8 @@ def test_watchdog_settings_are_checked():
         WatchdogConfig(controller_timeout=0.0)
     with pytest.raises(ValueError, match='grace'):
         WatchdogConfig(grace=math.nan)
+    with pytest.raises(ValueError, match='land_after'):
+        WatchdogConfig(land_after=-1.0)
     with pytest.raises(ValueError, match='unique'):
         Watchdog(['a', 'a'])
 

@@ -48,6 +48,7 @@ class FakeTeam:
         self.landed = {n: (VehicleState.LANDED_STATE_IN_AIR if airborne else
                            VehicleState.LANDED_STATE_ON_GROUND) for n in NAMES}
         self.silent = set()          # drones whose controller is silent
+        self.pose_every = {}         # drone -> its pose only every that many ticks (starved)
         self.holds = {n: 0 for n in NAMES}
         self.calls = []
         self.refuse_land = set()
@@ -106,7 +107,8 @@ class FakeTeam:
             msg.header.stamp, msg.header.frame_id = stamp, topics.WORLD_FRAME
             x, y, z = self.positions[name]
             msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, z
-            pose.publish(msg)
+            if self.ticks % self.pose_every.get(name, 1) == 0:
+                pose.publish(msg)
             if self.ticks % 5 == 0:
                 odom.publish(Odometry())
                 state.publish(VehicleState(
@@ -178,6 +180,30 @@ def test_takeoff_refused_while_unhealthy_then_takes_the_team_off(ros, ):
     assert [c for c in fake.calls if c[0] == 'takeoff'] == [('takeoff', n) for n in NAMES]
     code, _, err = _formation(ros, 'takeoff', '--height', 'nan')
     assert code == 1 and '--height must be a finite height' in err
+
+
+def test_a_hovering_team_whose_poses_stay_starved_is_landed(ros):
+    # min_pose_rate 10 Hz (the fake plays 50 Hz), drone_1's poses at 5 Hz: held at once (a
+    # hold does nothing for a hover), landed land_after (1 s) later, every drone
+    supervisor = ros.add(Supervisor(context=ros.context, parameter_overrides=[
+        Parameter('drones', value=NAMES), Parameter('grace', value=0.5),
+        Parameter('min_pose_rate', value=10.0), Parameter('land_after', value=1.0)]))
+    fake = FakeTeam(ros)
+    ros.wait_for(lambda: supervisor.watchdog.team_healthy(), 20.0, 'a healthy team')
+    ros.spin_for(1.5)
+    assert not any(what == 'land' for what, _ in fake.calls)
+    fake.pose_every['drone_1'] = 10
+    starved = supervisor.now()
+    ros.wait_for(lambda: sorted(n for what, n in fake.calls if what == 'land') == NAMES, 20.0,
+                 'every drone landed')
+    landed = supervisor.now() - starved
+    reason = supervisor.hold_message.reason
+    assert reason.startswith('land: rates short for 1 s or more while flying'), reason
+    assert 'drone_1: poses at ' in reason and 'below min_pose_rate 10 Hz' in reason, reason
+    assert 1.0 < landed < 10.0, landed
+    fake.pose_every.clear()
+    ros.wait_for(lambda: supervisor.rate_land_task.done(), 20.0, 'the landing done')
+    assert supervisor.rate_land_task.result() is None
 
 
 def test_the_team_services_are_the_ros_contract(ros, team):
