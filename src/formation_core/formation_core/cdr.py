@@ -314,8 +314,8 @@ class TrackingStatusWriter:
 
     #: The fields after ``drone``: state (uint8), switch_id (uint32), position_error (3
     #: float64), position_error_norm, virtual_time, s_dot (float64), saturated, stale_pose,
-    #: acting (bool), hold_id, refused_switch_id (uint32).
-    CODES = 'BIdddddd???II'
+    #: acting (bool), hold_id, refused_switch_id, setpoints (uint32).
+    CODES = 'BIdddddd???III'
 
     def __init__(self, frame_id, drone):
         self.frame_id, self.drone = frame_id, drone
@@ -327,7 +327,7 @@ class TrackingStatusWriter:
 
     def message(self, sec, nanosec, state, switch_id, position_error, position_error_norm,
                 virtual_time, s_dot, saturated, stale_pose, acting, hold_id,
-                refused_switch_id):
+                refused_switch_id, setpoints=0):
         """One message with these field values, serialized.
 
         Parameters
@@ -342,7 +342,7 @@ class TrackingStatusWriter:
         position_error_norm, virtual_time, s_dot : float
             m, s, 1.
         saturated, stale_pose, acting : bool
-        hold_id, refused_switch_id : int
+        hold_id, refused_switch_id, setpoints : int
 
         Returns
         -------
@@ -352,7 +352,7 @@ class TrackingStatusWriter:
         return (CDR_LE + _stamp_bytes(sec, nanosec) + self._strings
                 + self._body.pack(state, switch_id, ex, ey, ez, position_error_norm,
                                   virtual_time, s_dot, saturated, stale_pose, acting, hold_id,
-                                  refused_switch_id))
+                                  refused_switch_id, setpoints & 0xFFFFFFFF))
 
 
 class OdometryWriter:

@@ -55,16 +55,16 @@ def test_accel_writer_round_trip(frame):
                                           ('world', 'x' * 11)])
 def test_tracking_status_layout(frame, drone):
     data = cdr.TrackingStatusWriter(frame, drone).message(
-        1, 2, 3, 4, (0.5, 0.25, -1.0), 1.5, 2.5, 0.75, True, False, True, 9, 10)
+        1, 2, 3, 4, (0.5, 0.25, -1.0), 1.5, 2.5, 0.75, True, False, True, 9, 10, 11)
     sec, nanosec, got_frame, offset, order = cdr.read_header(data)
     assert (sec, nanosec, got_frame, order) == (1, 2, frame, '<')
     at = cdr._align(offset, 4) + 4
     (length,) = struct.unpack_from('<I', data, at)
     assert data[at + 4:at + 4 + length] == drone.encode() + b'\x00'
     offset = at + length                     # body offset after the drone string
-    fields, end = cdr._fields(offset, 'BIdddddd???II')
+    fields, end = cdr._fields(offset, 'BIdddddd???III')
     assert struct.unpack_from('<' + fields, data, 4 + offset) == (
-        3, 4, 0.5, 0.25, -1.0, 1.5, 2.5, 0.75, True, False, True, 9, 10)
+        3, 4, 0.5, 0.25, -1.0, 1.5, 2.5, 0.75, True, False, True, 9, 10, 11)
     assert len(data) == 4 + end
 
 

@@ -69,13 +69,13 @@ def test_tracking_status_as_rclpy_writes_it(frame, drone, flags):
     msg = TrackingStatus(drone=drone, state=TrackingStatus.STATE_TRACKING, switch_id=70000,
                          position_error_norm=0.5, virtual_time=12.25, s_dot=0.875,
                          saturated=flags[0], stale_pose=flags[1], acting=flags[2],
-                         hold_id=3, refused_switch_id=4_000_000_000)
+                         hold_id=3, refused_switch_id=4_000_000_000, setpoints=123_457)
     msg.header.stamp.sec, msg.header.stamp.nanosec = 99, 98
     msg.header.frame_id = frame
     msg.position_error.x, msg.position_error.y, msg.position_error.z = 0.3, -0.4, 0.0
     ours = cdr.TrackingStatusWriter(frame, drone).message(
         99, 98, TrackingStatus.STATE_TRACKING, 70000, (0.3, -0.4, 0.0), 0.5, 12.25, 0.875,
-        *flags, 3, 4_000_000_000)
+        *flags, 3, 4_000_000_000, 123_457)
     assert_same_but_padding(ours, msg)
 
 

@@ -24,3 +24,8 @@ uint32 hold_id                          # the newest TeamHold this controller ob
 uint32 refused_switch_id                # the last trajectory this controller refused to fly
                                         # (stale: started before it could join and its drone is
                                         # not at that plan's position); 0: none
+
+# the supervisor's setpoint-rate rule (ground_station README: min_setpoint_rate)
+uint32 setpoints                        # acceleration setpoints this controller has published
+                                        # for this drone since it started (the rate is its
+                                        # growth over the header stamps)

@@ -9,8 +9,9 @@ must hold now, and why.
 Health, per drone:
 
 - controller: its tracking status within ``controller_timeout`` (the controller publishes it
-  at its 50 Hz control rate), and, with ``min_setpoint_rate`` set, at least that many of its
-  setpoints in the last second;
+  at its 50 Hz control rate), and, with ``min_setpoint_rate`` set, at least that many
+  setpoints a second (the growth of the status's count of published setpoints over its
+  stamps, across the statuses of the last second);
 - pose: a UWB pose within ``pose_timeout``, and the controller does not call it stale (and,
   with ``min_pose_rate`` set, at least that many poses in the last second);
 - link: the bridge's vehicle state within ``state_timeout`` saying ``connected``, and the
@@ -86,9 +87,10 @@ class WatchdogConfig:
         large for its cores) starves the pose stream first: then the team must not take off,
         switch or go on flying a switch.
     min_setpoint_rate : float
-        Fewest acceleration setpoints per second (counted over the last second) a drone's
-        controller must publish, Hz; 0 (the default) turns the rule off. A controller that
-        falls behind its rate (50 Hz) on a starved machine tracks worse: as for the poses,
+        Fewest acceleration setpoints per second (the growth of TrackingStatus.setpoints over
+        the status stamps of the last second) a drone's controller must publish, Hz; 0 (the
+        default) turns the rule off. A controller that falls behind its rate (50 Hz) on a
+        starved machine tracks worse: as for the poses,
         the team then holds, and does not take off or switch.
     land_after : float
         An airborne team is landed once some drone's rates (``min_pose_rate``,
@@ -186,6 +188,10 @@ class TrackingReport:
         The newest team hold the controller obeys (0: none).
     refused_switch_id : int
         The last trajectory the controller refused to fly (0: none).
+    stamp : float
+        The status's stamp (the controller's control step), s; NaN: unknown.
+    setpoints : int or None
+        Setpoints the controller has published for the drone so far (None: unknown).
     """
 
     state: int = 0
@@ -196,6 +202,8 @@ class TrackingReport:
     acting: bool = False
     hold_id: int = 0
     refused_switch_id: int = 0
+    stamp: float = math.nan
+    setpoints: int = None
 
 
 @dataclass
@@ -217,9 +225,9 @@ class DroneRecord:
         Its last UWB position, m, world ENU.
     recent : list of (float, numpy.ndarray)
         The poses of the last second (receipt time s, position m), for a robust position.
-    setpoints : collections.deque of float
-        Receipt times of the controller's setpoints of the last second, s (for
-        ``min_setpoint_rate``).
+    setpoints : collections.deque of (float, float, int)
+        (receipt time s, stamp s, setpoints published) of the controller's statuses of the
+        last second (for ``min_setpoint_rate``).
     """
 
     name: str
@@ -232,8 +240,24 @@ class DroneRecord:
     position: np.ndarray = None
     #: recent poses (receipt time, position), for a robust position
     recent: list = field(default_factory=list)
-    #: receipt times of the setpoints of the last second (min_setpoint_rate)
+    #: (receipt s, stamp s, setpoint count) of the statuses of the last second
     setpoints: deque = field(default_factory=deque)
+
+    def setpoint_rate(self, now):
+        """Setpoints a second over the statuses received in the second up to ``now``, Hz
+        (None: fewer than two statuses half a second apart).
+
+        Parameters
+        ----------
+        now : float
+            Current time, s.
+        """
+        samples = [(stamp, count) for received, stamp, count in self.setpoints
+                   if now - 1.0 < received <= now]
+        if len(samples) < 2 or samples[-1][0] - samples[0][0] < 0.5:
+            return None
+        (first, counted), (last, count) = samples[0], samples[-1]
+        return round((count - counted) / (last - first), 6)    # 25 Hz is 25, not 24.99..
 
     def robust_position(self, window=0.5):
         """Per-axis median of the poses of the last ``window`` s (None: no pose).
@@ -410,6 +434,14 @@ class Watchdog:
         record = self._record(name)
         if record is not None:
             record.tracking_time, record.tracking = now, report
+            if report.setpoints is not None and math.isfinite(report.stamp):
+                samples = record.setpoints
+                if samples and (report.setpoints < samples[-1][2]
+                                or report.stamp <= samples[-1][1]):
+                    samples.clear()           # a restarted controller counts from 0 again
+                samples.append((now, report.stamp, int(report.setpoints)))
+                while samples and samples[0][0] <= now - 1.0:
+                    samples.popleft()
             # hold ids go on above the newest one a controller obeys (a restarted supervisor
             # starts from 0: its first hold must not look confirmed already)
             self.hold_id = max(self.hold_id, int(report.hold_id))
@@ -434,24 +466,6 @@ class Watchdog:
         record.recent.append((now, position))
         while record.recent and record.recent[0][0] < now - 1.0:
             record.recent.pop(0)
-
-    def on_setpoint(self, name, now):
-        """A setpoint of drone ``name``'s controller arrived (for ``min_setpoint_rate``).
-
-        Parameters
-        ----------
-        name : str
-            The drone.
-        now : float
-            Receipt time, s.
-        """
-        record = self._record(name)
-        if record is None:
-            return
-        times = record.setpoints
-        times.append(now)
-        while times and times[0] <= now - 1.0:
-            times.popleft()
 
     def on_odom(self, name, now):
         """The bridge's telemetry (MAVLink odometry) of drone ``name`` arrived.
@@ -656,7 +670,7 @@ class Watchdog:
         counting = now - self.started >= 1.0
         pose_rate = _per_second((t for t, _ in record.recent), now) \
             if config.min_pose_rate > 0 and counting else None
-        setpoint_rate = _per_second(record.setpoints, now) \
+        setpoint_rate = record.setpoint_rate(now) \
             if config.min_setpoint_rate > 0 and counting else None
         controller_ok = controller_age <= config.controller_timeout
         setpoints_short = controller_ok and setpoint_rate is not None \
@@ -668,7 +682,7 @@ class Watchdog:
                             f'no controller heard (is rpt_controller_{name} running?)')
         elif setpoints_short:
             controller_ok = False
-            problems.append(f'setpoints at {setpoint_rate} Hz, below min_setpoint_rate '
+            problems.append(f'setpoints at {setpoint_rate:.0f} Hz, below min_setpoint_rate '
                             f'{config.min_setpoint_rate:g} Hz')
         pose_ok = pose_age <= config.pose_timeout
         if not pose_ok:

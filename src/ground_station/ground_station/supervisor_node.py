@@ -42,7 +42,7 @@ from formation_core.team import check_drone_names
 from formation_msgs.msg import (DroneHealth, FormationGoals, PlanStatus, TeamHealth, TeamHold,
                                 TrackingStatus, TrajectorySet, VehicleState)
 from formation_msgs.srv import SwitchFormation, TeamCommand, TeamTakeoff, Takeoff
-from geometry_msgs.msg import AccelStamped, Point, PoseStamped
+from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry
 from std_srvs.srv import SetBool, Trigger
 
@@ -154,7 +154,8 @@ class Supervisor(Node):
         # tracking status and odometry (10-50 Hz) every 2nd (40 ms late at most, against the
         # 0.3 s controller timeout), vehicle states (1-10 Hz) every 5th. Receipt times are
         # the middleware's, so a later take makes nothing look older.
-        # Odometry and setpoints are only signs of life: taken serialized, never decoded;
+        # Odometry is only a sign of life: taken serialized, never decoded (the setpoint
+        # rate comes from the tracking status's count of published setpoints);
         # poses are taken serialized and only their position read (formation_core.cdr).
         #: (every, drone, subscription, raw, handler(name, msg, received s))
         self.streams = []
@@ -164,8 +165,6 @@ class Supervisor(Node):
                     (2, TrackingStatus, topics.tracking(name), self.on_tracking, sensor, False),
                     (1, PoseStamped, topics.uwb_pose(name), self.on_pose_data, sensor, True),
                     (2, Odometry, topics.mavlink_odom(name), self.on_odom, sensor, True),
-                    (2, AccelStamped, topics.setpoint_accel(name), self.on_setpoint, sensor,
-                     True),
                     (5, VehicleState, topics.mavlink_state(name), self.on_vehicle_state,
                      STATE_QOS, False)):
                 subscription = self.create_subscription(
@@ -266,13 +265,10 @@ class Supervisor(Node):
 
     def on_tracking(self, name, msg, now):
         report = TrackingReport(msg.state, msg.switch_id, msg.position_error_norm, msg.s_dot,
-                                msg.stale_pose, msg.acting, msg.hold_id, msg.refused_switch_id)
+                                msg.stale_pose, msg.acting, msg.hold_id, msg.refused_switch_id,
+                                stamp_seconds(msg.header.stamp), msg.setpoints)
         with self.lock:
             self.watchdog.on_tracking(name, now, report)
-
-    def on_setpoint(self, name, msg, now):
-        with self.lock:
-            self.watchdog.on_setpoint(name, now)
 
     def on_pose_data(self, name, data, now):
         """A pose taken serialized: its position read from the CDR bytes."""

@@ -1,6 +1,7 @@
 """The supervisor's judgement without ROS (ground_station.supervisor), then its node."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -191,30 +192,35 @@ def test_a_starved_pose_stream_holds_the_flying_team_below_min_pose_rate(every, 
     (1, (), True), (2, ('b',), True), (3, ('b',), False), (3, NAMES, False)])
 def test_a_controller_behind_its_rate_holds_the_team_below_min_setpoint_rate(every, starved,
                                                                              healthy):
-    # the starved drones' setpoints come every 1, 2, 3 ticks of 20 ms: 50 and 25 Hz pass a
-    # 25 Hz minimum, 17 Hz does not; the others' come at 50 Hz; their tracking status is on
-    # time either way (only the setpoint rule can see it)
+    # the starved drones' controllers publish a setpoint every 1, 2, 3 ticks of 20 ms (their
+    # statuses' counts say so): 50 and 25 Hz pass a 25 Hz minimum, 17 Hz does not; the others
+    # at 50 Hz; their tracking status is on time either way (only the setpoint rule can see
+    # it), every 2nd tick (25 Hz) and received 5 ms after its stamp
     watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0), now=0.0)
     watchdog.on_goals(3, 0.0, 'circle')
-    orders = []
+    orders, counts = [], dict.fromkeys(NAMES, 7)
     for k in range(int(round(4.0 / 0.02)) + 1):
         t = k * 0.02
-        feed(watchdog, t)
+        feed(watchdog, t, tracking=False)
         for name in NAMES:
             if name not in starved or k % every == 0:
-                watchdog.on_setpoint(name, t)
-        orders.append(watchdog.update(t))
+                counts[name] += 1
+            if k % 2 == 0:
+                watchdog.on_tracking(name, t + 0.005, TrackingReport(
+                    acting=True, stamp=t, setpoints=counts[name]))
+        orders.append(watchdog.update(t + 0.005))
     assert watchdog.team_healthy() is healthy
     held = [o for o in orders if o is not None]
     if healthy:
         assert not held
     else:
         assert set(held[0].drones) == set(starved)
-        assert 'setpoints at 16 Hz, below min_setpoint_rate 25 Hz' in held[0].reason
+        # 16.7 Hz, seen through statuses 40 ms apart: 16 or 17
+        assert re.search('setpoints at 1[67] Hz, below min_setpoint_rate 25 Hz', held[0].reason)
         assert not watchdog.health[starved[0]].controller_ok
 
 
-def _starve(watchdog, start, stop, every=3, names=NAMES, state=FLYING, setpoints=True):
+def _starve(watchdog, start, stop, every=3, names=NAMES, state=FLYING):
     """Feed ticks of 20 ms from ``start`` to ``stop`` s, ``names``' poses only every
     ``every`` ticks (17 Hz for 3); returns [(t, hold order, land reason)] of every tick."""
     ticks = []
@@ -224,8 +230,6 @@ def _starve(watchdog, start, stop, every=3, names=NAMES, state=FLYING, setpoints
         for name in NAMES:
             if name not in names or k % every == 0:
                 watchdog.on_pose(name, t, HOVER[name])
-            if setpoints:
-                watchdog.on_setpoint(name, t)
         ticks.append((t, watchdog.update(t), watchdog.land_reason))
     return ticks
 
@@ -267,14 +271,35 @@ def test_a_silent_controller_is_held_for_not_landed_for_its_setpoints():
     watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0, land_after=1.0), now=0.0)
     for k in range(int(round(5.0 / 0.02)) + 1):
         t = k * 0.02
-        feed(watchdog, t, names=['a', 'c'])
-        feed(watchdog, t, names=['b'], tracking=t < 2.0)
+        feed(watchdog, t, tracking=False)
         for name in NAMES:
             if name != 'b' or t < 2.0:
-                watchdog.on_setpoint(name, t)
+                watchdog.on_tracking(name, t, TrackingReport(acting=True, stamp=t,
+                                                             setpoints=k))
         watchdog.update(t)
         assert watchdog.land_reason is None, t
     assert not watchdog.health['b'].controller_ok and watchdog.health['b'].rates_ok
+
+
+def test_the_setpoint_rate_is_the_count_over_the_stamps_and_starts_over_on_a_restart():
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0), now=0.0)
+    record = watchdog.drones['a']
+    for k in range(11):                           # 10 Hz statuses of a 50 Hz controller
+        t = 1.0 + 0.1 * k
+        watchdog.on_tracking('a', t + 0.03, TrackingReport(stamp=t, setpoints=500 + 5 * k))
+    np.testing.assert_allclose(record.setpoint_rate(2.03), 50.0)
+    assert record.setpoint_rate(3.5) is None      # nothing received in the last second
+    # restarted: its count starts from 0, its first statuses give no rate, then 40 Hz
+    watchdog.on_tracking('a', 2.2, TrackingReport(stamp=2.15, setpoints=0))
+    assert record.setpoint_rate(2.2) is None
+    for k in range(1, 8):
+        report = TrackingReport(stamp=2.15 + 0.1 * k, setpoints=4 * k)
+        watchdog.on_tracking('a', 2.2 + 0.1 * k, report)
+    np.testing.assert_allclose(record.setpoint_rate(2.9), 40.0)
+    # a controller that says nothing of its setpoints gives no rate (no verdict)
+    watchdog.on_tracking('b', 1.0, TrackingReport(stamp=1.0))
+    watchdog.on_tracking('b', 1.9, TrackingReport(stamp=1.9))
+    assert watchdog.drones['b'].setpoint_rate(1.95) is None
 
 
 def test_the_setpoint_rule_is_off_by_default():

@@ -4,8 +4,10 @@ import math
 import time
 
 from formation_core import ros as formation_ros, topics
-from geometry_msgs.msg import AccelStamped
+from formation_core.conversions import seconds_stamp
+from formation_msgs.msg import TrackingStatus
 from ground_station.supervisor_node import Supervisor
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
@@ -58,18 +60,23 @@ def test_a_bad_override_is_refused_at_start(ros, name, value, words):
     assert words in formation_ros.one_line(raised.value)
 
 
-def test_the_setpoints_of_each_controller_are_counted_from_their_topic(ros, supervisor):
-    publisher = ros.publisher(AccelStamped, topics.setpoint_accel('a'), qos_profile_sensor_data)
+def test_the_setpoint_rate_comes_from_each_controllers_tracking_status(ros, supervisor):
+    # the controller's status counts the setpoints it has published (TrackingStatus.setpoints)
+    # and is stamped with its control step: 20 statuses a second, 2 setpoints each = 40 Hz
+    publisher = ros.publisher(TrackingStatus, topics.tracking('a'), qos_profile_sensor_data)
     ros.wait_for(lambda: publisher.get_subscription_count() > 0, 20.0, 'the supervisor')
-    sent = 0
-    deadline = time.monotonic() + 1.0
+    deadline = time.monotonic() + 1.2
+    count = 100
     while time.monotonic() < deadline:
-        publisher.publish(AccelStamped())
-        sent += 1
-        ros.spin_for(0.02)
-    ros.spin_for(0.2)
-    heard = supervisor.watchdog.drones['a'].setpoints
-    assert sent * 0.5 <= len(heard) <= sent, (len(heard), sent)
+        count += 2
+        msg = TrackingStatus(drone='a', setpoints=count)
+        msg.header.stamp = seconds_stamp(1000.0 + count / 40.0)
+        publisher.publish(msg)
+        ros.spin_for(0.05)
+    ros.spin_for(0.1)
+    record = supervisor.watchdog.drones['a']
+    assert record.setpoints and record.setpoints[-1][2] == count
+    np.testing.assert_allclose(record.setpoint_rate(supervisor.now()), 40.0)
     assert not supervisor.watchdog.drones['b'].setpoints
     assert supervisor.set_parameters([Parameter('min_setpoint_rate', value=30.0)])[0].successful
     assert supervisor.watchdog.config.min_setpoint_rate == 30.0

@@ -178,28 +178,29 @@ def setpoint_message(stamp, acceleration):
     return setpoint
 
 
-def tracking_fields(step, tracker):
+def tracking_fields(step, tracker, setpoints):
     """The TrackingStatus fields of a step of ``tracker`` after ``drone``, in message order:
     state, switch_id, position_error (x, y, z), position_error_norm, virtual_time, s_dot,
-    saturated, stale_pose, acting, hold_id, refused_switch_id (Python types; the team
-    controller writes them serialized with ``formation_core.cdr.TrackingStatusWriter``)."""
+    saturated, stale_pose, acting, hold_id, refused_switch_id, setpoints (the count of
+    setpoints published so far) (Python types; the team controller writes them serialized
+    with ``formation_core.cdr.TrackingStatusWriter``)."""
     e = step.position_error
     error = (float(e[0]), float(e[1]), float(e[2]))
     return (int(step.state), int(step.switch_id), error, float(np.linalg.norm(e)),
             float(step.virtual_time), float(step.s_dot), bool(step.saturated),
             bool(step.stale), bool(step.acting), int(tracker.hold_id),
-            int(tracker.refused_switch_id))
+            int(tracker.refused_switch_id), int(setpoints) & 0xFFFFFFFF)
 
 
-def tracking_message(stamp, drone, step, tracker):
-    """The TrackingStatus of a step of ``tracker`` (``drone``'s)."""
+def tracking_message(stamp, drone, step, tracker, setpoints):
+    """The TrackingStatus of a step of ``tracker`` (``drone``'s), ``setpoints`` published."""
     status = TrackingStatus()
     status.header.stamp = stamp
     status.header.frame_id = topics.WORLD_FRAME
     status.drone = drone
     (status.state, status.switch_id, error, status.position_error_norm, status.virtual_time,
      status.s_dot, status.saturated, status.stale_pose, status.acting, status.hold_id,
-     status.refused_switch_id) = tracking_fields(step, tracker)
+     status.refused_switch_id, status.setpoints) = tracking_fields(step, tracker, setpoints)
     status.position_error.x, status.position_error.y, status.position_error.z = error
     return status
 
@@ -259,6 +260,8 @@ class RptController(Node):
         self.timer = self.create_timer(1.0 / self.tracker.config.rate, self.on_timer)
         #: stamp (s) of the newest fix the last step used; the benchmark reads it
         self.last_fix_stamp = None
+        #: setpoints published so far (TrackingStatus.setpoints)
+        self.setpoints = 0
         self.get_logger().info(
             f'tracking for {self.drone} at {self.tracker.config.rate:g} Hz '
             f'(k_s={self.tracker.config.k_s:g}, pose timeout '
@@ -350,7 +353,8 @@ class RptController(Node):
         self.last_fix_stamp = self.tracker.filter.stamp
         stamp = seconds_stamp(now)
         self.setpoint_publisher.publish(setpoint_message(stamp, step.acceleration))
-        status = tracking_message(stamp, self.drone, step, self.tracker)
+        self.setpoints += 1
+        status = tracking_message(stamp, self.drone, step, self.tracker, self.setpoints)
         self.tracking_publisher.publish(status)
         if self.tracker.events:
             self._log_events()

@@ -165,6 +165,8 @@ class TeamController(Node):
         self._warned = {}
         #: when each drone's next periodic tracking status is due (s), None before the first
         self.status_due = [None] * len(drones)
+        #: setpoints published per drone (TrackingStatus.setpoints)
+        self.setpoints_published = [0] * len(drones)
         #: stamp (s) of the newest fix each drone's last step used; the benchmark reads it
         self.last_fix_stamps = [None] * len(drones)
         #: the serialized setpoints and statuses (``serialized``)
@@ -308,6 +310,7 @@ class TeamController(Node):
         stamp = seconds_stamp(now)
         period = 1.0 / self.status_rate
         due = self.status_due
+        published = self.setpoints_published
         logger = self.get_logger()
         serialized = self.serialized
         if serialized:
@@ -319,6 +322,7 @@ class TeamController(Node):
             self.setpoint_publishers[index].publish(
                 setpoints[index] if serialized
                 else setpoint_message(stamp, steps.acceleration[index]))
+            published[index] += 1
             key = status_key(steps, index, tracker)
             if due[index] is None:
                 # spread the drones' statuses over one status period
@@ -329,9 +333,11 @@ class TeamController(Node):
                 due[index] = max(due[index] + period, now + 0.5 * period)
                 step = steps[index]
                 self.tracking_publishers[index].publish(
-                    self.status_writers[index].message(stamp.sec, stamp.nanosec,
-                                                       *tracking_fields(step, tracker))
-                    if serialized else tracking_message(stamp, drone, step, tracker))
+                    self.status_writers[index].message(
+                        stamp.sec, stamp.nanosec,
+                        *tracking_fields(step, tracker, published[index]))
+                    if serialized else tracking_message(stamp, drone, step, tracker,
+                                                        published[index]))
             if tracker.events:
                 log_events(logger, tracker)
 

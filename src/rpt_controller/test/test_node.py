@@ -106,6 +106,10 @@ def test_holds_the_first_pose_and_publishes_setpoints_in_world(ros):
     assert setpoints and all(s.header.frame_id == 'world' for s in setpoints)
     last = setpoints[-1].accel.linear
     assert math.hypot(last.x, last.y, last.z) < 0.2
+    # each status counts the setpoints published so far: one more per control step
+    counts = [s.setpoints for s in statuses]
+    assert counts[0] >= 1 and all(np.diff(counts) >= 1), counts
+    assert counts[-1] >= len(setpoints)
 
 
 def test_stale_and_nan_poses_hold_and_recover(ros):

@@ -45,6 +45,10 @@ def make_team(ros, drones, **overrides):
     return ros.add(TeamController(context=ros.context, parameter_overrides=parameters))
 
 
+def stamp_of(msg):
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def test_flies_every_drone_with_status_at_the_lower_rate(ros):
     names = ['t0', 't1', 't2']
     team = make_team(ros, names)
@@ -80,6 +84,11 @@ def test_flies_every_drone_with_status_at_the_lower_rate(ros):
         stamps = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in statuses[name]]
         assert max(np.diff(stamps)) < 0.25
         assert statuses[name][-1].switch_id == 4 and statuses[name][-1].drone == name
+        # the statuses count the setpoints published: those heard between two statuses
+        first, last = statuses[name][0], statuses[name][-1]
+        heard = sum(1 for m in setpoints[name] if stamp_of(first) < stamp_of(m) <= stamp_of(last))
+        assert heard <= last.setpoints - first.setpoints <= 1.05 * heard + 2, \
+            (heard, first.setpoints, last.setpoints)
 
 
 def test_a_state_change_is_reported_at_once(ros):
