@@ -14,8 +14,14 @@ streams from this process for ``--seconds`` (poses at 50 Hz, tracking and odomet
 vehicle states at 2 Hz), and prints each process's CPU share (user + system time over wall
 time, /proc) and the new/old ratios. Side by side, the load of the machine falls on both.
 
+With ``--setpoints`` each drone's controller setpoints are played too (50 Hz, as the team
+controller publishes them) and the tracking statuses carry their count
+(``TrackingStatus.setpoints``); the old supervisor is then the whole ``ground_station``
+package at ``--baseline`` (its ``supervisor.py`` too, under another name), so that a
+baseline from before the supervisor stopped taking setpoints (``c567ec1``) runs as it was.
+
 Usage: ``tools/with_env python bench/stream_intake.py [--drones 50] [--seconds 10]
-[--baseline 4542690]``.
+[--baseline 4542690] [--setpoints]``.
 """
 
 import argparse
@@ -24,6 +30,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import serialize_message
@@ -31,8 +38,10 @@ from rclpy.serialization import serialize_message
 from formation_core import cdr, ros, topics
 from formation_msgs.msg import TrackingStatus, VehicleState
 from formation_testing.isolation import isolate
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
+
+import _baseline  # bench/, the script's own directory
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NODES = {'supervisor': 'src/ground_station/ground_station/supervisor_node.py',
@@ -61,27 +70,40 @@ def baseline_file(name, ref):
     return path
 
 
-def start(name, way, drones, ref):
-    command = ([os.path.join(TOP, INSTALLED[name])] if way == 'new'
-               else [sys.executable, baseline_file(name, ref)])
+def start(name, way, drones, ref, package=False):
+    env = None
+    if way == 'new':
+        command = [os.path.join(TOP, INSTALLED[name])]
+    elif package and name == 'supervisor':
+        root = _baseline.extract(ref, 'src/ground_station/ground_station', 'ground_station_old',
+                                 pattern=r'\bground_station\b')
+        env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get('PYTHONPATH', ''))
+        command = [sys.executable, '-m', 'ground_station_old.supervisor_node']
+    else:
+        command = [sys.executable, baseline_file(name, ref)]
     names = '[' + ', '.join(drones) + ']'
     args = ['--ros-args', '-r', f'__node:={name}_{way}', '-p', f'drones:={names}']
     if name == 'supervisor':
         args += ['-p', 'socket:=false']
     return subprocess.Popen(command + args, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, env=env)
 
 
 class Streams:
     """Every drone's per-drone streams, published from one node at their rates."""
 
-    def __init__(self, node, drones):
+    def __init__(self, node, drones, setpoints=False):
         sensor = ros.SENSOR
         self.pubs = [(node.create_publisher(PoseStamped, topics.uwb_pose(d), sensor),
                       node.create_publisher(TrackingStatus, topics.tracking(d), sensor),
                       node.create_publisher(Odometry, topics.mavlink_odom(d), sensor),
                       node.create_publisher(VehicleState, topics.mavlink_state(d), ros.STATE))
                      for d in drones]
+        self.setpoint_pubs = [node.create_publisher(AccelStamped, topics.setpoint_accel(d),
+                                                    sensor) for d in drones] if setpoints else []
+        self.setpoint_writer = cdr.AccelStampedWriter(topics.WORLD_FRAME)
+        self.accelerations = np.zeros((len(drones), 3))
+        self.status_writers = [cdr.TrackingStatusWriter(topics.WORLD_FRAME, d) for d in drones]
         self.node = node
         # published serialized (bytes built once, or by formation_core.cdr): the publisher
         # must keep up with 50 drones' rates on a loaded 2-core machine
@@ -99,11 +121,19 @@ class Streams:
         self.tick += 1
         stamp = self.node.get_clock().now()
         sec, nanosec = divmod(stamp.nanoseconds, 1_000_000_000)
+        if self.setpoint_pubs:
+            for publisher, data in zip(self.setpoint_pubs, self.setpoint_writer.messages(
+                    sec, nanosec, self.accelerations)):
+                publisher.publish(data)
+            self.sent += len(self.setpoint_pubs)
         for index, (pose, tracking, odom, state) in enumerate(self.pubs):
             pose.publish(cdr.pose_stamped(sec, nanosec, topics.WORLD_FRAME, self.poses[index]))
             self.sent += 1
             if self.tick % 5 == index % 5:
-                tracking.publish(self.tracking)
+                tracking.publish(self.status_writers[index].message(
+                    sec, nanosec, TrackingStatus.STATE_HOLD, 0, (0.0, 0.0, 0.0), 0.0, 0.0, 1.0,
+                    False, False, True, 0, 0, self.tick) if self.setpoint_pubs
+                    else self.tracking)
                 odom.publish(self.odom)
                 self.sent += 2
             if self.tick % 25 == index % 25:
@@ -117,10 +147,13 @@ def main():
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--baseline', default='4542690',
                         help='git ref of the per-message-callback nodes (default 4542690)')
+    parser.add_argument('--setpoints', action='store_true',
+                        help="play the controllers' setpoints too (50 Hz a drone); the old "
+                             'supervisor is its whole package at --baseline')
     args = parser.parse_args()
     isolate()
     drones = [f'd{i}' for i in range(args.drones)]
-    processes = {(name, way): start(name, way, drones, args.baseline)
+    processes = {(name, way): start(name, way, drones, args.baseline, args.setpoints)
                  for name in NODES for way in ('old', 'new')}
     rclpy.init()
     node = rclpy.create_node('stream_intake_bench')
@@ -130,7 +163,7 @@ def main():
         settle = time.monotonic() + 8.0           # the nodes start and discover the streams
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.1)
-        streams = Streams(node, drones)
+        streams = Streams(node, drones, args.setpoints)
         warm = time.monotonic() + 3.0
         while time.monotonic() < warm:
             executor.spin_once(timeout_sec=0.05)
