@@ -443,17 +443,26 @@ def take_all(subscription, *, raw=None):
     return taken
 
 
-def receipt_seconds(clock, received_ns, now):
-    """A message's receipt time in ``clock``'s seconds, from :func:`take_all`'s stamp.
+def sim_time_active(clock):
+    """Whether ``clock`` (a node's ``get_clock()``) runs on simulated time (``use_sim_time``).
+
+    Asked once per take of many messages, not per message: it is a call into rcl (5 % of
+    the supervisor's time at 50 drones when it was asked for each of 4 850 messages a second).
+    """
+    return bool(getattr(clock, 'ros_time_is_active', False))
+
+
+def receipt_seconds(received_ns, now, sim_time=False):
+    """A message's receipt time in the node clock's seconds, from :func:`take_all`'s stamp.
 
     Parameters
     ----------
-    clock : rclpy.clock.Clock
-        The node's clock (``node.get_clock()``).
     received_ns : int
         The middleware's receipt stamp, ns of the system clock (0 when it has none).
     now : float
-        The take time in ``clock``'s seconds.
+        The take time in the node clock's seconds.
+    sim_time : bool, optional
+        The node runs on simulated time (:func:`sim_time_active` of its clock).
 
     Returns
     -------
@@ -461,7 +470,7 @@ def receipt_seconds(clock, received_ns, now):
         The receipt stamp in s, at most ``now``; ``now`` itself when there is no stamp or the
         node runs on simulated time (``use_sim_time``: the stamp is on another clock).
     """
-    if not received_ns or getattr(clock, 'ros_time_is_active', False):
+    if not received_ns or sim_time:
         return now
     return min(received_ns * 1e-9, now)
 

@@ -155,3 +155,13 @@ def test_a_refused_override_reads_as_its_range():
         made.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_receipt_seconds_take_the_middleware_stamp_unless_none_or_sim_time(node):
+    assert ros.receipt_seconds(1_500_000_000, 2.0) == 1.5
+    assert ros.receipt_seconds(3_000_000_000, 2.0) == 2.0     # never after the take
+    assert ros.receipt_seconds(0, 2.0) == 2.0                 # no stamp
+    assert ros.receipt_seconds(1_500_000_000, 2.0, sim_time=True) == 2.0
+    assert not ros.sim_time_active(node.get_clock())
+    node.set_parameters([Parameter('use_sim_time', value=True)])
+    assert ros.sim_time_active(node.get_clock())

@@ -255,13 +255,13 @@ class Supervisor(Node):
     def take_streams(self, now):
         """Take the queued per-drone messages due this tick into the watchdog, at their
         receipt times."""
-        clock = self.get_clock()
+        sim_time = ros.sim_time_active(self.get_clock())
         self.ticks += 1
         with self.lock:
             for period, name, subscription, raw, handler in self.streams:
                 if self.ticks % period == 0:
                     for msg, received_ns in ros.take_all(subscription, raw=raw):
-                        handler(name, msg, ros.receipt_seconds(clock, received_ns, now))
+                        handler(name, msg, ros.receipt_seconds(received_ns, now, sim_time))
 
     def on_tracking(self, name, msg, now):
         report = TrackingReport(msg.state, msg.switch_id, msg.position_error_norm, msg.s_dot,

@@ -262,10 +262,10 @@ class PatternServer(Node):
 
     def take_streams(self):
         """Take every queued pose and vehicle state, at their receipt times."""
-        now, clock = self.now(), self.get_clock()
+        now, sim_time = self.now(), ros.sim_time_active(self.get_clock())
         for name, subscription, handler in self.streams:
             for msg, received_ns in ros.take_all(subscription):
-                handler(name, msg, ros.receipt_seconds(clock, received_ns, now))
+                handler(name, msg, ros.receipt_seconds(received_ns, now, sim_time))
 
     def on_vehicle_state(self, name, msg, now):
         if msg.landed_state == VehicleState.LANDED_STATE_ON_GROUND:
