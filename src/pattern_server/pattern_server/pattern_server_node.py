@@ -1,9 +1,12 @@
 """The pattern_server node: SwitchFormation and ListPatterns, goals on /formation/goals.
 
 Knows the team (parameter ``drones``) and their positions from ``/<drone>/uwb/pose``, and
-their vehicles from ``/<drone>/mavlink/state``; both are taken every ``TAKE_PERIOD`` (0.05 s)
-and at every request, with the middleware's receipt times (``formation_core.ros.take_all``),
-rather than dispatched one callback per message. A
+their vehicles from ``/<drone>/mavlink/state``, taken with the middleware's receipt times
+(``formation_core.ros.take_all``) rather than dispatched one callback per message: the
+vehicle states every ``TAKE_PERIOD`` (0.5 s) and at every request, the poses only at every
+request (their queue, ``POSE_DEPTH`` deep, holds the newest ones: a position is only needed
+to plan a switch, and taking 50 drones' poses 20 times a second cost most of this node's
+CPU). A
 SwitchFormation request is checked and turned into goals by :mod:`pattern_server.switch`; an
 accepted one is published as a ``FormationGoals`` (reliable, transient-local) with a
 ``PlanStatus`` for the pattern stage, and the service callback (a coroutine) then waits, up to
@@ -73,8 +76,11 @@ from formation_core.hold import stop_point
 from formation_core.model import Limits, Room, Vehicle, SMOOTH_DT
 from pattern_server import switch
 
-#: Poses and vehicle states are taken this often, s (and at every request).
-TAKE_PERIOD = 0.05
+#: Vehicle states are taken this often, s (and at every request; poses only then): their
+#: queue (``ros.STATUS``, 10 deep) holds 3 s or more of them, so that no landing is missed.
+TAKE_PERIOD = 0.5
+#: Poses kept per drone until a request takes them: over ``pose_window`` (0.5 s) at 50 Hz.
+POSE_DEPTH = 30
 _STAGES = {PlanStatus.STAGE_PATTERN: 'pattern_server', PlanStatus.STAGE_PLANNER: 'orca_planner',
            PlanStatus.STAGE_SMOOTHER: 'spline_smoother'}
 
@@ -180,23 +186,26 @@ class PatternServer(Node):
         self.create_subscription(PlanStatus, topics.PLAN_STATUS, self.on_plan_status, status_qos)
         self.create_subscription(TeamHealth, topics.HEALTH, self.on_health, latched)
         self.create_subscription(TeamHold, topics.TEAM_HOLD, self.on_team_hold, latched)
-        # the poses and vehicle states are taken every TAKE_PERIOD and at each request
-        # (formation_core.ros.take_all, with their receipt times), not one executor callback
-        # per message: 2 N subscriptions the executor never waits on
+        # the vehicle states are taken every TAKE_PERIOD and at each request, the poses at
+        # each request only (formation_core.ros.take_all, with their receipt times), not one
+        # executor callback per message: 2 N subscriptions the executor never waits on
         taken = dict(callback_group=ros.TakenInTimer(),
                      event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        pose_qos = ros.sensor(max(5, int(2.0 * TAKE_PERIOD * 50.0) + 5))
-        #: (drone, subscription, handler(name, msg, received s)) taken together
+        pose_qos = ros.sensor(POSE_DEPTH)
+        #: (drone, subscription, handler(name, msg, received s)) of the vehicle states
         self.streams = []
+        #: the same of the poses, taken at requests
+        self.pose_streams = []
         for name in self.names:
-            for msg_type, topic, handler, qos in (
-                    (PoseStamped, topics.uwb_pose(name), self.on_pose_data, pose_qos),
+            for msg_type, topic, handler, qos, streams in (
+                    (PoseStamped, topics.uwb_pose(name), self.on_pose_data, pose_qos,
+                     self.pose_streams),
                     (VehicleState, topics.mavlink_state(name), self.on_vehicle_state,
-                     ros.STATUS)):
+                     ros.STATUS, self.streams)):
                 subscription = self.create_subscription(
                     msg_type, topic, partial(handler, name), qos,
                     raw=msg_type is PoseStamped, **taken)
-                self.streams.append((name, subscription, handler))
+                streams.append((name, subscription, handler))
         self.create_timer(TAKE_PERIOD, self.take_streams)
         self.create_service(SwitchFormation, topics.SWITCH, self.on_switch,
                             callback_group=ReentrantCallbackGroup())
@@ -260,10 +269,11 @@ class PatternServer(Node):
             if switch_id <= msg.switch_id and not future.done():
                 future.set_result(msg)
 
-    def take_streams(self):
-        """Take every queued pose and vehicle state, at their receipt times."""
+    def take_streams(self, poses=False):
+        """Take every queued vehicle state (and with ``poses`` every queued pose), at their
+        receipt times."""
         now, sim_time = self.now(), ros.sim_time_active(self.get_clock())
-        for name, subscription, handler in self.streams:
+        for name, subscription, handler in self.streams + (self.pose_streams if poses else []):
             for msg, received_ns in ros.take_all(subscription):
                 handler(name, msg, ros.receipt_seconds(received_ns, now, sim_time))
 
@@ -425,7 +435,7 @@ class PatternServer(Node):
     async def on_switch(self, request, response):
         wait = self.get_parameter('wait_for_trajectories').value
         with self.lock:
-            self.take_streams()
+            self.take_streams(poses=True)
             now = self.now()
             try:
                 fields, plan = self.plan(request, now)

@@ -48,6 +48,7 @@ def feed_poses(ros, server, positions=FLOOR, names=NAMES):
             msg.pose.position = Point(x=float(position[0]), y=float(position[1]),
                                       z=float(position[2]))
             publisher.publish(msg)
+        server.take_streams(poses=True)              # what a request does first
         return all(name in server.poses for name in names)
 
     ros.wait_for(sent_and_seen, WAIT, 'the poses at the server')
@@ -278,6 +279,8 @@ def test_poses_in_another_frame_not_finite_or_malformed_are_ignored(ros):
         others['drone_2'].publish(nan)
         others['drone_3'].publish(b'\x00\x01\x00\x00\x05')      # no PoseStamped
         ros.spin_for(0.05)
+    assert not server.poses                      # poses are taken at requests only
+    server.take_streams(poses=True)
     assert server.poses['drone_0'][1] == pytest.approx((1.0, 2.0, 0.5))
     assert not {'drone_1', 'drone_2', 'drone_3'} & set(server.poses)
 
