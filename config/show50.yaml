@@ -74,10 +74,10 @@ parameters:
     # a hold follows a fault within 0.05 s more, far inside the controller timeout (0.3 s),
     # for 0.4 x the judging
     rate: 20.0
-    # the simulated UWB runs at 25 Hz (0.2 s dropouts leave 20 a second): below 15 the machine
-    # cannot keep the team's rates, and the team must not take off, switch or fly on (on 2
-    # shared cores the 50-drone show starved to 23 Hz of its then 50 and came to a conflict
-    # in hover)
+    # the simulated UWB runs at 25 Hz (0.2 s dropouts leave 20 a second or more over the 3 s
+    # rate_window): below 15 the machine cannot keep the team's rates, and the team must not
+    # take off, switch or fly on (on 2 shared cores the 50-drone show starved to 13-14 Hz and
+    # came to a conflict in hover)
     min_pose_rate: 15.0
     # the controllers publish setpoints at 50 Hz: below 30 they fall behind, likewise
     min_setpoint_rate: 30.0

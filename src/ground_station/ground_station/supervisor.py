@@ -11,9 +11,10 @@ Health, per drone:
 - controller: its tracking status within ``controller_timeout`` (the controller publishes it
   at its 50 Hz control rate), and, with ``min_setpoint_rate`` set, at least that many
   setpoints a second (the growth of the status's count of published setpoints over its
-  stamps, across the statuses of the last second);
+  stamps, across the statuses of the last ``rate_window``);
 - pose: a UWB pose within ``pose_timeout``, and the controller does not call it stale (and,
-  with ``min_pose_rate`` set, at least that many poses in the last second);
+  with ``min_pose_rate`` set, at least that many poses a second over the last
+  ``rate_window``);
 - link: the bridge's vehicle state within ``state_timeout`` saying ``connected``, and the
   bridge's telemetry (``/<drone>/mavlink/odom``, 10 Hz) within ``link_timeout`` once it has
   been heard at all (the vehicle state alone comes only once a second: too slow to notice a
@@ -82,16 +83,21 @@ class WatchdogConfig:
     start_tolerance : float
         Largest distance between a drone and the first point of its new trajectory, m.
     min_pose_rate : float
-        Fewest UWB poses per second (counted over the last second) of a healthy drone, Hz;
-        0 (the default) turns the rule off. A machine that cannot keep its rates (a team too
-        large for its cores) starves the pose stream first: then the team must not take off,
-        switch or go on flying a switch.
+        Fewest UWB poses per second (counted over the last ``rate_window``) of a healthy
+        drone, Hz; 0 (the default) turns the rule off. A machine that cannot keep its rates
+        (a team too large for its cores) starves the pose stream first: then the team must
+        not take off, switch or go on flying a switch.
     min_setpoint_rate : float
         Fewest acceleration setpoints per second (the growth of TrackingStatus.setpoints over
-        the status stamps of the last second) a drone's controller must publish, Hz; 0 (the
-        default) turns the rule off. A controller that falls behind its rate (50 Hz) on a
-        starved machine tracks worse: as for the poses,
+        the status stamps of the last ``rate_window``) a drone's controller must publish, Hz;
+        0 (the default) turns the rule off. A controller that falls behind its rate (50 Hz)
+        on a starved machine tracks worse: as for the poses,
         the team then holds, and does not take off or switch.
+    rate_window : float
+        The rates of ``min_pose_rate`` and ``min_setpoint_rate`` are counted over the last
+        this many seconds, s: long enough that the UWB's own dropouts (0.2 s now and then, two
+        in one second at times) do not read as a machine short of its rates, short enough to
+        hold a starved switch within seconds.
     land_after : float
         An airborne team is landed once some drone's rates (``min_pose_rate``,
         ``min_setpoint_rate``; the setpoints only while its controller is heard) have stayed
@@ -106,11 +112,12 @@ class WatchdogConfig:
     start_tolerance: float = 0.75
     min_pose_rate: float = 0.0
     min_setpoint_rate: float = 0.0
+    rate_window: float = 3.0
     land_after: float = 5.0
 
     def __post_init__(self):
         for name in ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout',
-                     'start_tolerance'):
+                     'start_tolerance', 'rate_window'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
@@ -223,11 +230,13 @@ class DroneRecord:
         Its last vehicle state.
     position : numpy.ndarray, shape (3,), or None
         Its last UWB position, m, world ENU.
+    pose_times : collections.deque of float
+        Receipt times of the poses of the last ``rate_window``, s (for ``min_pose_rate``).
     recent : list of (float, numpy.ndarray)
         The poses of the last second (receipt time s, position m), for a robust position.
     setpoints : collections.deque of (float, float, int)
         (receipt time s, stamp s, setpoints published) of the controller's statuses of the
-        last second (for ``min_setpoint_rate``).
+        last ``rate_window`` (for ``min_setpoint_rate``).
     """
 
     name: str
@@ -238,22 +247,26 @@ class DroneRecord:
     tracking: TrackingReport = None
     vehicle: VehicleReport = None
     position: np.ndarray = None
+    #: receipt times of the poses of the last rate window (min_pose_rate)
+    pose_times: deque = field(default_factory=deque)
     #: recent poses (receipt time, position), for a robust position
     recent: list = field(default_factory=list)
-    #: (receipt s, stamp s, setpoint count) of the statuses of the last second
+    #: (receipt s, stamp s, setpoint count) of the statuses of the last rate window
     setpoints: deque = field(default_factory=deque)
 
-    def setpoint_rate(self, now):
-        """Setpoints a second over the statuses received in the second up to ``now``, Hz
-        (None: fewer than two statuses half a second apart).
+    def setpoint_rate(self, now, window=1.0):
+        """Setpoints a second over the statuses received in the ``window`` s up to ``now``,
+        Hz (None: fewer than two statuses half a second apart).
 
         Parameters
         ----------
         now : float
             Current time, s.
+        window : float, optional
+            s.
         """
         samples = [(stamp, count) for received, stamp, count in self.setpoints
-                   if now - 1.0 < received <= now]
+                   if now - window < received <= now]
         if len(samples) < 2 or samples[-1][0] - samples[0][0] < 0.5:
             return None
         (first, counted), (last, count) = samples[0], samples[-1]
@@ -375,9 +388,9 @@ class PlanRecord:
     refused: str = ''
 
 
-def _per_second(times, now):
-    """How many of ``times`` (s) fall in the second up to ``now``."""
-    return sum(1 for t in times if now - 1.0 < t <= now)
+def _rate(times, now, window):
+    """How many of ``times`` (s) fall in the ``window`` s up to ``now``, per second."""
+    return sum(1 for t in times if now - window < t <= now) / window
 
 
 def _age(now, then):
@@ -440,7 +453,7 @@ class Watchdog:
                                 or report.stamp <= samples[-1][1]):
                     samples.clear()           # a restarted controller counts from 0 again
                 samples.append((now, report.stamp, int(report.setpoints)))
-                while samples and samples[0][0] <= now - 1.0:
+                while samples and samples[0][0] <= now - self.config.rate_window:
                     samples.popleft()
             # hold ids go on above the newest one a controller obeys (a restarted supervisor
             # starts from 0: its first hold must not look confirmed already)
@@ -466,6 +479,10 @@ class Watchdog:
         record.recent.append((now, position))
         while record.recent and record.recent[0][0] < now - 1.0:
             record.recent.pop(0)
+        times = record.pose_times
+        times.append(now)
+        while times and times[0] <= now - self.config.rate_window:
+            times.popleft()
 
     def on_odom(self, name, now):
         """The bridge's telemetry (MAVLink odometry) of drone ``name`` arrived.
@@ -667,10 +684,11 @@ class Watchdog:
         odom_age = _age(now, record.odom_time)
         state_age = _age(now, record.state_time)
         problems = []
-        counting = now - self.started >= 1.0
-        pose_rate = _per_second((t for t, _ in record.recent), now) \
+        window = config.rate_window
+        counting = now - self.started >= window
+        pose_rate = _rate(record.pose_times, now, window) \
             if config.min_pose_rate > 0 and counting else None
-        setpoint_rate = record.setpoint_rate(now) \
+        setpoint_rate = record.setpoint_rate(now, window) \
             if config.min_setpoint_rate > 0 and counting else None
         controller_ok = controller_age <= config.controller_timeout
         setpoints_short = controller_ok and setpoint_rate is not None \
@@ -693,7 +711,7 @@ class Watchdog:
             problems.append('the controller calls its pose stale')
         elif poses_short:
             pose_ok = False
-            problems.append(f'poses at {pose_rate} Hz, below min_pose_rate '
+            problems.append(f'poses at {pose_rate:.0f} Hz, below min_pose_rate '
                             f'{config.min_pose_rate:g} Hz')
         vehicle = record.vehicle
         link_age = odom_age if record.odom_time is not None else state_age

@@ -81,6 +81,8 @@ PARAMETERS = {
                       _N),
     'min_setpoint_rate': (0.0, "fewest setpoints per second of a healthy drone's controller, "
                                'Hz (0: no rule)', _N),
+    'rate_window': (3.0, 'min_pose_rate and min_setpoint_rate count over this many seconds, s',
+                    _P),
     'land_after': (5.0, 'an airborne team whose rates stay below min_pose_rate or '
                         'min_setpoint_rate this long is landed, s (0: never, only held)', _N),
     'hold_mode': ('plan', 'how a team hold stops a flying plan: plan (along it) or brake', None),
@@ -92,9 +94,9 @@ PARAMETERS = {
     'socket': (True, 'serve the formation command on the UNIX socket of the ROS domain', None),
 }
 _LIVE = ('controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
-         'start_tolerance', 'min_pose_rate', 'min_setpoint_rate', 'land_after', 'hold_mode',
-         'stop_time', 'command_timeout', 'takeoff_timeout', 'hold_confirm_timeout',
-         'health_rate')
+         'start_tolerance', 'min_pose_rate', 'min_setpoint_rate', 'rate_window', 'land_after',
+         'hold_mode', 'stop_time', 'command_timeout', 'takeoff_timeout',
+         'hold_confirm_timeout', 'health_rate')
 
 
 def _check(name, value):
@@ -220,7 +222,8 @@ class Supervisor(Node):
     def _watchdog_config(self, overrides=None):
         values = {name: self.value(name) for name in (
             'controller_timeout', 'pose_timeout', 'link_timeout', 'state_timeout', 'grace',
-            'start_tolerance', 'min_pose_rate', 'min_setpoint_rate', 'land_after')}
+            'start_tolerance', 'min_pose_rate', 'min_setpoint_rate', 'rate_window',
+            'land_after')}
         values.update(overrides or {})
         return WatchdogConfig(**values)
 

@@ -169,7 +169,8 @@ def test_a_controller_refusing_the_plan_holds_the_team():
 def test_a_starved_pose_stream_holds_the_flying_team_below_min_pose_rate(every, healthy):
     # a pose every 1, 2, 3 ticks of 20 ms: 50 and 25 Hz pass a 25 Hz minimum, 17 Hz (a
     # machine that cannot keep its rates) does not
-    watchdog = Watchdog(NAMES, WatchdogConfig(min_pose_rate=25.0), now=0.0)
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_pose_rate=25.0, rate_window=1.0),
+                        now=0.0)
     watchdog.on_goals(3, 0.0, 'circle')
     orders = []
     for k in range(int(round(4.0 / 0.02)) + 1):
@@ -196,7 +197,8 @@ def test_a_controller_behind_its_rate_holds_the_team_below_min_setpoint_rate(eve
     # statuses' counts say so): 50 and 25 Hz pass a 25 Hz minimum, 17 Hz does not; the others
     # at 50 Hz; their tracking status is on time either way (only the setpoint rule can see
     # it), every 2nd tick (25 Hz) and received 5 ms after its stamp
-    watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0), now=0.0)
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0, rate_window=1.0),
+                        now=0.0)
     watchdog.on_goals(3, 0.0, 'circle')
     orders, counts = [], dict.fromkeys(NAMES, 7)
     for k in range(int(round(4.0 / 0.02)) + 1):
@@ -234,9 +236,31 @@ def _starve(watchdog, start, stop, every=3, names=NAMES, state=FLYING):
     return ticks
 
 
+@pytest.mark.parametrize(('window', 'healthy'), [(1.0, False), (3.0, True)])
+def test_the_uwb_own_dropouts_are_not_short_rates_over_the_default_window(window, healthy):
+    # poses at 25 Hz with two 0.2 s dropouts in one second (the simulated UWB's, now and
+    # then): 15 in that second, below a minimum of 18, but 22 a second over 3 s
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_pose_rate=18.0, rate_window=window),
+                        now=0.0)
+    watchdog.on_goals(3, 0.0, 'circle')
+    judged = []
+    for k in range(int(round(8.0 / 0.02)) + 1):
+        t = k * 0.02
+        feed(watchdog, t, pose=False)
+        dropout = 5.0 <= t < 5.2 or 5.6 <= t < 5.8
+        if k % 2 == 0 and not dropout:
+            for name in NAMES:
+                watchdog.on_pose(name, t, HOVER[name])
+        watchdog.update(t)
+        judged.append(watchdog.team_healthy())
+    assert all(judged[int(round(3.5 / 0.02)):]) is healthy
+    assert WatchdogConfig().rate_window == 3.0
+
+
 def test_a_flying_team_whose_rates_stay_short_is_landed_after_land_after():
     # hovering (no plan: a hold changes nothing), drone b's poses at 17 Hz against 25
-    watchdog = Watchdog(NAMES, WatchdogConfig(min_pose_rate=25.0, land_after=2.0), now=0.0)
+    config = WatchdogConfig(min_pose_rate=25.0, land_after=2.0, rate_window=1.0)
+    watchdog = Watchdog(NAMES, config, now=0.0)
     ticks = _starve(watchdog, 0.0, 7.0, names=['b'])
     landings = [(t, reason) for t, _, reason in ticks if reason is not None]
     # short from t = 1 s (the rule counts from a full second on): landed 2 s later, and
@@ -249,7 +273,7 @@ def test_a_flying_team_whose_rates_stay_short_is_landed_after_land_after():
 
 
 def test_short_rates_land_nothing_on_the_ground_nor_when_they_recover_or_land_after_is_0():
-    config = WatchdogConfig(min_pose_rate=25.0, land_after=2.0)
+    config = WatchdogConfig(min_pose_rate=25.0, land_after=2.0, rate_window=1.0)
     grounded = VehicleReport(connected=True, landed_state=LANDED_ON_GROUND)
     watchdog = Watchdog(NAMES, config, now=0.0)
     assert not any(r for _, _, r in _starve(watchdog, 0.0, 6.0, state=grounded))
@@ -261,14 +285,16 @@ def test_short_rates_land_nothing_on_the_ground_nor_when_they_recover_or_land_af
         ticks += _starve(watchdog, start, start + 1.5)
         ticks += _starve(watchdog, start + 1.52, start + 2.48, every=1)
     assert not any(r for _, _, r in ticks)
-    watchdog = Watchdog(NAMES, WatchdogConfig(min_pose_rate=25.0, land_after=0.0), now=0.0)
+    config = WatchdogConfig(min_pose_rate=25.0, land_after=0.0, rate_window=1.0)
+    watchdog = Watchdog(NAMES, config, now=0.0)
     assert not any(r for _, _, r in _starve(watchdog, 0.0, 6.0))
 
 
 def test_a_silent_controller_is_held_for_not_landed_for_its_setpoints():
     # its setpoints stop with it, but a dead controller is the hold's fault (the bridge
     # brakes the drone, a restart takes it over), not a machine short of its rates
-    watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0, land_after=1.0), now=0.0)
+    config = WatchdogConfig(min_setpoint_rate=25.0, land_after=1.0, rate_window=1.0)
+    watchdog = Watchdog(NAMES, config, now=0.0)
     for k in range(int(round(5.0 / 0.02)) + 1):
         t = k * 0.02
         feed(watchdog, t, tracking=False)
@@ -282,7 +308,8 @@ def test_a_silent_controller_is_held_for_not_landed_for_its_setpoints():
 
 
 def test_the_setpoint_rate_is_the_count_over_the_stamps_and_starts_over_on_a_restart():
-    watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0), now=0.0)
+    watchdog = Watchdog(NAMES, WatchdogConfig(min_setpoint_rate=25.0, rate_window=1.0),
+                        now=0.0)
     record = watchdog.drones['a']
     for k in range(11):                           # 10 Hz statuses of a 50 Hz controller
         t = 1.0 + 0.1 * k
