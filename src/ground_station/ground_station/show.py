@@ -73,6 +73,9 @@ class StepResult:
         Planned minimum horizontal separation, m.
     flown : bool
         The switch was flown to its end.
+    held : str
+        The team hold that stopped or cancelled it (``team hold N: reason``); empty when none
+        did.
     """
 
     pattern: str
@@ -82,6 +85,29 @@ class StepResult:
     duration: float = 0.0
     min_separation: float = math.nan
     flown: bool = False
+    held: str = ''
+
+
+def cutting_hold(holds, switch_id, ended):
+    """The first team hold that cut switch ``switch_id`` short, or None.
+
+    A hold covers every switch up to its ``switch_id``; one stamped before the switch's
+    trajectories ended stopped them (or cancelled them, before their start). The show's own
+    landing hold comes after the end.
+
+    Parameters
+    ----------
+    holds : sequence of formation_msgs.msg.TeamHold
+        The holds heard, in order.
+    switch_id : int
+        The switch.
+    ended : float
+        When its trajectories end (start + duration), s, on the holds' clock.
+    """
+    for hold in holds:
+        if hold.switch_id >= switch_id and stamp_seconds(hold.header.stamp) < ended:
+            return hold
+    return None
 
 
 @dataclass
@@ -357,13 +383,13 @@ class Show:
 
     # ROS side --------------------------------------------------------------------------
     def connect(self):
-        """Open the ROS session: subscriptions to every drone's vehicle state, ground truth
-        and the trajectories.
+        """Open the ROS session: subscriptions to every drone's vehicle state, ground truth,
+        the trajectories, the team health and the team holds.
         """
-        from formation_msgs.msg import TeamHealth, TrajectorySet, VehicleState
+        from formation_msgs.msg import TeamHealth, TeamHold, TrajectorySet, VehicleState
         from formation_testing.harness import RosHarness
         from nav_msgs.msg import Odometry
-        from formation_core.ros import LATCHED, sensor, TakenInTimer
+        from formation_core.ros import latched, LATCHED, sensor, TakenInTimer
         from rclpy.event_handler import SubscriptionEventCallbacks
         self.ros = RosHarness()
         self.states, self.truth = {}, {}
@@ -387,6 +413,9 @@ class Show:
                 event_callbacks=quiet, callback_group=taken)
         self.trajectories = self.ros.collect(TrajectorySet, topics.TRAJECTORIES, LATCHED)
         self.health = self.ros.collect(TeamHealth, topics.HEALTH, LATCHED)
+        # every hold (a switch cut short is held, not flown): a deeper queue than latched
+        # topics keep, so that two holds in a row are both seen
+        self.holds = self.ros.collect(TeamHold, topics.TEAM_HOLD, latched(10))
 
     def wait(self, predicate, timeout, what):
         """Spin until ``predicate()`` holds, checking the node processes every second.
@@ -524,6 +553,12 @@ class Show:
         clock = self.ros.helper.get_clock()
         self.wait(lambda: clock.now().nanoseconds * 1e-9 >= end,
                   flown.duration + self.settle + 60.0, f'switch {step.switch_id} to be flown')
+        hold = cutting_hold(self.holds, step.switch_id,
+                            stamp_seconds(flown.header.stamp) + flown.duration)
+        if hold is not None:
+            step.held = f'team hold {hold.hold_id}: {hold.reason}'
+            self.say(f'{self.name}: switch {step.switch_id} to {pattern} HELD: {step.held}')
+            return step
         step.flown = True
         return step
 

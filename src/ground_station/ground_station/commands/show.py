@@ -61,7 +61,7 @@ def run(args):
 
 def report_result(command, show, result):
     """Print the report and the tally of a run of ``show`` (a Show or a Fly); raise
-    :class:`CommandError` when it stopped early or a switch was refused.
+    :class:`CommandError` when it stopped early or a switch was refused or held.
 
     Parameters
     ----------
@@ -74,8 +74,10 @@ def report_result(command, show, result):
     """
     print(result.report.rstrip())
     flown = sum(step.flown for step in result.steps)
-    print(f'{command}: {flown} of {len(show.sequence)} switches flown; bag {result.bag}; run '
-          f'{result.run_dir}')
+    held = [step for step in result.steps if step.held]
+    print(f'{command}: {flown} of {len(show.sequence)} switches flown'
+          + (f', {len(held)} held' if held else '')
+          + f'; bag {result.bag}; run {result.run_dir}')
     if result.error:
         what = 'show' if command == 'show' else 'flight'
         raise CommandError(f'the {what} stopped early: {result.error}')
@@ -83,4 +85,7 @@ def report_result(command, show, result):
     if refused:
         raise CommandError('switches refused: ' + '; '.join(
             f'{s.pattern}: {s.message}' for s in refused))
+    if held:
+        raise CommandError('switches held: ' + '; '.join(
+            f'{s.pattern} (switch {s.switch_id}): {s.held}' for s in held))
     return 0
