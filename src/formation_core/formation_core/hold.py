@@ -83,3 +83,73 @@ def stop_point(curve, start, stamp, mode, stop_time):
     if mode != MODE_PLAN:
         raise ValueError(f'mode must be MODE_PLAN or MODE_BRAKE, got {mode!r}')
     return np.asarray(curve.evaluate(min(s_hold + stop_time / 2.0, curve.end)), dtype=float)
+
+
+def held_reference(curve, start, t, stamp, mode, stop_time, derivative=0):
+    """The reference of a trajectory stopped by a hold at ``stamp``, at times ``t``.
+
+    Before the stamp it is the trajectory itself (``curve`` at ``t - start``, its first point
+    before the start, its end after the end); from the stamp on it follows the stop ramp to
+    :func:`stop_point` (reached ``stop_time`` after the stamp, then held), as the controllers
+    fly it on the real-time clock.
+
+    Parameters
+    ----------
+    curve : formation_core.bspline.BSplineCurve
+        Position (m) against seconds from ``start``.
+    start, stamp : float
+        Trajectory start and hold stamp on one clock, s.
+    t : array_like, shape (k,)
+        Times on that clock, s.
+    mode : int
+        MODE_PLAN or MODE_BRAKE.
+    stop_time : float
+        Length of the ramp, s (> 0).
+    derivative : int, optional
+        0 position (m), 1 velocity (m/s), 2 acceleration (m/s^2).
+
+    Returns
+    -------
+    numpy.ndarray, shape (k, 3)
+    """
+    if not stop_time > 0.0:
+        raise ValueError(f'stop_time must be > 0 s, got {stop_time!r}')
+    if mode not in (MODE_PLAN, MODE_BRAKE):
+        raise ValueError(f'mode must be MODE_PLAN or MODE_BRAKE, got {mode!r}')
+    if derivative not in (0, 1, 2):
+        raise ValueError(f'derivative must be 0, 1 or 2, got {derivative!r}')
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    out = np.array(curve.evaluate(t - start, derivative), dtype=float).reshape(len(t), -1)
+    after = t > stamp
+    if not np.any(after):
+        return out
+    s_hold = min(max(curve.start, stamp - start), curve.end)
+    if stamp <= start or s_hold >= curve.end:
+        # cancelled before its start (its first point) or over before the hold (its end)
+        out[after] = 0.0 if derivative else curve.evaluate(s_hold)
+        return out
+    tau = np.minimum(t[after] - stamp, stop_time)
+    rate = 1.0 - tau / stop_time                   # ramp_rate
+    travelled = tau - tau * tau / (2.0 * stop_time)  # ramp_distance
+    ramping = (t[after] - stamp < stop_time)[:, None]
+    if mode == MODE_BRAKE:
+        tangent = np.asarray(curve.evaluate(s_hold, 1), dtype=float)
+        if derivative == 0:
+            out[after] = curve.evaluate(s_hold) + travelled[:, None] * tangent
+        elif derivative == 1:
+            out[after] = rate[:, None] * tangent
+        else:
+            out[after] = np.where(ramping, -tangent / stop_time, 0.0)
+        return out
+    s_now = np.minimum(s_hold + travelled, curve.end)
+    if derivative == 0:
+        out[after] = curve.evaluate(s_now)
+        return out
+    velocity = np.asarray(curve.evaluate(s_now, 1), dtype=float).reshape(len(s_now), -1)
+    if derivative == 1:
+        out[after] = rate[:, None] * velocity
+        return out
+    acceleration = np.asarray(curve.evaluate(s_now, 2), dtype=float).reshape(len(s_now), -1)
+    out[after] = np.where(ramping, rate[:, None] ** 2 * acceleration
+                          - velocity / stop_time, 0.0)
+    return out

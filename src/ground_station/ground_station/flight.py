@@ -105,6 +105,32 @@ class TrajectoryRecord:
 
 
 @dataclass
+class HoldRecord:
+    """One recorded TeamHold: every switch up to ``switch_id`` stopped from ``stamp``.
+
+    Attributes
+    ----------
+    stamp : float
+        The hold's stamp, s since the bag start.
+    hold_id : int
+    switch_id : int
+        The newest switch it covers.
+    mode : int
+        ``formation_core.hold.MODE_PLAN`` or ``MODE_BRAKE``.
+    stop_time : float
+        Length of its stop ramp, s.
+    reason : str
+    """
+
+    stamp: float
+    hold_id: int
+    switch_id: int
+    mode: int
+    stop_time: float
+    reason: str
+
+
+@dataclass
 class DroneFlight:
     """What the bag holds about one drone.
 
@@ -160,6 +186,8 @@ class Flight:
         In receive order.
     plans : list of (float, float, int)
         Recorded NominalPlan radius (m), half-height (m) and switch id.
+    holds : list of HoldRecord
+        The team holds, in receive order.
     """
 
     path: str
@@ -171,6 +199,7 @@ class Flight:
     drones: dict = field(default_factory=dict)
     trajectories: list = field(default_factory=list)
     plans: list = field(default_factory=list)
+    holds: list = field(default_factory=list)
 
     @property
     def names(self):
@@ -315,8 +344,8 @@ def load_flight(bag, drones=None):
     flight = Flight(str(bag.path), bag.start, bag.duration, bag.complete, list(bag.warnings),
                     {name: info.count for name, info in bag.topics.items()})
     present = drones_in(bag.topics)
-    plan_topics = [t for t in (topics.TRAJECTORIES, topics.NOMINAL, topics.GOALS)
-                   if t in bag.topics]
+    plan_topics = [t for t in (topics.TRAJECTORIES, topics.NOMINAL, topics.GOALS,
+                               topics.TEAM_HOLD) if t in bag.topics]
     candidates = list(drones) if drones is not None else sorted(present)
     needed = {}  # topic -> (drone, role, msgtype, label)
 
@@ -353,6 +382,12 @@ def load_flight(bag, drones=None):
         for _, msg in _decoded(rows[topics.NOMINAL], bag, bag.topics[topics.NOMINAL].msgtype):
             flight.plans.append((float(msg.radius), float(msg.half_height), int(msg.switch_id)))
             order += [p.drone for p in msg.paths if p.drone not in order]
+    if topics.TEAM_HOLD in rows:
+        for _, msg in _decoded(rows[topics.TEAM_HOLD], bag,
+                               bag.topics[topics.TEAM_HOLD].msgtype):
+            flight.holds.append(HoldRecord(
+                stamp_seconds(msg.header.stamp) - origin, int(msg.hold_id), int(msg.switch_id),
+                int(msg.mode), float(msg.stop_time), msg.reason))
     if topics.GOALS in rows:
         for _, msg in _decoded(rows[topics.GOALS], bag, bag.topics[topics.GOALS].msgtype):
             order += [name for name in msg.drone_names if name not in order]

@@ -93,6 +93,10 @@ def default_topics(drones=DEFAULT_DRONES):
         TopicSpec(topics.NOMINAL, 'formation_msgs/msg/NominalPlan', 'latched'),
         TopicSpec(topics.TRAJECTORIES, 'formation_msgs/msg/TrajectorySet', 'latched'),
         TopicSpec(topics.PLAN_STATUS, 'formation_msgs/msg/PlanStatus', 'status'),
+        # the supervisor's: every team hold (the report judges a held switch against where it
+        # stopped) and the team health (5 Hz, why a drone was unhealthy)
+        TopicSpec(topics.TEAM_HOLD, 'formation_msgs/msg/TeamHold', 'latched'),
+        TopicSpec(topics.HEALTH, 'formation_msgs/msg/TeamHealth', 'latched'),
         # the live view (markers node): Foxglove and RViz2 draw a replayed flight from it
         TopicSpec(topics.MARKERS, 'visualization_msgs/msg/MarkerArray', 'reliable'),
     ]

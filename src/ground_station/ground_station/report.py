@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from formation_core.hold import held_reference, MODE_BRAKE, MODE_PLAN
 from formation_core.model import Limits, Vehicle
 from formation_core.separation import conflict_mask, in_conflict, min_horizontal_separation, \
     pair_distances, pair_indices
@@ -253,7 +254,11 @@ def reference_at(flight, drone, t, derivative=0):
     """The reference of ``drone`` (or a derivative) at times ``t``; NaN with no set in force.
 
     The set in force at ``t`` is the last TrajectorySet received at or before ``t``; it is
-    evaluated at ``t - start`` (before its start it holds its first point).
+    evaluated at ``t - start`` (before its start it holds its first point). A team hold that
+    covers it (the first whose ``switch_id`` is the set's or later) stops it from the hold's
+    stamp as the controllers do (``formation_core.hold.held_reference``: along the plan or
+    braking, to its stop point): a held switch is judged against where it was stopped, not
+    against the rest of a plan nobody flew.
 
     Parameters
     ----------
@@ -275,8 +280,16 @@ def reference_at(flight, drone, t, derivative=0):
     for k, record in enumerate(flight.trajectories):
         curve = record.curves.get(drone)
         mask = which == k
-        if curve is not None and np.any(mask):
+        if curve is None or not np.any(mask):
+            continue
+        hold = next((h for h in flight.holds
+                     if h.switch_id >= record.switch_id and h.stop_time > 0), None)
+        if hold is None:
             out[mask] = curve.evaluate(t[mask] - record.start, derivative)
+        else:
+            out[mask] = held_reference(curve, record.start, t[mask], hold.stamp,
+                                       hold.mode if hold.mode in (MODE_PLAN, MODE_BRAKE)
+                                       else MODE_PLAN, hold.stop_time, derivative)
     return out
 
 

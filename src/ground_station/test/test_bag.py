@@ -51,11 +51,13 @@ def snapshot(bag_dir, to):
 def test_default_topics_cover_the_team_with_the_contract_types():
     specs = default_topics(['drone_0', 'drone_1'])
     names = {s.name: s for s in specs}
-    assert len(names) == len(specs) == 5 + 2 * 6
+    assert len(names) == len(specs) == 7 + 2 * 6
     assert names[topics.TRAJECTORIES].msgtype == 'formation_msgs/msg/TrajectorySet'
     assert names[topics.TRAJECTORIES].qos == 'latched'
     assert names[topics.GOALS].qos == names[topics.NOMINAL].qos == 'latched'
     assert names[topics.PLAN_STATUS].qos == 'status'
+    assert names[topics.TEAM_HOLD].msgtype == 'formation_msgs/msg/TeamHold'
+    assert names[topics.TEAM_HOLD].qos == names[topics.HEALTH].qos == 'latched'
     assert names[topics.MARKERS].msgtype == 'visualization_msgs/msg/MarkerArray'
     assert names[topics.MARKERS].qos == 'reliable'     # reliable, volatile, depth 10
     for drone in ('drone_0', 'drone_1'):

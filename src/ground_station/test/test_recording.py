@@ -379,7 +379,7 @@ def test_recorder_node_parameters_and_subscription_qos(ros, tmp_path):
     assert info[topics.TRAJECTORIES].reliability == ReliabilityPolicy.RELIABLE
     assert info[topics.ground_truth('drone_0')].reliability == ReliabilityPolicy.BEST_EFFORT
     assert info[topics.mavlink_state('drone_0')].reliability == ReliabilityPolicy.RELIABLE
-    assert len(node.specs) == 5 + 6
+    assert len(node.specs) == 7 + 6
 
 
 @pytest.mark.parametrize('parameters, words', [
@@ -409,7 +409,7 @@ def test_formation_record_command(ros, processes, tmp_path):
     fly(ros, flight, 'formation record')
     stdout, stderr = command.communicate(timeout=60)
     assert command.returncode == 0, stderr
-    assert 'recording 11 topics' in stdout and f'wrote {out}' in stdout
+    assert 'recording 13 topics' in stdout and f'wrote {out}' in stdout
     with open_bag(out) as bag:
         assert bag.complete
         assert bag.topics[topics.TRAJECTORIES].count == 1

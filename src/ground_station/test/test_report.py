@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from formation_core.model import Limits
-from ground_station.flight import drones_in, DroneFlight, Flight, Series, TrajectoryRecord
+from formation_core.hold import MODE_PLAN, ramp_distance
+from ground_station.flight import drones_in, DroneFlight, Flight, HoldRecord, Series, \
+    TrajectoryRecord
 from ground_station.report import analyze, episodes, reference_at, summary_dict, \
     summary_text, write_figures
 from ground_station.synthetic import line_curve
@@ -106,6 +108,26 @@ def test_reference_is_the_set_in_force_evaluated_from_its_start_stamp():
     np.testing.assert_allclose(reference[6], (1, 1, 1))
     np.testing.assert_allclose(reference_at(flight, 'a', t, 1)[5], second.evaluate(1.0, 1))
     assert np.all(np.isnan(reference_at(flight, 'nobody', t)))
+
+
+def test_a_held_switch_is_judged_against_where_the_hold_stopped_it():
+    # switch 2 is held at t = 4.5 (0.5 s into it; 1 s ramp along the plan): the reference
+    # stops at the plan's point 1.0 s in, not at its end; switch 1 before it is untouched
+    first = line_curve((0, 0, 1), (1, 0, 1), 2.0)
+    second = line_curve((1, 0, 1), (1, 2, 1), 2.0)
+    flight = make_flight({'a': still(0, 0, 1)}, [
+        TrajectoryRecord(0.5, 1.0, {'a': first}, 2.0, 1, 'p', check()),
+        TrajectoryRecord(3.5, 4.0, {'a': second}, 2.0, 2, 'q', check()),
+    ])
+    flight.holds = [HoldRecord(0.1, 1, 0, MODE_PLAN, 1.0, 'takeoff'),
+                    HoldRecord(4.5, 2, 2, MODE_PLAN, 1.0, 'drone a: poses at 14 Hz')]
+    t = np.array([2.0, 4.4, 5.0, 6.0, 9.0])
+    reference = reference_at(flight, 'a', t)
+    np.testing.assert_allclose(reference[0], first(1.0))
+    np.testing.assert_allclose(reference[1], second(0.4))
+    np.testing.assert_allclose(reference[2], second(0.5 + ramp_distance(0.5, 1.0)))
+    np.testing.assert_allclose(reference[3:], [second(1.0)] * 2)
+    np.testing.assert_allclose(reference_at(flight, 'a', t, 1)[3:], 0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize('shift', [0.0, 0.1])
