@@ -40,10 +40,10 @@ is readable and :meth:`VehicleLink.tick` often (the bridge node does both from o
   ATTITUDE, followed while it does not accept setpoints and frozen from the moment it does
   (on ArduPilot an ignored yaw hands the heading to WP_YAW_BEHAVIOR, which turns the nose to
   the direction of travel).
-- Reading: a UDP link reads through :class:`mavlink_bridge.frames.DatagramReader` (frames of
-  the ids without a handler skipped undecoded, counted in ``counts['skipped']``; scalar
+- Reading: a UDP link reads through :class:`formation_core.mavlink_frames.DatagramReader`
+  (frames of the ids without a handler skipped undecoded, counted in ``counts['skipped']``; scalar
   messages unpacked without pymavlink's byte parser); TCP and serial through pymavlink's
-  parser. Setpoints are framed by :func:`mavlink_bridge.frames.send_plain`.
+  parser. Setpoints are framed by :func:`formation_core.mavlink_frames.send_plain`.
 - Faults: malformed bytes and bad signatures are counted and reported, messages of other
   systems ignored (an unexpected vehicle is reported once), and two senders using the vehicle's
   system id on one link are detected from their interleaved sequence numbers.
@@ -58,6 +58,7 @@ import threading
 
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
+from formation_core.mavlink_frames import DatagramReader, message_ids, send_plain
 from formation_core.ned import (enu_euler_to_ned, enu_to_ned, frd_rates_to_flu,
                                 ned_euler_to_enu, ned_to_enu, quaternion_from_euler,
                                 rotation_from_euler, wrap_angle, yaw_enu_to_ned)
@@ -65,7 +66,6 @@ from formation_core.ned import (enu_euler_to_ned, enu_to_ned, frd_rates_to_flu,
 from formation_core.team import POSITION_SOURCES
 import numpy as np
 
-from mavlink_bridge.frames import DatagramReader, message_ids, send_plain
 from mavlink_bridge.params import ParameterSession, same_value
 from mavlink_bridge.stream import ACCELERATION, SetpointStream
 
@@ -347,7 +347,8 @@ class VehicleLink:
         self.compid = int(compid)
         self.config = config
         self.connection = None
-        # UDP: frames of the ids the link ignores are skipped undecoded (mavlink_bridge.frames)
+        # UDP: frames of the ids the link ignores are skipped undecoded
+        # (formation_core.mavlink_frames)
         self._reader = DatagramReader(self._wanted) if self.url.datagram else None
         self._opening = None
         self._next_open = -math.inf

@@ -5,9 +5,9 @@ import socket
 import time
 
 from formation_core import mavlink as mav
+from formation_core import mavlink_frames as frames
 from formation_core.mavlink import mavlink
 from formation_testing.isolation import free_udp_ports
-from mavlink_bridge import frames
 from mavlink_bridge.link import VehicleLink
 import pytest
 

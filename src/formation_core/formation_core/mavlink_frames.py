@@ -1,4 +1,6 @@
-"""Read MAVLink 2 datagrams cheaply: skip the message ids the bridge ignores, decode the rest.
+"""Read MAVLink 2 datagrams cheaply: skip the message ids a reader ignores, decode the rest.
+
+Shared by ``mavlink_bridge`` (its links) and ``flight_sim`` (its vehicles), both on UDP.
 
 A UDP datagram holds whole frames. :class:`DatagramReader` walks each datagram's MAVLink 2
 frames by their headers (``0xFD``, payload length, incompatibility flags, ..., 24-bit message
@@ -16,9 +18,10 @@ id), so that:
   STATUSTEXT and PARAM_VALUE) goes to pymavlink's ``MAVLink.decode``, which checks the CRC and
   the signature as before.
 
-:func:`send_plain` is the other way: one such message framed here (the bridge's setpoints,
-thousands per second at a hundred vehicles), the same bytes as pymavlink's ``send``; on a
-signing link, or where pymavlink switched the connection to MAVLink 1, pymavlink's ``send``.
+:func:`send_plain` is the other way: one such message framed here (the bridge's setpoints and
+the simulated vehicles' telemetry, thousands per second at a hundred vehicles), the same bytes
+as pymavlink's ``send``; on a signing link, or where pymavlink switched the connection to
+MAVLink 1, pymavlink's ``send``.
 
 Malformed bytes come back as ``BAD_DATA`` messages, as :func:`formation_core.mavlink.
 read_messages` returns them: a bad CRC, unknown incompatibility flags, a frame cut short at the
