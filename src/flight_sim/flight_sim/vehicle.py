@@ -21,12 +21,15 @@ import math
 
 from formation_core import mavlink as mav
 from formation_core.mavlink import mavlink
+from formation_core.mavlink_frames import DatagramReader, send_plain
 from formation_core.ned import enu_euler_to_ned, enu_to_ned, quaternion_from_euler, \
     yaw_ned_to_enu
 
 #: Reference point of the simulated GPS (PX4 SITL's default home), deg.
 REFERENCE_LAT, REFERENCE_LON = 47.397742, 8.545594
 _EARTH_RADIUS = 6378137.0
+#: Every message id of the dialect (the others are pymavlink's UNKNOWN_<id>: ignored).
+_KNOWN = frozenset(mavlink.mavlink_map)
 
 
 class SimVehicle:
@@ -73,6 +76,9 @@ class SimVehicle:
         if self.signing:
             self.connection.setup_signing(bytes(signing_key), sign_outgoing=True,
                                           allow_unsigned_callback=None)
+        # UDP: datagrams walked by their frames' headers (formation_core.mavlink_frames); the
+        # ids the dialect does not know (pymavlink's UNKNOWN_<id>) skipped, counted as ignored
+        self._reader = DatagramReader(_KNOWN) if mav.parse_url(url).datagram else None
         telemetry = 1.0 / telemetry_rate
         self.defaults = {
             mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -135,7 +141,16 @@ class SimVehicle:
         position, velocity : numpy.ndarray, shape (3,)
             The vehicle's state, world ENU.
         """
-        for msg in mav.read_messages(self.connection):
+        reader = self._reader
+        if reader is None:
+            messages = mav.read_messages(self.connection)
+        else:
+            skipped = reader.skipped
+            messages = reader.read(self.connection)
+            if reader.skipped != skipped:
+                self.counts['received'] += reader.skipped - skipped
+                self.counts['ignored'] += reader.skipped - skipped
+        for msg in messages:
             self.counts['received'] += 1
             kind = msg.get_type()
             if kind == 'BAD_DATA':
@@ -181,8 +196,8 @@ class SimVehicle:
             result = self._request_message(params[0], now, position, velocity)
         else:
             result = self.autopilot.command(command, params, now, position, velocity)
-        self.connection.mav.command_ack_send(command, result, 0, 0, msg.get_srcSystem(),
-                                             msg.get_srcComponent())
+        send_plain(self.connection, mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
+                   (command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _on_set_mode(self, msg, now, position, velocity):
         if msg.target_system != self.sysid:
@@ -196,8 +211,9 @@ class SimVehicle:
         name = mav.mode_from_set_mode(self.autopilot.kind, *params)
         result = self.autopilot.set_mode(name, now, position, velocity)
         # ArduPilot acknowledges SET_MODE with the message id as the command
-        self.connection.mav.command_ack_send(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
-                                             msg.get_srcSystem(), msg.get_srcComponent())
+        send_plain(self.connection, mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
+                   (mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, msg.get_srcSystem(),
+                    msg.get_srcComponent()))
 
     def _on_set_position_target(self, msg, now, position, velocity):
         if not self._addressed(msg, broadcast=False):
@@ -384,47 +400,53 @@ class SimVehicle:
 
     def _send(self, msgid, now, position, velocity, attitude, rates):
         link = self.connection.mav
+        connection = self.connection
         autopilot = self.autopilot
         boot_ms = self.boot_ms(now)
+        # the messages of scalar fields are framed by send_plain (the bytes pymavlink's
+        # <name>_send writes, its default for the fields left out: mavlink_version 3,
+        # extensions 0); the others by pymavlink
         if msgid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             base_mode, custom_mode = autopilot.base_mode()
             status = (mavlink.MAV_STATE_ACTIVE if autopilot.armed
                       else mavlink.MAV_STATE_STANDBY)
-            link.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, autopilot.kind, base_mode,
-                                custom_mode, status)
+            send_plain(connection, msgid, (mavlink.MAV_TYPE_QUADROTOR, autopilot.kind,
+                                           base_mode, custom_mode, status, 3))
         elif msgid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             if not autopilot.local_position_valid(now):
                 return
             n, e, d = enu_to_ned(position)
             vn, ve, vd = enu_to_ned(velocity)
-            link.local_position_ned_send(boot_ms, n, e, d, vn, ve, vd)
+            send_plain(connection, msgid, (boot_ms, n, e, d, vn, ve, vd))
         elif msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
             roll, pitch, yaw = enu_euler_to_ned(*attitude)
-            link.attitude_send(boot_ms, roll, pitch, yaw, rates[0], -rates[1], -rates[2])
+            send_plain(connection, msgid, (boot_ms, roll, pitch, yaw, rates[0], -rates[1],
+                                           -rates[2]))
         elif msgid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            link.extended_sys_state_send(mavlink.MAV_VTOL_STATE_UNDEFINED,
-                                         autopilot.landed_state)
+            send_plain(connection, msgid, (mavlink.MAV_VTOL_STATE_UNDEFINED,
+                                           autopilot.landed_state))
             self.sent_landed_state = autopilot.landed_state
         elif msgid == mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
             ready = autopilot.ready(now)
             variance = 0.05 if ready else 1.0
-            link.ekf_status_report_send(autopilot.ekf_flags(now), variance, variance, variance,
-                                        variance, 0.0)
+            send_plain(connection, msgid, (autopilot.ekf_flags(now), variance, variance,
+                                           variance, variance, 0.0, 0))
         elif msgid == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT:
             fix = autopilot.gps_fix(now)
             lat, lon, alt = self._geodetic(position) if fix > 1 else (0, 0, 0)
             speed = math.hypot(velocity[0], velocity[1])
             course = math.degrees(math.atan2(velocity[0], velocity[1])) % 360.0
-            link.gps_raw_int_send(int(now * 1e6), fix, lat, lon, alt, 80, 120,
-                                  int(speed * 100), int(course * 100) % 36000,
-                                  12 if fix >= mav.GPS_FIX_REQUIRED else 0)
+            send_plain(connection, msgid, (int(now * 1e6), fix, lat, lon, alt, 80, 120,
+                                           int(speed * 100), int(course * 100) % 36000,
+                                           12 if fix >= mav.GPS_FIX_REQUIRED else 0,
+                                           0, 0, 0, 0, 0, 0))
         elif msgid == mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
             echo = autopilot.echo
             if echo is None or not autopilot.in_setpoint_control:
                 return
-            link.position_target_local_ned_send(boot_ms, echo.frame, echo.type_mask,
-                                                *echo.position, *echo.velocity,
-                                                *echo.acceleration, echo.yaw, echo.yaw_rate)
+            send_plain(connection, msgid, (boot_ms, echo.frame, echo.type_mask, *echo.position,
+                                           *echo.velocity, *echo.acceleration, echo.yaw,
+                                           echo.yaw_rate))
         elif msgid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
             if not autopilot.home_known(now):
                 return
@@ -437,7 +459,7 @@ class SimVehicle:
         elif msgid == mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
             origin = self.origin(now)
             if origin is not None:
-                link.gps_global_origin_send(*origin, int(now * 1e6))
+                send_plain(connection, msgid, (*origin, int(now * 1e6)))
         elif msgid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
             self._send_sys_status(now)
         elif msgid == mavlink.MAVLINK_MSG_ID_BATTERY_STATUS:
@@ -469,10 +491,9 @@ class SimVehicle:
             if autopilot.prearm_passing(now):
                 health |= mav.PREARM_CHECK
         battery = autopilot.battery
-        self.connection.mav.sys_status_send(present, enabled, health, 300,
-                                            int(battery.voltage * 1000),
-                                            int(battery.current * 100), battery.remaining,
-                                            0, 0, 0, 0, 0, 0)
+        send_plain(self.connection, mavlink.MAVLINK_MSG_ID_SYS_STATUS, (
+            present, enabled, health, 300, int(battery.voltage * 1000),
+            int(battery.current * 100), battery.remaining, 0, 0, 0, 0, 0, 0, 0, 0, 0))
 
     def _geodetic(self, position):
         """lat, lon (degE7) and altitude AMSL (mm) of an ENU position (flat earth)."""
