@@ -55,6 +55,7 @@ time is passed in, s.
 """
 
 from dataclasses import dataclass, field
+import functools
 import math
 
 from formation_core import mavlink as mav
@@ -93,6 +94,12 @@ LINK_ACTIONS = {1: 'hold', 2: 'rtl', 3: 'land', 5: 'disarm', 6: 'disarm'}
 _NO_ARMING = ('LAND', 'TAKEOFF')
 _FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
            mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+_BODY_FRAMES = (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+#: landed states in which setpoints act (ArduPilot: also during its own takeoff)
+_ARDUPILOT_FLYING = (mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_TAKEOFF)
+_PX4_FLYING = (mavlink.MAV_LANDED_STATE_IN_AIR,)
+#: mav.target_groups of a type mask, kept (a setpoint stream repeats its mask)
+_target_groups = functools.lru_cache(maxsize=256)(mav.target_groups)
 
 
 @dataclass(frozen=True)
@@ -419,6 +426,9 @@ class Autopilot:
         self.armed_since = None
         self.touchdown_since = None
         self.echo = None
+        self._setpoint_mode = mav.setpoint_mode(self.kind)
+        self._yaw_asked = math.nan   # the last yaw target (NED) and its ENU heading
+        self._yaw_goal = 0.0
         self.messages = []           # (severity, text) STATUSTEXT waiting to be sent
         # estimator: external positions and the EKF origin
         self.ext_nav_last = None     # time of the last accepted sample, s
@@ -903,24 +913,29 @@ class Autopilot:
         bool
             True when the vehicle acts on it (then it is echoed).
         """
-        groups = mav.target_groups(msg.type_mask)
-        if self.kind == mav.AUTOPILOT_PX4:
+        groups = _target_groups(int(msg.type_mask))
+        px4 = self.kind == mav.AUTOPILOT_PX4
+        if px4:
             self.last_setpoint = now          # the offboard signal, whatever the mode
-        flying = (IN_AIR, TAKEOFF) if self.kind == mav.AUTOPILOT_ARDUPILOT else (IN_AIR,)
-        if self.mode != self.setpoint_mode or self.landed_state not in flying:
+        if self.mode != self._setpoint_mode or self.landed_state not in (
+                _PX4_FLYING if px4 else _ARDUPILOT_FLYING):
             return False
-        if msg.coordinate_frame not in _FRAMES:
+        frame = msg.coordinate_frame
+        if frame not in _FRAMES:
             return False
-        used = [groups.position, groups.velocity, groups.acceleration]
-        if not any(used):
+        use_position, use_velocity, use_acceleration = \
+            groups.position, groups.velocity, groups.acceleration
+        if not (use_position or use_velocity or use_acceleration):
             return False
-        values = {'position': (msg.x, msg.y, msg.z), 'velocity': (msg.vx, msg.vy, msg.vz),
-                  'acceleration': (msg.afx, msg.afy, msg.afz)}
-        for name, use in zip(values, used):
-            if use and not all(math.isfinite(v) for v in values[name]):
+        ned_position = (msg.x, msg.y, msg.z)
+        ned_velocity = (msg.vx, msg.vy, msg.vz)
+        ned_acceleration = (msg.afx, msg.afy, msg.afz)
+        finite = math.isfinite
+        for use, vector in ((use_position, ned_position), (use_velocity, ned_velocity),
+                            (use_acceleration, ned_acceleration)):
+            if use and not (finite(vector[0]) and finite(vector[1]) and finite(vector[2])):
                 return False
-        if self.kind == mav.AUTOPILOT_ARDUPILOT and (
-                groups.force or (groups.position and groups.acceleration)):
+        if not px4 and (groups.force or (use_position and use_acceleration)):
             self._say('Guided: target refused, holding', mavlink.MAV_SEVERITY_WARNING)
             self._hold(position, velocity)
             return False
@@ -929,44 +944,44 @@ class Autopilot:
             # autopilot's), and the vehicle is no longer "taking off"
             self.landed_state = IN_AIR
         self.last_setpoint = now
-        self.setpoint_position = groups.position
-        frame = msg.coordinate_frame
-        rotate = frame in (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
-        offset = frame != mavlink.MAV_FRAME_LOCAL_NED
+        self.setpoint_position = use_position
+        rotate = frame in _BODY_FRAMES
         t, i = self.targets, self.index
-        if not self.in_setpoint_control:
+        if self.control != 'setpoint':
             t.position[i] = position
             t.velocity[i] = velocity
         t.shaping[i] = False
         t.ceiling[i] = np.inf
-        vectors = {name: self._enu(values[name], rotate) for name, use in zip(values, used)
-                   if use}
-        if groups.position:
-            t.position[i] = vectors['position'] + (position if offset else 0.0)
-            t.velocity[i] = vectors.get('velocity', 0.0)
-        elif groups.velocity and not groups.acceleration:
+        if use_position:
+            offset = frame != mavlink.MAV_FRAME_LOCAL_NED
+            t.position[i] = self._enu(ned_position, rotate) + (position if offset else 0.0)
+            t.velocity[i] = self._enu(ned_velocity, rotate) if use_velocity else 0.0
+        elif use_velocity and not use_acceleration:
             t.shaping[i] = True                 # ramp to the velocity, then hold it
-            t.velocity_goal[i] = vectors['velocity']
-        elif groups.velocity:
-            t.velocity[i] = vectors['velocity']
-        t.acceleration[i] = vectors.get('acceleration', 0.0)
-        if self.kind == mav.AUTOPILOT_PX4 and not groups.position:
+            t.velocity_goal[i] = self._enu(ned_velocity, rotate)
+        elif use_velocity:
+            t.velocity[i] = self._enu(ned_velocity, rotate)
+        t.acceleration[i] = self._enu(ned_acceleration, rotate) if use_acceleration else 0.0
+        if px4 and not use_position:
             # PX4 feeds an acceleration-only target forward without feedback; velocity
             # targets get the velocity loop only
-            self._gains(position=False, velocity=groups.velocity)
+            self._gains(position=False, velocity=use_velocity)
         else:
             self._gains()
         self._steer_heading(groups, msg)
         self.control = 'setpoint'
-        self.echo = Echo(frame, int(msg.type_mask), values['position'], values['velocity'],
-                         values['acceleration'], float(msg.yaw), float(msg.yaw_rate))
+        self.echo = Echo(frame, int(msg.type_mask), ned_position, ned_velocity,
+                         ned_acceleration, float(msg.yaw), float(msg.yaw_rate))
         return True
 
     def _steer_heading(self, groups, msg):
         t, i = self.targets, self.index
         if groups.yaw and math.isfinite(msg.yaw):
             t.yaw_mode[i] = YAW_FIXED
-            t.yaw_goal[i] = ned_euler_to_enu(0.0, 0.0, msg.yaw)[2]
+            if msg.yaw != self._yaw_asked:      # a stream holds its yaw: convert it once
+                self._yaw_asked = msg.yaw
+                self._yaw_goal = ned_euler_to_enu(0.0, 0.0, msg.yaw)[2]
+            t.yaw_goal[i] = self._yaw_goal
         elif groups.yaw_rate and math.isfinite(msg.yaw_rate):
             t.yaw_mode[i] = YAW_RATE
             t.yaw_rate[i] = -msg.yaw_rate              # NED: clockwise; ENU: counter-clockwise
@@ -976,13 +991,12 @@ class Autopilot:
             t.yaw_mode[i] = YAW_HOLD                    # PX4 keeps its heading
 
     def _enu(self, ned, rotate):
-        vector = np.asarray(ned, dtype=float)
+        """A target vector (3 floats, local NED; body NED when ``rotate``) in world ENU."""
         if rotate:      # body NED: x forward along the heading, y right
             heading = yaw_ned_to_enu(self.yaw)
             c, s = math.cos(heading), math.sin(heading)
-            vector = np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1],
-                               vector[2]])
-        return ned_to_enu(vector)
+            ned = (c * ned[0] - s * ned[1], s * ned[0] + c * ned[1], ned[2])
+        return ned_to_enu(ned)
 
     # --- the estimator's inputs and the ground station's heartbeat -------------------------
     def external_position(self, now, usec, with_velocity=False):
