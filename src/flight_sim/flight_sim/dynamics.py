@@ -77,14 +77,23 @@ def downwash(positions, peak, radius, height):
     if positions.ndim != 2 or positions.shape[1] != 3:
         raise ValueError(f'positions must have shape (n, 3), got {positions.shape}')
     result = np.zeros_like(positions)
-    if peak == 0.0 or len(positions) < 2:
+    n = len(positions)
+    if peak == 0.0 or n < 2:
         return result
-    delta = positions[None, :, :] - positions[:, None, :]     # [i, j] = p_j - p_i
-    horizontal = np.hypot(delta[..., 0], delta[..., 1])
-    above = delta[..., 2]                                      # height of j above i
+    # the pairs that can feel anything, found with cheap tests on the (n, n) grid: j above i
+    # by less than the height and within the radius along x and along y; the weight only of
+    # those (every other pair weighs exactly 0)
+    x, y, z = positions[:, 0], positions[:, 1], positions[:, 2]
+    above = z[None, :] - z[:, None]                            # [i, j] = z_j - z_i
+    near = (above > 0.0) & (above < height)
+    near &= np.abs(x[None, :] - x[:, None]) < radius
+    near &= np.abs(y[None, :] - y[:, None]) < radius
+    i, j = np.nonzero(near)
+    delta = positions[j] - positions[i]
+    horizontal = np.hypot(delta[:, 0], delta[:, 1])
     weight = (np.clip(1.0 - horizontal / radius, 0.0, None)
-              * np.clip(1.0 - above / height, 0.0, None) * (above > 0.0))
-    result[:, 2] = -peak * weight.sum(axis=1)
+              * np.clip(1.0 - delta[:, 2] / height, 0.0, None))
+    result[:, 2] = -peak * np.bincount(i, weights=weight, minlength=n)
     return result
 
 
@@ -136,7 +145,8 @@ class TeamDynamics:
         motors = np.asarray(motors, dtype=bool)
         grounded = np.asarray(grounded, dtype=bool)
         command = np.asarray(command, dtype=float)
-        target = np.tile([0.0, 0.0, -GRAVITY], (len(self), 1))
+        target = np.empty_like(self.acceleration)
+        target[:] = (0.0, 0.0, -GRAVITY)
         if motors.any():
             limited, saturated = limit_acceleration(command[motors], config.limits)
             target[motors] = limited

@@ -60,6 +60,33 @@ def test_downwash_acts_only_below_and_fades():
     np.testing.assert_array_equal(push[:, :2], 0.0)
 
 
+def _dense_downwash(positions, peak, radius, height):
+    """The downwash over every pair (the former implementation), for comparison."""
+    delta = positions[None, :, :] - positions[:, None, :]     # [i, j] = p_j - p_i
+    horizontal = np.hypot(delta[..., 0], delta[..., 1])
+    above = delta[..., 2]
+    weight = (np.clip(1.0 - horizontal / radius, 0.0, None)
+              * np.clip(1.0 - above / height, 0.0, None) * (above > 0.0))
+    result = np.zeros_like(positions)
+    result[:, 2] = -peak * weight.sum(axis=1)
+    return result
+
+
+@pytest.mark.parametrize('n', [2, 7, 50, 120])
+def test_downwash_of_the_near_pairs_equals_the_sum_over_every_pair(n):
+    rng = np.random.default_rng(n)
+    for spread in (0.5, 2.0, 20.0):     # stacked (many pairs below each other) .. a wide team
+        positions = rng.uniform(0.0, spread, (n, 3))
+        positions[: n // 4, 2] = positions[0, 2]            # some at the same height
+        positions[n // 4: n // 2, :2] = positions[n // 4, :2]   # a column, straight above
+        positions[-1] = positions[0] + (0.1, 0.2, 0.5)          # one right above another
+        push = downwash(positions, 3.0, 0.6, 2.0)
+        np.testing.assert_allclose(push, _dense_downwash(positions, 3.0, 0.6, 2.0),
+                                   rtol=1e-12, atol=1e-12)
+        assert push[0, 2] < 0.0
+    np.testing.assert_array_equal(downwash(positions, 0.0, 0.6, 2.0), 0.0)
+
+
 def test_downwash_pushes_the_lower_drone_down():
     config = DynamicsConfig(lag=0.0, drag=0.0, downwash_accel=3.0)
     dynamics = TeamDynamics([[0.0, 0.0, 3.0], [0.0, 0.0, 2.0]], config, ground=[0.0, 0.0])
