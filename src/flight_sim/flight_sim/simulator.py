@@ -21,6 +21,8 @@ from flight_sim.vehicle import SimVehicle
 
 #: A gap between two steps longer than this (a paused process) is not integrated, s.
 MAX_GAP = 0.5
+#: Most datagrams read from one vehicle's link per :meth:`TeamSimulator.receive`.
+READ_LIMIT = 64
 
 
 def default_homes(n, spacing=2.0, columns=3, origin=(1.5, 1.5, 0.0)):
@@ -251,13 +253,32 @@ class TeamSimulator:
         """
         waiting = self.vehicles
         fds = [v.fileno for v in self.vehicles]
-        if all(fd is not None for fd in fds):
+        selectable = all(fd is not None for fd in fds)
+        if selectable:
             ready, _, _ = select.select(fds, [], [], 0.0)
             ready = set(ready)
             waiting = [v for v, fd in zip(self.vehicles, fds) if fd in ready]
+        # the state the handlers see (the physics does not move while they run)
+        position, velocity = self.position.copy(), self.velocity.copy()
+        again = []
         for vehicle in waiting:
             i = vehicle.autopilot.index
-            vehicle.receive(now, self.position[i].copy(), self.velocity[i].copy())
+            if selectable and vehicle.datagram:
+                # one datagram each, then one select for all rather than one more read per
+                # vehicle to find its socket empty
+                vehicle.receive(now, position[i], velocity[i], limit=1)
+                again.append(vehicle)
+            else:
+                vehicle.receive(now, position[i], velocity[i])
+        for _ in range(READ_LIMIT - 1):
+            if not again:
+                break
+            ready, _, _ = select.select([v.fileno for v in again], [], [], 0.0)
+            ready = set(ready)
+            again = [v for v in again if v.fileno in ready]
+            for vehicle in again:
+                i = vehicle.autopilot.index
+                vehicle.receive(now, position[i], velocity[i], limit=1)
 
     def step(self, now):
         """Receive, integrate up to ``now``, update the autopilots, send due telemetry.

@@ -78,7 +78,8 @@ class SimVehicle:
                                           allow_unsigned_callback=None)
         # UDP: datagrams walked by their frames' headers (formation_core.mavlink_frames); the
         # ids the dialect does not know (pymavlink's UNKNOWN_<id>) skipped, counted as ignored
-        self._reader = DatagramReader(_KNOWN) if mav.parse_url(url).datagram else None
+        self.datagram = mav.parse_url(url).datagram
+        self._reader = DatagramReader(_KNOWN) if self.datagram else None
         telemetry = 1.0 / telemetry_rate
         self.defaults = {
             mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -131,8 +132,8 @@ class SimVehicle:
         return int(max(0.0, now - self.start) * 1000.0) & 0xFFFFFFFF
 
     # --- receiving ----------------------------------------------------------------------
-    def receive(self, now, position, velocity):
-        """Handle everything waiting on the connection.
+    def receive(self, now, position, velocity, limit=64):
+        """Handle everything waiting on the connection (up to ``limit`` datagrams or reads).
 
         Parameters
         ----------
@@ -140,13 +141,15 @@ class SimVehicle:
             s.
         position, velocity : numpy.ndarray, shape (3,)
             The vehicle's state, world ENU.
+        limit : int, optional
+            Most datagrams (stream: reads) taken.
         """
         reader = self._reader
         if reader is None:
-            messages = mav.read_messages(self.connection)
+            messages = mav.read_messages(self.connection, limit)
         else:
             skipped = reader.skipped
-            messages = reader.read(self.connection)
+            messages = reader.read(self.connection, limit)
             if reader.skipped != skipped:
                 self.counts['received'] += reader.skipped - skipped
                 self.counts['ignored'] += reader.skipped - skipped
