@@ -285,7 +285,10 @@ def control(targets, position, velocity, dt, config):
         targets.velocity[shaping] += direction * step[:, None]
         feed[shaping] = direction * (step / dt)[:, None]
     free = ~shaping
-    targets.velocity[free] += targets.acceleration[free] * dt
+    if free.all():
+        targets.velocity += targets.acceleration * dt
+    else:
+        targets.velocity[free] += targets.acceleration[free] * dt
     horizontal = np.hypot(targets.velocity[:, 0], targets.velocity[:, 1])
     over = horizontal > config.max_speed
     if over.any():

@@ -145,25 +145,38 @@ class TeamDynamics:
         motors = np.asarray(motors, dtype=bool)
         grounded = np.asarray(grounded, dtype=bool)
         command = np.asarray(command, dtype=float)
-        target = np.empty_like(self.acceleration)
-        target[:] = (0.0, 0.0, -GRAVITY)
-        if motors.any():
-            limited, saturated = limit_acceleration(command[motors], config.limits)
-            target[motors] = limited
-            self.saturated[:] = False
-            self.saturated[motors] = saturated
+        # (the masked updates are skipped where their mask is empty: a flying team has all
+        # motors on, none grounded and none on the floor)
+        every = bool(motors.all())
+        if every:
+            target, saturated = limit_acceleration(command, config.limits)
+            self.saturated[:] = saturated
+        else:
+            target = np.empty_like(self.acceleration)
+            target[:] = (0.0, 0.0, -GRAVITY)
+            if motors.any():
+                limited, saturated = limit_acceleration(command[motors], config.limits)
+                target[motors] = limited
+                self.saturated[:] = False
+                self.saturated[motors] = saturated
         alpha = 1.0 if config.lag == 0.0 else 1.0 - math.exp(-dt / config.lag)
         self.acceleration += alpha * (target - self.acceleration)
-        self.acceleration[~motors] = target[~motors]
+        if not every:
+            self.acceleration[~motors] = target[~motors]
         self.disturbance = downwash(self.position, config.downwash_accel,
                                     config.downwash_radius, config.downwash_height)
         total = self.acceleration + self.disturbance - config.drag * self.velocity
-        held = self.position[grounded].copy()
+        any_grounded = bool(grounded.any())
+        if any_grounded:
+            held = self.position[grounded].copy()
         self.velocity += total * dt
         self.position += self.velocity * dt
-        self.position[grounded] = held
+        if any_grounded:
+            self.position[grounded] = held
         # the floor: nothing goes through it; a grounded drone sits still on it
         floor = self.position[:, 2] <= self.ground
+        if not (any_grounded or floor.any()):
+            return
         self.position[floor, 2] = self.ground[floor]
         self.velocity[floor, 2] = np.maximum(self.velocity[floor, 2], 0.0)
         resting = grounded | (floor & ~motors)
