@@ -115,3 +115,32 @@ def test_bad_configs_are_refused(kwargs):
 def test_bad_positions_are_refused():
     with pytest.raises(ValueError, match='finite'):
         TeamDynamics([[0.0, math.nan, 0.0]])
+
+
+def test_a_mixed_team_steps_like_each_drone_alone():
+    # flying, motors off in the air (falling), grounded, resting on the floor, taking off:
+    # the team's masked step against each drone alone (all-or-none masks: the fast paths)
+    rng = np.random.default_rng(3)
+    n = 12
+    config = DynamicsConfig(downwash_accel=0.0)
+    start = rng.uniform(0.0, 5.0, (n, 3))
+    start[::4, 2] = 0.0
+    ground = np.zeros(n)
+    team = TeamDynamics(start, config, ground=ground)
+    alone = [TeamDynamics(start[k:k + 1], config, ground=ground[k:k + 1]) for k in range(n)]
+    motors = rng.random(n) < 0.7
+    grounded = (rng.random(n) < 0.3) & (start[:, 2] == 0.0)
+    for step in range(200):
+        command = rng.normal(0.0, 3.0, (n, 3))
+        if step == 100:
+            motors = ~motors
+        team.step(command, motors, grounded, 0.01)
+        for k, single in enumerate(alone):
+            single.step(command[k:k + 1], motors[k:k + 1], grounded[k:k + 1], 0.01)
+    for name in ('position', 'velocity', 'acceleration'):
+        np.testing.assert_array_equal(getattr(team, name),
+                                      np.concatenate([getattr(s, name) for s in alone]))
+    # (a drone without motors: False in a team, left as it was alone: only read with motors)
+    np.testing.assert_array_equal(team.saturated[motors],
+                                  np.concatenate([s.saturated for s in alone])[motors])
+    assert (team.position[:, 2] == 0.0).any() and (team.position[:, 2] > 0.0).any()
