@@ -129,9 +129,10 @@ class TeamPhysics:
         if elapsed > 0.0:
             self.integrate(min(elapsed, MAX_GAP))
         self.time = max(self.time, now)
-        floor = self.dynamics.on_floor()
+        position, velocity = self.dynamics.position, self.dynamics.velocity
+        floor = self.dynamics.on_floor().tolist()
         for i, autopilot in enumerate(self.autopilots):
-            autopilot.update(now, self.position[i], self.velocity[i], bool(floor[i]))
+            autopilot.update(now, position[i], velocity[i], floor[i])
 
     def integrate(self, duration):
         """Run controllers and dynamics for ``duration`` seconds in sub-steps.
@@ -209,6 +210,11 @@ class TeamSimulator:
         except Exception:
             self.close()
             raise
+        # UDP sockets keep their descriptors (TCP and serial may not: read as they come)
+        self._datagram_fds = None
+        if all(v.datagram and v.fileno is not None for v in self.vehicles):
+            self._datagram_fds = [v.fileno for v in self.vehicles]
+            self._by_fd = dict(zip(self._datagram_fds, self.vehicles))
 
     def __len__(self):
         return len(self.vehicles)
@@ -251,34 +257,36 @@ class TeamSimulator:
         now : float
             Simulation time, s.
         """
+        if self._datagram_fds is not None:
+            self._receive_datagrams(now)
+            return
         waiting = self.vehicles
         fds = [v.fileno for v in self.vehicles]
-        selectable = all(fd is not None for fd in fds)
-        if selectable:
+        if all(fd is not None for fd in fds):
             ready, _, _ = select.select(fds, [], [], 0.0)
             ready = set(ready)
             waiting = [v for v, fd in zip(self.vehicles, fds) if fd in ready]
-        # the state the handlers see (the physics does not move while they run)
-        position, velocity = self.position.copy(), self.velocity.copy()
-        again = []
         for vehicle in waiting:
             i = vehicle.autopilot.index
-            if selectable and vehicle.datagram:
-                # one datagram each, then one select for all rather than one more read per
-                # vehicle to find its socket empty
-                vehicle.receive(now, position[i], velocity[i], limit=1)
-                again.append(vehicle)
-            else:
-                vehicle.receive(now, position[i], velocity[i])
-        for _ in range(READ_LIMIT - 1):
-            if not again:
-                break
-            ready, _, _ = select.select([v.fileno for v in again], [], [], 0.0)
-            ready = set(ready)
-            again = [v for v in again if v.fileno in ready]
-            for vehicle in again:
+            vehicle.receive(now, self.position[i].copy(), self.velocity[i].copy())
+
+    def _receive_datagrams(self, now):
+        """:meth:`receive` for a team all on UDP (fixed descriptors): one datagram from each
+        vehicle select says has one, in rounds (at most ``READ_LIMIT``) until none has more,
+        rather than one more read per vehicle to find its socket empty."""
+        fds, by_fd = self._datagram_fds, self._by_fd
+        position = velocity = None
+        for _ in range(READ_LIMIT):
+            ready, _, _ = select.select(fds, [], [], 0.0)
+            if not ready:
+                return
+            if position is None:    # the state the handlers see (the physics does not move)
+                position, velocity = self.position.copy(), self.velocity.copy()
+            for fd in ready:
+                vehicle = by_fd[fd]
                 i = vehicle.autopilot.index
                 vehicle.receive(now, position[i], velocity[i], limit=1)
+            fds = ready
 
     def step(self, now):
         """Receive, integrate up to ``now``, update the autopilots, send due telemetry.
