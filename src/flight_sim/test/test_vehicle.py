@@ -190,3 +190,115 @@ def test_bad_configurations_fail_with_a_message():
             TeamSimulator(['b'], [f'udpin:127.0.0.1:{port}'], [1], [[0.0, 0.0, 0.0]], 0.0)
     finally:
         sim.close()
+
+
+def _random_datagrams(rng, sysid, step):
+    """0-3 datagrams for one vehicle: setpoints (several masks, sometimes NaN), GCS
+    heartbeats, commands, parameter reads, garbage, an unknown id, a frame cut short."""
+    frames = []
+
+    class Sink:
+        def write(self, data):
+            frames.append(bytes(data))
+
+    tx = mavlink.MAVLink(Sink(), 255, 190)
+    tx.seq = step % 256
+    out = []
+    for _ in range(rng.integers(0, 4)):
+        kind = rng.integers(0, 9)
+        frames.clear()
+        if kind <= 3:
+            mask = (mav.ACCELERATION_YAW, mav.ACCELERATION_ONLY, mav.VELOCITY_ONLY,
+                    0x0C38)[rng.integers(0, 4)]
+            values = rng.normal(0.0, 0.5, 11)
+            if rng.random() < 0.1:
+                values[rng.integers(0, 11)] = NAN
+            tx.set_position_target_local_ned_send(
+                step, sysid if rng.random() < 0.9 else sysid + 7, 1,
+                mavlink.MAV_FRAME_LOCAL_NED if rng.random() < 0.8
+                else mavlink.MAV_FRAME_BODY_OFFSET_NED, mask, *values)
+        elif kind == 4:
+            tx.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        elif kind == 5:
+            tx.param_request_read_send(sysid, 1, b'GUID_TIMEOUT', -1)
+        elif kind == 6:
+            tx.command_long_send(sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                 mavlink.MAVLINK_MSG_ID_ATTITUDE,
+                                 float(rng.choice([20000, 100000, 0])), 0, 0, 0, 0, 0)
+        elif kind == 7:
+            frames.append(bytes([0xFD, 0, 0, 0, 0, 200, 1, 0xFF, 0xFF, 0x7F, 0, 0]))
+        else:
+            frames.append(b'\x13\x37 garbage' if rng.random() < 0.5 else bytes([0xFD, 9, 0, 0]))
+        out.extend(frames)
+    return out
+
+
+def test_the_team_reads_its_links_in_rounds_like_each_vehicle_alone():
+    # the same random traffic to two teams: one read in rounds through the datagram reader
+    # (the default on UDP), one vehicle after the other through pymavlink's parser (the
+    # former way); they must end in the same state and answer with the same bytes
+    n = 4
+    rng = np.random.default_rng(7)
+    teams, stations = [], []
+    try:
+        for _ in range(2):
+            ports = free_udp_ports(n)
+            sim = TeamSimulator([f'd{i}' for i in range(n)],
+                                [f'udpin:127.0.0.1:{p}' for p in ports], range(1, n + 1),
+                                [[2.0 * i, 0.0, 0.0] for i in range(n)], 100.0,
+                                autopilot=AutopilotConfig(ready_delay=0.0, disarm_delay=0.0))
+            teams.append(sim)
+            stations.append([Station(sim, p) for p in ports])
+        assert teams[0]._datagram_fds is not None
+        teams[1]._datagram_fds = None
+        for vehicle in teams[1].vehicles:
+            vehicle._reader = None
+        received = [[], []]
+        now = 100.0
+
+        def step(datagrams):
+            nonlocal now
+            now += 0.02
+            for sim, team_stations, got in zip(teams, stations, received):
+                for station, frames in zip(team_stations, datagrams):
+                    for frame in frames:
+                        station.connection.write(frame)
+                time.sleep(0.002)
+                sim.step(now)
+                for station in team_stations:
+                    got.extend(bytes(m.get_msgbuf()) for m in
+                               mav.read_messages(station.connection))
+
+        commands = [(mavlink.MAV_CMD_DO_SET_MODE, *mav.set_mode_params(3, 'GUIDED')),
+                    (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0),
+                    (mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, NAN, NAN, NAN, 1.0)]
+        for command, *params in commands:
+            frames = []
+            for i in range(n):
+                sink = []
+                tx = mavlink.MAVLink(type('S', (), {'write': lambda s, d: sink.append(
+                    bytes(d))})(), 255, 190)
+                tx.command_long_send(i + 1, 1, command, 0, *params, *[0.0] * (7 - len(params)))
+                frames.append(sink)
+            step(frames)
+        for k in range(250):
+            step([_random_datagrams(rng, i + 1, k) for i in range(n)])
+        a, b = teams
+        for va, vb in zip(a.vehicles, b.vehicles):
+            assert va.counts == vb.counts
+            assert (va.autopilot.mode, va.autopilot.landed_state, va.autopilot.control) == \
+                (vb.autopilot.mode, vb.autopilot.landed_state, vb.autopilot.control)
+        assert sum(v.counts['setpoints_accepted'] for v in a.vehicles) > 100
+        assert sum(v.counts['bad_data'] for v in a.vehicles) > 10
+        for name in ('position', 'velocity', 'acceleration', 'velocity_goal', 'heading',
+                     'yaw_goal', 'yaw_mode'):
+            np.testing.assert_array_equal(getattr(a.physics.targets, name),
+                                          getattr(b.physics.targets, name))
+        np.testing.assert_array_equal(a.position, b.position)
+        assert received[0] == received[1] and len(received[0]) > 500
+    finally:
+        for team_stations in stations:
+            for station in team_stations:
+                station.close()
+        for sim in teams:
+            sim.close()
