@@ -12,7 +12,7 @@ import math
 import select
 
 from formation_core.flatness import thrust_attitude
-from formation_core.ned import wrap_angle
+from formation_core.ned import enu_to_ned, wrap_angle
 import numpy as np
 
 from flight_sim.autopilot import Autopilot, AutopilotConfig, control, ControlTargets, steer
@@ -298,7 +298,23 @@ class TeamSimulator:
         """
         self.receive(now)
         self.physics.advance(now)
+        self.send(now)
+
+    def send(self, now):
+        """Send every vehicle's telemetry that is due at ``now`` (the state of the last
+        :meth:`step`).
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         physics = self.physics
+        position, velocity = physics.position, physics.velocity
+        attitude, rates = physics.attitude, physics.rates
+        ned = [None] * len(self.vehicles)
+        if any(now >= vehicle.earliest_due for vehicle in self.vehicles):
+            # a stream is due: the team's LOCAL_POSITION_NED values in one conversion
+            ned = np.concatenate((enu_to_ned(position), enu_to_ned(velocity)), axis=1).tolist()
         for i, vehicle in enumerate(self.vehicles):
-            vehicle.send_due(now, physics.position[i], physics.velocity[i], physics.attitude[i],
-                             physics.rates[i])
+            vehicle.send_due(now, position[i], velocity[i], attitude[i], rates[i], ned[i])

@@ -351,7 +351,7 @@ class SimVehicle:
         return autopilot.origin
 
     # --- sending --------------------------------------------------------------------------
-    def send_due(self, now, position, velocity, attitude, rates):
+    def send_due(self, now, position, velocity, attitude, rates, ned=None):
         """Send the telemetry that is due at ``now``.
 
         Parameters
@@ -364,6 +364,10 @@ class SimVehicle:
             Roll, pitch, yaw of the FLU body in ENU, rad.
         rates : tuple of 3 floats
             Body rates (FLU), rad/s.
+        ned : sequence of 6 floats or None, optional
+            ``position`` and ``velocity`` in local NED (``enu_to_ned`` of each) when the caller
+            has them (:meth:`TeamSimulator.send` converts the team's at once); else converted
+            here.
         """
         link = self.connection.mav
         autopilot = self.autopilot
@@ -396,12 +400,12 @@ class SimVehicle:
                 late = now - self.next_due[msgid]
                 self.next_due[msgid] = now + interval if late > interval \
                     else self.next_due[msgid] + interval
-            self._send(msgid, now, position, velocity, attitude, rates)
+            self._send(msgid, now, position, velocity, attitude, rates, ned)
         self.earliest_due = min((self.next_due[msgid] for msgid, interval
                                  in self.intervals.items() if interval is not None),
                                 default=math.inf)
 
-    def _send(self, msgid, now, position, velocity, attitude, rates):
+    def _send(self, msgid, now, position, velocity, attitude, rates, ned=None):
         link = self.connection.mav
         connection = self.connection
         autopilot = self.autopilot
@@ -418,9 +422,9 @@ class SimVehicle:
         elif msgid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             if not autopilot.local_position_valid(now):
                 return
-            n, e, d = enu_to_ned(position)
-            vn, ve, vd = enu_to_ned(velocity)
-            send_plain(connection, msgid, (boot_ms, n, e, d, vn, ve, vd))
+            if ned is None:
+                ned = (*enu_to_ned(position), *enu_to_ned(velocity))
+            send_plain(connection, msgid, (boot_ms, *ned))
         elif msgid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
             roll, pitch, yaw = enu_euler_to_ned(*attitude)
             send_plain(connection, msgid, (boot_ms, roll, pitch, yaw, rates[0], -rates[1],
