@@ -199,8 +199,8 @@ class SimVehicle:
             result = self._request_message(params[0], now, position, velocity)
         else:
             result = self.autopilot.command(command, params, now, position, velocity)
-        send_plain(self.connection, mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
-                   (command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+        self.connection.mav.command_ack_send(command, result, 0, 0, msg.get_srcSystem(),
+                                             msg.get_srcComponent())
 
     def _on_set_mode(self, msg, now, position, velocity):
         if msg.target_system != self.sysid:
@@ -214,9 +214,8 @@ class SimVehicle:
         name = mav.mode_from_set_mode(self.autopilot.kind, *params)
         result = self.autopilot.set_mode(name, now, position, velocity)
         # ArduPilot acknowledges SET_MODE with the message id as the command
-        send_plain(self.connection, mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
-                   (mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, msg.get_srcSystem(),
-                    msg.get_srcComponent()))
+        self.connection.mav.command_ack_send(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
+                                             msg.get_srcSystem(), msg.get_srcComponent())
 
     def _on_set_position_target(self, msg, now, position, velocity):
         if not self._addressed(msg, broadcast=False):
