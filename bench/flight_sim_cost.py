@@ -22,6 +22,9 @@ ground station's work is not counted):
 - ``setpoint``: ``receive`` (reading and handling what arrived) per setpoint received;
 - ``core``: all three at the rate, CPU seconds per simulated second (1.0 = one core).
 
+With ``--repeat K`` the sequence runs K times, and the least CPU of each figure over the
+rounds (the machine's load only adds) is printed at the end with its ratio.
+
 Both versions get the same inputs; the script checks that they end in the same state
 (positions and headings, and the number of telemetry messages of each kind). ``load avg`` is
 the 1-minute load average when each size starts. ``--profile FILE`` writes a cProfile of this
@@ -265,6 +268,8 @@ def main(argv=None):
     header = (f'{"size":>5} {"version":>8} {"step us":>8} {"telem ms/s":>10} '
               f'{"setpt us":>9} {"core":>6} {"load avg":>8}')
     print(header)
+    keys = ('step_us', 'telemetry_ms', 'setpoint_us', 'core')
+    best = {}
     for _ in range(args.repeat):
         for n in args.sizes:
             load_avg = os.getloadavg()[0]
@@ -275,15 +280,12 @@ def main(argv=None):
                 profile = args.profile if label == 'new' and n == max(args.sizes) else None
                 results[label] = run(package, n, args.seconds, args.rate, profile)
                 r = results[label]
-                print(f'{n:>5} {label:>8} {r["step_us"]:>8.0f} {r["telemetry_ms"]:>10.2f} '
-                      f'{r["setpoint_us"]:>9.1f} {r["core"]:>6.3f} {load_avg:>8.2f}',
-                      flush=True)
+                print_row(n, label, [r[k] for k in keys], load_avg)
+                kept = best.setdefault((n, label), [math.inf] * len(keys))
+                best[(n, label)] = [min(b, r[k]) for b, k in zip(kept, keys)]
             if len(results) == 2:
                 old, new = results['old'], results['new']
-                print(f'{n:>5} {"old/new":>8} {old["step_us"] / new["step_us"]:>8.2f} '
-                      f'{old["telemetry_ms"] / new["telemetry_ms"]:>10.2f} '
-                      f'{old["setpoint_us"] / new["setpoint_us"]:>9.2f} '
-                      f'{old["core"] / new["core"]:>6.2f}')
+                print_row(n, 'old/new', [old[k] / new[k] for k in keys])
                 moved = float(np.max(np.abs(old['position'] - new['position'])))
                 turned = float(np.max(np.abs(old['yaw'] - new['yaw'])))
                 same = old['received'] == new['received'] and old['digest'] == new['digest']
@@ -292,6 +294,27 @@ def main(argv=None):
                       f'({sum(new["received"].values())} messages)')
                 if not same:
                     print(f'      old {old["received"]}\n      new {new["received"]}')
+    if args.repeat > 1:
+        print(f'best of {args.repeat} rounds (the least CPU of each figure; load avg now '
+              f'{os.getloadavg()[0]:.2f})')
+        for n in args.sizes:
+            for label in ('old', 'new'):
+                if (n, label) in best:
+                    print_row(n, label, best[(n, label)])
+            if (n, 'old') in best and (n, 'new') in best:
+                print_row(n, 'old/new', [o / w for o, w in zip(best[(n, 'old')],
+                                                               best[(n, 'new')])])
+
+
+def print_row(n, label, values, load_avg=None):
+    """One line of the table: step us, telemetry ms/s, setpoint us, core (ratios: 2 places)."""
+    step, telemetry, setpoint, core = values
+    ratio = label == 'old/new'
+    line = (f'{n:>5} {label:>8} {step:>8.{2 if ratio else 0}f} {telemetry:>10.2f} '
+            f'{setpoint:>9.{2 if ratio else 1}f} {core:>6.{2 if ratio else 3}f}')
+    if load_avg is not None:
+        line += f' {load_avg:>8.2f}'
+    print(line, flush=True)
 
 
 if __name__ == '__main__':
