@@ -18,7 +18,8 @@ figures are CPU time of the simulator's own calls only (``time.thread_time`` aro
 ground station's work is not counted):
 
 - ``step``: ``physics.advance`` (controllers, dynamics, every autopilot's logic) per step;
-- ``telemetry``: sending what is due (``send_due`` of every vehicle), per simulated second;
+- ``telemetry``: sending what is due (``TeamSimulator.send``; the old one's loop of
+  ``send_due`` over the vehicles), per simulated second;
 - ``setpoint``: ``receive`` (reading and handling what arrived) per setpoint received;
 - ``core``: all three at the rate, CPU seconds per simulated second (1.0 = one core).
 
@@ -26,12 +27,14 @@ With ``--repeat K`` the sequence runs K times, and the least CPU of each figure 
 rounds (the machine's load only adds) is printed at the end with its ratio.
 
 Both versions get the same inputs; the script checks that they end in the same state
-(positions and headings, and the number of telemetry messages of each kind). ``load avg`` is
+(positions and headings) and that the ground station received the same telemetry (the number
+of messages of each kind and a digest of every frame's bytes). ``load avg`` is
 the 1-minute load average when each size starts. ``--profile FILE`` writes a cProfile of this
 tree's run of the largest size.
 
 Usage: ``tools/with_env python bench/flight_sim_cost.py [--sizes 10 50] [--seconds 20]
-[--baseline 9013459] [--rate 50] [--repeat 1] [--profile FILE]``.
+[--baseline 9013459] [--rate 50] [--repeat 1] [--profile FILE] [--only-new]``. The figures
+depend on the machine and its load; ``src/flight_sim/README.md`` records runs.
 """
 
 import argparse
