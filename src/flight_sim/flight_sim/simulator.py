@@ -12,7 +12,7 @@ import math
 import select
 
 from formation_core.flatness import thrust_attitude
-from formation_core.ned import wrap_angle
+from formation_core.ned import enu_to_ned, wrap_angle
 import numpy as np
 
 from flight_sim.autopilot import Autopilot, AutopilotConfig, control, ControlTargets, steer
@@ -21,6 +21,8 @@ from flight_sim.vehicle import SimVehicle
 
 #: A gap between two steps longer than this (a paused process) is not integrated, s.
 MAX_GAP = 0.5
+#: Most datagrams read from one vehicle's link per :meth:`TeamSimulator.receive`.
+READ_LIMIT = 64
 
 
 def default_homes(n, spacing=2.0, columns=3, origin=(1.5, 1.5, 0.0)):
@@ -127,9 +129,10 @@ class TeamPhysics:
         if elapsed > 0.0:
             self.integrate(min(elapsed, MAX_GAP))
         self.time = max(self.time, now)
-        floor = self.dynamics.on_floor()
+        position, velocity = self.dynamics.position, self.dynamics.velocity
+        floor = self.dynamics.on_floor().tolist()
         for i, autopilot in enumerate(self.autopilots):
-            autopilot.update(now, self.position[i], self.velocity[i], bool(floor[i]))
+            autopilot.update(now, position[i], velocity[i], floor[i])
 
     def integrate(self, duration):
         """Run controllers and dynamics for ``duration`` seconds in sub-steps.
@@ -207,6 +210,11 @@ class TeamSimulator:
         except Exception:
             self.close()
             raise
+        # UDP sockets keep their descriptors (TCP and serial may not: read as they come)
+        self._datagram_fds = None
+        if all(v.datagram and v.fileno is not None for v in self.vehicles):
+            self._datagram_fds = [v.fileno for v in self.vehicles]
+            self._by_fd = dict(zip(self._datagram_fds, self.vehicles))
 
     def __len__(self):
         return len(self.vehicles)
@@ -249,6 +257,9 @@ class TeamSimulator:
         now : float
             Simulation time, s.
         """
+        if self._datagram_fds is not None:
+            self._receive_datagrams(now)
+            return
         waiting = self.vehicles
         fds = [v.fileno for v in self.vehicles]
         if all(fd is not None for fd in fds):
@@ -258,6 +269,24 @@ class TeamSimulator:
         for vehicle in waiting:
             i = vehicle.autopilot.index
             vehicle.receive(now, self.position[i].copy(), self.velocity[i].copy())
+
+    def _receive_datagrams(self, now):
+        """:meth:`receive` for a team all on UDP (fixed descriptors): one datagram from each
+        vehicle select says has one, in rounds (at most ``READ_LIMIT``) until none has more,
+        rather than one more read per vehicle to find its socket empty."""
+        fds, by_fd = self._datagram_fds, self._by_fd
+        position = velocity = None
+        for _ in range(READ_LIMIT):
+            ready, _, _ = select.select(fds, [], [], 0.0)
+            if not ready:
+                return
+            if position is None:    # the state the handlers see (the physics does not move)
+                position, velocity = self.position.copy(), self.velocity.copy()
+            for fd in ready:
+                vehicle = by_fd[fd]
+                i = vehicle.autopilot.index
+                vehicle.receive(now, position[i], velocity[i], limit=1)
+            fds = ready
 
     def step(self, now):
         """Receive, integrate up to ``now``, update the autopilots, send due telemetry.
@@ -269,7 +298,23 @@ class TeamSimulator:
         """
         self.receive(now)
         self.physics.advance(now)
+        self.send(now)
+
+    def send(self, now):
+        """Send every vehicle's telemetry that is due at ``now`` (the state of the last
+        :meth:`step`).
+
+        Parameters
+        ----------
+        now : float
+            Simulation time, s.
+        """
         physics = self.physics
+        position, velocity = physics.position, physics.velocity
+        attitude, rates = physics.attitude, physics.rates
+        ned = [None] * len(self.vehicles)
+        if any(now >= vehicle.earliest_due for vehicle in self.vehicles):
+            # a stream is due: the team's LOCAL_POSITION_NED values in one conversion
+            ned = np.concatenate((enu_to_ned(position), enu_to_ned(velocity)), axis=1).tolist()
         for i, vehicle in enumerate(self.vehicles):
-            vehicle.send_due(now, physics.position[i], physics.velocity[i], physics.attitude[i],
-                             physics.rates[i])
+            vehicle.send_due(now, position[i], velocity[i], attitude[i], rates[i], ned[i])
