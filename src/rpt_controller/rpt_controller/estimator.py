@@ -94,10 +94,16 @@ class PoseFilter:
         A gap between fixes longer than this (s) restarts the filter from the next fix.
     initial_speed_sigma : float
         Standard deviation of the velocity at a (re)start, m/s.
+    full_rate : float
+        Fix rate, Hz, from which on the filter uses ``accel_noise`` as given; below it (fixes
+        starved, or a gap) the acceleration noise density is scaled by the square of the
+        measured rate over ``full_rate`` (see :attr:`rate`). 0: always as given.
+    rate_window : float
+        Time constant of the measured fix rate, s.
     """
 
     def __init__(self, position_noise=0.1, accel_noise=1.0, gate=30.0, max_rejections=5,
-                 restart_after=1.0, initial_speed_sigma=0.3):
+                 restart_after=1.0, initial_speed_sigma=0.3, full_rate=0.0, rate_window=1.0):
         self.position_noise = np.broadcast_to(np.asarray(position_noise, dtype=float),
                                               (3,)).copy()
         self.accel_noise = np.broadcast_to(np.asarray(accel_noise, dtype=float), (3,)).copy()
@@ -113,6 +119,8 @@ class PoseFilter:
         self.max_rejections = int(max_rejections)
         self.restart_after = positive('restart_after', restart_after)
         self.initial_speed_sigma = positive('initial_speed_sigma', initial_speed_sigma)
+        self.full_rate = non_negative('full_rate', full_rate, ' (Hz)')
+        self.rate_window = positive('rate_window', rate_window, ' (s)')
         self.reset()
 
     def reset(self):
@@ -126,6 +134,8 @@ class PoseFilter:
         self.rejections = 0
         #: known acceleration input: (time, acceleration) steps, each held until the next
         self.inputs = []
+        #: measured interval of the fused fixes, s (see :attr:`rate`)
+        self.interval = 0.0 if self.full_rate == 0.0 else 1.0 / self.full_rate
 
     @property
     def initialized(self):
@@ -139,7 +149,35 @@ class PoseFilter:
         self.covariance[:, 1, 1] = self.initial_speed_sigma ** 2
         self.stamp = float(stamp)
         self.rejections = 0
+        self.interval = 0.0 if self.full_rate == 0.0 else 1.0 / self.full_rate
         self._prune()
+
+    @property
+    def rate(self):
+        """The measured fix rate, Hz: the inverse of the fused fixes' interval averaged over
+        ``rate_window`` s (a gap counts as one long interval); ``full_rate`` at a (re)start."""
+        return math.inf if self.interval <= 0.0 else 1.0 / self.interval
+
+    def noise_scale(self, interval):
+        """Factor on the acceleration noise density (``accel_noise ** 2``) for a measured
+        fix interval ``interval`` (s): 1 at ``full_rate`` and faster, else
+        ``(full_rate * interval) ** -2``.
+
+        Why: the velocity the filter infers from noisy fixes is trusted for as long as the
+        next fix takes; at 50 Hz its noise averages out in the loop, but starved (13-20 Hz,
+        gaps of 0.2-0.6 s) the law acts for the whole gap on one noisy velocity, the vehicle
+        integrates it, and a hover wanders (``bench/hover_starved.py``). A quieter filter when
+        the fixes are slow keeps that velocity error small and the outlier gate tight after
+        a gap.
+
+        Parameters
+        ----------
+        interval : float
+            Measured fix interval, s.
+        """
+        if self.full_rate == 0.0 or interval * self.full_rate <= 1.0:
+            return 1.0
+        return 1.0 / (interval * self.full_rate) ** 2
 
     def command(self, t, acceleration):
         """Record the acceleration commanded from time ``t`` (s) on (m/s^2, shape (3,)).
@@ -227,7 +265,7 @@ def update_filters(filters, stamps, positions):
         Each filter's verdict (see :meth:`PoseFilter.update`).
     """
     verdicts = [None] * len(filters)
-    fusing, gaps, measured = [], [], []
+    fusing, gaps, measured, intervals, scales = [], [], [], [], []
     # the shape and finiteness checks in one pass (a Python loop of np.all costs more than
     # the whole vectorised update at a hundred filters)
     every = [np.asarray(position, dtype=float) for position in positions]
@@ -254,6 +292,11 @@ def update_filters(filters, stamps, positions):
         fusing.append(index)
         gaps.append(dt)
         measured.append(position)
+        interval = pose_filter.interval
+        if pose_filter.full_rate > 0.0:
+            interval += (dt - interval) * (1.0 - math.exp(-dt / pose_filter.rate_window))
+        intervals.append(interval)
+        scales.append(pose_filter.noise_scale(interval))
     if not fusing:
         return verdicts
     chosen = [filters[i] for i in fusing]
@@ -262,7 +305,7 @@ def update_filters(filters, stamps, positions):
     # F P F^T + Q(dt) with F = [[1, dt], [0, 1]], per axis
     state = propagate_means(chosen, [f.stamp + h for f, h in zip(chosen, gaps)])  # (K, 3, 2)
     covariance = np.array([f.covariance for f in chosen])             # (K, 3, 2, 2)
-    q = np.array([f.accel_noise for f in chosen]) ** 2                # (K, 3)
+    q = np.array([f.accel_noise for f in chosen]) ** 2 * np.array(scales)[:, None]  # (K, 3)
     p00, p01, p10, p11 = (covariance[..., 0, 0], covariance[..., 0, 1],
                           covariance[..., 1, 0], covariance[..., 1, 1])
     predicted = np.empty_like(covariance)
@@ -290,6 +333,7 @@ def update_filters(filters, stamps, positions):
         pose_filter.covariance = fused_covariance[row]
         pose_filter.stamp = float(stamps[index])
         pose_filter.rejections = 0
+        pose_filter.interval = intervals[row]
         pose_filter._prune()
         verdicts[index] = 'fused'
     return verdicts

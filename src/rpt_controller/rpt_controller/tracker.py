@@ -132,15 +132,18 @@ class TrackerConfig:
     vehicle_timeout: float = 2.5
     join_tolerance: float = 0.75
     late_start: float = 0.5
+    full_rate: float = 25.0
+    restart_after: float = 1.0
 
     def __post_init__(self):
         for name in ('rate', 'pose_timeout', 'brake_time', 'blend_time', 'vehicle_timeout',
-                     'join_tolerance', 'late_start'):
+                     'join_tolerance', 'late_start', 'restart_after'):
             positive(name, getattr(self, name))
         if isinstance(self.latch_poses, bool) or not isinstance(self.latch_poses, int) \
                 or self.latch_poses < 0:
             raise ValueError(f'latch_poses must be an integer >= 0, got {self.latch_poses!r}')
         non_negative('k_s', self.k_s, ' (1/m)')
+        non_negative('full_rate', self.full_rate, ' (Hz)')
         # the filter checks its own settings
         self.make_filter()
 
@@ -157,7 +160,9 @@ class TrackerConfig:
     def make_filter(self):
         """A :class:`~rpt_controller.estimator.PoseFilter` with these settings."""
         return PoseFilter(position_noise=self.position_noise, accel_noise=self.accel_noise,
-                          gate=self.gate, restart_after=self.pose_timeout)
+                          gate=self.gate, restart_after=max(self.pose_timeout,
+                                                            self.restart_after),
+                          full_rate=self.full_rate)
 
 
 @dataclass
@@ -383,7 +388,7 @@ class Tracker:
         """
         old = self.filter
         self.filter = config.make_filter()
-        for name in ('state', 'covariance', 'stamp', 'rejections', 'inputs'):
+        for name in ('state', 'covariance', 'stamp', 'rejections', 'inputs', 'interval'):
             setattr(self.filter, name, getattr(old, name))
         integral = self.rpt.integral
         self.rpt = config.make_rpt()
@@ -725,11 +730,15 @@ class Tracker:
             position, velocity = known[1], known[2]
         else:
             position, velocity = self.filter.estimate(now)
-        recovering = self.was_stale or self.rebase
+        # new gains hand over without a jump; a pose back from stale does not: the brake's
+        # command was dead-reckoned on a guessed velocity, and carried over as a fading offset
+        # it pushed the drone on in that direction for another blend_time (a starved hover
+        # wandered 0.5-1.2 m; bench/hover_starved.py)
+        recovering, rejoining = self.rebase, self.was_stale and not self.rebase
         self.was_stale = self.rebase = False
         if self.pending is not None and now >= self.pending.start:
             if self._take_over(now, position, velocity):
-                recovering = False
+                recovering = rejoining = False
         if self.active is not None and self.active.stopped(now):
             # the team hold brought it to rest: hold the point it stopped at
             p_r = self._reference(self.active, position, now)[0]
@@ -752,6 +761,8 @@ class Tracker:
         error, error_rate = p_r - position, v_r - velocity
         if recovering:
             self.rpt.bumpless(error, error_rate, a_r, self.last_command)
+        elif rejoining:
+            self.rpt.offset = np.zeros(3)
         if not acting:
             self.rpt.reset()
         # the exact integral update over the step actually elapsed (bounded: a stalled timer
