@@ -177,7 +177,7 @@ class PoseFilter:
         """
         if self.full_rate == 0.0 or interval * self.full_rate <= 1.0:
             return 1.0
-        return 1.0 / (interval * self.full_rate) ** 2
+        return 1.0 / (interval * self.full_rate) ** 3
 
     def command(self, t, acceleration):
         """Record the acceleration commanded from time ``t`` (s) on (m/s^2, shape (3,)).

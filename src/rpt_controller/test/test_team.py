@@ -107,7 +107,7 @@ def scenario(count=6, seconds=9.0, seed=3):
     for tick in range(int(seconds * RATE)):
         t = 0.013 + tick / RATE
         for i in range(count):
-            if i == 2 and 2.0 <= t < 2.6:
+            if i == 2 and 2.0 <= t < 3.2:   # longer than restart_after (1 s)
                 continue
             if rng.random() < 0.05:          # dropped fix
                 continue

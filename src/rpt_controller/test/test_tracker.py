@@ -273,7 +273,10 @@ def test_stale_pose_brakes_freezes_the_integrator_and_recovers():
     assert all(np.array_equal(frozen[0], i) for i in frozen)
     back = plant.run(8.0)
     assert not back[0].stale and back[0].state == STATE_TRACKING
-    np.testing.assert_allclose(back[0].acceleration, stale[-1].acceleration, atol=0.1)
+    # back from stale the law acts at once on the fresh estimate (no offset carries the
+    # brake's command over): the drone, braked to rest, is behind its reference
+    np.testing.assert_allclose(tracker.rpt.offset, 0.0)
+    assert back[0].acceleration[0] > 1.0
     assert back[-1].state == STATE_FINISHED
     np.testing.assert_allclose(plant.p, [5.0, 1.0, 2.0], atol=0.1)
 
