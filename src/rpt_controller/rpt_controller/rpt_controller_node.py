@@ -65,7 +65,7 @@ PARAMETERS = {
     'kalman.position_noise': (0.1, 'standard deviation of a UWB fix in x and y, m', _P),
     'kalman.position_noise_z': (0.1, 'standard deviation of a UWB fix in z, m', _P),
     'kalman.accel_noise': (1.0, 'Kalman acceleration noise density, m/s^2/sqrt(Hz)', _P),
-    'kalman.gate': (30.0, 'chi-square outlier gate on a fix (0: off)', _N),
+    'kalman.gate': (16.0, 'chi-square outlier gate on a fix (0: off)', _N),
     'kalman.command_input': (True, 'the filter propagates with the commanded acceleration',
                              None),
     'vehicle_timeout': (2.5, 'a vehicle state older than this no longer says the vehicle acts '

@@ -126,7 +126,7 @@ class TrackerConfig:
     latch_poses: int = 25
     position_noise: tuple = (0.1, 0.1, 0.1)
     accel_noise: tuple = (1.0, 1.0, 1.0)
-    gate: float = 30.0
+    gate: float = 16.0
     anti_windup: bool = True
     command_input: bool = True
     vehicle_timeout: float = 2.5
