@@ -68,7 +68,7 @@ class GuidedPlant:
 
 
 def run(feed, config, seeds, duration, drones, plant='guided'):
-    wander, command, stale = [], [], []
+    wander, command, stale, rates = [], [], [], []
     for seed in seeds:
         homes = np.zeros((drones, 3))
         homes[:, 0] = 2.5 * np.arange(drones)
@@ -79,13 +79,17 @@ def run(feed, config, seeds, duration, drones, plant='guided'):
         wander.append(result['wander'])
         command.append(result['command'])
         stale.append(result['stale'] / result['ticks'])
-    return np.concatenate(wander), np.concatenate(command), np.concatenate(stale)
+        # the settle phase (2 s of 25 Hz poses, 50 Hz ticks) left out
+        rates.append(((result['poses'].mean() - 50.0) / duration,
+                      (result['ticks'] - 100) / duration))
+    return (np.concatenate(wander), np.concatenate(command), np.concatenate(stale),
+            np.mean(rates, axis=0))
 
 
 def row(name, figures):
-    wander, command, stale = figures
+    wander, command, stale, (poses, ticks) = figures
     print(f'| {name} | {np.max(wander):.3f} | {np.median(wander):.3f} | '
-          f'{np.max(command):.2f} | {100 * np.mean(stale):.1f} |')
+          f'{np.max(command):.2f} | {100 * np.mean(stale):.1f} | {poses:.1f} | {ticks:.1f} |')
     sys.stdout.flush()
 
 
@@ -103,8 +107,8 @@ def main(argv=None):
     print(f'{args.drones} drones x {args.seeds} seeds x {args.duration:g} s, plant '
           f'{args.plant}, pose_timeout {SHOW.pose_timeout:g} s')
     print('| case | worst wander (m) | median drone wander (m) | worst setpoint (m/s^2) | '
-          'stale ticks (%) |')
-    print('| --- | --- | --- | --- | --- |')
+          'stale ticks (%) | poses per drone (Hz) | ticks (Hz) |')
+    print('| --- | --- | --- | --- | --- | --- | --- |')
     began = time.monotonic()
     cases = [('well fed', closed_loop.WELL_FED, SHOW), ('starved', starved, SHOW)]
     if args.ablate:

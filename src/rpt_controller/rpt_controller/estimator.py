@@ -12,7 +12,9 @@ need nothing special: a longer gap is a longer prediction. The three axes are in
 run vectorized. Fixes with a stamp not newer than the last one are ignored; a fix whose
 innovation fails a chi-square gate is rejected (an outlier) unless several in a row fail, then
 the filter restarts from the fix (the drone really is elsewhere). After a gap longer than
-``restart_after`` seconds the filter restarts from the next fix.
+``restart_after`` seconds the filter restarts from the next fix. Below ``full_rate`` fixes a
+second (starved, or after a gap) the acceleration noise density is scaled down with the cube
+of the measured rate (:meth:`PoseFilter.noise_scale`).
 
 No rclpy, no clock: stamps are passed in (s, any epoch, monotonic per source).
 """
@@ -96,8 +98,8 @@ class PoseFilter:
         Standard deviation of the velocity at a (re)start, m/s.
     full_rate : float
         Fix rate, Hz, from which on the filter uses ``accel_noise`` as given; below it (fixes
-        starved, or a gap) the acceleration noise density is scaled by the square of the
-        measured rate over ``full_rate`` (see :attr:`rate`). 0: always as given.
+        starved, or a gap) the acceleration noise density is scaled by the cube of the
+        measured rate over ``full_rate`` (see :meth:`noise_scale`). 0: always as given.
     rate_window : float
         Time constant of the measured fix rate, s.
     """
@@ -161,14 +163,16 @@ class PoseFilter:
     def noise_scale(self, interval):
         """Factor on the acceleration noise density (``accel_noise ** 2``) for a measured
         fix interval ``interval`` (s): 1 at ``full_rate`` and faster, else
-        ``(full_rate * interval) ** -2``.
+        ``(full_rate * interval) ** -3``.
 
-        Why: the velocity the filter infers from noisy fixes is trusted for as long as the
-        next fix takes; at 50 Hz its noise averages out in the loop, but starved (13-20 Hz,
-        gaps of 0.2-0.6 s) the law acts for the whole gap on one noisy velocity, the vehicle
-        integrates it, and a hover wanders (``bench/hover_starved.py``). A quieter filter when
-        the fixes are slow keeps that velocity error small and the outlier gate tight after
-        a gap.
+        Why: until the next fix the law acts on the velocity the filter inferred from noisy
+        fixes, and the vehicle integrates that error: it drifts about the velocity error
+        times the interval. At 50 Hz that averages out; starved (13-20 Hz, gaps of 0.2-0.6
+        s) a hover wandered 0.5-1.2 m (``bench/hover_starved.py``). The filter's velocity
+        error goes about with ``q ** (3/8) * interval ** (1/8)``, so ``q`` scaled by
+        ``interval ** -3`` keeps velocity error times interval what it is at ``full_rate``;
+        after a gap the prediction stays tight, so the fix after it moves the velocity
+        little and the gate still rejects an outlier.
 
         Parameters
         ----------

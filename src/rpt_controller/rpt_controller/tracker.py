@@ -45,8 +45,10 @@ Rules (the lead's contracts, DESIGN.md and the issues):
   hover-and-brake (the last velocity estimate is braked to zero with time constant
   ``brake_time``, dead-reckoned on the commands), the stale flag is raised. The reference keeps
   running in real time (``s' = 1``), so on recovery the drone rejoins the team's checked plan
-  rather than flying it late. When fixes return the filter restarts from them and the loop
-  resumes, again without a jump in the setpoint.
+  rather than flying it late. When fixes return the loop resumes at once on the fresh
+  estimate: no offset carries the brake's command over (it was dead-reckoned on a guessed
+  velocity; carried over it pushed a starved hover on for another ``blend_time``). The filter
+  restarts from the fix after more than ``max(pose_timeout, restart_after)`` without one.
 
 Times are seconds on one clock (ROS time in the node), passed in.
 """
@@ -113,6 +115,13 @@ class TrackerConfig:
         tracker to join it (see the stale-plan rule).
     late_start : float
         A trajectory taken over more than this after its start stamp is late, s.
+    full_rate : float
+        Fix rate, Hz, below which the filter's acceleration noise density shrinks with the
+        cube of the measured rate (:meth:`~rpt_controller.estimator.PoseFilter.noise_scale`;
+        0: never).
+    restart_after : float
+        The filter restarts from the next fix after more than ``max(pose_timeout,
+        restart_after)`` s without one (it predicts across shorter gaps), s.
     """
 
     rate: float = 50.0
