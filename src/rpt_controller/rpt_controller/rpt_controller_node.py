@@ -68,6 +68,10 @@ PARAMETERS = {
     'kalman.gate': (16.0, 'chi-square outlier gate on a fix (0: off)', _N),
     'kalman.command_input': (True, 'the filter propagates with the commanded acceleration',
                              None),
+    'kalman.full_rate': (25.0, 'below this fix rate the filter acceleration noise density '
+                               'shrinks with the cube of the measured rate, Hz (0: never)', _N),
+    'kalman.restart_after': (1.0, 'the filter restarts from the next fix after more than '
+                                  'max(pose_timeout, this) without one, s', _P),
     'vehicle_timeout': (2.5, 'a vehicle state older than this no longer says the vehicle acts '
                              'on setpoints, s', _P),
     'join_tolerance': (0.75, 'a late trajectory is joined only when the drone is within this of '
@@ -99,7 +103,8 @@ def config_from(values):
         accel_noise=(accel_noise,) * 3, gate=values['kalman.gate'],
         anti_windup=values['anti_windup'], command_input=values['kalman.command_input'],
         vehicle_timeout=values['vehicle_timeout'], join_tolerance=values['join_tolerance'],
-        late_start=values['late_start'])
+        late_start=values['late_start'], full_rate=values['kalman.full_rate'],
+        restart_after=values['kalman.restart_after'])
 
 
 def _drone_from(parameter_overrides, argv):
