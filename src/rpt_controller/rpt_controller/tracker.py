@@ -45,8 +45,10 @@ Rules (the lead's contracts, DESIGN.md and the issues):
   hover-and-brake (the last velocity estimate is braked to zero with time constant
   ``brake_time``, dead-reckoned on the commands), the stale flag is raised. The reference keeps
   running in real time (``s' = 1``), so on recovery the drone rejoins the team's checked plan
-  rather than flying it late. When fixes return the filter restarts from them and the loop
-  resumes, again without a jump in the setpoint.
+  rather than flying it late. When fixes return the loop resumes at once on the fresh
+  estimate: no offset carries the brake's command over (it was dead-reckoned on a guessed
+  velocity; carried over it pushed a starved hover on for another ``blend_time``). The filter
+  restarts from the fix after more than ``max(pose_timeout, restart_after)`` without one.
 
 Times are seconds on one clock (ROS time in the node), passed in.
 """
@@ -113,6 +115,13 @@ class TrackerConfig:
         tracker to join it (see the stale-plan rule).
     late_start : float
         A trajectory taken over more than this after its start stamp is late, s.
+    full_rate : float
+        Fix rate, Hz, below which the filter's acceleration noise density shrinks with the
+        cube of the measured rate (:meth:`~rpt_controller.estimator.PoseFilter.noise_scale`;
+        0: never).
+    restart_after : float
+        The filter restarts from the next fix after more than ``max(pose_timeout,
+        restart_after)`` s without one (it predicts across shorter gaps), s.
     """
 
     rate: float = 50.0
@@ -126,21 +135,24 @@ class TrackerConfig:
     latch_poses: int = 25
     position_noise: tuple = (0.1, 0.1, 0.1)
     accel_noise: tuple = (1.0, 1.0, 1.0)
-    gate: float = 30.0
+    gate: float = 16.0
     anti_windup: bool = True
     command_input: bool = True
     vehicle_timeout: float = 2.5
     join_tolerance: float = 0.75
     late_start: float = 0.5
+    full_rate: float = 25.0
+    restart_after: float = 1.0
 
     def __post_init__(self):
         for name in ('rate', 'pose_timeout', 'brake_time', 'blend_time', 'vehicle_timeout',
-                     'join_tolerance', 'late_start'):
+                     'join_tolerance', 'late_start', 'restart_after'):
             positive(name, getattr(self, name))
         if isinstance(self.latch_poses, bool) or not isinstance(self.latch_poses, int) \
                 or self.latch_poses < 0:
             raise ValueError(f'latch_poses must be an integer >= 0, got {self.latch_poses!r}')
         non_negative('k_s', self.k_s, ' (1/m)')
+        non_negative('full_rate', self.full_rate, ' (Hz)')
         # the filter checks its own settings
         self.make_filter()
 
@@ -157,7 +169,9 @@ class TrackerConfig:
     def make_filter(self):
         """A :class:`~rpt_controller.estimator.PoseFilter` with these settings."""
         return PoseFilter(position_noise=self.position_noise, accel_noise=self.accel_noise,
-                          gate=self.gate, restart_after=self.pose_timeout)
+                          gate=self.gate, restart_after=max(self.pose_timeout,
+                                                            self.restart_after),
+                          full_rate=self.full_rate)
 
 
 @dataclass
@@ -383,7 +397,7 @@ class Tracker:
         """
         old = self.filter
         self.filter = config.make_filter()
-        for name in ('state', 'covariance', 'stamp', 'rejections', 'inputs'):
+        for name in ('state', 'covariance', 'stamp', 'rejections', 'inputs', 'interval'):
             setattr(self.filter, name, getattr(old, name))
         integral = self.rpt.integral
         self.rpt = config.make_rpt()
@@ -725,11 +739,15 @@ class Tracker:
             position, velocity = known[1], known[2]
         else:
             position, velocity = self.filter.estimate(now)
-        recovering = self.was_stale or self.rebase
+        # new gains hand over without a jump; a pose back from stale does not: the brake's
+        # command was dead-reckoned on a guessed velocity, and carried over as a fading offset
+        # it pushed the drone on in that direction for another blend_time (a starved hover
+        # wandered 0.5-1.2 m; bench/hover_starved.py)
+        recovering, rejoining = self.rebase, self.was_stale and not self.rebase
         self.was_stale = self.rebase = False
         if self.pending is not None and now >= self.pending.start:
             if self._take_over(now, position, velocity):
-                recovering = False
+                recovering = rejoining = False
         if self.active is not None and self.active.stopped(now):
             # the team hold brought it to rest: hold the point it stopped at
             p_r = self._reference(self.active, position, now)[0]
@@ -752,6 +770,8 @@ class Tracker:
         error, error_rate = p_r - position, v_r - velocity
         if recovering:
             self.rpt.bumpless(error, error_rate, a_r, self.last_command)
+        elif rejoining:
+            self.rpt.offset = np.zeros(3)
         if not acting:
             self.rpt.reset()
         # the exact integral update over the step actually elapsed (bounded: a stalled timer
