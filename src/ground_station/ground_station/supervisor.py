@@ -38,11 +38,11 @@ When the team holds (each is one :class:`HoldOrder`):
 
 A hold stops plans; it does nothing for a hovering team whose machine cannot keep its rates
 (a team too large for its cores: poses and setpoints starved, the hover itself degrades).
-So, with ``min_pose_rate`` or ``min_setpoint_rate`` set, while any drone flies and some
-drone's rates have stayed below them for ``land_after`` seconds, :meth:`Watchdog.update` also
-says the team must land (``land_reason``; the node lands it through the bridges, the
-autopilots' own landing, which needs no setpoint), again every ``land_after`` while that
-lasts and a drone is still in the air.
+So, with ``min_pose_rate`` or ``min_setpoint_rate`` set, once a drone flying on its
+controller's setpoints (accepting them) has had its rates below them for ``land_after``
+seconds, :meth:`Watchdog.update` also says the team must land (``land_reason``; the node
+lands it through the bridges, the autopilots' own landing, which needs no setpoint), again
+every ``land_after`` while that lasts.
 
 A hold covers every switch known so far (``switch_id``): the controllers stop those and fly
 only later ones. Times are seconds on one clock, passed in.
@@ -769,9 +769,16 @@ class Watchdog:
         return order
 
     def _rate_landing(self, now, flying):
-        """Why the airborne team must land now for its rates (see the module docstring)."""
+        """Why the airborne team must land now for its rates (see the module docstring).
+
+        A drone's short rates count only while it accepts setpoints (in the air under its
+        controller): not on the ground, nor in the autopilot's own takeoff or landing, which
+        do not fly on the ground station's setpoints (a team's takeoff is a burst of work that
+        starves the streams for seconds).
+        """
         for name in self.names:
-            if self.health[name].rates_ok:
+            vehicle = self.drones[name].vehicle
+            if self.health[name].rates_ok or vehicle is None or not vehicle.accepting:
                 self.short_since.pop(name, None)
             else:
                 self.short_since.setdefault(name, now)

@@ -136,6 +136,8 @@ class Supervisor(Node):
         self.judge_after = -math.inf
         #: the watchdog's landing of a team short of its rates, while it runs
         self.rate_land_task = None
+        #: why a team takeoff under way must stop (set by a rate landing), or None
+        self.stop_takeoff = None
         self.group = ReentrantCallbackGroup()
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
@@ -345,6 +347,7 @@ class Supervisor(Node):
             self.publish_hold(order)
         if land is not None and (self.rate_land_task is None or self.rate_land_task.done()):
             self.get_logger().error(f'LANDING THE TEAM: {land}')
+            self.stop_takeoff = land            # no more drone takes off meanwhile
             self.rate_land_task = self.executor.create_task(self.rate_land, land)
         key = [(h.drone, h.healthy, h.problem.split(' for ')[0]) for h in health.drones]
         if key != self.last_health or now - self.last_health_time >= \
@@ -510,6 +513,7 @@ class Supervisor(Node):
                 f'{n}: {health[n].problem if health[n] else "not judged yet"}' for n in sick), sick
         # a new flight: no controller may fly a plan of the last one
         order = self.hold('takeoff: plans of the previous flight end')
+        self.stop_takeoff = None
         command_timeout = self.value('command_timeout')
         failed, notes = [], []
         grounded = [n for n in self.names if vehicles[n].landed_state !=
@@ -526,6 +530,12 @@ class Supervisor(Node):
         for index, name in enumerate(grounded):
             if index and stagger:
                 await self.sleep(stagger)
+            if self.stop_takeoff is not None:
+                left = grounded[index:]
+                failed += left
+                notes.append(f'takeoff stopped, {len(left)} drone(s) left on the ground '
+                             f'({", ".join(left)}): the team is landing: {self.stop_takeoff}')
+                break
             clients = self.bridge[name]
             for key, request in (('mode', Trigger.Request()),
                                  ('arm', SetBool.Request(data=True)),
@@ -543,7 +553,13 @@ class Supervisor(Node):
                        VehicleState.LANDED_STATE_IN_AIR
                        and self.watchdog.drones[n].vehicle.accepting for n in flying)
 
-        if not await self.wait_until(hovering, timeout, step=0.1):
+        await self.wait_until(lambda: hovering() or self.stop_takeoff is not None, timeout,
+                              step=0.1)
+        if self.stop_takeoff is not None:
+            failed += [n for n in flying if n not in failed]
+            if not any(n.startswith('takeoff stopped') for n in notes):
+                notes.append(f'takeoff stopped: the team is landing: {self.stop_takeoff}')
+        elif not hovering():
             late = [n for n in flying if not (
                 self.watchdog.drones[n].vehicle.landed_state ==
                 VehicleState.LANDED_STATE_IN_AIR and self.watchdog.drones[n].vehicle.accepting)]

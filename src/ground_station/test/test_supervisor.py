@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from ground_station.supervisor import (HoldOrder, LANDED_IN_AIR, LANDED_ON_GROUND,
-                                       stacked_pairs, TrackingReport, VehicleReport, Watchdog,
-                                       WatchdogConfig)
+                                       LANDED_TAKEOFF, stacked_pairs, TrackingReport,
+                                       VehicleReport, Watchdog, WatchdogConfig)
 
 NAMES = ['a', 'b', 'c']
 HOVER = {'a': (1.0, 6.0, 2.0), 'b': (3.5, 6.0, 2.0), 'c': (6.0, 6.0, 2.0)}
@@ -288,6 +288,18 @@ def test_short_rates_land_nothing_on_the_ground_nor_when_they_recover_or_land_af
     config = WatchdogConfig(min_pose_rate=25.0, land_after=0.0, rate_window=1.0)
     watchdog = Watchdog(NAMES, config, now=0.0)
     assert not any(r for _, _, r in _starve(watchdog, 0.0, 6.0))
+
+
+def test_short_rates_in_the_autopilots_takeoff_count_only_once_the_controller_flies():
+    # starved all along: taking off on the autopilot's own profile for 4 s (not accepting
+    # setpoints), then hovering under the controller: landed land_after after that
+    config = WatchdogConfig(min_pose_rate=25.0, land_after=2.0, rate_window=1.0)
+    taking_off = VehicleReport(connected=True, armed=True, mode='GUIDED',
+                               landed_state=LANDED_TAKEOFF, accepting=False)
+    watchdog = Watchdog(NAMES, config, now=0.0)
+    ticks = _starve(watchdog, 0.0, 4.0, state=taking_off)
+    ticks += _starve(watchdog, 4.02, 8.1)
+    assert [round(t, 2) for t, _, r in ticks if r is not None] == [6.02, 8.02]
 
 
 def test_a_silent_controller_is_held_for_not_landed_for_its_setpoints():

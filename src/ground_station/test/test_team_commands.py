@@ -206,6 +206,32 @@ def test_a_hovering_team_whose_poses_stay_starved_is_landed(ros):
     assert supervisor.rate_land_task.result() is None
 
 
+def test_a_rate_landing_stops_a_team_takeoff_under_way(ros):
+    # drone_0's poses starve once it has taken off (stagger 3 s): the team is landed while
+    # the takeoff goes on, and the takeoff stops there, naming the drones left on the ground
+    supervisor = ros.add(Supervisor(context=ros.context, parameter_overrides=[
+        Parameter('drones', value=NAMES), Parameter('grace', value=0.5),
+        Parameter('min_pose_rate', value=10.0), Parameter('land_after', value=1.0)]))
+    fake = FakeTeam(ros, airborne=False)
+    takeoff = fake.takeoff
+
+    def starving_takeoff(name, response):
+        if name == 'drone_0':
+            fake.pose_every['drone_0'] = 10
+        return takeoff(name, response)
+
+    fake.takeoff = starving_takeoff
+    ros.wait_for(lambda: supervisor.watchdog.team_healthy(), 20.0, 'a healthy team')
+    ros.spin_for(3.5)                             # a full rate window of healthy poses
+    code, out, err = _formation(ros, 'takeoff', '--height', '2', '--stagger', '3')
+    assert code == 1, out + err
+    assert 'takeoff stopped, ' in err and 'the team is landing: rates short' in err, err
+    assert ('land', 'drone_0') in fake.calls
+    assert ('takeoff', 'drone_2') not in fake.calls, fake.calls
+    fake.pose_every.clear()
+    ros.wait_for(lambda: supervisor.rate_land_task.done(), 20.0, 'the landing done')
+
+
 def test_the_team_services_are_the_ros_contract(ros, team):
     supervisor, _ = team
     response = ros.call(TeamCommand, topics.HOLD, TeamCommand.Request(reason='test'),
