@@ -426,6 +426,8 @@ class Watchdog:
         self.short_since = {}
         #: why the team must land now (set by ``update`` for one tick), or None
         self.land_reason = None
+        #: a team takeoff is under way (set by the node): short rates do not count meanwhile
+        self.taking_off = False
         self.last_rate_landing = None
 
     # inputs --------------------------------------------------------------------------------
@@ -773,12 +775,15 @@ class Watchdog:
 
         A drone's short rates count only while it accepts setpoints (in the air under its
         controller): not on the ground, nor in the autopilot's own takeoff or landing, which
-        do not fly on the ground station's setpoints (a team's takeoff is a burst of work that
-        starves the streams for seconds).
+        do not fly on the ground station's setpoints; and not while a team takeoff is under
+        way (``taking_off``): it is a burst of work (service calls to every bridge, every
+        autopilot climbing) that starves the streams for seconds, while the drones up first
+        already hover.
         """
         for name in self.names:
             vehicle = self.drones[name].vehicle
-            if self.health[name].rates_ok or vehicle is None or not vehicle.accepting:
+            if self.health[name].rates_ok or vehicle is None or not vehicle.accepting \
+                    or self.taking_off:
                 self.short_since.pop(name, None)
             else:
                 self.short_since.setdefault(name, now)

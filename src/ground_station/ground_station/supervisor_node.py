@@ -136,8 +136,6 @@ class Supervisor(Node):
         self.judge_after = -math.inf
         #: the watchdog's landing of a team short of its rates, while it runs
         self.rate_land_task = None
-        #: why a team takeoff under way must stop (set by a rate landing), or None
-        self.stop_takeoff = None
         self.group = ReentrantCallbackGroup()
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
@@ -347,7 +345,6 @@ class Supervisor(Node):
             self.publish_hold(order)
         if land is not None and (self.rate_land_task is None or self.rate_land_task.done()):
             self.get_logger().error(f'LANDING THE TEAM: {land}')
-            self.stop_takeoff = land            # no more drone takes off meanwhile
             self.rate_land_task = self.executor.create_task(self.rate_land, land)
         key = [(h.drone, h.healthy, h.problem.split(' for ')[0]) for h in health.drones]
         if key != self.last_health or now - self.last_health_time >= \
@@ -500,6 +497,15 @@ class Supervisor(Node):
         (self.get_logger().warning if ok else self.get_logger().error)(message)
 
     async def team_takeoff(self, altitude, stagger=0.0, timeout=0.0):
+        with self.lock:
+            self.watchdog.taking_off = True
+        try:
+            return await self._team_takeoff(altitude, stagger, timeout)
+        finally:
+            with self.lock:
+                self.watchdog.taking_off = False
+
+    async def _team_takeoff(self, altitude, stagger, timeout):
         if not (math.isfinite(altitude) and altitude > 0.0):
             return False, f'altitude must be a finite height > 0 m, got {altitude}', []
         if not (math.isfinite(stagger) and stagger >= 0.0):
@@ -513,7 +519,6 @@ class Supervisor(Node):
                 f'{n}: {health[n].problem if health[n] else "not judged yet"}' for n in sick), sick
         # a new flight: no controller may fly a plan of the last one
         order = self.hold('takeoff: plans of the previous flight end')
-        self.stop_takeoff = None
         command_timeout = self.value('command_timeout')
         failed, notes = [], []
         grounded = [n for n in self.names if vehicles[n].landed_state !=
@@ -530,12 +535,6 @@ class Supervisor(Node):
         for index, name in enumerate(grounded):
             if index and stagger:
                 await self.sleep(stagger)
-            if self.stop_takeoff is not None:
-                left = grounded[index:]
-                failed += left
-                notes.append(f'takeoff stopped, {len(left)} drone(s) left on the ground '
-                             f'({", ".join(left)}): the team is landing: {self.stop_takeoff}')
-                break
             clients = self.bridge[name]
             for key, request in (('mode', Trigger.Request()),
                                  ('arm', SetBool.Request(data=True)),
@@ -553,13 +552,7 @@ class Supervisor(Node):
                        VehicleState.LANDED_STATE_IN_AIR
                        and self.watchdog.drones[n].vehicle.accepting for n in flying)
 
-        await self.wait_until(lambda: hovering() or self.stop_takeoff is not None, timeout,
-                              step=0.1)
-        if self.stop_takeoff is not None:
-            failed += [n for n in flying if n not in failed]
-            if not any(n.startswith('takeoff stopped') for n in notes):
-                notes.append(f'takeoff stopped: the team is landing: {self.stop_takeoff}')
-        elif not hovering():
+        if not await self.wait_until(hovering, timeout, step=0.1):
             late = [n for n in flying if not (
                 self.watchdog.drones[n].vehicle.landed_state ==
                 VehicleState.LANDED_STATE_IN_AIR and self.watchdog.drones[n].vehicle.accepting)]

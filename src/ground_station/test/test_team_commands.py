@@ -206,9 +206,10 @@ def test_a_hovering_team_whose_poses_stay_starved_is_landed(ros):
     assert supervisor.rate_land_task.result() is None
 
 
-def test_a_rate_landing_stops_a_team_takeoff_under_way(ros):
-    # drone_0's poses starve once it has taken off (stagger 3 s): the team is landed while
-    # the takeoff goes on, and the takeoff stops there, naming the drones left on the ground
+def test_short_rates_during_a_team_takeoff_land_the_team_only_after_it(ros):
+    # drone_0's poses starve once it has taken off (stagger 2 s): the takeoff of the others
+    # goes on (a takeoff starves a large team's streams for seconds) and succeeds; then the
+    # team is landed
     supervisor = ros.add(Supervisor(context=ros.context, parameter_overrides=[
         Parameter('drones', value=NAMES), Parameter('grace', value=0.5),
         Parameter('min_pose_rate', value=10.0), Parameter('land_after', value=1.0)]))
@@ -223,11 +224,12 @@ def test_a_rate_landing_stops_a_team_takeoff_under_way(ros):
     fake.takeoff = starving_takeoff
     ros.wait_for(lambda: supervisor.watchdog.team_healthy(), 20.0, 'a healthy team')
     ros.spin_for(3.5)                             # a full rate window of healthy poses
-    code, out, err = _formation(ros, 'takeoff', '--height', '2', '--stagger', '3')
-    assert code == 1, out + err
-    assert 'takeoff stopped, ' in err and 'the team is landing: rates short' in err, err
-    assert ('land', 'drone_0') in fake.calls
-    assert ('takeoff', 'drone_2') not in fake.calls, fake.calls
+    code, out, err = _formation(ros, 'takeoff', '--height', '2', '--stagger', '2')
+    assert code == 0, out + err
+    assert not any(what == 'land' for what, _ in fake.calls)
+    ros.wait_for(lambda: sorted(n for what, n in fake.calls if what == 'land') == NAMES, 20.0,
+                 'every drone landed')
+    assert 'drone_0: poses at ' in supervisor.hold_message.reason
     fake.pose_every.clear()
     ros.wait_for(lambda: supervisor.rate_land_task.done(), 20.0, 'the landing done')
 
