@@ -56,6 +56,8 @@ class PreflightError(ShowError):
 #: After the takeoff the show waits up to SETTLE_TIMEOUT s for every drone to be within
 #: SETTLED_HEIGHT m of the altitude and slower than SETTLED_SPEED m/s, then ``settle`` s.
 SETTLE_TIMEOUT = 20.0
+#: The team must have been reported healthy this long before the show asks for its takeoff, s.
+STEADY = 5.0
 SETTLED_HEIGHT = 0.1
 SETTLED_SPEED = 0.15
 
@@ -489,8 +491,23 @@ class Show:
         self.wait(lambda: self._all(lambda s, _: s.connected), 90.0,
                   "every vehicle's MAVLink heartbeat")
         self.say(f'{self.name}: {len(self.team.names)} vehicles connected')
-        self.wait(lambda: self.health and self.health[-1].healthy, 90.0,
-                  'the supervisor to report every drone healthy')
+        self.wait(self.steadily_healthy(), 90.0,
+                  f'the supervisor to report every drone healthy for {STEADY:g} s')
+
+    def steadily_healthy(self):
+        """A predicate: the supervisor's reports have said every drone is healthy for the last
+        :data:`STEADY` s (a team whose start-up still starves its streams flickers between
+        healthy and not, and a takeoff asked at a healthy instant is refused at the next)."""
+        since = []
+
+        def steady():
+            if not (self.health and self.health[-1].healthy):
+                since.clear()
+                return False
+            if not since:
+                since.append(time.monotonic())
+            return time.monotonic() - since[0] >= STEADY
+        return steady
 
     def take_off(self):
         """Take the team off to ``altitude`` and wait until every drone hovers accepting
@@ -780,5 +797,5 @@ class Fly(Show):
             raise PreflightError(summary(problems))
         self.say(f'fly: pre-flight check passed for {len(self.team.names)} drones '
                  f'(connected, ready, in the room, battery >= {self.min_battery:g} %)')
-        self.wait(lambda: self.health and self.health[-1].healthy, 60.0,
-                  'the supervisor to report every drone healthy')
+        self.wait(self.steadily_healthy(), 60.0,
+                  f'the supervisor to report every drone healthy for {STEADY:g} s')
