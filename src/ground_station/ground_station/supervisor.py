@@ -389,8 +389,16 @@ class PlanRecord:
 
 
 def _rate(times, now, window):
-    """How many of ``times`` (s) fall in the ``window`` s up to ``now``, per second."""
-    return sum(1 for t in times if now - window < t <= now) / window
+    """How many of ``times`` (a deque of increasing s) fall in the ``window`` s up to
+    ``now``, per second; older ones are dropped from it."""
+    while times and times[0] <= now - window:
+        times.popleft()
+    later = 0
+    for t in reversed(times):       # none but a take's newest can be after ``now``
+        if t <= now:
+            break
+        later += 1
+    return (len(times) - later) / window
 
 
 def _age(now, then):
