@@ -53,13 +53,12 @@ class PreflightError(ShowError):
     """``formation fly`` refused to take off: the one-line pre-flight summary."""
 
 
-#: After the takeoff the show waits up to SETTLE_TIMEOUT s for every drone to be within
-#: SETTLED_HEIGHT m of the altitude and slower than SETTLED_SPEED m/s, then ``settle`` s.
-SETTLE_TIMEOUT = 20.0
+#: After the takeoff the show lets the hover settle this long before the first switch, s (a
+#: test of the state does not do: at 50 drones some autopilot's estimate is always 0.15 m or
+#: 0.2 m/s off in a steady hover).
+HOVER_SETTLE = 3.0
 #: The team must have been reported healthy this long before the show asks for its takeoff, s.
 STEADY = 5.0
-SETTLED_HEIGHT = 0.1
-SETTLED_SPEED = 0.15
 
 
 @dataclass
@@ -528,27 +527,8 @@ class Show:
         self.say(f'{self.name}: team airborne at {self.altitude:.1f} m')
         # the first switch is planned from where the drones are when it is asked for: a
         # hover still settling from the autopilots' takeoff starts it off its plan
-        try:
-            self.wait(self._settled, SETTLE_TIMEOUT, 'the hover to settle')
-        except ShowError as error:
-            if 'timed out' not in str(error):
-                raise
-            self.say(f'{self.name}: the hover did not settle within {SETTLE_TIMEOUT:g} s '
-                     f'(within {SETTLED_HEIGHT:g} m of {self.altitude:g} m, under '
-                     f'{SETTLED_SPEED:g} m/s); switching anyway')
-        self.ros.spin_for(self.settle)
-
-    def _settled(self):
-        """Every drone within SETTLED_HEIGHT of the altitude and slower than SETTLED_SPEED."""
-        for name in self.team.names:
-            odom = self._latest_odometry(name)
-            if odom is None:
-                return False
-            v = odom.twist.twist.linear
-            if abs(odom.pose.pose.position.z - self.ground[name] - self.altitude) > \
-                    SETTLED_HEIGHT or math.sqrt(v.x ** 2 + v.y ** 2 + v.z ** 2) > SETTLED_SPEED:
-                return False
-        return True
+        settled = time.monotonic() + HOVER_SETTLE
+        self.wait(lambda: time.monotonic() >= settled, HOVER_SETTLE + 10.0, 'the hover to settle')
 
     def request(self, step):
         """The SwitchFormation request of a show step ``NAME[:key=value,...]``.
