@@ -260,6 +260,37 @@ class StarvedFeed:
     ``setpoint_drop``, else applied ``0``-``setpoint_delay`` s after its tick (in order).
 
     The defaults are the starved show; :data:`WELL_FED` is a healthy machine.
+
+    Attributes
+    ----------
+    rate_low, rate_high : float
+        Range of the pose rate, Hz.
+    jitter : float
+        Largest shift of a pose's sample time, s.
+    noise : float
+        Pose noise, m (standard deviation per axis).
+    gap_rate : float
+        Probability that a sample starts a gap.
+    gap_low, gap_high : float
+        Range of a gap's length, s.
+    delay_low, delay_high : float
+        Range of a pose's delay from its stamp to the controller, s.
+    outlier_rate : float
+        Probability that a pose is an outlier.
+    outlier_magnitude : float
+        Scale of an outlier's displacement, m.
+    tick_rate : float
+        Controller rate, Hz.
+    tick_late : float
+        Largest lateness of a tick, s.
+    stall_rate : float
+        Probability per tick of a stall.
+    stall_low, stall_high : float
+        Range of a stall's length, s.
+    setpoint_drop : float
+        Probability that a setpoint is dropped.
+    setpoint_delay : float
+        Largest delay of an applied setpoint, s.
     """
 
     rate_low: float = 13.0
@@ -311,11 +342,25 @@ class LagPlant:
         self._matrices = {}
 
     def setpoint(self, i, acceleration):
-        """Drone ``i`` acts on ``acceleration`` (m/s^2, world ENU) from now on."""
+        """Drone ``i`` acts on ``acceleration`` from now on.
+
+        Parameters
+        ----------
+        i : int
+            The drone's row.
+        acceleration : array_like, shape (3,)
+            m/s^2, world ENU.
+        """
         self.command[i] = acceleration
 
     def step(self, h):
-        """Advance every drone by ``h`` s."""
+        """Advance every drone by ``h``.
+
+        Parameters
+        ----------
+        h : float
+            Step, s.
+        """
         key = round(h, 9)
         if key not in self._matrices:
             self._matrices[key] = plant_matrices(self.inner_lag, h)
