@@ -389,16 +389,11 @@ class PlanRecord:
 
 
 def _rate(times, now, window):
-    """How many of ``times`` (a deque of increasing s) fall in the ``window`` s up to
-    ``now``, per second; older ones are dropped from it."""
+    """How many of ``times`` (a deque of increasing receipt times, s, none after ``now``) fall
+    in the ``window`` s up to ``now``, per second; older ones are dropped from it."""
     while times and times[0] <= now - window:
         times.popleft()
-    later = 0
-    for t in reversed(times):       # none but a take's newest can be after ``now``
-        if t <= now:
-            break
-        later += 1
-    return (len(times) - later) / window
+    return len(times) / window
 
 
 def _age(now, then):
